@@ -1,0 +1,31 @@
+# granpost: `make demo` and `make test` are the two commands a new user needs.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: install demo test test-all bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+install: $(STAMP)  ## create .venv with granpost and everything it needs
+
+demo: $(STAMP)  ## simulate the default scene (thermal walls, 300 discs) and print a summary
+	$(BIN)/granpost simulate thermal-walls-300 --set time.end=300 --out results/simulate/demo.h5md
+	$(BIN)/granpost info results/simulate/demo.h5md
+
+test: $(STAMP)  ## the test suite (without the tests marked slow)
+	$(BIN)/python -m pytest -q
+
+test-all: $(STAMP)  ## every test, slow ones included
+	$(BIN)/python -m pytest -q -m ''
+
+bench: $(STAMP)  ## benchmarks (tables printed, JSON under benchmarks/results/)
+	$(BIN)/python benchmarks/generator.py
+
+clean:
+	rm -rf $(VENV) results .pytest_cache

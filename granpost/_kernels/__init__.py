@@ -1,0 +1,1 @@
+"""Private numba kernels (plain arrays in and out; see the public wrappers)."""

@@ -1,0 +1,746 @@
+"""Event-driven dynamics of smooth inelastic hard discs/spheres (numba kernels).
+
+Private module: plain arrays in, plain arrays out; :mod:`granpost.engine`
+checks inputs, owns the arrays and calls these functions.
+
+Design (see ``docs/generator.md``):
+
+* delayed states: particle ``i`` stores ``pos[i]``, ``vel[i]`` valid at its own
+  time ``tp[i]``; it is advanced only when an event touches it;
+* neighbour lists with a shell: ``i`` and ``j`` are neighbours when their shell
+  centres ``cpos`` are closer than ``sigma_ij + 2 shell``; a particle that may
+  leave the sphere of radius ``shell`` about its centre schedules a *shell*
+  event that rebuilds its list from a cell grid of the shell centres;
+* one scheduled event per particle (its earliest) in an indexed binary heap;
+  an event with a partner stores the partner's collision counter, so events
+  made stale by a later collision of the partner are dropped lazily;
+* walls: per face ``f = 2 axis + side`` (side 0 low, 1 high) a kind
+  (0 periodic, 1 hard, 2 thermal); gravity ``-g`` along the last axis makes
+  wall flights parabolic and the shell test conservative (pair motion stays
+  straight).
+
+Every float operation that decides an event's time is plain IEEE arithmetic
+(no fastmath), so a run is bit-for-bit reproducible.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+import numpy as np
+
+from .._numba import jit, jit_inline
+
+INF = np.inf
+
+EV_NONE = 0
+EV_PAIR = 1
+EV_WALL = 2
+EV_SHELL = 3
+
+WALL_PERIODIC = 0
+WALL_HARD = 1
+WALL_THERMAL = 2
+
+# status codes returned by run_events
+ST_REACHED = 0  # next event lies beyond t_stop
+ST_LOG_FULL = 1  # the event-log buffer is full
+ST_MAX_EVENTS = 2  # the per-call event budget is spent
+ST_NBR_OVERFLOW = 3  # a neighbour list ran out of capacity
+
+# indices into the int64 ``stats`` array
+S_PAIR = 0  # pair collisions
+S_WALL = 1  # wall collisions
+S_SHELL = 2  # neighbour-list rebuilds
+S_STALE = 3  # stale events dropped
+S_EVENTS = 4  # all events processed
+S_ERRPART = 5  # particle whose list overflowed
+S_TC = 6  # collisions made elastic by the TC model
+N_STATS = 7
+
+
+# --------------------------------------------------------------------------
+# random numbers: xoshiro256** (state is four uint64, checkpointable)
+# --------------------------------------------------------------------------
+@jit_inline
+def _rotl(x, k):
+    return (x << np.uint64(k)) | (x >> np.uint64(64 - k))
+
+
+@jit_inline
+def rng_next(s):
+    result = _rotl(s[1] * np.uint64(5), 7) * np.uint64(9)
+    t = s[1] << np.uint64(17)
+    s[2] ^= s[0]
+    s[3] ^= s[1]
+    s[1] ^= s[2]
+    s[0] ^= s[3]
+    s[2] ^= t
+    s[3] = _rotl(s[3], 45)
+    return result
+
+
+@jit_inline
+def rng_uniform(s):
+    """Uniform deviate in (0, 1]."""
+    return float((rng_next(s) >> np.uint64(11)) + np.uint64(1)) * (1.0 / 9007199254740992.0)
+
+
+@jit_inline
+def rng_normal(s):
+    u1 = rng_uniform(s)
+    u2 = rng_uniform(s)
+    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+
+
+# --------------------------------------------------------------------------
+# indexed binary min-heap of particles keyed on their event time
+# --------------------------------------------------------------------------
+@jit_inline
+def _heap_up(heap, hpos, key, k):
+    p = heap[k]
+    kp = key[p]
+    while k > 0:
+        parent = (k - 1) >> 1
+        q = heap[parent]
+        if key[q] <= kp:
+            break
+        heap[k] = q
+        hpos[q] = k
+        k = parent
+    heap[k] = p
+    hpos[p] = k
+
+
+@jit_inline
+def _heap_down(heap, hpos, key, k):
+    n = heap.shape[0]
+    p = heap[k]
+    kp = key[p]
+    while True:
+        c = 2 * k + 1
+        if c >= n:
+            break
+        if c + 1 < n and key[heap[c + 1]] < key[heap[c]]:
+            c += 1
+        q = heap[c]
+        if kp <= key[q]:
+            break
+        heap[k] = q
+        hpos[q] = k
+        k = c
+    heap[k] = p
+    hpos[p] = k
+
+
+@jit_inline
+def heap_update(heap, hpos, key, i):
+    k = hpos[i]
+    if k > 0 and key[heap[(k - 1) >> 1]] > key[i]:
+        _heap_up(heap, hpos, key, k)
+    else:
+        _heap_down(heap, hpos, key, k)
+
+
+@jit
+def heap_build(heap, hpos, key):
+    n = heap.shape[0]
+    for i in range(n):
+        heap[i] = i
+        hpos[i] = i
+    for k in range(n // 2 - 1, -1, -1):
+        _heap_down(heap, hpos, key, k)
+
+
+# --------------------------------------------------------------------------
+# geometry helpers
+# --------------------------------------------------------------------------
+@jit_inline
+def _min_image(dx, length, periodic):
+    # positions stay within a shell of the box, so |dx| < 1.5 L and one shift suffices
+    if periodic:
+        if dx > 0.5 * length:
+            dx -= length
+        elif dx < -0.5 * length:
+            dx += length
+    return dx
+
+
+@jit_inline
+def _advance(pos, vel, tp, i, t, g):
+    """Move particle ``i`` to time ``t`` (parabola along the last axis)."""
+    d = pos.shape[1]
+    dt = t - tp[i]
+    if dt != 0.0:
+        for k in range(d):
+            pos[i, k] += vel[i, k] * dt
+        if g != 0.0:
+            pos[i, d - 1] -= 0.5 * g * dt * dt
+            vel[i, d - 1] -= g * dt
+        tp[i] = t
+
+
+@jit_inline
+def _cell_index(cpos, i, box, ncell, clen):
+    d = cpos.shape[1]
+    idx = 0
+    stride = 1
+    for k in range(d):
+        c = int(math.floor(cpos[i, k] / clen[k]))
+        if c < 0:
+            c = 0
+        elif c >= ncell[k]:
+            c = ncell[k] - 1
+        idx += c * stride
+        stride *= ncell[k]
+    return idx
+
+
+@jit_inline
+def _cell_insert(cfirst, cnext, cprev, cof, i, c):
+    cof[i] = c
+    h = cfirst[c]
+    cnext[i] = h
+    cprev[i] = -1
+    if h >= 0:
+        cprev[h] = i
+    cfirst[c] = i
+
+
+@jit_inline
+def _cell_remove(cfirst, cnext, cprev, cof, i):
+    c = cof[i]
+    p = cprev[i]
+    n = cnext[i]
+    if p >= 0:
+        cnext[p] = n
+    else:
+        cfirst[c] = n
+    if n >= 0:
+        cprev[n] = p
+    cof[i] = -1
+
+
+@jit_inline
+def _nbr_remove(nbr, nnbr, j, i):
+    """Remove ``i`` from the list of ``j`` (order does not matter)."""
+    n = nnbr[j]
+    for k in range(n):
+        if nbr[j, k] == i:
+            nbr[j, k] = nbr[j, n - 1]
+            nnbr[j] = n - 1
+            return
+
+
+# --------------------------------------------------------------------------
+# event prediction
+# --------------------------------------------------------------------------
+@jit_inline
+def _pair_time(pos, vel, tp, rad, box, periodic, i, j, t, g):
+    """Absolute time of the next contact of i and j, or inf (prediction at t)."""
+    d = pos.shape[1]
+    dti = t - tp[i]
+    dtj = t - tp[j]
+    b = 0.0
+    dr2 = 0.0
+    dv2 = 0.0
+    for k in range(d):
+        xi = pos[i, k] + vel[i, k] * dti
+        xj = pos[j, k] + vel[j, k] * dtj
+        if g != 0.0 and k == d - 1:
+            xi -= 0.5 * g * dti * dti
+            xj -= 0.5 * g * dtj * dtj
+        dx = _min_image(xj - xi, box[k], periodic[k])
+        dv = vel[j, k] - vel[i, k]
+        b += dx * dv
+        dr2 += dx * dx
+        dv2 += dv * dv
+    if b >= 0.0:
+        return INF
+    sig = rad[i] + rad[j]
+    c = dr2 - sig * sig
+    if c <= 0.0:
+        # in contact (or overlapping by round-off) and approaching: collide now
+        return t
+    disc = b * b - dv2 * c
+    if disc <= 0.0:
+        return INF
+    return t + c / (-b + math.sqrt(disc))
+
+
+@jit_inline
+def _wall_time(pos, vel, tp, rad, box, wkind, i, g):
+    """Earliest wall contact of particle i: (absolute time, face)."""
+    d = pos.shape[1]
+    best = INF
+    face = -1
+    for k in range(d):
+        if wkind[2 * k] == WALL_PERIODIC:
+            continue
+        x = pos[i, k]
+        v = vel[i, k]
+        lo = rad[i]
+        hi = box[k] - rad[i]
+        if k == d - 1 and g != 0.0:
+            # floor: x + v s - g s^2/2 = lo, the later (positive) root
+            c = x - lo
+            if c < 0.0:
+                c = 0.0
+            sq = math.sqrt(v * v + 2.0 * g * c)
+            if v >= 0.0:
+                s = (v + sq) / g
+            else:
+                s = 2.0 * c / (sq - v)
+            if s < best:
+                best = s
+                face = 2 * k
+            # ceiling: reached only if the apex is above it
+            if v > 0.0:
+                c2 = hi - x
+                if c2 <= 0.0:
+                    s2 = 0.0
+                    if s2 < best:
+                        best = s2
+                        face = 2 * k + 1
+                else:
+                    disc = v * v - 2.0 * g * c2
+                    if disc >= 0.0:
+                        s2 = 2.0 * c2 / (v + math.sqrt(disc))
+                        if s2 < best:
+                            best = s2
+                            face = 2 * k + 1
+        else:
+            if v < 0.0:
+                s = (lo - x) / v
+                if s < 0.0:
+                    s = 0.0
+                if s < best:
+                    best = s
+                    face = 2 * k
+            elif v > 0.0:
+                s = (hi - x) / v
+                if s < 0.0:
+                    s = 0.0
+                if s < best:
+                    best = s
+                    face = 2 * k + 1
+    return tp[i] + best, face
+
+
+@jit_inline
+def _shell_time(pos, vel, tp, cpos, i, shell, g):
+    """Time by which particle i may leave its shell (exact without gravity)."""
+    d = pos.shape[1]
+    b = 0.0
+    v2 = 0.0
+    c = 0.0
+    for k in range(d):
+        dx = pos[i, k] - cpos[i, k]
+        b += dx * vel[i, k]
+        v2 += vel[i, k] * vel[i, k]
+        c += dx * dx
+    if g == 0.0:
+        if v2 == 0.0:
+            return INF
+        c -= shell * shell
+        if c >= 0.0:
+            return tp[i]
+        disc = b * b - v2 * c
+        if b <= 0.0:
+            s = (-b + math.sqrt(disc)) / v2
+        else:
+            s = -c / (b + math.sqrt(disc))
+        return tp[i] + s
+    # |dx + v s - g s^2/2 e| <= |dx| + |v| s + g s^2/2: conservative bound
+    room = shell - math.sqrt(c)
+    if room <= 0.0:
+        return tp[i]
+    vn = math.sqrt(v2)
+    return tp[i] + 2.0 * room / (vn + math.sqrt(v2 + 2.0 * g * room))
+
+
+@jit_inline
+def predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind,
+            ev_time, ev_type, ev_partner, ev_pcount, shell, g):
+    """Schedule particle i's earliest event (prediction made at time t)."""
+    best, face = _wall_time(pos, vel, tp, rad, box, wkind, i, g)
+    typ = EV_WALL if face >= 0 else EV_NONE
+    partner = face
+    pcount = 0
+    ts = _shell_time(pos, vel, tp, cpos, i, shell, g)
+    if ts < best:
+        best = ts
+        typ = EV_SHELL
+        partner = -1
+    for k in range(nnbr[i]):
+        j = nbr[i, k]
+        tc = _pair_time(pos, vel, tp, rad, box, periodic, i, j, t, g)
+        if tc < best:
+            best = tc
+            typ = EV_PAIR
+            partner = j
+            pcount = counter[j]
+    if best < t:
+        best = t
+    ev_time[i] = best
+    ev_type[i] = typ
+    ev_partner[i] = partner
+    ev_pcount[i] = pcount
+
+
+# --------------------------------------------------------------------------
+# neighbour lists
+# --------------------------------------------------------------------------
+@jit_inline
+def _cell_range(x, clen, nc, periodic):
+    """Cell of coordinate x and the range of neighbour-cell offsets (no duplicates)."""
+    c = int(math.floor(x / clen))
+    if c < 0:
+        c = 0
+    elif c >= nc:
+        c = nc - 1
+    if nc == 1:
+        return c, 0, 0
+    if periodic and nc == 2:
+        return c, 0, 1
+    return c, -1, 1
+
+
+@jit_inline
+def _scan_cells(i, cpos, rad, box, periodic, ncell, clen, cfirst, cnext, nbr, nnbr,
+                shell, only_greater):
+    """Add the neighbours of i (by shell centres) to both lists.
+
+    Returns False when a list would overflow.
+    """
+    d = cpos.shape[1]
+    cap = nbr.shape[1]
+    c0i, lo0, hi0 = _cell_range(cpos[i, 0], clen[0], ncell[0], periodic[0])
+    c1i, lo1, hi1 = _cell_range(cpos[i, 1], clen[1], ncell[1], periodic[1])
+    if d == 3:
+        c2i, lo2, hi2 = _cell_range(cpos[i, 2], clen[2], ncell[2], periodic[2])
+    else:
+        c2i, lo2, hi2 = 0, 0, 0
+    nc0 = ncell[0]
+    nc1 = ncell[1]
+    nc2 = ncell[2] if d == 3 else 1
+    for a in range(lo0, hi0 + 1):
+        c0 = c0i + a
+        if c0 < 0 or c0 >= nc0:
+            if not periodic[0]:
+                continue
+            c0 = (c0 + nc0) % nc0
+        for bb in range(lo1, hi1 + 1):
+            c1 = c1i + bb
+            if c1 < 0 or c1 >= nc1:
+                if not periodic[1]:
+                    continue
+                c1 = (c1 + nc1) % nc1
+            for cc in range(lo2, hi2 + 1):
+                c2 = c2i + cc
+                if d == 3 and (c2 < 0 or c2 >= nc2):
+                    if not periodic[2]:
+                        continue
+                    c2 = (c2 + nc2) % nc2
+                j = cfirst[c0 + nc0 * (c1 + nc1 * c2)]
+                while j >= 0:
+                    if j != i and (not only_greater or j > i):
+                        r2 = 0.0
+                        for k in range(d):
+                            dx = _min_image(cpos[j, k] - cpos[i, k], box[k], periodic[k])
+                            r2 += dx * dx
+                        reach = rad[i] + rad[j] + 2.0 * shell
+                        if r2 < reach * reach:
+                            if nnbr[i] >= cap or nnbr[j] >= cap:
+                                return False
+                            nbr[i, nnbr[i]] = j
+                            nnbr[i] += 1
+                            nbr[j, nnbr[j]] = i
+                            nnbr[j] += 1
+                    j = cnext[j]
+    return True
+
+
+@jit_inline
+def _wrap(pos, i, box, periodic):
+    d = pos.shape[1]
+    for k in range(d):
+        if periodic[k]:
+            x = pos[i, k]
+            if x < 0.0 or x >= box[k]:
+                x -= box[k] * math.floor(x / box[k])
+                if x >= box[k]:
+                    x = 0.0
+                pos[i, k] = x
+
+
+@jit_inline
+def _rebuild_one(i, pos, rad, cpos, box, periodic, ncell, clen, cfirst, cnext, cprev, cof,
+                 nbr, nnbr, shell):
+    d = pos.shape[1]
+    for k in range(nnbr[i]):
+        _nbr_remove(nbr, nnbr, nbr[i, k], i)
+    nnbr[i] = 0
+    _wrap(pos, i, box, periodic)
+    for k in range(d):
+        cpos[i, k] = pos[i, k]
+    _cell_remove(cfirst, cnext, cprev, cof, i)
+    _cell_insert(cfirst, cnext, cprev, cof, i, _cell_index(cpos, i, box, ncell, clen))
+    return _scan_cells(i, cpos, rad, box, periodic, ncell, clen, cfirst, cnext, nbr, nnbr,
+                       shell, False)
+
+
+@jit
+def rebuild_all(t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind,
+                ncell, clen, cfirst, cnext, cprev, cof, ev_time, ev_type, ev_partner,
+                ev_pcount, heap, hpos, shell, g):
+    """Synchronise every particle to time t, rebuild all lists, predict all events.
+
+    Returns False when a neighbour list overflows.
+    """
+    n = pos.shape[0]
+    d = pos.shape[1]
+    for i in range(n):
+        _advance(pos, vel, tp, i, t, g)
+        tp[i] = t
+        _wrap(pos, i, box, periodic)
+        for k in range(d):
+            cpos[i, k] = pos[i, k]
+    cfirst[:] = -1
+    for i in range(n):
+        _cell_insert(cfirst, cnext, cprev, cof, i, _cell_index(cpos, i, box, ncell, clen))
+    nnbr[:] = 0
+    for i in range(n):
+        if not _scan_cells(i, cpos, rad, box, periodic, ncell, clen, cfirst, cnext, nbr,
+                           nnbr, shell, True):
+            return False
+    for i in range(n):
+        predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind,
+                ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+    heap_build(heap, hpos, ev_time)
+    return True
+
+
+# --------------------------------------------------------------------------
+# collision rules
+# --------------------------------------------------------------------------
+@jit_inline
+def _collide_pair(i, j, pos, vel, mass, box, periodic, alpha, virial, dx):
+    """Smooth inelastic collision (PHYSICS.md section 9). Returns False if receding.
+
+    ``dx`` is scratch space of length 3.
+    """
+    d = pos.shape[1]
+    r2 = 0.0
+    b = 0.0
+    for k in range(d):
+        dx[k] = _min_image(pos[j, k] - pos[i, k], box[k], periodic[k])
+        r2 += dx[k] * dx[k]
+    for k in range(d):
+        b += (vel[j, k] - vel[i, k]) * dx[k]
+    if b >= 0.0:
+        return False
+    # Delta v_i = (1 + alpha) m_j/(m_i + m_j) ((v_j - v_i).e) e, e = (r_j - r_i)/|r_j - r_i|
+    f = (1.0 + alpha) * b / r2 / (mass[i] + mass[j])
+    for k in range(d):
+        dvi = f * mass[j] * dx[k]
+        vel[i, k] += dvi
+        vel[j, k] -= f * mass[i] * dx[k]
+        # collisional virial: m_i Delta v_i (x) r_ij, r_ij = r_i - r_j = -dx
+        for l in range(d):
+            virial[k, l] -= mass[i] * dvi * dx[l]
+    return True
+
+
+@jit_inline
+def _collide_wall(i, face, vel, mass, wkind, wtemp, walpha, wdiffuse, rng, elastic, wall_impulse):
+    d = vel.shape[1]
+    k = face // 2
+    inward = 1.0 if face % 2 == 0 else -1.0
+    v_before = vel[i, k]
+    kind = wkind[face]
+    if kind == WALL_THERMAL:
+        # outgoing normal speed from the flux Maxwellian (m/T) v exp(-m v^2 / 2T)
+        vel[i, k] = inward * math.sqrt(-2.0 * wtemp[face] / mass[i] * math.log(rng_uniform(rng)))
+        if wdiffuse[face]:
+            s = math.sqrt(wtemp[face] / mass[i])
+            for l in range(d):
+                if l != k:
+                    vel[i, l] = s * rng_normal(rng)
+    else:
+        a = 1.0 if elastic else walpha[face]
+        vel[i, k] = -a * v_before
+    # momentum delivered to the wall (outward normal component is positive)
+    wall_impulse[face] += -inward * mass[i] * (vel[i, k] - v_before)
+
+
+@jit_inline
+def _log(lc, ltime, li, lj, lri, lrj, lvib, lvia, lvjb, lvja, t, i, j, pos, vel, vib, vjb,
+         box, periodic):
+    n = lc[0]
+    d = pos.shape[1]
+    ltime[n] = t
+    li[n] = i
+    lj[n] = j
+    for k in range(d):
+        x = pos[i, k]
+        if periodic[k]:
+            x -= box[k] * math.floor(x / box[k])
+        lri[n, k] = x
+        lvib[n, k] = vib[k]
+        lvia[n, k] = vel[i, k]
+        if j >= 0:
+            y = pos[j, k]
+            if periodic[k]:
+                y -= box[k] * math.floor(y / box[k])
+            lrj[n, k] = y
+            lvjb[n, k] = vjb[k]
+            lvja[n, k] = vel[j, k]
+        else:
+            lrj[n, k] = np.nan
+            lvjb[n, k] = np.nan
+            lvja[n, k] = np.nan
+    lc[0] = n + 1
+
+
+# --------------------------------------------------------------------------
+# the event loop
+# --------------------------------------------------------------------------
+@jit
+def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, counter,
+               nbr, nnbr, box, periodic, wkind, wtemp, walpha, wdiffuse, ncell, clen,
+               cfirst, cnext, cprev, cof, ev_time, ev_type, ev_partner, ev_pcount,
+               heap, hpos, rng, fpar, stats, virial, wall_impulse, log_on, lc, ltime, li, lj,
+               lri, lrj, lvib, lvia, lvjb, lvja):
+    """Process events in time order up to ``t_stop`` (exclusive of later events).
+
+    ``fpar = [alpha, tc, g, shell]``; ``tnow`` is a length-1 array holding the
+    time of the last processed event. Returns a status code ``ST_*``.
+    """
+    alpha = fpar[0]
+    tc = fpar[1]
+    g = fpar[2]
+    shell = fpar[3]
+    d = cpos.shape[1]
+    cap_log = ltime.shape[0]
+    vib = np.empty(3)
+    vjb = np.empty(3)
+    scratch = np.empty(3)
+    done = 0
+    while True:
+        if done >= max_events:
+            return ST_MAX_EVENTS
+        if log_on and lc[0] >= cap_log:
+            return ST_LOG_FULL
+        i = heap[0]
+        t = ev_time[i]
+        if t > t_stop:
+            return ST_REACHED
+        typ = ev_type[i]
+        tnow[0] = t
+        done += 1
+        stats[S_EVENTS] += 1
+        if typ == EV_PAIR:
+            j = ev_partner[i]
+            if ev_pcount[i] != counter[j]:
+                stats[S_STALE] += 1
+                predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
+                        wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+                heap_update(heap, hpos, ev_time, i)
+                continue
+            _advance(pos, vel, tp, i, t, g)
+            _advance(pos, vel, tp, j, t, g)
+            for k in range(d):
+                vib[k] = vel[i, k]
+                vjb[k] = vel[j, k]
+            a = alpha
+            if tc > 0.0 and (t - last[i] < tc or t - last[j] < tc):
+                a = 1.0
+                stats[S_TC] += 1
+            if _collide_pair(i, j, pos, vel, mass, box, periodic, a, virial, scratch):
+                stats[S_PAIR] += 1
+                counter[i] += 1
+                counter[j] += 1
+                last[i] = t
+                last[j] = t
+                if log_on:
+                    _log(lc, ltime, li, lj, lri, lrj, lvib, lvia, lvjb, lvja, t, i, j,
+                         pos, vel, vib, vjb, box, periodic)
+            else:
+                stats[S_STALE] += 1
+            predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
+                    wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+            heap_update(heap, hpos, ev_time, i)
+            predict(j, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
+                    wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+            heap_update(heap, hpos, ev_time, j)
+        elif typ == EV_WALL:
+            face = ev_partner[i]
+            _advance(pos, vel, tp, i, t, g)
+            for k in range(d):
+                vib[k] = vel[i, k]
+            k = face // 2
+            outward = vel[i, k] < 0.0 if face % 2 == 0 else vel[i, k] > 0.0
+            if outward:
+                elastic = tc > 0.0 and t - last[i] < tc
+                if elastic:
+                    stats[S_TC] += 1
+                _collide_wall(i, face, vel, mass, wkind, wtemp, walpha, wdiffuse, rng,
+                              elastic, wall_impulse)
+                stats[S_WALL] += 1
+                counter[i] += 1
+                last[i] = t
+                if log_on:
+                    _log(lc, ltime, li, lj, lri, lrj, lvib, lvia, lvjb, lvja, t, i,
+                         -(face + 1), pos, vel, vib, vjb, box, periodic)
+            else:
+                stats[S_STALE] += 1
+            predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
+                    wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+            heap_update(heap, hpos, ev_time, i)
+        elif typ == EV_SHELL:
+            _advance(pos, vel, tp, i, t, g)
+            stats[S_SHELL] += 1
+            if not _rebuild_one(i, pos, rad, cpos, box, periodic, ncell, clen, cfirst,
+                                cnext, cprev, cof, nbr, nnbr, shell):
+                stats[S_ERRPART] = i
+                return ST_NBR_OVERFLOW
+            predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
+                    wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+            heap_update(heap, hpos, ev_time, i)
+        else:
+            # a particle with no event at all (at rest, nothing in reach)
+            tnow[0] = t_stop
+            return ST_REACHED
+
+
+@jit
+def positions_at(t, pos, vel, tp, box, periodic, g, out_pos, out_vel):
+    """Positions (wrapped into the box) and velocities of all particles at time t."""
+    n = pos.shape[0]
+    d = pos.shape[1]
+    for i in range(n):
+        dt = t - tp[i]
+        for k in range(d):
+            x = pos[i, k] + vel[i, k] * dt
+            v = vel[i, k]
+            if g != 0.0 and k == d - 1:
+                x -= 0.5 * g * dt * dt
+                v -= g * dt
+            if periodic[k]:
+                x -= box[k] * math.floor(x / box[k])
+                if x >= box[k]:
+                    x = 0.0
+            out_pos[i, k] = x
+            out_vel[i, k] = v
+
+
+def kernels(d: int):
+    """The kernel namespace (dimension-generic; kept as a hook for specialisation)."""
+    return _THIS
+
+
+import sys as _sys  # noqa: E402
+
+_THIS = _sys.modules[__name__]

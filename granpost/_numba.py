@@ -1,0 +1,55 @@
+"""The one place where granpost chooses its numba compilation flags.
+
+Every kernel is compiled through :func:`jit`; no kernel passes flags of its own.
+
+* ``FASTMATH`` is off: event-driven dynamics needs the exact IEEE order of
+  operations, otherwise predicted collision times (and hence the order of
+  events) change with the compiler's reassociation choices.
+* ``CACHE`` is on so that tests and CLI calls reuse compiled kernels
+  (``__pycache__`` next to the module, or ``NUMBA_CACHE_DIR``).
+* ``NOGIL`` lets the event loop run while another thread compresses and
+  writes the event log.
+* ``ERROR_MODEL = "numpy"``: a division by zero gives ``inf`` (a velocity
+  component of zero means "never reaches that wall") instead of raising.
+
+Set ``NUMBA_DISABLE_JIT=1`` to run every kernel as plain Python (coverage).
+"""
+
+from __future__ import annotations
+
+import numba
+
+FASTMATH = False
+CACHE = True
+NOGIL = True
+ERROR_MODEL = "numpy"
+BOUNDSCHECK = False
+
+
+#: small helpers of the event loop are inlined at numba-IR level: a call would
+#: pass every array argument by struct and reference-count it (atomic ops),
+#: which costs more than the helper itself.
+INLINE_HELPERS = "always"
+
+
+def jit_inline(func):
+    """Compile a small hot-loop helper, inlined into its callers."""
+    return jit(func, inline=INLINE_HELPERS)
+
+
+def jit(func=None, **overrides):
+    """Compile ``func`` with the project's numba settings.
+
+    ``overrides`` is for documented exceptions only (none at present).
+    """
+    options = dict(
+        cache=CACHE,
+        fastmath=FASTMATH,
+        nogil=NOGIL,
+        error_model=ERROR_MODEL,
+        boundscheck=BOUNDSCHECK,
+    )
+    options.update(overrides)
+    if func is None:
+        return lambda f: numba.njit(**options)(f)
+    return numba.njit(**options)(func)

@@ -1,0 +1,268 @@
+"""The event-driven engine: owns the state arrays and drives the numba kernels."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._kernels import ed
+from .scene import FACES, Scene
+
+__all__ = ["Engine", "CollapseError", "EngineError", "WALL_ID"]
+
+#: wall ids in the event log: j = -(face + 1), face = 2 * axis + side
+WALL_ID = {face: -(n + 1) for n, face in enumerate(FACES)}
+
+
+def auto_shell(scene: Scene) -> float:
+    """Neighbour-list shell ``a`` (lists reach (1 + a) sigma) tuned on these machines.
+
+    Dilute systems move far between collisions, so rebuilds dominate and a wide
+    shell pays; dense ones pay for long lists. Measured optimum (benchmarks/generator.py):
+    2D a ~ 1.2 at phi = 0.3, 0.6-0.8 at 0.6; 3D a ~ 0.8 at 0.3, 0.5 at 0.5.
+    """
+    phi = max(scene.packing_fraction, 1e-6)
+    if scene.dimension == 2:
+        return min(1.5, max(0.5, 0.36 / phi))
+    return min(1.0, max(0.45, 0.25 / phi))
+
+
+class EngineError(RuntimeError):
+    """The engine cannot continue (the message says why and what to change)."""
+
+
+class CollapseError(EngineError):
+    """The event rate ran away (inelastic collapse)."""
+
+
+_STATE_ARRAYS = ("pos", "vel", "tp", "last", "counter", "rng", "stats", "virial",
+                 "wall_impulse", "tnow")
+
+
+def _seed_rng(seed: int) -> np.ndarray:
+    """xoshiro256** state from a seed via splitmix64."""
+    s = np.empty(4, np.uint64)
+    x = (int(seed) * 0x9E3779B97F4A7C15 + 0x632BE59BD9B4E019) & 0xFFFFFFFFFFFFFFFF
+    for k in range(4):
+        x = (x + 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF
+        z = x
+        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & 0xFFFFFFFFFFFFFFFF
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & 0xFFFFFFFFFFFFFFFF
+        s[k] = z ^ (z >> 31)
+    return s
+
+
+class Engine:
+    """State of an event-driven run of one scene.
+
+    Parameters
+    ----------
+    scene : Scene
+    pos, vel : (N, d) float arrays
+        Positions and velocities at time ``t``.
+    t : float
+        Time of the state.
+    log_capacity : int
+        Events buffered before the kernel returns to flush them.
+    """
+
+    def __init__(self, scene: Scene, pos: np.ndarray, vel: np.ndarray, t: float = 0.0,
+                 log_capacity: int = 1 << 16):
+        self.scene = scene
+        n, d = scene.count, scene.dimension
+        self._k = ed.kernels(d)
+        self.n, self.d = n, d
+        self.pos = np.ascontiguousarray(pos, dtype=np.float64).copy()
+        self.vel = np.ascontiguousarray(vel, dtype=np.float64).copy()
+        if self.pos.shape != (n, d) or self.vel.shape != (n, d):
+            raise ValueError(f"pos and vel must have shape ({n}, {d}), got "
+                             f"{self.pos.shape} and {self.vel.shape}")
+        self.tp = np.full(n, float(t))
+        self.rad = np.full(n, scene.radius)
+        self.mass = np.full(n, scene.mass)
+        self.last = np.full(n, -np.inf)
+        self.counter = np.zeros(n, np.int64)
+        self.box = np.array(scene.box, dtype=np.float64)
+        self.periodic = np.array(scene.periodic, dtype=np.bool_)
+        nf = 2 * d
+        self.wkind = np.zeros(nf, np.int64)
+        self.wtemp = np.zeros(nf)
+        self.walpha = np.ones(nf)
+        self.wdiffuse = np.zeros(nf, np.bool_)
+        for f, face in enumerate(FACES[:nf]):
+            w = scene.walls.get(face)
+            if w is None:
+                continue
+            self.wkind[f] = ed.WALL_THERMAL if w.kind == "thermal" else ed.WALL_HARD
+            self.wtemp[f] = w.temperature
+            self.walpha[f] = w.restitution
+            self.wdiffuse[f] = w.tangential == "diffusive"
+        sigma = 2.0 * float(self.rad.max())
+        shell = (auto_shell(scene) if scene.shell is None else scene.shell) * sigma / 2.0
+        # periodic minimum image must stay valid for any pair within prediction reach
+        for k in range(d):
+            if scene.periodic[k]:
+                shell = min(shell, 0.9 * (self.box[k] / 2.0 - sigma) / 4.0)
+        if shell <= 0.0:
+            raise EngineError("the periodic box is too small for the neighbour-list shell")
+        self.shell = shell
+        reach = sigma + 2.0 * shell
+        self.ncell = np.ones(3, np.int64)
+        self.clen = np.ones(3)
+        for k in range(d):
+            self.ncell[k] = max(1, int(self.box[k] // reach))
+            self.clen[k] = self.box[k] / self.ncell[k]
+        self.cfirst = np.full(int(np.prod(self.ncell)), -1, np.int64)
+        self.cnext = np.full(n, -1, np.int64)
+        self.cprev = np.full(n, -1, np.int64)
+        self.cof = np.full(n, -1, np.int64)
+        # capacity from the densest packing of shell centres within reach
+        cap = 32 if d == 2 else 80
+        self.nbr = np.zeros((n, min(cap, max(n - 1, 1))), np.int32)
+        self.nnbr = np.zeros(n, np.int64)
+        self.cpos = self.pos.copy()
+        self.ev_time = np.full(n, np.inf)
+        self.ev_type = np.zeros(n, np.int64)
+        self.ev_partner = np.zeros(n, np.int64)
+        self.ev_pcount = np.zeros(n, np.int64)
+        self.heap = np.arange(n, dtype=np.int64)
+        self.hpos = np.arange(n, dtype=np.int64)
+        self.rng = _seed_rng(scene.initial["seed"])
+        self.fpar = np.array([scene.restitution, scene.tc, scene.gravity, shell])
+        self.stats = np.zeros(ed.N_STATS, np.int64)
+        self.virial = np.zeros((d, d))
+        self.wall_impulse = np.zeros(nf)
+        self.tnow = np.array([float(t)])
+        self.log_capacity = int(log_capacity)
+        self._new_log_buffers()
+        self.rebuild()
+
+    # ------------------------------------------------------------------ state
+    @property
+    def time(self) -> float:
+        return float(self.tnow[0])
+
+    @property
+    def n_collisions(self) -> int:
+        return int(self.stats[ed.S_PAIR])
+
+    @property
+    def n_wall_events(self) -> int:
+        return int(self.stats[ed.S_WALL])
+
+    def _new_log_buffers(self):
+        c, d = self.log_capacity, self.d
+        self.log = {
+            "time": np.zeros(c), "i": np.zeros(c, np.int64), "j": np.zeros(c, np.int64),
+            "position_i": np.zeros((c, d)), "position_j": np.zeros((c, d)),
+            "velocity_i_before": np.zeros((c, d)), "velocity_i_after": np.zeros((c, d)),
+            "velocity_j_before": np.zeros((c, d)), "velocity_j_after": np.zeros((c, d)),
+        }
+        self.log_count = np.zeros(1, np.int64)
+
+    def take_log(self) -> dict[str, np.ndarray]:
+        """Hand over the filled part of the log buffer and start a new buffer."""
+        n = int(self.log_count[0])
+        out = {k: v[:n] for k, v in self.log.items()}
+        self._new_log_buffers()
+        return out
+
+    def rebuild(self) -> None:
+        """Synchronise all particles to the current time, rebuild lists, predict all."""
+        t = self.time
+        ok = self._k.rebuild_all(
+            t, self.pos, self.vel, self.tp, self.rad, self.cpos, self.counter, self.nbr,
+            self.nnbr, self.box, self.periodic, self.wkind, self.ncell, self.clen,
+            self.cfirst, self.cnext, self.cprev, self.cof, self.ev_time, self.ev_type,
+            self.ev_partner, self.ev_pcount, self.heap, self.hpos, self.shell,
+            self.scene.gravity)
+        if not ok:
+            self._overflow()
+
+    def _overflow(self):
+        raise EngineError(
+            f"a neighbour list exceeded its capacity ({self.nbr.shape[1]}); particles "
+            "overlap or are packed beyond the supported density — check the scene "
+            "(lower particles.count) or reduce engine.shell")
+
+    def advance(self, t_stop: float, max_events: int, log_on: bool) -> int:
+        """Process events up to ``t_stop``; returns the kernel status (``ed.ST_*``)."""
+        st = self._k.run_events(
+            float(t_stop), int(max_events), self.tnow, self.pos, self.vel, self.tp,
+            self.rad, self.mass, self.last, self.cpos, self.counter, self.nbr, self.nnbr,
+            self.box, self.periodic, self.wkind, self.wtemp, self.walpha, self.wdiffuse,
+            self.ncell, self.clen, self.cfirst, self.cnext, self.cprev, self.cof,
+            self.ev_time, self.ev_type, self.ev_partner, self.ev_pcount, self.heap,
+            self.hpos, self.rng, self.fpar, self.stats, self.virial, self.wall_impulse,
+            bool(log_on), self.log_count, self.log["time"], self.log["i"], self.log["j"],
+            self.log["position_i"], self.log["position_j"], self.log["velocity_i_before"],
+            self.log["velocity_i_after"], self.log["velocity_j_before"],
+            self.log["velocity_j_after"])
+        if st == ed.ST_NBR_OVERFLOW:
+            self._overflow()
+        if st == ed.ST_REACHED:
+            self.tnow[0] = max(self.time, t_stop)
+        return st
+
+    def run_until(self, t_stop: float, *, log_on: bool, on_log=None, progress=None,
+                  batch: int | None = None) -> None:
+        """Advance to ``t_stop`` with the runaway guard; ``on_log(dict)`` receives full buffers.
+
+        Raises :class:`CollapseError` when more than
+        ``collapse.max_events_per_particle_per_time`` events per particle and unit
+        time are processed.
+        """
+        max_rate = self.scene.max_event_rate
+        if batch is None:
+            batch = max(100_000, 200 * self.n)
+        t_w, e_w = self.time, int(self.stats[ed.S_EVENTS])
+        while True:
+            st = self.advance(t_stop, batch, log_on)
+            if st == ed.ST_LOG_FULL:
+                buf = self.take_log()
+                if on_log is not None:
+                    on_log(buf)
+            if progress is not None:
+                progress(self)
+            if st == ed.ST_REACHED:
+                return
+            done = int(self.stats[ed.S_EVENTS]) - e_w
+            if done >= batch:
+                dt = self.time - t_w
+                if done > max_rate * self.n * dt:
+                    rate = math.inf if dt <= 0 else done / (self.n * dt)
+                    raise CollapseError(
+                        f"inelastic collapse at t = {self.time:.6g}: {done} events in a "
+                        f"simulated time of {dt:.3g} ({rate:.3g} per particle per unit time, "
+                        f"above collapse.max_events_per_particle_per_time = {max_rate:.3g}); "
+                        "set collapse.tc > 0 (the TC model, e.g. 1e-5 to 1e-3 of the mean "
+                        "free time) or raise the restitution")
+                t_w, e_w = self.time, int(self.stats[ed.S_EVENTS])
+
+    def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (wrapped) and velocities at time ``t`` (no event may lie before t)."""
+        p = np.empty_like(self.pos)
+        v = np.empty_like(self.vel)
+        self._k.positions_at(float(t), self.pos, self.vel, self.tp, self.box, self.periodic,
+                        self.scene.gravity, p, v)
+        return p, v
+
+    # ------------------------------------------------------------ checkpoints
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """The state needed to continue exactly (call right after :meth:`rebuild`)."""
+        return {k: getattr(self, k).copy() for k in _STATE_ARRAYS}
+
+    @classmethod
+    def from_checkpoint(cls, scene: Scene, ck: dict, log_capacity: int = 1 << 16) -> Engine:
+        eng = cls.__new__(cls)
+        t = float(np.asarray(ck["tnow"])[0])
+        cls.__init__(eng, scene, ck["pos"], ck["vel"], t=t, log_capacity=log_capacity)
+        for k in _STATE_ARRAYS:
+            getattr(eng, k)[...] = ck[k]
+        eng.rebuild()
+        return eng
+
+    def kinetic_energy(self) -> float:
+        _, v = self.state_at(self.time)
+        return 0.5 * float((self.mass[:, None] * v * v).sum())

@@ -1,0 +1,407 @@
+"""Run files: H5MD snapshots plus the complete event log in one HDF5 file.
+
+Layout (``docs/file-format.md`` has the full description)::
+
+    /h5md                        version [1, 1], author, creator
+    /particles/trajectory/
+        box/        dimension=3, boundary; edges/{step,time,value}  (2D runs padded, z = 0)
+        position/   {step, time, value (T, N, 3)}
+        velocity/   {step, time, value (T, N, 3)}
+    /observables/kinetic_energy/{step, time, value (T,)}
+    /granpost/      attrs: scene (YAML), version, dimension, complete, summary items
+        particles/  mass (N,), diameter (N,)
+        events/     time (E,), i, j (E,) [j < 0: wall -(face + 1)], position_i/j (E, d),
+                    velocity_{i,j}_{before,after} (E, d)   [NaN for the wall's j entries]
+
+Units are the reduced units of PHYSICS.md (diameter = mass = k_B T_ref = 1). The
+``unit`` attributes say ``Angstrom`` and ``ps`` only so that MDAnalysis, which needs
+a unit it knows, reads the numbers unchanged; ``/granpost`` attrs ``units`` says so.
+
+The writer appends in compressed chunks in SWMR mode, so a killed run leaves a
+file that reads up to its last flush.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import h5py
+import numpy as np
+import xarray as xr
+from xarray.backends import BackendArray
+from xarray.core import indexing
+
+from . import __version__
+from .scene import FACES, Scene
+
+__all__ = ["RunWriter", "Run", "open_run", "EVENT_FIELDS", "RunFileError"]
+
+EVENT_FIELDS = ("time", "i", "j", "position_i", "position_j", "velocity_i_before",
+                "velocity_i_after", "velocity_j_before", "velocity_j_after")
+_VECTOR_FIELDS = EVENT_FIELDS[3:]
+_EVENT_CHUNK = 1 << 16
+_COMPRESSION = dict(compression="gzip", compression_opts=1, shuffle=True)
+UNITS_NOTE = ("reduced units: length = particle diameter, mass = particle mass, energy = "
+              "k_B T_ref; 'Angstrom'/'ps' unit labels are placeholders so that MDAnalysis "
+              "reads the numbers unchanged")
+
+_EVENT_ATTRS = {
+    "time": ("time of the event", "1"),
+    "i": ("index of the first particle", "1"),
+    "j": ("index of the second particle; a wall -(face+1), faces "
+          + ", ".join(f"{f}={-(n + 1)}" for n, f in enumerate(FACES)), "1"),
+    "position_i": ("position of particle i at contact (wrapped into the box)", "diameter"),
+    "position_j": ("position of particle j at contact (wrapped; NaN for walls)", "diameter"),
+    "velocity_i_before": ("velocity of particle i before the event", "diameter/time"),
+    "velocity_i_after": ("velocity of particle i after the event", "diameter/time"),
+    "velocity_j_before": ("velocity of particle j before the event (NaN for walls)",
+                          "diameter/time"),
+    "velocity_j_after": ("velocity of particle j after the event (NaN for walls)",
+                         "diameter/time"),
+}
+
+
+class RunFileError(ValueError):
+    """A run file that is missing, malformed, or does not match its checkpoint."""
+
+
+# --------------------------------------------------------------------------
+# writing
+# --------------------------------------------------------------------------
+class RunWriter:
+    """Append snapshots and events to a run file from a background thread.
+
+    All HDF5 calls go through one worker thread, so the event loop (numba,
+    GIL released) keeps running while chunks are compressed and written.
+    """
+
+    def __init__(self, path: str | Path, scene: Scene, *, resume_counts: tuple[int, int] | None = None):
+        self.path = Path(path)
+        self.scene = scene
+        self.d = scene.dimension
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="granpost-writer")
+        self._pending = []
+        self._frames: list[tuple[float, np.ndarray, np.ndarray]] = []
+        if resume_counts is None:
+            self._create()
+        else:
+            self._reopen(*resume_counts)
+        self.f.swmr_mode = True
+
+    # -- file creation
+    def _create(self):
+        sc, d, n = self.scene, self.scene.dimension, self.scene.count
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        f = h5py.File(self.path, "w", libver="latest")
+        h = f.create_group("h5md")
+        h.attrs["version"] = np.array([1, 1])
+        h.create_group("author").attrs["name"] = "granpost"
+        cr = h.create_group("creator")
+        cr.attrs["name"] = "granpost"
+        cr.attrs["version"] = __version__
+        traj = f.create_group("particles/trajectory")
+        box = traj.create_group("box")
+        box.attrs["dimension"] = 3
+        bnd = ["periodic" if p else "none" for p in sc.periodic] + ["none"] * (3 - d)
+        box.attrs["boundary"] = np.array(bnd, dtype=h5py.string_dtype())
+        self._edges3 = np.array(list(sc.box) + [sc.diameter] * (3 - d))
+        self._time_series(box.create_group("edges"), (3,), "Angstrom")
+        self._time_series(traj.create_group("position"), (n, 3), "Angstrom")
+        self._time_series(traj.create_group("velocity"), (n, 3), "Angstrom ps-1")
+        self._time_series(f.create_group("observables/kinetic_energy"), (), None)
+        g = f.create_group("granpost")
+        g.attrs["scene"] = sc.to_yaml()
+        g.attrs["version"] = __version__
+        g.attrs["dimension"] = d
+        g.attrs["units"] = UNITS_NOTE
+        g.attrs["complete"] = False
+        g.attrs["wall_ids"] = ", ".join(f"{face}={-(k + 1)}" for k, face in enumerate(FACES[:2 * d]))
+        p = g.create_group("particles")
+        p.create_dataset("mass", data=np.full(n, sc.mass))
+        p.create_dataset("diameter", data=np.full(n, sc.diameter))
+        ev = g.create_group("events")
+        for name in EVENT_FIELDS:
+            shape = (0, d) if name in _VECTOR_FIELDS else (0,)
+            dtype = np.int32 if name in ("i", "j") else np.float64
+            ds = ev.create_dataset(name, shape=shape, maxshape=(None,) + shape[1:],
+                                   chunks=(_EVENT_CHUNK,) + shape[1:], dtype=dtype,
+                                   **_COMPRESSION)
+            ds.attrs["long_name"], ds.attrs["units"] = _EVENT_ATTRS[name]
+        f.flush()
+        self.f = f
+        self.n_frames = 0
+        self.n_events = 0
+
+    @staticmethod
+    def _time_series(group, shape, unit):
+        group.create_dataset("step", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(1024,))
+        t = group.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64,
+                                 chunks=(1024,))
+        t.attrs["unit"] = "ps"
+        chunks = (1,) + shape if len(shape) > 1 else (256,) + shape
+        v = group.create_dataset("value", shape=(0,) + shape, maxshape=(None,) + shape,
+                                 dtype=np.float64, chunks=chunks, **_COMPRESSION)
+        if unit is not None:
+            v.attrs["unit"] = unit
+
+    def _reopen(self, n_frames: int, n_events: int):
+        try:
+            f = h5py.File(self.path, "r+", libver="latest")
+        except OSError as exc:
+            raise RunFileError(f"cannot reopen {self.path} to resume: {exc}") from None
+        traj = f["particles/trajectory"]
+        have_frames = traj["position/value"].shape[0]
+        have_events = f["granpost/events/time"].shape[0]
+        if have_frames < n_frames or have_events < n_events:
+            f.close()
+            raise RunFileError(
+                f"{self.path} holds {have_frames} snapshots and {have_events} events, fewer "
+                f"than its checkpoint ({n_frames}, {n_events}); the file does not belong to "
+                "this checkpoint — delete the checkpoint to start again")
+        for grp in ("box/edges", "position", "velocity"):
+            for name in ("step", "time", "value"):
+                traj[grp][name].resize(n_frames, axis=0)
+        for name in ("step", "time", "value"):
+            f["observables/kinetic_energy"][name].resize(n_frames, axis=0)
+        for name in EVENT_FIELDS:
+            f["granpost/events"][name].resize(n_events, axis=0)
+        f["granpost"].attrs["complete"] = False
+        self._edges3 = traj["box/edges/value"][0] if n_frames else np.array(
+            list(self.scene.box) + [self.scene.diameter] * (3 - self.d))
+        f.flush()
+        self.f = f
+        self.n_frames = n_frames
+        self.n_events = n_events
+
+    # -- appending (queued to the worker thread)
+    def add_snapshot(self, t: float, pos: np.ndarray, vel: np.ndarray, buffer: int = 64):
+        self._frames.append((t, pos, vel))
+        if len(self._frames) >= buffer:
+            self._flush_frames()
+
+    def _flush_frames(self):
+        if not self._frames:
+            return
+        frames, self._frames = self._frames, []
+        k0 = self.n_frames
+        self.n_frames += len(frames)
+        self._submit(self._write_frames, k0, frames)
+
+    def _write_frames(self, k0, frames):
+        f, d, m = self.f, self.d, self.scene.mass
+        nt = len(frames)
+        n = frames[0][1].shape[0]
+        times = np.array([fr[0] for fr in frames])
+        steps = np.arange(k0, k0 + nt, dtype=np.int64)
+        pos = np.zeros((nt, n, 3))
+        vel = np.zeros((nt, n, 3))
+        for k, (_, p, v) in enumerate(frames):
+            pos[k, :, :d] = p
+            vel[k, :, :d] = v
+        ke = 0.5 * m * (vel * vel).sum(axis=(1, 2))
+        traj = f["particles/trajectory"]
+        series = [(traj["box/edges"], np.broadcast_to(self._edges3, (nt, 3))),
+                  (traj["position"], pos), (traj["velocity"], vel),
+                  (f["observables/kinetic_energy"], ke)]
+        for grp, value in series:
+            for name, data in (("step", steps), ("time", times), ("value", value)):
+                ds = grp[name]
+                ds.resize(k0 + nt, axis=0)
+                ds[k0:k0 + nt] = data
+                ds.flush()
+
+    def add_events(self, buf: dict[str, np.ndarray]):
+        n = len(buf["time"])
+        if n == 0:
+            return
+        e0 = self.n_events
+        self.n_events += n
+        self._submit(self._write_events, e0, buf)
+
+    def _write_events(self, e0, buf):
+        ev = self.f["granpost/events"]
+        n = len(buf["time"])
+        for name in EVENT_FIELDS:
+            ds = ev[name]
+            ds.resize(e0 + n, axis=0)
+            ds[e0:e0 + n] = buf[name]
+            ds.flush()
+
+    def _submit(self, fn, *args):
+        self._pending = [p for p in self._pending if not p.done()] + [self._pool.submit(fn, *args)]
+
+    def sync(self):
+        """Write everything queued and flush the file; re-raise a writer error."""
+        self._flush_frames()
+        for p in self._pending:
+            p.result()
+        self._pending = []
+        self._pool.submit(self.f.flush).result()
+
+    def finish(self, summary: dict):
+        """Mark the run complete and store its summary."""
+        self.sync()
+        self._pool.shutdown()
+        self.f.close()
+        with h5py.File(self.path, "r+", libver="latest") as f:
+            g = f["granpost"]
+            for k, v in summary.items():
+                g.attrs[k] = v
+            g.attrs["complete"] = True
+
+    def close(self):
+        try:
+            self.sync()
+        finally:
+            self._pool.shutdown()
+            self.f.close()
+
+
+# --------------------------------------------------------------------------
+# reading
+# --------------------------------------------------------------------------
+class _H5Array(BackendArray):
+    """Lazily indexed view of an HDF5 dataset; ``trim`` keeps the first components
+    of the last axis (2D runs are stored padded to 3 components)."""
+
+    def __init__(self, path, name, trim=None):
+        self.path = path
+        self.name = name
+        with h5py.File(path, "r") as f:
+            ds = f[name]
+            shape = ds.shape
+            self.dtype = ds.dtype
+        self.shape = shape[:-1] + (trim,) if trim else shape
+
+    def __getitem__(self, key):
+        return indexing.explicit_indexing_adapter(
+            key, self.shape, indexing.IndexingSupport.OUTER_1VECTOR, self._raw)
+
+    def _raw(self, key):
+        key = tuple(key) + (slice(None),) * (len(self.shape) - len(tuple(key)))
+        # bound every slice by the presented shape (the file may hold more components)
+        key = tuple(slice(*k.indices(n)) if isinstance(k, slice) else k
+                    for k, n in zip(key, self.shape))
+        with h5py.File(self.path, "r") as f:
+            return np.asarray(f[self.name][key])
+
+
+def _lazy(path, name, dims, trim=None, attrs=None):
+    arr = indexing.LazilyIndexedArray(_H5Array(path, name, trim))
+    return xr.Variable(dims, arr, attrs=attrs or {})
+
+
+class Run:
+    """A run file opened for reading (see :func:`open_run`)."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise RunFileError(f"run file {self.path} does not exist")
+        try:
+            with h5py.File(self.path, "r") as f:
+                if "granpost" not in f or "particles/trajectory/position" not in f:
+                    raise RunFileError(f"{self.path} is not a granpost run file "
+                                       "(no /granpost or /particles/trajectory/position)")
+                g = f["granpost"]
+                self.scene = Scene.from_dict(__import__("yaml").safe_load(g.attrs["scene"]))
+                self.attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in g.attrs.items()}
+                self.n_snapshots = f["particles/trajectory/position/value"].shape[0]
+                self.n_events = f["granpost/events/time"].shape[0]
+        except OSError as exc:
+            raise RunFileError(f"cannot read run file {self.path}: {exc}") from None
+        self.complete = bool(self.attrs.get("complete", False))
+
+    @property
+    def dimension(self) -> int:
+        return self.scene.dimension
+
+    @property
+    def n_collisions(self) -> int:
+        """Pair collisions in the log (counted from the file for an incomplete run)."""
+        if self.complete and "n_collisions" in self.attrs:
+            return int(self.attrs["n_collisions"])
+        with h5py.File(self.path, "r") as f:
+            return int((f["granpost/events/j"][:] >= 0).sum())
+
+    @property
+    def n_wall_events(self) -> int:
+        if self.complete and "n_wall_events" in self.attrs:
+            return int(self.attrs["n_wall_events"])
+        with h5py.File(self.path, "r") as f:
+            return int((f["granpost/events/j"][:] < 0).sum())
+
+    @property
+    def snapshots(self) -> xr.Dataset:
+        """Snapshots as a lazily loaded Dataset: ``time``, ``position``, ``velocity``."""
+        d, p = self.dimension, str(self.path)
+        with h5py.File(self.path, "r") as f:
+            time = f["particles/trajectory/position/time"][:]
+        comp = list("xyz"[:d])
+        ds = xr.Dataset(
+            {
+                "position": _lazy(p, "particles/trajectory/position/value",
+                                  ("time", "particle", "component"), trim=d,
+                                  attrs={"units": "diameter", "long_name": "particle centre"}),
+                "velocity": _lazy(p, "particles/trajectory/velocity/value",
+                                  ("time", "particle", "component"), trim=d,
+                                  attrs={"units": "diameter/time", "long_name": "particle velocity"}),
+            },
+            coords={"time": ("time", time, {"units": "time", "long_name": "time"}),
+                    "particle": np.arange(self.scene.count), "component": comp},
+            attrs={"scene": self.scene.name, "box": list(self.scene.box)},
+        )
+        return ds
+
+    @property
+    def events(self) -> xr.Dataset:
+        """The whole event log as a lazily loaded Dataset on dimension ``event``."""
+        return self._events_dataset(None)
+
+    def iter_events(self, chunk: int = 1 << 20):
+        """Yield the event log in Datasets of at most ``chunk`` events (bounded memory)."""
+        for start in range(0, self.n_events, chunk):
+            yield self._events_dataset(slice(start, min(start + chunk, self.n_events))).load()
+
+    def _events_dataset(self, sl):
+        d, p = self.dimension, str(self.path)
+        comp = list("xyz"[:d])
+        data = {}
+        for name in EVENT_FIELDS:
+            dims = ("event", "component") if name in _VECTOR_FIELDS else ("event",)
+            long_name, units = _EVENT_ATTRS[name]
+            data[name] = _lazy(p, f"granpost/events/{name}", dims,
+                               attrs={"long_name": long_name, "units": units})
+        ds = xr.Dataset(data, coords={"component": comp}, attrs={"scene": self.scene.name})
+        return ds.isel(event=sl) if sl is not None else ds
+
+    def to_universe(self):
+        """An MDAnalysis Universe over the snapshots, in the run's reduced units."""
+        import MDAnalysis as mda
+
+        u = mda.Universe.empty(self.scene.count, trajectory=True)
+        u.load_new(str(self.path), format="H5MD", convert_units=False)
+        return u
+
+    def __repr__(self):
+        state = "complete" if self.complete else "incomplete"
+        return (f"<granpost.Run {self.path.name}: scene {self.scene.name!r}, "
+                f"{self.n_snapshots} snapshots, {self.n_events} events, {state}>")
+
+
+def open_run(path: str | Path) -> Run:
+    """Open a run file written by :func:`granpost.simulate`."""
+    return Run(path)
+
+
+def atomic_save_npz(path: str | Path, **arrays) -> None:
+    """Write an ``.npz`` via a temporary file and rename (never a half-written file)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)

@@ -1,0 +1,478 @@
+"""Scenes: the validated description of a system to simulate.
+
+A scene is a small YAML document (see ``docs/scenes.md``)::
+
+    name: thermal-walls-300
+    dimension: 2
+    box: [20.0, 20.0]
+    periodic: [true, false]
+    particles: {count: 300, diameter: 1.0, mass: 1.0}
+    restitution: 0.98            # or inelasticity: 0.01 (q = (1 - alpha)/2), not both
+    walls:
+      y_low:  {kind: thermal, temperature: 1.0}
+      y_high: {kind: thermal, temperature: 5.0}
+    initial: {kind: lattice, temperature: 1.0, seed: 1}
+    time: {equilibrate: 100.0, end: 1100.0, snapshot_every: 0.1}
+    log_events: true
+    collapse: {tc: 0.0, max_events_per_particle_per_time: 1.0e6}
+
+Every key is checked when the scene is loaded; an error names the key
+(dotted path) and says what is wrong.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+__all__ = ["Scene", "SceneError", "embedded_scenes", "load_scene", "FACES"]
+
+AXES = ("x", "y", "z")
+FACES = tuple(f"{a}_{s}" for a in AXES for s in ("low", "high"))
+
+# densest packings: hexagonal discs, fcc spheres
+MAX_PACKING = {2: math.pi / (2.0 * math.sqrt(3.0)), 3: math.pi / (3.0 * math.sqrt(2.0))}
+# random sequential insertion is offered for dilute systems only
+MAX_RANDOM_PACKING = {2: 0.35, 3: 0.25}
+
+
+class SceneError(ValueError):
+    """A scene that cannot be simulated; the message names the offending key."""
+
+
+def _err(path: str, msg: str) -> SceneError:
+    return SceneError(f"{path}: {msg}" if path else msg)
+
+
+def _check_keys(d: Any, path: str, required: set[str], optional: set[str]) -> dict:
+    if not isinstance(d, dict):
+        raise _err(path, f"must be a mapping, got {type(d).__name__} {d!r}")
+    allowed = required | optional
+    for key in d:
+        if key not in allowed:
+            close = difflib.get_close_matches(str(key), sorted(allowed), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            where = f"{path}.{key}" if path else str(key)
+            raise _err(where, f"unknown key{hint}; allowed: {', '.join(sorted(allowed))}")
+    for key in sorted(required):
+        if key not in d:
+            where = f"{path}.{key}" if path else key
+            raise _err(where, "is required but missing")
+    return d
+
+
+def _number(d: dict, key: str, path: str, *, default=None, positive=False,
+            nonneg=False, lo=None, hi=None) -> float:
+    where = f"{path}.{key}" if path else key
+    if key not in d:
+        if default is None:
+            raise _err(where, "is required but missing")
+        return float(default)
+    v = d[key]
+    if isinstance(v, str):
+        # PyYAML reads 1.0e6 (no sign in the exponent) as a string
+        try:
+            v = float(v)
+        except ValueError:
+            raise _err(where, f"must be a number, got {v!r}") from None
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise _err(where, f"must be a number, got {v!r}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise _err(where, f"must be finite, got {v!r}")
+    if positive and v <= 0:
+        raise _err(where, f"must be positive, got {v!r}")
+    if nonneg and v < 0:
+        raise _err(where, f"must not be negative, got {v!r}")
+    if lo is not None and v < lo:
+        raise _err(where, f"must be at least {lo}, got {v!r}")
+    if hi is not None and v > hi:
+        raise _err(where, f"must be at most {hi}, got {v!r}")
+    return v
+
+
+def _integer(d: dict, key: str, path: str, *, default=None, minimum=None) -> int:
+    where = f"{path}.{key}" if path else key
+    if key not in d:
+        if default is None:
+            raise _err(where, "is required but missing")
+        return int(default)
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, int):
+        if isinstance(v, float) and v.is_integer():
+            v = int(v)
+        else:
+            raise _err(where, f"must be an integer, got {v!r}")
+    if minimum is not None and v < minimum:
+        raise _err(where, f"must be at least {minimum}, got {v!r}")
+    return int(v)
+
+
+def _boolean(d: dict, key: str, path: str, default: bool) -> bool:
+    v = d.get(key, default)
+    if not isinstance(v, bool):
+        where = f"{path}.{key}" if path else key
+        raise _err(where, f"must be true or false, got {v!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class Wall:
+    """One non-periodic face of the box.
+
+    ``kind`` is ``hard`` (restitution ``alpha_p``) or ``thermal`` (outgoing
+    normal speed from the flux Maxwellian at ``temperature``, thesis 4.1;
+    tangential velocity kept, or redrawn from N(0, T/m) when
+    ``tangential == "diffusive"``).
+    """
+
+    kind: str
+    temperature: float = 0.0
+    restitution: float = 1.0
+    tangential: str = "keep"
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A validated scene. Build it with :meth:`from_dict` or :meth:`from_yaml`."""
+
+    name: str
+    dimension: int
+    box: tuple[float, ...]
+    periodic: tuple[bool, ...]
+    count: int
+    diameter: float
+    mass: float
+    restitution: float
+    walls: dict[str, Wall]
+    gravity: float
+    initial: dict[str, Any]
+    equilibrate: float
+    end: float
+    snapshot_every: float
+    checkpoint_every: float
+    log_events: bool
+    tc: float
+    max_event_rate: float
+    shell: float | None
+    description: str = ""
+    raw: dict = field(default_factory=dict, compare=False, repr=False)
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def inelasticity(self) -> float:
+        """q = (1 - alpha)/2 (thesis B.4)."""
+        return (1.0 - self.restitution) / 2.0
+
+    @property
+    def radius(self) -> float:
+        return self.diameter / 2.0
+
+    @property
+    def particle_volume(self) -> float:
+        """Area (2D) or volume (3D) of one particle."""
+        r = self.radius
+        return math.pi * r * r if self.dimension == 2 else 4.0 / 3.0 * math.pi * r**3
+
+    @property
+    def box_volume(self) -> float:
+        return math.prod(self.box)
+
+    @property
+    def packing_fraction(self) -> float:
+        return self.count * self.particle_volume / self.box_volume
+
+    @property
+    def n_snapshots(self) -> int:
+        return int(round((self.end - self.equilibrate) / self.snapshot_every)) + 1
+
+    def snapshot_time(self, k: int) -> float:
+        """Time of snapshot ``k`` (k = 0 is the end of the equilibration)."""
+        return self.equilibrate + k * self.snapshot_every
+
+    def to_dict(self) -> dict:
+        """The scene as a plain mapping (round-trips through :meth:`from_dict`)."""
+        return copy.deepcopy(self.raw)
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.to_dict(), sort_keys=False)
+
+    def with_updates(self, updates: dict[str, Any]) -> Scene:
+        """A new scene with dotted-path updates applied, e.g. ``{"time.end": 200}``."""
+        d = self.to_dict()
+        for key, value in updates.items():
+            _set_dotted(d, key, value)
+        return Scene.from_dict(d)
+
+    # ---------------------------------------------------------------- loading
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> Scene:
+        """Load and validate a scene file."""
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise SceneError(f"cannot read scene file {path}: {exc.strerror}") from None
+        try:
+            d = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise SceneError(f"{path}: not valid YAML: {exc}") from None
+        if not isinstance(d, dict):
+            raise SceneError(f"{path}: a scene must be a YAML mapping")
+        try:
+            return cls.from_dict(d)
+        except SceneError as exc:
+            raise SceneError(f"{path}: {exc}") from None
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Scene:
+        """Validate a mapping and build the scene."""
+        d = copy.deepcopy(d)
+        _check_keys(
+            d, "",
+            {"name", "dimension", "box", "particles", "time"},
+            {"periodic", "restitution", "inelasticity", "walls", "initial", "log_events",
+             "collapse", "gravity", "description", "engine"},
+        )
+        name = d["name"]
+        if not isinstance(name, str) or not name:
+            raise _err("name", f"must be a non-empty string, got {name!r}")
+        dim = d["dimension"]
+        if dim not in (2, 3) or isinstance(dim, bool):
+            raise _err("dimension", f"must be 2 or 3, got {dim!r}")
+
+        box = d["box"]
+        if not isinstance(box, (list, tuple)) or len(box) != dim:
+            raise _err("box", f"must be a list of {dim} lengths, got {box!r}")
+        box_t = []
+        for k, v in enumerate(box):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise _err(f"box[{k}]", f"must be a positive length, got {v!r}")
+            box_t.append(float(v))
+
+        periodic = d.get("periodic", [False] * dim)
+        if (not isinstance(periodic, (list, tuple)) or len(periodic) != dim
+                or not all(isinstance(p, bool) for p in periodic)):
+            raise _err("periodic", f"must be a list of {dim} booleans, got {periodic!r}")
+        periodic = tuple(periodic)
+
+        p = _check_keys(d["particles"], "particles", {"count", "diameter"}, {"mass"})
+        count = _integer(p, "count", "particles", minimum=1)
+        diameter = _number(p, "diameter", "particles", positive=True)
+        mass = _number(p, "mass", "particles", default=1.0, positive=True)
+
+        if "restitution" in d and "inelasticity" in d:
+            raise _err("restitution", "give either restitution (alpha) or inelasticity "
+                       "(q = (1 - alpha)/2), not both")
+        if "inelasticity" in d:
+            q = _number(d, "inelasticity", "", lo=0.0, hi=0.5)
+            alpha = 1.0 - 2.0 * q
+        else:
+            alpha = _number(d, "restitution", "", default=1.0, lo=0.0, hi=1.0)
+
+        gravity = _number(d, "gravity", "", default=0.0, nonneg=True)
+        if gravity > 0 and periodic[-1]:
+            raise _err("gravity", f"acts along -{AXES[dim - 1]}, which must have walls, "
+                       f"but periodic[{dim - 1}] is true")
+
+        walls_in = d.get("walls", {}) or {}
+        if not isinstance(walls_in, dict):
+            raise _err("walls", f"must be a mapping of faces, got {walls_in!r}")
+        faces = FACES[: 2 * dim]
+        walls: dict[str, Wall] = {}
+        for face in walls_in:
+            if face not in faces:
+                close = difflib.get_close_matches(str(face), faces, n=1)
+                hint = f" (did you mean '{close[0]}'?)" if close else ""
+                raise _err(f"walls.{face}", f"unknown face{hint}; faces: {', '.join(faces)}")
+        for k in range(dim):
+            for side in ("low", "high"):
+                face = f"{AXES[k]}_{side}"
+                if periodic[k]:
+                    if face in walls_in:
+                        raise _err(f"walls.{face}", f"axis {AXES[k]} is periodic, so it "
+                                   "has no walls")
+                    continue
+                if face not in walls_in:
+                    raise _err(f"walls.{face}", f"axis {AXES[k]} is not periodic, so face "
+                               f"{face} needs a wall (kind: hard or thermal)")
+                walls[face] = _parse_wall(walls_in[face], f"walls.{face}")
+
+        init = _check_keys(d.get("initial", {"kind": "lattice"}), "initial", {"kind"},
+                           {"temperature", "seed", "positions", "velocities"})
+        kind = init["kind"]
+        if kind not in ("lattice", "random", "explicit"):
+            raise _err("initial.kind", f"must be lattice, random or explicit, got {kind!r}")
+        t_init = _number(init, "temperature", "initial", default=1.0, nonneg=True)
+        seed = _integer(init, "seed", "initial", default=1, minimum=0)
+        initial: dict[str, Any] = {"kind": kind, "temperature": t_init, "seed": seed}
+        if kind == "explicit":
+            initial.update(_parse_explicit(init, count, dim))
+        elif "positions" in init or "velocities" in init:
+            raise _err("initial.positions", "positions/velocities are only read with "
+                       "kind: explicit")
+
+        tm = _check_keys(d["time"], "time", {"end", "snapshot_every"},
+                         {"equilibrate", "checkpoint_every"})
+        equilibrate = _number(tm, "equilibrate", "time", default=0.0, nonneg=True)
+        end = _number(tm, "end", "time", positive=True)
+        dt = _number(tm, "snapshot_every", "time", positive=True)
+        if end <= equilibrate:
+            raise _err("time.end", f"must be after time.equilibrate ({equilibrate}), got {end}")
+        n_int = (end - equilibrate) / dt
+        if abs(n_int - round(n_int)) > 1e-6 * max(1.0, n_int):
+            raise _err("time.snapshot_every", f"must divide end - equilibrate = "
+                       f"{end - equilibrate} into whole intervals, got {dt}")
+        n_int = int(round(n_int))
+        ck_default = dt * max(1, n_int // 20)
+        checkpoint_every = _number(tm, "checkpoint_every", "time", default=ck_default,
+                                   positive=True)
+        ratio = checkpoint_every / dt
+        if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio) or round(ratio) < 1:
+            raise _err("time.checkpoint_every", f"must be a whole multiple of "
+                       f"time.snapshot_every ({dt}), got {checkpoint_every}")
+
+        log_events = _boolean(d, "log_events", "", True)
+        col = _check_keys(d.get("collapse", {}) or {}, "collapse", set(),
+                          {"tc", "max_events_per_particle_per_time"})
+        tc = _number(col, "tc", "collapse", default=0.0, nonneg=True)
+        max_rate = _number(col, "max_events_per_particle_per_time", "collapse",
+                           default=1.0e6, positive=True)
+        eng = _check_keys(d.get("engine", {}) or {}, "engine", set(), {"shell"})
+        if eng.get("shell", "auto") == "auto":
+            shell = None
+        else:
+            shell = _number(eng, "shell", "engine", lo=0.05, hi=2.0)
+        description = d.get("description", "")
+        if not isinstance(description, str):
+            raise _err("description", f"must be a string, got {description!r}")
+
+        scene = cls(
+            name=name, dimension=dim, box=tuple(box_t), periodic=periodic, count=count,
+            diameter=diameter, mass=mass, restitution=alpha, walls=walls, gravity=gravity,
+            initial=initial, equilibrate=equilibrate, end=end, snapshot_every=dt,
+            checkpoint_every=checkpoint_every, log_events=log_events, tc=tc,
+            max_event_rate=max_rate, shell=shell, description=description, raw=d,
+        )
+        scene._check_fits()
+        return scene
+
+    def _check_fits(self) -> None:
+        d = self.dimension
+        for k in range(d):
+            if self.box[k] < self.diameter:
+                raise _err(f"box[{k}]", f"{self.box[k]} is smaller than one diameter "
+                           f"({self.diameter})")
+            if self.periodic[k] and self.box[k] <= 2.0 * self.diameter:
+                raise _err(f"box[{k}]", f"a periodic axis must be longer than two "
+                           f"diameters ({2 * self.diameter}), got {self.box[k]}")
+        phi = self.packing_fraction
+        if phi >= MAX_PACKING[d]:
+            raise _err("particles.count", f"{self.count} particles of diameter "
+                       f"{self.diameter} fill phi = {phi:.4f} of the box, beyond the densest "
+                       f"packing ({MAX_PACKING[d]:.4f}); use fewer particles or a larger box")
+        if self.initial["kind"] == "random" and phi > MAX_RANDOM_PACKING[d]:
+            raise _err("initial.kind", f"random insertion is for dilute systems "
+                       f"(phi <= {MAX_RANDOM_PACKING[d]}), this scene has phi = {phi:.3f}; "
+                       "use kind: lattice")
+
+
+def _parse_wall(w: Any, path: str) -> Wall:
+    _check_keys(w, path, {"kind"}, {"temperature", "restitution", "tangential",
+                                    "amplitude", "omega"})
+    kind = w["kind"]
+    if kind == "vibrating":
+        raise _err(f"{path}.kind", "vibrating walls are not supported by this version "
+                   "of the generator yet; use hard or thermal")
+    if kind not in ("hard", "thermal"):
+        raise _err(f"{path}.kind", f"must be hard or thermal, got {kind!r}")
+    if kind == "thermal":
+        if "temperature" not in w:
+            raise _err(f"{path}.temperature", "a thermal wall needs a temperature")
+        temp = _number(w, "temperature", path, positive=True)
+        tang = w.get("tangential", "keep")
+        if tang not in ("keep", "diffusive"):
+            raise _err(f"{path}.tangential", f"must be keep or diffusive, got {tang!r}")
+        for key in ("restitution", "amplitude", "omega"):
+            if key in w:
+                raise _err(f"{path}.{key}", "is not a property of a thermal wall")
+        return Wall(kind="thermal", temperature=temp, tangential=tang)
+    for key in ("temperature", "tangential", "amplitude", "omega"):
+        if key in w:
+            raise _err(f"{path}.{key}", "is not a property of a hard wall")
+    alpha = _number(w, "restitution", path, default=1.0, lo=0.0, hi=1.0)
+    return Wall(kind="hard", restitution=alpha)
+
+
+def _parse_explicit(init: dict, count: int, dim: int) -> dict:
+    out = {}
+    for key in ("positions", "velocities"):
+        if key not in init:
+            raise _err(f"initial.{key}", "is required with kind: explicit")
+        arr = init[key]
+        if not isinstance(arr, (list, tuple)) or len(arr) != count:
+            raise _err(f"initial.{key}", f"must list {count} vectors (particles.count), "
+                       f"got {len(arr) if isinstance(arr, (list, tuple)) else arr!r}")
+        rows = []
+        for n, row in enumerate(arr):
+            if (not isinstance(row, (list, tuple)) or len(row) != dim
+                    or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                               and math.isfinite(x) for x in row)):
+                raise _err(f"initial.{key}[{n}]", f"must be {dim} finite numbers, got {row!r}")
+            rows.append([float(x) for x in row])
+        out[key] = rows
+    return out
+
+
+def _set_dotted(d: dict, key: str, value: Any) -> None:
+    parts = key.split(".")
+    cur = d
+    for p in parts[:-1]:
+        if p not in cur or not isinstance(cur[p], dict):
+            cur[p] = {}
+        cur = cur[p]
+    cur[parts[-1]] = value
+
+
+def parse_set(items: list[str]) -> dict[str, Any]:
+    """Parse ``key=value`` strings (values in YAML syntax) into an update mapping."""
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise SceneError(f"--set {item!r}: expected key=value, e.g. time.end=200")
+        key, value = item.split("=", 1)
+        out[key.strip()] = yaml.safe_load(value)
+    return out
+
+
+def embedded_scenes() -> dict[str, Path]:
+    """Names and paths of the scenes shipped with granpost."""
+    base = resources.files("granpost") / "scenes"
+    return {p.name[:-5]: Path(str(p)) for p in sorted(base.iterdir(), key=lambda p: p.name)
+            if p.name.endswith(".yaml")}
+
+
+def load_scene(name_or_path: str | Path | Scene | dict) -> Scene:
+    """A scene from an embedded name, a YAML path, a mapping or a Scene."""
+    if isinstance(name_or_path, Scene):
+        return name_or_path
+    if isinstance(name_or_path, dict):
+        return Scene.from_dict(name_or_path)
+    s = str(name_or_path)
+    scenes = embedded_scenes()
+    if s in scenes:
+        return Scene.from_yaml(scenes[s])
+    p = Path(s)
+    if p.exists():
+        return Scene.from_yaml(p)
+    close = difflib.get_close_matches(s, list(scenes), n=3)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    raise SceneError(f"no scene file or embedded scene named {s!r}{hint} "
+                     f"(embedded: {', '.join(scenes)})")

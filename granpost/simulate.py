@@ -1,0 +1,216 @@
+"""Run a scene with the event-driven engine and write the run file."""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ._kernels import ed
+from .engine import Engine
+from .initial import initial_state
+from .io import RunFileError, RunWriter, atomic_save_npz
+from .scene import Scene, load_scene
+
+__all__ = ["simulate", "Summary", "checkpoint_path"]
+
+
+@dataclass
+class Summary:
+    """What a run did (over the recorded window, after the equilibration)."""
+
+    scene: str
+    path: str
+    n_collisions: int
+    n_wall_events: int
+    n_events_logged: int
+    n_snapshots: int
+    n_rebuilds: int
+    n_tc_elastic: int
+    wall_time: float
+    collisions_per_second: float
+    temperature: float
+    pressure_virial: float
+    compressibility: float
+    packing_fraction: float
+    resumed: bool
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+    def __str__(self) -> str:
+        rows = [
+            ("scene", self.scene), ("output", self.path),
+            ("pair collisions", f"{self.n_collisions:,}"),
+            ("wall collisions", f"{self.n_wall_events:,}"),
+            ("events logged", f"{self.n_events_logged:,}"),
+            ("snapshots", f"{self.n_snapshots:,}"),
+            ("wall time", f"{self.wall_time:.2f} s"),
+            ("collisions / s", f"{self.collisions_per_second:.3e}"),
+            ("packing fraction", f"{self.packing_fraction:.4f}"),
+            ("mean kinetic temperature", f"{self.temperature:.5g}"),
+            ("virial pressure p", f"{self.pressure_virial:.5g}"),
+            ("p / (n T)", f"{self.compressibility:.5g}"),
+        ]
+        w = max(len(k) for k, _ in rows)
+        return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)
+
+
+def checkpoint_path(out: str | Path) -> Path:
+    out = Path(out)
+    return out.with_name(out.name + ".ckpt")
+
+
+class _Progress:
+    def __init__(self, enabled: bool, t0: float, t1: float, desc: str):
+        self.bar = None
+        self.t0 = t0
+        if enabled:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=round(t1 - t0, 9), desc=desc, unit="t", leave=True,
+                            bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} [{elapsed}<{remaining}{postfix}]")
+        self.wall0 = _time.perf_counter()
+        self.ev0 = None
+        self.last = 0.0
+
+    def __call__(self, eng: Engine):
+        if self.bar is None:
+            return
+        now = _time.perf_counter()
+        if now - self.last < 0.25:
+            return
+        self.last = now
+        if self.ev0 is None:
+            self.ev0 = int(eng.stats[ed.S_EVENTS])
+        self.bar.n = round(eng.time - self.t0, 9)
+        rate = (int(eng.stats[ed.S_EVENTS]) - self.ev0) / max(now - self.wall0, 1e-9)
+        self.bar.set_postfix_str(f"{rate:.3g} events/s", refresh=False)
+        self.bar.refresh()
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.n = self.bar.total
+            self.bar.refresh()
+            self.bar.close()
+
+
+def _write_checkpoint(path: Path, eng: Engine, k: int, writer: RunWriter, ke_sum: float):
+    atomic_save_npz(path, snapshot=np.array([k]), n_frames=np.array([writer.n_frames]),
+                    n_events=np.array([writer.n_events]), ke_sum=np.array([ke_sum]),
+                    scene=np.array(eng.scene.to_yaml()), **eng.checkpoint())
+
+
+def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = True,
+             updates: dict | None = None, log_capacity: int = 1 << 16) -> Summary:
+    """Simulate a scene and write ``out`` (H5MD snapshots + event log).
+
+    Parameters
+    ----------
+    scene : Scene, str, path or dict
+        The scene, an embedded scene name, or a YAML file.
+    out : path
+        Run file to write (``.h5md``). A checkpoint ``out + ".ckpt"`` is kept while
+        the run goes and removed when it completes.
+    resume : bool
+        Continue from the checkpoint of a killed run; the events are the same as
+        those of an uninterrupted run.
+    updates : dict
+        Dotted-path overrides, e.g. ``{"time.end": 200}``.
+
+    Returns
+    -------
+    Summary
+    """
+    sc: Scene = load_scene(scene)
+    if updates:
+        sc = sc.with_updates(updates)
+    out = Path(out)
+    ck_path = checkpoint_path(out)
+    wall0 = _time.perf_counter()
+    n_snap = sc.n_snapshots
+    ck_stride = int(round(sc.checkpoint_every / sc.snapshot_every))
+    resumed = False
+    if resume and ck_path.exists():
+        ck = dict(np.load(ck_path, allow_pickle=False))
+        if str(ck["scene"]) != sc.to_yaml():
+            raise RunFileError(f"checkpoint {ck_path} was written for a different scene; "
+                               "run without --resume to start again")
+        eng = Engine.from_checkpoint(sc, ck, log_capacity=log_capacity)
+        k0 = int(ck["snapshot"][0])
+        ke_sum = float(ck["ke_sum"][0])
+        writer = RunWriter(out, sc, resume_counts=(int(ck["n_frames"][0]), int(ck["n_events"][0])))
+        resumed = True
+    else:
+        pos, vel = initial_state(sc)
+        eng = Engine(sc, pos, vel, t=0.0, log_capacity=log_capacity)
+        if sc.equilibrate > 0:
+            bar = _Progress(progress, 0.0, sc.equilibrate, f"{sc.name} equilibrate")
+            try:
+                eng.run_until(sc.equilibrate, log_on=False, progress=bar)
+            finally:
+                bar.close()
+        eng.tnow[0] = sc.equilibrate
+        eng.rebuild()
+        # the summary and the log cover the recorded window only
+        eng.stats[:] = 0
+        eng.virial[:] = 0.0
+        eng.wall_impulse[:] = 0.0
+        writer = RunWriter(out, sc)
+        p, v = eng.state_at(sc.equilibrate)
+        writer.add_snapshot(sc.equilibrate, p, v)
+        ke_sum = 0.5 * sc.mass * float((v * v).sum())
+        k0 = 0
+        writer.sync()
+        _write_checkpoint(ck_path, eng, 0, writer, ke_sum)
+
+    bar = _Progress(progress, sc.equilibrate, sc.end, sc.name)
+    bar.n0 = sc.snapshot_time(k0)
+    log_on = sc.log_events
+    try:
+        for k in range(k0 + 1, n_snap):
+            t_k = sc.snapshot_time(k)
+            eng.run_until(t_k, log_on=log_on, on_log=writer.add_events, progress=bar)
+            eng.tnow[0] = t_k
+            p, v = eng.state_at(t_k)
+            writer.add_snapshot(t_k, p, v)
+            ke_sum += 0.5 * sc.mass * float((v * v).sum())
+            if k % ck_stride == 0 or k == n_snap - 1:
+                writer.add_events(eng.take_log())
+                eng.rebuild()
+                writer.sync()
+                _write_checkpoint(ck_path, eng, k, writer, ke_sum)
+            bar(eng)
+    except BaseException:
+        bar.close()
+        writer.close()
+        raise
+    bar.close()
+
+    d, n = sc.dimension, sc.count
+    span = sc.end - sc.equilibrate
+    temperature = 2.0 * ke_sum / n_snap / (d * n)
+    nd = n / sc.box_volume
+    p_kin = nd * temperature
+    p_col = float(np.trace(eng.virial)) / (d * sc.box_volume * span)
+    pressure = p_kin + p_col
+    wall_time = _time.perf_counter() - wall0
+    summary = Summary(
+        scene=sc.name, path=str(out), n_collisions=eng.n_collisions,
+        n_wall_events=eng.n_wall_events, n_events_logged=writer.n_events,
+        n_snapshots=writer.n_frames, n_rebuilds=int(eng.stats[ed.S_SHELL]),
+        n_tc_elastic=int(eng.stats[ed.S_TC]), wall_time=wall_time,
+        collisions_per_second=eng.n_collisions / wall_time if wall_time > 0 else math.nan,
+        temperature=temperature, pressure_virial=pressure,
+        compressibility=pressure / p_kin if p_kin > 0 else math.nan,
+        packing_fraction=sc.packing_fraction, resumed=resumed,
+    )
+    attrs = {k: v for k, v in summary.as_dict().items() if k not in ("path",)}
+    attrs["virial"] = eng.virial
+    attrs["wall_impulse"] = eng.wall_impulse
+    writer.finish(attrs)
+    ck_path.unlink(missing_ok=True)
+    return summary

@@ -1,0 +1,21 @@
+import math
+
+import pytest
+
+from granpost.scene import Scene
+
+
+def periodic_scene(d, n, phi, *, end=10.0, dt=1.0, seed=1, log=True, **extra):
+    v = math.pi / 4 if d == 2 else math.pi / 6
+    L = (n * v / phi) ** (1 / d)
+    doc = dict(name=f"periodic-{d}d-{phi}", dimension=d, box=[L] * d, periodic=[True] * d,
+               particles=dict(count=n, diameter=1.0), restitution=1.0,
+               initial=dict(kind="lattice", temperature=1.0, seed=seed),
+               time=dict(equilibrate=0.0, end=end, snapshot_every=dt), log_events=log)
+    doc.update(extra)
+    return Scene.from_dict(doc)
+
+
+@pytest.fixture
+def make_periodic():
+    return periodic_scene
