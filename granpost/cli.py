@@ -20,7 +20,7 @@ def _cmd_scenes(args) -> int:
 
 def _cmd_simulate(args) -> int:
     from .scene import load_scene, parse_set
-    from .simulate import simulate
+    from .generate import simulate
 
     scene = load_scene(args.scene)
     updates = parse_set(args.set or [])

@@ -17,14 +17,14 @@ _BASIS = {
 }
 
 
-def _spacings(box, periodic, radius, cells):
-    """Lattice constants per axis for ``cells`` unit cells (walls keep centres off by R)."""
+def _spacings(box, periodic, radius, cells, margin=0.0):
+    """Lattice constants per axis for ``cells`` unit cells (walls keep centres off by R + margin)."""
     a = []
     for L, per, c in zip(box, periodic, cells):
         if per:
             a.append(L / c)
         else:
-            a.append((L - 2.0 * radius) / (c - 0.5))
+            a.append((L - 2.0 * (radius + margin)) / (c - 0.5))
     return np.array(a)
 
 
@@ -75,12 +75,18 @@ def lattice_positions(scene: Scene, rng: np.random.Generator) -> np.ndarray:
             f"nearest-neighbour distance {dist:.4f} < {sigma}); the generator reaches "
             f"about phi = {0.8 if d == 2 else 0.68} (densest packing "
             f"{MAX_PACKING[d]:.4f}): use fewer particles or a larger box")
-    a = _spacings(box, per, R, cells)
+    # leave a gap at the walls (a quarter of the free space between neighbours), so that
+    # no particle starts in contact with a wall
+    margin = 0.25 * (dist - sigma)
+    a = _spacings(box, per, R, cells, margin)
+    if _min_distance(a, per, cells) < sigma * (1.0 + 1e-9):
+        margin = 0.0
+        a = _spacings(box, per, R, cells)
     grid = np.stack(np.meshgrid(*[np.arange(c) for c in cells], indexing="ij"), -1).reshape(-1, d)
     sites = (grid[:, None, :] + _BASIS[d][None, :, :]).reshape(-1, d) * a
     for k in range(d):
         if not per[k]:
-            sites[:, k] += R
+            sites[:, k] += R + margin
         else:
             sites[:, k] += 0.25 * a[k]  # keep sites off the periodic boundary
             sites[:, k] %= box[k]

@@ -30,6 +30,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import xarray as xr
+import yaml
 from xarray.backends import BackendArray
 from xarray.core import indexing
 
@@ -65,6 +66,14 @@ _EVENT_ATTRS = {
 
 class RunFileError(ValueError):
     """A run file that is missing, malformed, or does not match its checkpoint."""
+
+
+def h5open(path) -> h5py.File:
+    """Open a run file for reading, also one whose writer was killed (SWMR read)."""
+    try:
+        return h5py.File(path, "r")
+    except OSError:
+        return h5py.File(path, "r", swmr=True)
 
 
 # --------------------------------------------------------------------------
@@ -147,33 +156,44 @@ class RunWriter:
             v.attrs["unit"] = unit
 
     def _reopen(self, n_frames: int, n_events: int):
+        """Resume: copy what the checkpoint covers into a fresh file, then replace.
+
+        A killed SWMR writer leaves the file flagged as open; HDF5 will read it
+        (SWMR read) but not reopen it for writing, so the valid prefix is copied.
+        """
         try:
-            f = h5py.File(self.path, "r+", libver="latest")
+            old = h5open(self.path)
         except OSError as exc:
-            raise RunFileError(f"cannot reopen {self.path} to resume: {exc}") from None
-        traj = f["particles/trajectory"]
-        have_frames = traj["position/value"].shape[0]
-        have_events = f["granpost/events/time"].shape[0]
-        if have_frames < n_frames or have_events < n_events:
-            f.close()
-            raise RunFileError(
-                f"{self.path} holds {have_frames} snapshots and {have_events} events, fewer "
-                f"than its checkpoint ({n_frames}, {n_events}); the file does not belong to "
-                "this checkpoint — delete the checkpoint to start again")
-        for grp in ("box/edges", "position", "velocity"):
-            for name in ("step", "time", "value"):
-                traj[grp][name].resize(n_frames, axis=0)
-        for name in ("step", "time", "value"):
-            f["observables/kinetic_energy"][name].resize(n_frames, axis=0)
-        for name in EVENT_FIELDS:
-            f["granpost/events"][name].resize(n_events, axis=0)
-        f["granpost"].attrs["complete"] = False
-        self._edges3 = traj["box/edges/value"][0] if n_frames else np.array(
-            list(self.scene.box) + [self.scene.diameter] * (3 - self.d))
-        f.flush()
-        self.f = f
-        self.n_frames = n_frames
-        self.n_events = n_events
+            raise RunFileError(f"cannot read {self.path} to resume: {exc}") from None
+        with old:
+            have_frames = old["particles/trajectory/position/value"].shape[0]
+            have_events = old["granpost/events/time"].shape[0]
+            if have_frames < n_frames or have_events < n_events:
+                raise RunFileError(
+                    f"{self.path} holds {have_frames} snapshots and {have_events} events, "
+                    f"fewer than its checkpoint ({n_frames}, {n_events}); the file does not "
+                    "belong to this checkpoint - delete the checkpoint to start again")
+            final = self.path
+            self.path = final.with_name(final.name + ".resume.tmp")
+            self._create()
+            step = 256
+            traj = old["particles/trajectory"]
+            for k0 in range(0, n_frames, step):
+                k1 = min(n_frames, k0 + step)
+                frames = [(float(t), p[:, :self.d], v[:, :self.d]) for t, p, v in zip(
+                    traj["position/time"][k0:k1], traj["position/value"][k0:k1],
+                    traj["velocity/value"][k0:k1])]
+                self._write_frames(k0, frames)
+            self.n_frames = n_frames
+            ev = old["granpost/events"]
+            for e0 in range(0, n_events, _EVENT_CHUNK * 16):
+                e1 = min(n_events, e0 + _EVENT_CHUNK * 16)
+                self._write_events(e0, {name: ev[name][e0:e1] for name in EVENT_FIELDS})
+            self.n_events = n_events
+        self.f.close()
+        os.replace(self.path, final)
+        self.path = final
+        self.f = h5py.File(self.path, "r+", libver="latest")
 
     # -- appending (queued to the worker thread)
     def add_snapshot(self, t: float, pos: np.ndarray, vel: np.ndarray, buffer: int = 64):
@@ -266,13 +286,15 @@ class _H5Array(BackendArray):
     """Lazily indexed view of an HDF5 dataset; ``trim`` keeps the first components
     of the last axis (2D runs are stored padded to 3 components)."""
 
-    def __init__(self, path, name, trim=None):
+    def __init__(self, path, name, trim=None, length=None):
         self.path = path
         self.name = name
-        with h5py.File(path, "r") as f:
+        with h5open(path) as f:
             ds = f[name]
             shape = ds.shape
             self.dtype = ds.dtype
+        if length is not None:
+            shape = (min(length, shape[0]),) + shape[1:]
         self.shape = shape[:-1] + (trim,) if trim else shape
 
     def __getitem__(self, key):
@@ -284,12 +306,12 @@ class _H5Array(BackendArray):
         # bound every slice by the presented shape (the file may hold more components)
         key = tuple(slice(*k.indices(n)) if isinstance(k, slice) else k
                     for k, n in zip(key, self.shape))
-        with h5py.File(self.path, "r") as f:
+        with h5open(self.path) as f:
             return np.asarray(f[self.name][key])
 
 
-def _lazy(path, name, dims, trim=None, attrs=None):
-    arr = indexing.LazilyIndexedArray(_H5Array(path, name, trim))
+def _lazy(path, name, dims, trim=None, attrs=None, length=None):
+    arr = indexing.LazilyIndexedArray(_H5Array(path, name, trim, length))
     return xr.Variable(dims, arr, attrs=attrs or {})
 
 
@@ -301,15 +323,19 @@ class Run:
         if not self.path.exists():
             raise RunFileError(f"run file {self.path} does not exist")
         try:
-            with h5py.File(self.path, "r") as f:
+            with h5open(self.path) as f:
                 if "granpost" not in f or "particles/trajectory/position" not in f:
                     raise RunFileError(f"{self.path} is not a granpost run file "
                                        "(no /granpost or /particles/trajectory/position)")
                 g = f["granpost"]
-                self.scene = Scene.from_dict(__import__("yaml").safe_load(g.attrs["scene"]))
-                self.attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in g.attrs.items()}
-                self.n_snapshots = f["particles/trajectory/position/value"].shape[0]
-                self.n_events = f["granpost/events/time"].shape[0]
+                self.scene = Scene.from_dict(yaml.safe_load(g.attrs["scene"]))
+                self.attrs = {k: (v.item() if getattr(v, "size", 0) == 1 else v) for k, v in g.attrs.items()}
+                # a killed writer may have grown some datasets before others:
+                # what is readable is the prefix that every dataset holds
+                traj = f["particles/trajectory"]
+                self.n_snapshots = min(traj[f"{g}/{n}"].shape[0] for g in ("position", "velocity")
+                                       for n in ("time", "value"))
+                self.n_events = min(f[f"granpost/events/{n}"].shape[0] for n in EVENT_FIELDS)
         except OSError as exc:
             raise RunFileError(f"cannot read run file {self.path}: {exc}") from None
         self.complete = bool(self.attrs.get("complete", False))
@@ -323,30 +349,32 @@ class Run:
         """Pair collisions in the log (counted from the file for an incomplete run)."""
         if self.complete and "n_collisions" in self.attrs:
             return int(self.attrs["n_collisions"])
-        with h5py.File(self.path, "r") as f:
-            return int((f["granpost/events/j"][:] >= 0).sum())
+        with h5open(self.path) as f:
+            return int((f["granpost/events/j"][: self.n_events] >= 0).sum())
 
     @property
     def n_wall_events(self) -> int:
         if self.complete and "n_wall_events" in self.attrs:
             return int(self.attrs["n_wall_events"])
-        with h5py.File(self.path, "r") as f:
-            return int((f["granpost/events/j"][:] < 0).sum())
+        with h5open(self.path) as f:
+            return int((f["granpost/events/j"][: self.n_events] < 0).sum())
 
     @property
     def snapshots(self) -> xr.Dataset:
         """Snapshots as a lazily loaded Dataset: ``time``, ``position``, ``velocity``."""
         d, p = self.dimension, str(self.path)
-        with h5py.File(self.path, "r") as f:
-            time = f["particles/trajectory/position/time"][:]
+        with h5open(self.path) as f:
+            time = f["particles/trajectory/position/time"][: self.n_snapshots]
         comp = list("xyz"[:d])
         ds = xr.Dataset(
             {
                 "position": _lazy(p, "particles/trajectory/position/value",
                                   ("time", "particle", "component"), trim=d,
+                                  length=self.n_snapshots,
                                   attrs={"units": "diameter", "long_name": "particle centre"}),
                 "velocity": _lazy(p, "particles/trajectory/velocity/value",
                                   ("time", "particle", "component"), trim=d,
+                                  length=self.n_snapshots,
                                   attrs={"units": "diameter/time", "long_name": "particle velocity"}),
             },
             coords={"time": ("time", time, {"units": "time", "long_name": "time"}),
@@ -373,15 +401,21 @@ class Run:
             dims = ("event", "component") if name in _VECTOR_FIELDS else ("event",)
             long_name, units = _EVENT_ATTRS[name]
             data[name] = _lazy(p, f"granpost/events/{name}", dims,
-                               attrs={"long_name": long_name, "units": units})
+                               attrs={"long_name": long_name, "units": units},
+                               length=self.n_events)
         ds = xr.Dataset(data, coords={"component": comp}, attrs={"scene": self.scene.name})
         return ds.isel(event=sl) if sl is not None else ds
 
     def to_universe(self):
         """An MDAnalysis Universe over the snapshots, in the run's reduced units."""
+        import warnings
+
         import MDAnalysis as mda
 
-        u = mda.Universe.empty(self.scene.count, trajectory=True)
+        with warnings.catch_warnings():
+            # an empty topology has no names to guess types or masses from
+            warnings.filterwarnings("ignore", message="there is no reference attributes")
+            u = mda.Universe.empty(self.scene.count, trajectory=True)
         u.load_new(str(self.path), format="H5MD", convert_units=False)
         return u
 

@@ -208,7 +208,7 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
         compressibility=pressure / p_kin if p_kin > 0 else math.nan,
         packing_fraction=sc.packing_fraction, resumed=resumed,
     )
-    attrs = {k: v for k, v in summary.as_dict().items() if k not in ("path",)}
+    attrs = {k: v for k, v in summary.as_dict().items() if k not in ("path", "scene")}
     attrs["virial"] = eng.virial
     attrs["wall_impulse"] = eng.wall_impulse
     writer.finish(attrs)

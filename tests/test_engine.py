@@ -1,0 +1,226 @@
+"""The event-driven engine against analytic collisions and a brute-force reference."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from granpost import Scene
+from granpost._kernels import ed
+from granpost.engine import CollapseError, Engine
+from granpost.initial import initial_state
+from tests import naive
+from tests.conftest import periodic_scene
+
+
+def two_body(d, alpha, v1, v2, r1, r2, box=10.0):
+    return Scene.from_dict(dict(
+        name="two", dimension=d, box=[box] * d, periodic=[True] * d,
+        particles=dict(count=2, diameter=1.0), restitution=alpha,
+        initial=dict(kind="explicit", positions=[r1, r2], velocities=[v1, v2]),
+        time=dict(end=1.0, snapshot_every=1.0)))
+
+
+@pytest.mark.parametrize("d", [2, 3])
+@pytest.mark.parametrize("alpha", [1.0, 0.7])
+def test_two_particle_collision_analytic(d, alpha):
+    r1 = [2.0, 2.0, 2.0][:d]
+    r2 = [4.0, 2.3, 2.0][:d]
+    v1 = [1.0, 0.0, 0.2][:d]
+    v2 = [-0.5, 0.1, 0.0][:d]
+    sc = two_body(d, alpha, v1, v2, r1, r2)
+    pos, vel = initial_state(sc)
+    eng = Engine(sc, pos, vel)
+    eng.run_until(3.0, log_on=True)
+    log = eng.take_log()
+    assert len(log["time"]) == 1
+    # contact time from the quadratic, solved independently
+    t_ref = naive.contact_time(np.array(r1), np.array(r2), np.array(v1), np.array(v2), 1.0,
+                               sc.box, sc.periodic)
+    # round-off of a quadratic root: a few ulps of the times involved
+    assert log["time"][0] == pytest.approx(t_ref, rel=1e-13)
+    ri, rj = log["position_i"][0], log["position_j"][0]
+    assert np.linalg.norm(rj - ri) == pytest.approx(1.0, rel=1e-12)
+    i = log["i"][0]
+    vi_b, vj_b = log["velocity_i_before"][0], log["velocity_j_before"][0]
+    vi_a, vj_a = log["velocity_i_after"][0], log["velocity_j_after"][0]
+    ref_i, ref_j = naive.collide(vi_b, vj_b, ri, rj, 1.0, 1.0, alpha)
+    np.testing.assert_allclose(vi_a, ref_i, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(vj_a, ref_j, rtol=0, atol=1e-14)
+    # momentum conserved; energy loss of B.8: -(1 - alpha^2)/4 m ((v_j - v_i).e)^2
+    np.testing.assert_allclose(vi_a + vj_a, vi_b + vj_b, rtol=0, atol=1e-14)
+    e = (rj - ri) / np.linalg.norm(rj - ri)
+    g = (vj_b - vi_b) @ e
+    dE = 0.5 * (vi_a @ vi_a + vj_a @ vj_a - vi_b @ vi_b - vj_b @ vj_b)
+    assert dE == pytest.approx(-(1 - alpha**2) / 4 * g * g, rel=1e-12, abs=1e-15)
+    assert i in (0, 1)
+
+
+@pytest.mark.parametrize("mi, mj, alpha", [(1.0, 3.0, 0.8), (2.5, 0.5, 1.0)])
+def test_collision_rule_general_masses(mi, mj, alpha):
+    pos = np.array([[0.0, 0.0, 0.0], [0.6, 0.8, 0.0]])
+    vel = np.array([[1.0, 0.5, -0.2], [-0.3, -1.0, 0.4]])
+    mass = np.array([mi, mj])
+    box = np.array([100.0, 100.0, 100.0])
+    periodic = np.zeros(3, np.bool_)
+    virial = np.zeros((3, 3))
+    v0 = vel.copy()
+    assert ed._collide_pair(0, 1, pos, vel, mass, box, periodic, alpha, virial, np.empty(3))
+    ref_i, ref_j = naive.collide(v0[0], v0[1], pos[0], pos[1], mi, mj, alpha)
+    np.testing.assert_allclose(vel[0], ref_i, atol=1e-14)
+    np.testing.assert_allclose(vel[1], ref_j, atol=1e-14)
+    np.testing.assert_allclose(mi * vel[0] + mj * vel[1], mi * v0[0] + mj * v0[1], atol=1e-14)
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_event_sequence_matches_brute_force(d):
+    """The neighbour-list engine finds the same events as checking every pair."""
+    n = 30 if d == 2 else 40
+    sc = Scene.from_dict(dict(
+        name="bf", dimension=d, box=[7.0] * d, periodic=[True] + [False] * (d - 1),
+        particles=dict(count=n, diameter=1.0), restitution=1.0,
+        walls={f: dict(kind="hard") for f in ["y_low", "y_high", "z_low", "z_high"][: 2 * (d - 1)]},
+        initial=dict(kind="lattice", temperature=1.0, seed=3),
+        time=dict(end=1.0, snapshot_every=1.0), engine=dict(shell=0.3)))
+    pos, vel = initial_state(sc)
+    # hard-sphere dynamics is chaotic: round-off (1e-16) grows by roughly e per collision
+    # of a particle, so compare ~5 collisions per particle at a 1e-8 relative tolerance
+    ref = naive.brute_force_events(pos, vel, sc.box, sc.periodic, 1.0, 5 * n)
+    eng = Engine(sc, pos, vel)
+    eng.run_until(ref[-1][0] * (1 - 1e-9), log_on=True)
+    log = eng.take_log()
+    got = [(t, min(i, j) if j >= 0 else i, max(i, j) if j >= 0 else j)
+           for t, i, j in zip(log["time"], log["i"], log["j"])]
+    want = [(t, i, j) for t, i, j in ref]
+    assert len(got) == len(want) - 1 or len(got) == len(want)
+    for (tg, ig, jg), (tw, iw, jw) in zip(got, want):
+        assert (ig, jg) == (iw, jw)
+        assert tg == pytest.approx(tw, rel=1e-8, abs=1e-12)
+
+
+@pytest.mark.parametrize("d, phi", [(2, 0.6), (3, 0.4)])
+def test_elastic_energy_drift_and_no_overlap(d, phi):
+    sc = periodic_scene(d, 500, phi)
+    pos, vel = initial_state(sc)
+    eng = Engine(sc, pos, vel, log_capacity=1 << 17)
+    e0 = eng.kinetic_energy()
+    min_gap = np.inf
+
+    def check(buf):
+        nonlocal min_gap
+        pair = buf["j"] >= 0
+        dx = buf["position_j"][pair] - buf["position_i"][pair]
+        dx -= np.array(sc.box) * np.round(dx / np.array(sc.box))
+        min_gap = min(min_gap, np.sqrt((dx**2).sum(1)).min())
+
+    t = 0.0
+    while eng.n_collisions < 1_000_000:
+        t += 5.0
+        eng.run_until(t, log_on=True, on_log=check)
+    check(eng.take_log())
+    drift = abs(eng.kinetic_energy() / e0 - 1)
+    assert drift < 1e-10
+    assert min_gap >= 1.0 - 1e-10
+
+
+def test_restart_state_is_exact():
+    sc = periodic_scene(2, 200, 0.5)
+    pos, vel = initial_state(sc)
+    a = Engine(sc, pos, vel)
+    a.run_until(3.0, log_on=False)
+    a.tnow[0] = 3.0
+    a.rebuild()
+    b = Engine.from_checkpoint(sc, a.checkpoint())
+    a.run_until(6.0, log_on=True)
+    b.run_until(6.0, log_on=True)
+    la, lb = a.take_log(), b.take_log()
+    for k in la:
+        np.testing.assert_array_equal(la[k], lb[k])
+
+
+def thermal_box(tangential, n=40, d=2):
+    walls = {"y_low": dict(kind="thermal", temperature=2.0, tangential=tangential),
+             "y_high": dict(kind="thermal", temperature=2.0, tangential=tangential)}
+    if d == 3:
+        walls.update({"z_low": dict(kind="hard"), "z_high": dict(kind="hard")})
+    return Scene.from_dict(dict(
+        name="tw", dimension=d, box=[10.0] * d, periodic=[True, False, False][:d],
+        particles=dict(count=n, diameter=1.0), restitution=1.0, walls=walls,
+        initial=dict(kind="lattice", temperature=1.0, seed=5),
+        time=dict(end=1.0, snapshot_every=1.0)))
+
+
+@pytest.mark.parametrize("tangential", ["keep", "diffusive"])
+def test_thermal_wall_flux_maxwellian(tangential):
+    sc = thermal_box(tangential)
+    pos, vel = initial_state(sc)
+    eng = Engine(sc, pos, vel)
+    eng.run_until(600.0, log_on=True, on_log=None)
+    log = eng.take_log()
+    walls = log["j"] < 0
+    assert walls.sum() > 2000
+    vn = np.abs(log["velocity_i_after"][walls, 1])
+    T, m = 2.0, 1.0
+    # flux Maxwellian (4.1): CDF 1 - exp(-m v^2 / 2T)
+    ks = stats.kstest(vn, lambda v: 1 - np.exp(-m * v * v / (2 * T)))
+    assert ks.pvalue > 1e-3
+    vt_b = log["velocity_i_before"][walls, 0]
+    vt_a = log["velocity_i_after"][walls, 0]
+    if tangential == "keep":
+        np.testing.assert_array_equal(vt_a, vt_b)
+    else:
+        assert stats.kstest(vt_a, stats.norm(0, math.sqrt(T / m)).cdf).pvalue > 1e-3
+    # the outgoing velocity points into the box
+    side = -log["j"][walls] - 1  # face: 2 = y_low, 3 = y_high
+    sign = np.where(side == 2, 1.0, -1.0)
+    assert np.all(sign * log["velocity_i_after"][walls, 1] > 0)
+
+
+def test_gravity_bounce_is_exact():
+    g, h, v0 = 1.0, 3.0, 0.0
+    sc = Scene.from_dict(dict(
+        name="drop", dimension=2, box=[5.0, 10.0], periodic=[True, False], gravity=g,
+        particles=dict(count=1, diameter=1.0), restitution=1.0,
+        walls=dict(y_low=dict(kind="hard"), y_high=dict(kind="hard")),
+        initial=dict(kind="explicit", positions=[[2.5, h]], velocities=[[0.3, v0]]),
+        time=dict(end=1.0, snapshot_every=1.0)))
+    pos, vel = initial_state(sc)
+    eng = Engine(sc, pos, vel)
+    eng.run_until(10.0, log_on=True)
+    log = eng.take_log()
+    t_fall = math.sqrt(2 * (h - 0.5) / g)
+    expect = t_fall + 2 * t_fall * np.arange(len(log["time"]))
+    np.testing.assert_allclose(log["time"], expect, rtol=1e-12)
+    np.testing.assert_allclose(log["velocity_i_before"][:, 1], -g * t_fall, rtol=1e-12)
+    p, v = eng.state_at(10.0)
+    assert 0.5 * v[0] @ v[0] + g * p[0, 1] == pytest.approx(0.5 * 0.09 + g * h, rel=1e-12)
+
+
+def test_collapse_is_stopped_with_advice():
+    sc = Scene.from_dict(dict(
+        name="zeno", dimension=2, box=[5.0, 10.0], periodic=[True, False], gravity=1.0,
+        particles=dict(count=1, diameter=1.0),
+        walls=dict(y_low=dict(kind="hard", restitution=0.5), y_high=dict(kind="hard")),
+        initial=dict(kind="explicit", positions=[[2.5, 3.0]], velocities=[[0.0, 0.0]]),
+        time=dict(end=1.0, snapshot_every=1.0),
+        collapse=dict(max_events_per_particle_per_time=1e4)))
+    pos, vel = initial_state(sc)
+    eng = Engine(sc, pos, vel)
+    with pytest.raises(CollapseError, match="collapse.tc"):
+        eng.run_until(20.0, log_on=False, batch=10_000)
+
+
+def test_tc_model_tames_collapse():
+    doc = dict(
+        name="zeno-tc", dimension=2, box=[5.0, 10.0], periodic=[True, False], gravity=1.0,
+        particles=dict(count=1, diameter=1.0),
+        walls=dict(y_low=dict(kind="hard", restitution=0.5), y_high=dict(kind="hard")),
+        initial=dict(kind="explicit", positions=[[2.5, 3.0]], velocities=[[0.0, 0.0]]),
+        time=dict(end=1.0, snapshot_every=1.0),
+        collapse=dict(tc=1e-3, max_events_per_particle_per_time=1e4))
+    sc = Scene.from_dict(doc)
+    pos, vel = initial_state(sc)
+    eng = Engine(sc, pos, vel)
+    eng.run_until(20.0, log_on=False, batch=10_000)
+    assert eng.stats[ed.S_TC] > 0

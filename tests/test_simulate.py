@@ -1,0 +1,180 @@
+"""simulate(): run files, the reader, MDAnalysis, equations of state, restart."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+import granpost
+from granpost import Scene
+from granpost.io import open_run
+from granpost.generate import checkpoint_path
+from tests import naive
+from tests.conftest import periodic_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "tw.h5md"
+    summary = granpost.simulate("thermal-walls-300", out, progress=False,
+                                updates={"time.equilibrate": 5.0, "time.end": 7.0,
+                                         "particles.count": 100})
+    return out, summary
+
+
+def test_run_file_contents(small_run):
+    out, summary = small_run
+    run = open_run(out)
+    assert run.complete
+    assert run.scene.count == 100
+    snap = run.snapshots
+    assert snap.position.shape == (21, 100, 2)
+    assert snap.velocity.dims == ("time", "particle", "component")
+    np.testing.assert_allclose(snap.time.values, 5.0 + 0.1 * np.arange(21), atol=1e-12)
+    ev = run.events
+    assert ev.sizes["event"] == summary.n_collisions + summary.n_wall_events
+    assert run.n_collisions == summary.n_collisions > 0
+    assert run.n_wall_events == summary.n_wall_events > 0
+    t = ev.time.values
+    assert np.all(np.diff(t) >= 0)
+    assert t[0] >= 5.0 and t[-1] <= 7.0
+    walls = ev.j.values < 0
+    assert set(np.unique(ev.j.values[walls])) <= {-3, -4}
+    assert np.isnan(ev.position_j.values[walls]).all()
+    # positions stay in the box; walls keep centres a radius away
+    pos = snap.position.values
+    assert pos[..., 0].min() >= 0 and pos[..., 0].max() < 20
+    assert pos[..., 1].min() >= 0.5 - 1e-12 and pos[..., 1].max() <= 19.5 + 1e-12
+    chunks = list(run.iter_events(chunk=1000))
+    assert sum(c.sizes["event"] for c in chunks) == ev.sizes["event"]
+    np.testing.assert_array_equal(chunks[-1].i.values, ev.i.values[-chunks[-1].sizes["event"]:])
+
+
+def test_snapshot_velocities_match_event_log(small_run):
+    """Between events a particle flies freely: the log and the snapshots agree."""
+    run = open_run(small_run[0])
+    ev = run.events.load()
+    snap = run.snapshots
+    t1 = float(snap.time[10])
+    before = ev.time.values <= t1
+    last_v = {}
+    for i, j, va, vb in zip(ev.i.values[before], ev.j.values[before],
+                            ev.velocity_i_after.values[before], ev.velocity_j_after.values[before]):
+        last_v[i] = va
+        if j >= 0:
+            last_v[j] = vb
+    v_snap = snap.velocity.isel(time=10).values
+    for i, v in last_v.items():
+        np.testing.assert_array_equal(v_snap[i], v)
+
+
+def test_mdanalysis_reads_the_run(small_run):
+    import MDAnalysis as mda
+
+    out = small_run[0]
+    run = open_run(out)
+    u = run.to_universe()
+    assert len(u.atoms) == 100
+    assert u.trajectory.n_frames == 21
+    u.trajectory[3]
+    np.testing.assert_allclose(u.atoms.positions[:, :2], run.snapshots.position[3].values,
+                               rtol=1e-6)  # MDAnalysis keeps float32 positions
+    np.testing.assert_allclose(u.atoms.positions[:, 2], 0.0)
+    u2 = mda.Universe(str(out))
+    u2.trajectory[3]
+    np.testing.assert_allclose(u2.atoms.velocities[:, :2], run.snapshots.velocity[3].values,
+                               rtol=1e-5)
+    assert u2.trajectory.ts.time == pytest.approx(5.3)
+
+
+@pytest.mark.parametrize("d, phi, eos, n, end", [
+    (2, 0.3, naive.henderson, 1000, 60.0),
+    (2, 0.5, naive.henderson, 1000, 40.0),
+    (3, 0.3, naive.carnahan_starling, 1000, 40.0),
+])
+def test_virial_equation_of_state(tmp_path, d, phi, eos, n, end):
+    sc = periodic_scene(d, n, phi, end=end, dt=1.0, log=False,
+                        time=dict(equilibrate=10.0, end=end, snapshot_every=1.0))
+    s = granpost.simulate(sc, tmp_path / "eos.h5md", progress=False)
+    # Henderson's and Carnahan-Starling's forms are within 0.5 % of simulation data
+    # at these densities; ~1e6 collisions give a statistical error near 0.3 %
+    assert s.compressibility == pytest.approx(eos(phi), rel=0.015)
+
+
+def _run_cli(args, **kw):
+    return subprocess.run([sys.executable, "-m", "granpost", *args], cwd=ROOT,
+                          capture_output=True, text=True, **kw)
+
+
+def test_cli_lists_scenes():
+    res = _run_cli(["scenes"])
+    assert res.returncode == 0
+    assert "thermal-walls-300" in res.stdout and "periodic-elastic-3d" in res.stdout
+
+
+def test_cli_bad_override_names_key(tmp_path):
+    res = _run_cli(["simulate", "thermal-walls-300", "--out", str(tmp_path / "x.h5md"),
+                    "--set", "walls.y_low.temperature=-1", "--quiet"])
+    assert res.returncode == 2
+    assert "walls.y_low.temperature" in res.stderr and "positive" in res.stderr
+    assert not (tmp_path / "x.h5md").exists()
+
+
+def test_killed_run_is_readable_and_resumes_identically(tmp_path):
+    """SIGKILL a run, read what it left, resume: the events equal an uninterrupted run."""
+    scene = dict(
+        name="restart", dimension=2, box=[20.0, 20.0], periodic=[True, False],
+        particles=dict(count=200, diameter=1.0), restitution=0.95,
+        walls=dict(y_low=dict(kind="thermal", temperature=1.0),
+                   y_high=dict(kind="thermal", temperature=3.0, tangential="diffusive")),
+        initial=dict(kind="lattice", temperature=1.0, seed=7),
+        time=dict(equilibrate=1.0, end=401.0, snapshot_every=0.5, checkpoint_every=20.0))
+    path = tmp_path / "restart.yaml"
+    import yaml
+
+    path.write_text(yaml.safe_dump(scene))
+    full = tmp_path / "full.h5md"
+    granpost.simulate(Scene.from_yaml(path), full, progress=False)
+
+    part = tmp_path / "part.h5md"
+    ck = checkpoint_path(part)
+    proc = subprocess.Popen([sys.executable, "-m", "granpost", "simulate", str(path), "--out",
+                             str(part), "--quiet"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline:
+            if ck.exists() and int(np.load(ck)["snapshot"][0]) >= 200:
+                break
+            time.sleep(0.05)
+        else:
+            pytest.fail("the run wrote no second checkpoint in time")
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    run = open_run(part)
+    assert not run.complete
+    assert run.n_snapshots >= 1
+    ev_part = run.events.time.values  # readable up to the last flush
+    assert np.all(np.diff(ev_part) >= 0)
+
+    res = _run_cli(["simulate", str(path), "--out", str(part), "--resume", "--quiet"])
+    assert res.returncode == 0, res.stderr
+    assert not ck.exists()
+    a, b = open_run(full), open_run(part)
+    assert b.complete
+    with h5py.File(full) as fa, h5py.File(part) as fb:
+        for name in fa["granpost/events"]:
+            np.testing.assert_array_equal(fa["granpost/events"][name][:],
+                                          fb["granpost/events"][name][:])
+        np.testing.assert_array_equal(fa["particles/trajectory/position/value"][:],
+                                      fb["particles/trajectory/position/value"][:])
+    assert a.n_collisions == b.n_collisions
