@@ -31,6 +31,7 @@ class Summary:
     n_rebuilds: int
     n_tc_elastic: int
     wall_time: float
+    #: pair collisions per second of the recorded window (written to the log)
     collisions_per_second: float
     temperature: float
     pressure_virial: float
@@ -168,7 +169,7 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
         _write_checkpoint(ck_path, eng, 0, writer, ke_sum)
 
     bar = _Progress(progress, sc.equilibrate, sc.end, sc.name)
-    bar.n0 = sc.snapshot_time(k0)
+    rec0 = _time.perf_counter()
     log_on = sc.log_events
     try:
         for k in range(k0 + 1, n_snap):
@@ -197,13 +198,15 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
     p_kin = nd * temperature
     p_col = float(np.trace(eng.virial)) / (d * sc.box_volume * span)
     pressure = p_kin + p_col
-    wall_time = _time.perf_counter() - wall0
+    now = _time.perf_counter()
+    wall_time = now - wall0
+    recording = now - rec0
     summary = Summary(
         scene=sc.name, path=str(out), n_collisions=eng.n_collisions,
         n_wall_events=eng.n_wall_events, n_events_logged=writer.n_events,
         n_snapshots=writer.n_frames, n_rebuilds=int(eng.stats[ed.S_SHELL]),
         n_tc_elastic=int(eng.stats[ed.S_TC]), wall_time=wall_time,
-        collisions_per_second=eng.n_collisions / wall_time if wall_time > 0 else math.nan,
+        collisions_per_second=eng.n_collisions / recording if recording > 0 else math.nan,
         temperature=temperature, pressure_virial=pressure,
         compressibility=pressure / p_kin if p_kin > 0 else math.nan,
         packing_fraction=sc.packing_fraction, resumed=resumed,

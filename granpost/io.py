@@ -43,7 +43,7 @@ EVENT_FIELDS = ("time", "i", "j", "position_i", "position_j", "velocity_i_before
                 "velocity_i_after", "velocity_j_before", "velocity_j_after")
 _VECTOR_FIELDS = EVENT_FIELDS[3:]
 _EVENT_CHUNK = 1 << 16
-_COMPRESSION = dict(compression="gzip", compression_opts=1, shuffle=True)
+_COMPRESSION = dict(compression="lzf", shuffle=True)
 UNITS_NOTE = ("reduced units: length = particle diameter, mass = particle mass, energy = "
               "k_B T_ref; 'Angstrom'/'ps' unit labels are placeholders so that MDAnalysis "
               "reads the numbers unchanged")
@@ -93,6 +93,8 @@ class RunWriter:
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="granpost-writer")
         self._pending = []
         self._frames: list[tuple[float, np.ndarray, np.ndarray]] = []
+        self._stage: list[dict] = []
+        self._staged = 0
         if resume_counts is None:
             self._create()
         else:
@@ -142,6 +144,7 @@ class RunWriter:
         self.f = f
         self.n_frames = 0
         self.n_events = 0
+        self._aligned = 0
 
     @staticmethod
     def _time_series(group, shape, unit):
@@ -186,9 +189,14 @@ class RunWriter:
                 self._write_frames(k0, frames)
             self.n_frames = n_frames
             ev = old["granpost/events"]
-            for e0 in range(0, n_events, _EVENT_CHUNK * 16):
-                e1 = min(n_events, e0 + _EVENT_CHUNK * 16)
+            n_al = (n_events // _EVENT_CHUNK) * _EVENT_CHUNK
+            for e0 in range(0, n_al, _EVENT_CHUNK * 16):
+                e1 = min(n_al, e0 + _EVENT_CHUNK * 16)
                 self._write_events(e0, {name: ev[name][e0:e1] for name in EVENT_FIELDS})
+            # the partial last chunk goes back to the staging buffer
+            self._aligned = n_al
+            self._stage = [{name: ev[name][n_al:n_events] for name in EVENT_FIELDS}]
+            self._staged = n_events - n_al
             self.n_events = n_events
         self.f.close()
         os.replace(self.path, final)
@@ -233,28 +241,57 @@ class RunWriter:
                 ds.flush()
 
     def add_events(self, buf: dict[str, np.ndarray]):
+        """Queue events; they are written in whole, aligned chunks.
+
+        Writing a partial compressed chunk and later rewriting it leaves dead
+        space in the file and costs a recompression, so events wait in a staging
+        buffer until a chunk is full (a checkpoint flushes the partial tail once).
+        """
         n = len(buf["time"])
         if n == 0:
             return
-        e0 = self.n_events
-        self.n_events += n
-        self._submit(self._write_events, e0, buf)
+        self._stage.append(buf)
+        self._staged += n
+        if self._staged >= _EVENT_CHUNK:
+            self._flush_events(partial=False)
+
+    def _flush_events(self, partial: bool):
+        if self._staged == 0:
+            return
+        joined = {name: np.concatenate([b[name] for b in self._stage]) for name in EVENT_FIELDS}
+        n_full = (self._staged // _EVENT_CHUNK) * _EVENT_CHUNK
+        n_write = self._staged if partial else n_full
+        e0 = self._aligned
+        if n_write:
+            self._submit(self._write_events, e0, {k: v[:n_write] for k, v in joined.items()})
+        self.n_events = e0 + self._staged
+        # what is past the last whole chunk stays staged (and is rewritten whole later)
+        self._aligned = e0 + n_full
+        rest = {k: v[n_full:] for k, v in joined.items()}
+        self._stage = [rest] if self._staged > n_full else []
+        self._staged -= n_full
 
     def _write_events(self, e0, buf):
         ev = self.f["granpost/events"]
         n = len(buf["time"])
         for name in EVENT_FIELDS:
             ds = ev[name]
-            ds.resize(e0 + n, axis=0)
+            if ds.shape[0] < e0 + n:
+                ds.resize(e0 + n, axis=0)
             ds[e0:e0 + n] = buf[name]
             ds.flush()
 
     def _submit(self, fn, *args):
-        self._pending = [p for p in self._pending if not p.done()] + [self._pool.submit(fn, *args)]
+        # bounded memory: never more than a few buffers waiting for the writer
+        self._pending = [p for p in self._pending if not p.done()]
+        while len(self._pending) >= 4:
+            self._pending.pop(0).result()
+        self._pending.append(self._pool.submit(fn, *args))
 
     def sync(self):
         """Write everything queued and flush the file; re-raise a writer error."""
         self._flush_frames()
+        self._flush_events(partial=True)
         for p in self._pending:
             p.result()
         self._pending = []

@@ -1,0 +1,97 @@
+"""Generator benchmark: collisions per second, event log off and on.
+
+Fully periodic elastic systems, N = 4000: 2D at phi = 0.3, 0.5, 0.6 and 3D at
+phi = 0.3, 0.5. Compile time and equilibration are kept out of the timing (a
+warm-up run compiles the kernels and equilibrates from the lattice). The "log on"
+column runs granpost.simulate, which writes snapshots and the compressed event log
+to an H5MD file; "log off" runs the same engine without writing events.
+
+    .venv/bin/python benchmarks/generator.py [--collisions 2e6] [--out benchmarks/results/generator.json]
+
+Reference (PERFORMANCE.md, fastest C code on these machines, one core):
+2D 0.97 / 1.52 / 1.75 x 10^6, 3D 0.70 / 1.33 x 10^6 collisions per second.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from granpost import Scene, simulate
+from granpost.engine import Engine
+from granpost.initial import initial_state
+
+REFERENCE = {(2, 0.3): 0.97e6, (2, 0.5): 1.52e6, (2, 0.6): 1.75e6, (3, 0.3): 0.70e6,
+             (3, 0.5): 1.33e6}
+
+
+def scene(d, n, phi, end, log):
+    v = math.pi / 4 if d == 2 else math.pi / 6
+    L = (n * v / phi) ** (1 / d)
+    return Scene.from_dict(dict(
+        name=f"bench-{d}d-{phi}", dimension=d, box=[L] * d, periodic=[True] * d,
+        particles=dict(count=n, diameter=1.0), restitution=1.0,
+        initial=dict(kind="lattice", temperature=1.0, seed=1),
+        time=dict(equilibrate=0.0, end=end, snapshot_every=end / 10), log_events=log))
+
+
+def collision_rate(d, n, phi):
+    """Collisions per unit time (from a short run), to size the timed runs."""
+    sc = scene(d, n, phi, 1.0, False)
+    p, v = initial_state(sc)
+    e = Engine(sc, p, v)
+    e.run_until(2.0, log_on=False)
+    c0 = e.n_collisions
+    e.run_until(4.0, log_on=False)
+    return (e.n_collisions - c0) / 2.0, e
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=4000)
+    ap.add_argument("--collisions", type=float, default=2e6)
+    ap.add_argument("--out", default="benchmarks/results/generator.json")
+    args = ap.parse_args()
+    rows = []
+    for (d, phi), ref in REFERENCE.items():
+        rate, eng = collision_rate(d, args.n, phi)
+        span = args.collisions / rate
+        # log off: the engine alone, from the equilibrated state
+        t0 = eng.time
+        c0 = eng.n_collisions
+        w0 = time.perf_counter()
+        eng.run_until(t0 + span, log_on=False)
+        off = (eng.n_collisions - c0) / (time.perf_counter() - w0)
+        # log on: the full simulate() path, events written to a compressed H5MD file
+        with tempfile.TemporaryDirectory() as tmp:
+            sc = scene(d, args.n, phi, span, True)
+            s = simulate(sc, Path(tmp) / "b.h5md", progress=False,
+                         updates={"time.equilibrate": 4.0, "time.end": 4.0 + span,
+                                  "time.snapshot_every": span / 10})
+        # simulate's wall time includes the (warm) set-up and equilibration: time it apart
+        on = s.collisions_per_second
+        rows.append(dict(dimension=d, phi=phi, n=args.n, collisions=int(eng.n_collisions - c0),
+                         log_off=off, log_on=on, log_cost=1 - on / off, reference=ref,
+                         fraction_of_reference=off / ref))
+        print(f"{d}D phi={phi}: off {off:.3e}/s  on {on:.3e}/s", flush=True)
+    print()
+    print(f"{'case':<12}{'log off /s':>12}{'log on /s':>12}{'log cost':>10}{'C ref /s':>11}{'off/ref':>9}")
+    for r in rows:
+        print(f"{r['dimension']}D phi={r['phi']:<5}{r['log_off']:>12.3e}{r['log_on']:>12.3e}"
+              f"{100 * r['log_cost']:>9.1f}%{r['reference']:>11.2e}{r['fraction_of_reference']:>9.2f}")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(dict(machine=platform.processor() or platform.machine(),
+                                   python=platform.python_version(), rows=rows), indent=2))
+    print(f"\nwritten {out}")
+
+
+if __name__ == "__main__":
+    main()
