@@ -22,7 +22,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 from granpost import Scene, simulate
 from granpost.engine import Engine
