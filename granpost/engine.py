@@ -68,10 +68,9 @@ class Engine:
     """
 
     def __init__(self, scene: Scene, pos: np.ndarray, vel: np.ndarray, t: float = 0.0,
-                 log_capacity: int = 1 << 16):
+                 log_capacity: int = 1 << 16, state: dict | None = None):
         self.scene = scene
         n, d = scene.count, scene.dimension
-        self._k = ed.kernels(d)
         self.n, self.d = n, d
         self.pos = np.ascontiguousarray(pos, dtype=np.float64).copy()
         self.vel = np.ascontiguousarray(vel, dtype=np.float64).copy()
@@ -136,6 +135,9 @@ class Engine:
         self.tnow = np.array([float(t)])
         self.log_capacity = int(log_capacity)
         self._new_log_buffers()
+        if state is not None:  # a checkpoint: restore counters, RNG, statistics
+            for k in _STATE_ARRAYS:
+                getattr(self, k)[...] = state[k]
         self.rebuild()
 
     # ------------------------------------------------------------------ state
@@ -171,7 +173,7 @@ class Engine:
     def rebuild(self) -> None:
         """Synchronise all particles to the current time, rebuild lists, predict all."""
         t = self.time
-        ok = self._k.rebuild_all(
+        ok = ed.rebuild_all(
             t, self.pos, self.vel, self.tp, self.rad, self.cpos, self.counter, self.nbr,
             self.nnbr, self.box, self.periodic, self.wkind, self.ncell, self.clen,
             self.cfirst, self.cnext, self.cprev, self.cof, self.ev_time, self.ev_type,
@@ -188,7 +190,7 @@ class Engine:
 
     def advance(self, t_stop: float, max_events: int, log_on: bool) -> int:
         """Process events up to ``t_stop``; returns the kernel status (``ed.ST_*``)."""
-        st = self._k.run_events(
+        st = ed.run_events(
             float(t_stop), int(max_events), self.tnow, self.pos, self.vel, self.tp,
             self.rad, self.mass, self.last, self.cpos, self.counter, self.nbr, self.nnbr,
             self.box, self.periodic, self.wkind, self.wtemp, self.walpha, self.wdiffuse,
@@ -244,7 +246,7 @@ class Engine:
         """Positions (wrapped) and velocities at time ``t`` (no event may lie before t)."""
         p = np.empty_like(self.pos)
         v = np.empty_like(self.vel)
-        self._k.positions_at(float(t), self.pos, self.vel, self.tp, self.box, self.periodic,
+        ed.positions_at(float(t), self.pos, self.vel, self.tp, self.box, self.periodic,
                         self.scene.gravity, p, v)
         return p, v
 
@@ -255,13 +257,8 @@ class Engine:
 
     @classmethod
     def from_checkpoint(cls, scene: Scene, ck: dict, log_capacity: int = 1 << 16) -> Engine:
-        eng = cls.__new__(cls)
         t = float(np.asarray(ck["tnow"])[0])
-        cls.__init__(eng, scene, ck["pos"], ck["vel"], t=t, log_capacity=log_capacity)
-        for k in _STATE_ARRAYS:
-            getattr(eng, k)[...] = ck[k]
-        eng.rebuild()
-        return eng
+        return cls(scene, ck["pos"], ck["vel"], t=t, log_capacity=log_capacity, state=ck)
 
     def kinetic_energy(self) -> float:
         _, v = self.state_at(self.time)

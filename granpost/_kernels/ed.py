@@ -734,13 +734,3 @@ def positions_at(t, pos, vel, tp, box, periodic, g, out_pos, out_vel):
                     x = 0.0
             out_pos[i, k] = x
             out_vel[i, k] = v
-
-
-def kernels(d: int):
-    """The kernel namespace (dimension-generic; kept as a hook for specialisation)."""
-    return _THIS
-
-
-import sys as _sys  # noqa: E402
-
-_THIS = _sys.modules[__name__]
