@@ -26,6 +26,7 @@ test-all: $(STAMP)  ## every test, slow ones included
 
 bench: $(STAMP)  ## benchmarks (tables printed, JSON under benchmarks/results/)
 	$(BIN)/python benchmarks/generator.py
+	$(BIN)/python benchmarks/geometry.py
 
 clean:
 	rm -rf $(VENV) results .pytest_cache

@@ -7,6 +7,7 @@ __version__ = "0.1.0"
 from .scene import Scene, SceneError, embedded_scenes, load_scene  # noqa: E402
 from .io import open_run  # noqa: E402
 from .generate import simulate  # noqa: E402
+from . import geometry  # noqa: E402
 
 __all__ = ["Scene", "SceneError", "embedded_scenes", "load_scene", "simulate", "open_run",
-           "__version__"]
+           "geometry", "__version__"]

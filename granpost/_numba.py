@@ -17,6 +17,8 @@ Set ``NUMBA_DISABLE_JIT=1`` to run every kernel as plain Python (coverage).
 
 from __future__ import annotations
 
+import os
+
 import numba
 
 FASTMATH = False
@@ -24,6 +26,11 @@ CACHE = True
 NOGIL = True
 ERROR_MODEL = "numpy"
 BOUNDSCHECK = False
+#: the geometry/coarse-graining kernels loop over independent particles in
+#: ``prange`` blocks; the event loop is inherently serial and never uses it.
+#: ``GRANPOST_NUMBA_PARALLEL=0`` compiles them serial (one job per core on a
+#: cluster; numba's own NUMBA_NUM_THREADS limits the threads otherwise).
+PARALLEL = os.environ.get("GRANPOST_NUMBA_PARALLEL", "1") != "0"
 
 
 #: small helpers of the event loop are inlined at numba-IR level: a call would
@@ -37,10 +44,16 @@ def jit_inline(func):
     return jit(func, inline=INLINE_HELPERS)
 
 
+def jit_parallel(func):
+    """Compile a kernel whose outer loop is a ``numba.prange`` over blocks."""
+    return jit(func, parallel=PARALLEL)
+
+
 def jit(func=None, **overrides):
     """Compile ``func`` with the project's numba settings.
 
-    ``overrides`` is for documented exceptions only (none at present).
+    ``overrides`` is for the documented variants above (``inline``,
+    ``parallel``) only.
     """
     options = dict(
         cache=CACHE,

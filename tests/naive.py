@@ -101,3 +101,146 @@ def henderson(phi):
 def carnahan_starling(phi):
     """Carnahan-Starling hard-sphere equation of state p/(nT)."""
     return (1 + phi + phi**2 - phi**3) / (1 - phi) ** 3
+
+
+# --------------------------------------------------------------------------
+# Cell geometry (PHYSICS.md section 2): quadrature of the obvious integrands.
+# --------------------------------------------------------------------------
+_QUAD = dict(epsabs=1e-14, epsrel=1e-13, limit=500)
+
+
+def _quad(f, a, b, points=()):
+    from scipy import integrate
+
+    pts = sorted(p for p in points if a < p < b)
+    return integrate.quad(f, a, b, points=pts or None, **_QUAD)[0]
+
+
+def _chord(c, half, lo, hi):
+    """The part of [c - half, c + half] inside [lo, hi] (may be empty: y1 <= y0)."""
+    return max(lo, c - half), min(hi, c + half)
+
+
+def _kinks(c, R, planes):
+    """Offsets along the integration axis where the circle meets a plane of the other axis."""
+    out = []
+    for p in planes:
+        d = p - c
+        if abs(d) < R:
+            w = math.sqrt(R * R - d * d)
+            out += [-w, w]
+    return out
+
+
+def disc_box(center, R, lo, hi):
+    """(I, K) of a disc and a rectangle: quadrature over x of the clipped chord."""
+    cx, cy = center
+
+    def chord(x):
+        s2 = R * R - (x - cx) ** 2
+        if s2 <= 0:
+            return 0.0, 0.0
+        y0, y1 = _chord(cy, math.sqrt(s2), lo[1], hi[1])
+        return (y0, y1) if y1 > y0 else (0.0, 0.0)
+
+    x0, x1 = max(lo[0], cx - R), min(hi[0], cx + R)
+    if x1 <= x0:
+        return 0.0, np.zeros(2)
+    pts = [cx + k for k in _kinks(cy, R, (lo[1], hi[1]))]
+    I = _quad(lambda x: chord(x)[1] - chord(x)[0], x0, x1, pts)
+    kx = _quad(lambda x: (x - cx) * (chord(x)[1] - chord(x)[0]), x0, x1, pts)
+    ky = _quad(lambda x: 0.5 * ((chord(x)[1] - cy) ** 2 - (chord(x)[0] - cy) ** 2), x0, x1, pts)
+    return I, np.array([kx, ky])
+
+
+def sphere_box(center, R, lo, hi):
+    """(I, K) of a sphere and a box: quadrature over x of the slice's disc_box."""
+    cx, cy, cz = center
+    x0, x1 = max(lo[0], cx - R), min(hi[0], cx + R)
+    if x1 <= x0:
+        return 0.0, np.zeros(3)
+    pts = []
+    for yp in (lo[1], hi[1]):
+        for zp in (lo[2], hi[2]):
+            r2 = (yp - cy) ** 2 + (zp - cz) ** 2
+            if r2 < R * R:
+                pts += [cx - math.sqrt(R * R - r2), cx + math.sqrt(R * R - r2)]
+    pts += [cx + k for k in _kinks(cy, R, (lo[1], hi[1]))]
+    pts += [cx + k for k in _kinks(cz, R, (lo[2], hi[2]))]
+
+    def slab(x):
+        s2 = R * R - (x - cx) ** 2
+        if s2 <= 0:
+            return 0.0, np.zeros(2)
+        return disc_box((cy, cz), math.sqrt(s2), lo[1:], hi[1:])
+
+    I = _quad(lambda x: slab(x)[0], x0, x1, pts)
+    kx = _quad(lambda x: (x - cx) * slab(x)[0], x0, x1, pts)
+    ky = _quad(lambda x: slab(x)[1][0], x0, x1, pts)
+    kz = _quad(lambda x: slab(x)[1][1], x0, x1, pts)
+    return I, np.array([kx, ky, kz])
+
+
+def _arcs(cy, cz, s, lo, hi):
+    """Sub-arcs (psi0, psi1) of the circle (cy + s cos psi, cz + s sin psi) inside the rectangle."""
+    cuts = [0.0, 2 * math.pi]
+    for p in (lo[0], hi[0]):
+        u = (p - cy) / s
+        if abs(u) < 1:
+            a = math.acos(u)
+            cuts += [a, 2 * math.pi - a]
+    for p in (lo[1], hi[1]):
+        u = (p - cz) / s
+        if abs(u) < 1:
+            a = math.asin(u) % (2 * math.pi)
+            cuts += [a, (math.pi - math.asin(u)) % (2 * math.pi)]
+    cuts = sorted(cuts)
+    out = []
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        m = 0.5 * (a + b)
+        y, z = cy + s * math.cos(m), cz + s * math.sin(m)
+        if b > a and lo[0] <= y <= hi[0] and lo[1] <= z <= hi[1]:
+            out.append((a, b))
+    return out
+
+
+def disc_box_normal(center, R, lo, hi):
+    """H of a disc: the arcs inside the rectangle, each integrated exactly (thesis 2.13)."""
+    H = np.zeros(2)
+    for a, b in _arcs(center[0], center[1], R, lo, hi):
+        H += R * np.array([math.sin(b) - math.sin(a), math.cos(a) - math.cos(b)])
+    return H
+
+
+def sphere_box_normal(center, R, lo, hi):
+    """H of a sphere: n dS = (x, s cos psi, s sin psi) dx dpsi (Archimedes), arcs in psi, quadrature in x."""
+    cx, cy, cz = center
+
+    def ring(x, comp):
+        s2 = R * R - x * x
+        if s2 <= 0:
+            return 0.0
+        s = math.sqrt(s2)
+        tot = 0.0
+        for a, b in _arcs(cy, cz, s, lo[1:], hi[1:]):
+            tot += (x * (b - a), s * (math.sin(b) - math.sin(a)), s * (math.cos(a) - math.cos(b)))[comp]
+        return tot
+
+    x0, x1 = max(lo[0] - cx, -R), min(hi[0] - cx, R)
+    if x1 <= x0:
+        return np.zeros(3)
+    pts = []
+    for yp in (lo[1], hi[1]):
+        for zp in (lo[2], hi[2]):
+            r2 = (yp - cy) ** 2 + (zp - cz) ** 2
+            if r2 < R * R:
+                pts += [-math.sqrt(R * R - r2), math.sqrt(R * R - r2)]
+    pts += _kinks(cy, R, (lo[1], hi[1])) + _kinks(cz, R, (lo[2], hi[2]))
+    return np.array([_quad(lambda x: ring(x, q), x0, x1, pts) for q in range(3)])
+
+
+def segment_fraction(a, b, lo, hi, n=1_000_000):
+    """Fraction of a -> b inside the box, by testing n midpoints (error <= 2/n)."""
+    t = (np.arange(n) + 0.5) / n
+    p = np.asarray(a)[None, :] + t[:, None] * (np.asarray(b) - np.asarray(a))[None, :]
+    return float(np.mean(np.all((p >= lo) & (p <= hi), axis=1)))

@@ -1,0 +1,84 @@
+"""Geometry benchmark: exact (particle, cell) integrals against point binning.
+
+10^5 particles placed uniformly in a periodic box (2D discs at phi = 0.5, 3D
+spheres at phi = 0.3, diameter 1); grids 19x19 and 200x200 (2D), 19x19x1 and
+50x50x50 (3D).  For each case, in the same run: ``granpost.geometry.grid_overlaps``
+with the volume only (what the fields need), with volume + normal + moment (what
+the Euler flux and the thesis pressure need), and ``numpy.histogramdd`` of the
+centres on the same grid (the point kernel every other tool uses).  Each timing
+is the median of ``--repeat`` calls after a warm-up call (compilation excluded).
+The goal (issue "geometry"): the exact volume kernel costs at most 3x point
+binning for cells of one diameter or more.
+
+    .venv/bin/python benchmarks/geometry.py [--n 100000] [--repeat 7] [--out benchmarks/results/geometry.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from granpost import geometry as G
+
+CASES = [(2, (19, 19)), (2, (200, 200)), (3, (19, 19, 1)), (3, (50, 50, 50))]
+
+
+def median_time(f, repeat):
+    f()  # warm-up: compilation and first-touch page faults stay out
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        f()
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--n", type=int, default=100_000)
+    ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--out", default="benchmarks/results/geometry.json")
+    args = ap.parse_args()
+    rng = np.random.default_rng(args.seed)
+    rows = []
+    for d, cells in CASES:
+        phi = 0.5 if d == 2 else 0.3
+        L = (args.n * G.particle_volume(0.5, d) / phi) ** (1 / d)
+        pos = rng.uniform(0, L, (args.n, d))
+        grid = G.Grid.from_box((L,) * d, cells, (True,) * d)
+        pairs = len(G.grid_overlaps(pos, 0.5, grid, what="volume"))
+        t_vol = median_time(lambda: G.grid_overlaps(pos, 0.5, grid, what="volume"), args.repeat)
+        t_all = median_time(lambda: G.grid_overlaps(pos, 0.5, grid), args.repeat)
+        t_hist = median_time(lambda: np.histogramdd(pos, bins=cells, range=[(0, L)] * d), args.repeat)
+        rows.append(dict(
+            dimension=d, cells="x".join(map(str, cells)), cell_over_diameter=float(min(L / np.array(cells))),
+            particles=args.n, pairs=pairs, t_volume_s=t_vol, t_all_s=t_all, t_histogramdd_s=t_hist,
+            pairs_per_s_volume=pairs / t_vol, pairs_per_s_all=pairs / t_all,
+            ratio_volume=t_vol / t_hist, ratio_all=t_all / t_hist,
+        ))
+    head = f"{'case':>14} {'cell/D':>7} {'pairs':>8} {'volume /s':>10} {'all /s':>10} {'hist ms':>8} {'vol/hist':>8} {'all/hist':>8}"
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(f"{r['dimension']}D {r['cells']:>11} {r['cell_over_diameter']:7.2f} {r['pairs']:8d} "
+              f"{r['pairs_per_s_volume']:10.3g} {r['pairs_per_s_all']:10.3g} {1e3 * r['t_histogramdd_s']:8.2f} "
+              f"{r['ratio_volume']:8.2f} {r['ratio_all']:8.2f}")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    meta = dict(machine=platform.node(), python=platform.python_version(), numba=numba.__version__,
+                threads=numba.get_num_threads(), numpy=np.__version__, repeat=args.repeat)
+    out.write_text(json.dumps(dict(meta=meta, rows=rows), indent=1))
+    print(f"\nwrote {out}  (numba threads: {meta['threads']}; histogramdd is single-threaded)")
+
+
+if __name__ == "__main__":
+    main()
