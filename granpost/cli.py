@@ -1,4 +1,4 @@
-"""Command line: ``granpost scenes``, ``granpost simulate``, ``granpost info``."""
+"""Command line: ``granpost scenes | simulate | info | coarse-grain``."""
 
 from __future__ import annotations
 
@@ -43,6 +43,29 @@ def _cmd_info(args) -> int:
     return 0
 
 
+def _slice(text: str | None):
+    if not text:
+        return None
+    try:
+        parts = [int(p) if p else None for p in text.split(":")]
+    except ValueError:
+        raise SystemExit(f"granpost: error: --snapshots: expected START:STOP[:STEP], got {text!r}") from None
+    if len(parts) not in (2, 3):
+        raise SystemExit(f"granpost: error: --snapshots: expected START:STOP[:STEP], got {text!r}")
+    return slice(*parts)
+
+
+def _cmd_coarse_grain(args) -> int:
+    from .coarse import coarse_grain_to_netcdf
+
+    out = args.out or f"results/coarse_grain/{__import__('pathlib').Path(args.run).stem}.nc"
+    path = coarse_grain_to_netcdf(args.run, out, args.cells, args.quantities, estimator=args.estimator,
+                                  kernel=args.kernel, snapshots=_slice(args.snapshots), chunk=args.chunk,
+                                  progress=not args.quiet)
+    print(f"wrote {path}")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
         prog="granpost", description="Event-driven granular simulations and coarse-grained fields.")
@@ -66,14 +89,31 @@ def main(argv=None) -> int:
     p.add_argument("run")
     p.set_defaults(func=_cmd_info)
 
+    p = sub.add_parser("coarse-grain", help="coarse-grain a run into a netCDF file of cell fields")
+    p.add_argument("run", help="run file (RUN.h5md)")
+    p.add_argument("--cells", type=int, nargs="+", required=True, metavar="N",
+                   help="cells per axis, e.g. --cells 19 19")
+    p.add_argument("--quantities", default="fields",
+                   help="comma-separated: fields, balance, temperature (default fields)")
+    p.add_argument("--estimator", default="exact", choices=["exact", "euler", "both"],
+                   help="time integrals of the balance terms (default exact)")
+    p.add_argument("--kernel", default="volume", choices=["volume", "point", "both"],
+                   help="how a grain is spread over cells (default volume)")
+    p.add_argument("--snapshots", help="START:STOP[:STEP] of the snapshots (a time chunk, or every k-th)")
+    p.add_argument("--chunk", type=int, default=256, help="snapshots held in memory at a time")
+    p.add_argument("--out", help="netCDF file to write (default results/coarse_grain/RUN.nc)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_coarse_grain)
+
     args = parser.parse_args(argv)
+    from .coarse import CoarseGrainError
     from .engine import EngineError
     from .io import RunFileError
     from .scene import SceneError
 
     try:
         return args.func(args)
-    except (SceneError, EngineError, RunFileError) as exc:
+    except (SceneError, EngineError, RunFileError, CoarseGrainError) as exc:
         print(f"granpost: error: {exc}", file=sys.stderr)
         return 2
 
