@@ -176,68 +176,57 @@ def _source(run, **kw) -> _Source:
 
 
 # ------------------------------------------------------------------- events
+_EVENT_NAMES = ("time", "i", "j", "position_i", "position_j", "velocity_i_before", "velocity_i_after",
+                "velocity_j_before", "velocity_j_after")
+
+
 class _EventReader:
-    """Stream the event log in time order, interval by interval, in chunks."""
+    """The events between two snapshots, read from the log in buffered chunks.
+
+    The run file records, for every snapshot, how many events were logged before
+    it (``/granpost/snapshot_events``), so the events of an interval are an exact
+    index range even when an event falls at exactly a snapshot time.
+    """
 
     def __init__(self, run: Run, n: int, d: int, chunk: int = 1 << 18):
-        self.path, self.total, self.d, self.chunk = run.path, run.n_events, d, chunk
-        self.n = n
+        self.path, self.total, self.n, self.d, self.chunk = run.path, run.n_events, n, d, chunk
+        with h5open(run.path) as f:
+            if "granpost/snapshot_events" not in f:
+                raise EventLogError(f"event log: {run.path} has no /granpost/snapshot_events (written by an "
+                                    "older granpost); simulate it again to coarse-grain its balance terms")
+            self.counts = f["granpost/snapshot_events"][: run.n_snapshots].astype(np.int64)
+        if np.any(np.diff(self.counts) < 0):
+            raise EventLogError("event log: the per-snapshot event counts decrease (corrupt file)")
         self.buf: dict[str, np.ndarray] | None = None
-        self.pos = 0  # next event index to read from the file
-        self.last_time = -math.inf
+        self.b0 = self.b1 = 0
 
-    def _read(self) -> dict[str, np.ndarray] | None:
-        if self.pos >= self.total:
-            return None
-        stop = min(self.pos + self.chunk, self.total)
+    def _load(self, e0: int, e1: int) -> None:
+        lo = max(e0 - 1, 0)  # one event before, to check the order across reads
+        stop = min(self.total, max(e1, e0 + self.chunk))
         with h5open(self.path) as f:
             ev = f["granpost/events"]
-            b = {k: ev[k][self.pos : stop] for k in ("time", "i", "j", "position_i", "position_j",
-                                                    "velocity_i_before", "velocity_i_after",
-                                                    "velocity_j_before", "velocity_j_after")}
+            b = {k: ev[k][lo:stop] for k in _EVENT_NAMES}
         t = b["time"]
-        if t.size and (t[0] < self.last_time or np.any(np.diff(t) < 0)):
-            k = self.pos + (int(np.argmax(np.diff(t) < 0)) + 1 if np.any(np.diff(t) < 0) else 0)
-            raise EventLogError(f"event log: events are out of time order at event {k}")
+        back = np.diff(t) < 0
+        if np.any(back):
+            raise EventLogError(f"event log: events are out of time order at event {lo + int(np.argmax(back)) + 1}")
         bad = (b["i"] < 0) | (b["i"] >= self.n) | (b["j"] >= self.n) | (b["j"] < -2 * self.d)
         if np.any(bad):
-            k = self.pos + int(np.argmax(bad))
-            raise EventLogError(f"event log: event {k} names particle(s) i={b['i'][k - self.pos]}, "
-                                f"j={b['j'][k - self.pos]} outside 0..{self.n - 1} (or no such wall)")
-        self.last_time = float(t[-1])
-        self.pos = stop
-        return b
+            k = int(np.argmax(bad))
+            raise EventLogError(f"event log: event {lo + k} names particle(s) i={b['i'][k]}, j={b['j'][k]} "
+                                f"outside 0..{self.n - 1} (or a wall the box does not have)")
+        self.buf = {k: v[e0 - lo:] for k, v in b.items()}
+        self.b0, self.b1 = e0, stop
 
-    def take(self, t_lo: float, t_hi: float, skip: bool = False) -> dict[str, np.ndarray]:
-        """Events with ``t_lo < time <= t_hi``.
-
-        The engine processes an event at exactly a snapshot time before taking
-        the snapshot, so such an event belongs to the interval that ends there.
-        """
-        parts = []
-        while True:
-            if self.buf is None or self.buf["time"].size == 0:
-                self.buf = self._read()
-                if self.buf is None:
-                    break
-            t = self.buf["time"]
-            start = int(np.searchsorted(t, t_lo, "right"))
-            cut = int(np.searchsorted(t, t_hi, "right"))
-            if not skip and cut > start:
-                parts.append({k: v[start:cut] for k, v in self.buf.items()})
-            if cut < t.size:
-                self.buf = {k: v[cut:] for k, v in self.buf.items()}
-                break
-            self.buf = None
-        if not parts:
-            return {k: np.empty((0,) + (() if k in ("time", "i", "j") else (self.d,)))
-                    for k in ("time", "i", "j", "position_i", "position_j", "velocity_i_before",
-                              "velocity_i_after", "velocity_j_before", "velocity_j_after")}
-        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-
-    @property
-    def exhausted_time(self) -> float:
-        return self.last_time if self.pos >= self.total else math.inf
+    def interval(self, k0: int, k1: int) -> dict[str, np.ndarray]:
+        """Events between snapshots ``k0`` and ``k1``."""
+        e0, e1 = int(self.counts[k0]), int(self.counts[k1])
+        if e1 > self.total:
+            raise EventLogError(f"event log: snapshot {k1} follows {e1} events but the log holds {self.total} "
+                                "(truncated log)")
+        if self.buf is None or e0 < self.b0 or e1 > self.b1:
+            self._load(e0, e1)
+        return {k: v[e0 - self.b0 : e1 - self.b0] for k, v in self.buf.items()}
 
 
 # ------------------------------------------------------------ per snapshot
@@ -788,8 +777,6 @@ def _prepare(
             raise EventLogError(f"event log: the run reports {expected} events but the file holds "
                                 f"{run_obj.n_events} (truncated log)")
         reader = _EventReader(run_obj, src.n, d)
-        if frames[0] > 0:
-            reader.take(-math.inf, src.times[frames[0]], skip=True)
 
     ctx = _Context(src=src, grid=grid, eng=eng, quantities=quantities, sfx_list=sfx_list, acc=acc,
                    reader=reader, frames=frames, mean_mass=mean_mass, skipped=skipped,
@@ -850,15 +837,13 @@ def _chunks(ctx: _Context, chunk: int):
                 for sfx in ctx.sfx_list:
                     ctx.acc.add(fr.f, sfx, ctx.mean_mass)
             if ctx.reader is not None and prev is not None:
-                ev = ctx.reader.take(prev.t, t)
-                if ctx.reader.exhausted_time < t and not src.run.complete:
-                    raise EventLogError(f"event log: ends at t={ctx.reader.exhausted_time:g}, before the snapshot "
-                                        f"at t={t:g} (the run was killed; coarse-grain earlier snapshots)")
+                ev = ctx.reader.interval(prev_k, k)
                 b = eng.interval(prev, fr, ev)
                 for key, val in b.items():
                     bal_series.setdefault(key, []).append(val)
                 ivals.append((prev.t, t))
             prev = fr if ctx.reader is not None else None
+            prev_k = k
             if bar is not None:
                 bar.update(1)
             if len(times) >= chunk:

@@ -162,7 +162,7 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
         eng.wall_impulse[:] = 0.0
         writer = RunWriter(out, sc)
         p, v = eng.state_at(sc.equilibrate)
-        writer.add_snapshot(sc.equilibrate, p, v)
+        writer.add_snapshot(sc.equilibrate, p, v, 0)
         ke_sum = 0.5 * sc.mass * float((v * v).sum())
         k0 = 0
         writer.sync()
@@ -177,7 +177,7 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
             eng.run_until(t_k, log_on=log_on, on_log=writer.add_events, progress=bar)
             eng.tnow[0] = t_k
             p, v = eng.state_at(t_k)
-            writer.add_snapshot(t_k, p, v)
+            writer.add_snapshot(t_k, p, v, writer.events_received + int(eng.log_count[0]))
             ke_sum += 0.5 * sc.mass * float((v * v).sum())
             if k % ck_stride == 0 or k == n_snap - 1:
                 writer.add_events(eng.take_log())

@@ -95,6 +95,7 @@ class RunWriter:
         self._frames: list[tuple[float, np.ndarray, np.ndarray]] = []
         self._stage: list[dict] = []
         self._staged = 0
+        self.events_received = 0 if resume_counts is None else int(resume_counts[1])
         if resume_counts is None:
             self._create()
         else:
@@ -129,6 +130,10 @@ class RunWriter:
         g.attrs["units"] = UNITS_NOTE
         g.attrs["complete"] = False
         g.attrs["wall_ids"] = ", ".join(f"{face}={-(k + 1)}" for k, face in enumerate(FACES[:2 * d]))
+        se = g.create_dataset("snapshot_events", shape=(0,), maxshape=(None,), dtype=np.int64,
+                              chunks=(1024,))
+        se.attrs["long_name"] = "number of events logged before the snapshot"
+        se.attrs["units"] = "1"
         p = g.create_group("particles")
         p.create_dataset("mass", data=np.full(n, sc.mass))
         p.create_dataset("diameter", data=np.full(n, sc.diameter))
@@ -183,9 +188,10 @@ class RunWriter:
             traj = old["particles/trajectory"]
             for k0 in range(0, n_frames, step):
                 k1 = min(n_frames, k0 + step)
-                frames = [(float(t), p[:, :self.d], v[:, :self.d]) for t, p, v in zip(
+                counts = old["granpost/snapshot_events"][k0:k1]
+                frames = [(float(t), p[:, :self.d], v[:, :self.d], int(c)) for t, p, v, c in zip(
                     traj["position/time"][k0:k1], traj["position/value"][k0:k1],
-                    traj["velocity/value"][k0:k1])]
+                    traj["velocity/value"][k0:k1], counts)]
                 self._write_frames(k0, frames)
             self.n_frames = n_frames
             ev = old["granpost/events"]
@@ -204,8 +210,14 @@ class RunWriter:
         self.f = h5py.File(self.path, "r+", libver="latest")
 
     # -- appending (queued to the worker thread)
-    def add_snapshot(self, t: float, pos: np.ndarray, vel: np.ndarray, buffer: int = 64):
-        self._frames.append((t, pos, vel))
+    def add_snapshot(self, t: float, pos: np.ndarray, vel: np.ndarray, n_events: int, buffer: int = 64):
+        """Queue a snapshot; ``n_events`` is the number of events logged before it.
+
+        That count ties the log to the snapshots exactly: the events between
+        snapshots ``k`` and ``k + 1`` are ``snapshot_events[k]:snapshot_events[k+1]``
+        (an event at exactly a snapshot time may fall on either side).
+        """
+        self._frames.append((t, pos, vel, int(n_events)))
         if len(self._frames) >= buffer:
             self._flush_frames()
 
@@ -222,10 +234,11 @@ class RunWriter:
         nt = len(frames)
         n = frames[0][1].shape[0]
         times = np.array([fr[0] for fr in frames])
+        counts = np.array([fr[3] for fr in frames], dtype=np.int64)
         steps = np.arange(k0, k0 + nt, dtype=np.int64)
         pos = np.zeros((nt, n, 3))
         vel = np.zeros((nt, n, 3))
-        for k, (_, p, v) in enumerate(frames):
+        for k, (_, p, v, _c) in enumerate(frames):
             pos[k, :, :d] = p
             vel[k, :, :d] = v
         ke = 0.5 * m * (vel * vel).sum(axis=(1, 2))
@@ -239,6 +252,10 @@ class RunWriter:
                 ds.resize(k0 + nt, axis=0)
                 ds[k0:k0 + nt] = data
                 ds.flush()
+        se = f["granpost/snapshot_events"]
+        se.resize(k0 + nt, axis=0)
+        se[k0:k0 + nt] = counts
+        se.flush()
 
     def add_events(self, buf: dict[str, np.ndarray]):
         """Queue events; they are written in whole, aligned chunks.
@@ -250,6 +267,7 @@ class RunWriter:
         n = len(buf["time"])
         if n == 0:
             return
+        self.events_received += n
         self._stage.append(buf)
         self._staged += n
         if self._staged >= _EVENT_CHUNK:
@@ -372,6 +390,8 @@ class Run:
                 traj = f["particles/trajectory"]
                 self.n_snapshots = min(traj[f"{g}/{n}"].shape[0] for g in ("position", "velocity")
                                        for n in ("time", "value"))
+                if "snapshot_events" in g:
+                    self.n_snapshots = min(self.n_snapshots, g["snapshot_events"].shape[0])
                 self.n_events = min(f[f"granpost/events/{n}"].shape[0] for n in EVENT_FIELDS)
         except OSError as exc:
             raise RunFileError(f"cannot read run file {self.path}: {exc}") from None

@@ -1,0 +1,408 @@
+"""Coarse-grained fields, balance terms and temperatures (PHYSICS.md sections 1-4)."""
+
+from __future__ import annotations
+
+import math
+
+import h5py
+import numpy as np
+import pytest
+import xarray as xr
+
+import granpost
+from granpost import Scene, coarse_grain, coarse_grain_to_netcdf, combine, error_measures
+from granpost.coarse import CoarseGrainError, EventLogError
+
+# the exact estimator's residual is a sum of a few hundred terms of the size of the
+# largest term, each exact to round-off: 1e-10 of that size leaves a wide margin
+EXACT = 1e-10
+
+
+def cells_sum(da):
+    return da.sum([d for d in da.dims if d.startswith("cell_")])
+
+
+@pytest.fixture(scope="module")
+def walls_run(tmp_path_factory):
+    """300 discs between thermal walls (T = 1, 5), periodic in x: wall events and crossings."""
+    path = tmp_path_factory.mktemp("cg") / "walls.h5md"
+    granpost.simulate("thermal-walls-300", path, progress=False,
+                      updates={"time.equilibrate": 10.0, "time.end": 30.0})
+    return granpost.open_run(path)
+
+
+@pytest.fixture(scope="module")
+def gravity_run(tmp_path_factory):
+    doc = dict(name="gravity-2d", dimension=2, box=[12.0, 20.0], periodic=[True, False],
+               particles=dict(count=60, diameter=1.0), restitution=0.9, gravity=1.0,
+               walls=dict(y_low=dict(kind="thermal", temperature=2.0), y_high=dict(kind="hard", restitution=1.0)),
+               initial=dict(kind="random", temperature=2.0, seed=3),
+               time=dict(equilibrate=5.0, end=25.0, snapshot_every=0.2))
+    path = tmp_path_factory.mktemp("cg") / "gravity.h5md"
+    granpost.simulate(Scene.from_dict(doc), path, progress=False)
+    return granpost.open_run(path)
+
+
+@pytest.fixture(scope="module")
+def periodic3d_run(tmp_path_factory):
+    doc = dict(name="periodic-3d-small", dimension=3, box=[6.0, 6.0, 6.0], periodic=[True] * 3,
+               particles=dict(count=60, diameter=1.0), restitution=0.8,
+               initial=dict(kind="random", temperature=1.0, seed=2),
+               time=dict(equilibrate=0.0, end=4.0, snapshot_every=0.1))
+    path = tmp_path_factory.mktemp("cg") / "p3.h5md"
+    granpost.simulate(Scene.from_dict(doc), path, progress=False)
+    return granpost.open_run(path)
+
+
+# ------------------------------------------------------------------- fields
+@pytest.mark.parametrize("cells", [(100, 100), (19, 19), (7, 3), (2, 2)])  # 0.2 to 10 diameters
+def test_total_mass_every_grid_2d(walls_run, cells):
+    ds = coarse_grain(walls_run, cells, "fields", kernel="both", snapshots=slice(0, None, 20))
+    N = walls_run.scene.count
+    np.testing.assert_allclose(cells_sum(ds.mass), N, rtol=1e-12)
+    np.testing.assert_allclose(cells_sum(ds.mass_point), N, rtol=1e-12)
+    np.testing.assert_allclose(cells_sum(ds.number), N, rtol=1e-12)
+    # total momentum and kinetic energy agree between the kernels (same grains, every grain counted)
+    np.testing.assert_allclose(cells_sum(ds.momentum), cells_sum(ds.momentum_point), atol=1e-10)
+    np.testing.assert_allclose(cells_sum(ds.kinetic_energy), cells_sum(ds.kinetic_energy_point), rtol=1e-12)
+    assert "potential_energy" not in ds and "no gravity" in ds.attrs["skipped"]
+
+
+@pytest.mark.parametrize("cells", [(30, 30, 30), (6, 6, 6), (1, 2, 3)])
+def test_total_mass_every_grid_3d(periodic3d_run, cells):
+    ds = coarse_grain(periodic3d_run, cells, "fields", kernel="both", snapshots=slice(0, None, 10))
+    np.testing.assert_allclose(cells_sum(ds.mass), 60, rtol=1e-12)
+    np.testing.assert_allclose(cells_sum(ds.mass_point), 60, rtol=1e-12)
+
+
+def test_centre_of_mass_smooth_across_periodic_wall(tmp_path):
+    # one disc crossing the periodic wall at x = L: the point centre of mass jumps by L,
+    # the volume one moves smoothly (4.5 vs 4.6)
+    doc = dict(name="one-disc", dimension=2, box=[6.0, 6.0], periodic=[True, True],
+               particles=dict(count=1, diameter=1.0), restitution=1.0,
+               initial=dict(kind="explicit", positions=[[5.0, 3.0]], velocities=[[1.0, 0.0]]),
+               time=dict(equilibrate=0.0, end=2.0, snapshot_every=0.05))
+    path = tmp_path / "one.h5md"
+    granpost.simulate(Scene.from_dict(doc), path, progress=False)
+    ds = coarse_grain(path, (6, 6), "fields")
+    x = ds.center_of_mass.sel(component="x").values
+    xp = ds.center_of_mass_point.sel(component="x").values
+    assert np.max(np.abs(np.diff(xp))) > 5.0  # the jump
+    # the volume one moves by V dt between snapshots, except when the disc straddles the wall,
+    # where the part on the far side is counted near x = 0: smooth, |step| <= V dt + L * (dI/V)
+    assert np.max(np.abs(np.diff(x))) < 6.0 * 0.05 * 2
+    # and at every instant it is the mass-weighted mean of the parts where they lie
+    t = ds.time.values
+    xc = 5.0 + t
+    ov = granpost.geometry.overlap_volume
+    V = math.pi / 4
+    expect = [(c * V - 6.0 * ov([c, 3.0], 0.5, [6.0, 0.0], [7.0, 6.0])) / V if c < 6.0  # part beyond L, near 0
+              else ((c - 6.0) * V + 6.0 * ov([c - 6.0, 3.0], 0.5, [-1.0, 0.0], [0.0, 6.0])) / V  # part below 0, near L
+              for c in xc]
+    np.testing.assert_allclose(x, expect, atol=1e-12)
+
+
+# ------------------------------------------------------------------ balance
+def _check_exact(ds, names=("mass", "momentum", "energy"), suffix=""):
+    for name in names:
+        terms = [v for v in ds.data_vars if v.startswith(name + "_") and not v.endswith("_euler")
+                 and not v.endswith("_residual")]
+        scale = max(float(np.abs(ds[v]).max()) for v in terms)
+        res = float(np.abs(ds[f"{name}_residual{suffix}"]).max())
+        assert res <= EXACT * scale, (name, res, scale)
+
+
+@pytest.mark.parametrize("cells", [(60, 60), (19, 19), (3, 2)])
+def test_exact_residuals_walls_and_periodic_crossings(walls_run, cells):
+    # 60 x 60: cells a third of a diameter (a grain spans up to 16 cells)
+    ds = coarse_grain(walls_run, cells, "balance", snapshots=slice(0, 81))
+    _check_exact(ds)
+    assert float(np.abs(ds.momentum_wall).sum()) > 0 and float(np.abs(ds.momentum_collision).sum()) > 0
+    # a sum over all cells of the mass flux vanishes (mass moves between cells only)
+    np.testing.assert_allclose(cells_sum(ds.mass_flux), 0.0, atol=1e-10)
+
+
+def test_exact_residuals_gravity(gravity_run):
+    ds = coarse_grain(gravity_run, (6, 10), "balance", estimator="both")
+    _check_exact(ds)
+    # the impulse of gravity on the whole system is -N m g dt (the quadrature of a constant is exact)
+    tot = cells_sum(ds.momentum_gravity.sel(component="y"))
+    np.testing.assert_allclose(tot, -60 * 1.0 * 0.2, rtol=1e-12)
+    assert "potential_energy" in coarse_grain(gravity_run, (6, 10), "fields", snapshots=slice(0, 2))
+
+
+def test_exact_residuals_3d(periodic3d_run):
+    ds = coarse_grain(periodic3d_run, (5, 5, 5), "balance", estimator="both")
+    _check_exact(ds)
+    assert "momentum_wall" not in ds and "no walls" in ds.attrs["skipped"]
+
+
+def test_euler_residual_shrinks_like_dt(walls_run):
+    # every k-th snapshot: dt = 0.1 ... 0.8.  At these dt a grain has about one to ten
+    # collisions per interval (the regime of the thesis's figs. 4.13, 4.17, 4.20, where
+    # the mean absolute error grows like dt); a log-log slope between 0.8 and 1.5 says
+    # "like dt" rather than constant (0) or smooth-flight (2)
+    dts, ers = [], []
+    for k in (1, 2, 4, 8):
+        ds = coarse_grain(walls_run, (19, 19), "balance", estimator="euler", snapshots=slice(0, None, k))
+        dts.append(0.1 * k)
+        ers.append(float(np.abs(ds.momentum_residual).mean()))
+    slope = np.polyfit(np.log(dts), np.log(ers), 1)[0]
+    assert np.all(np.diff(ers) > 0)
+    assert 0.8 <= slope <= 1.5, (ers, slope)
+
+
+def _explicit(tmp_path, name, pos, vel, box, alpha, dt, end):
+    doc = dict(name=name, dimension=2, box=box, periodic=[True, True],
+               particles=dict(count=len(pos), diameter=1.0), restitution=alpha,
+               initial=dict(kind="explicit", positions=pos, velocities=vel),
+               time=dict(equilibrate=0.0, end=end, snapshot_every=dt))
+    path = tmp_path / f"{name}.h5md"
+    granpost.simulate(Scene.from_dict(doc), path, progress=False)
+    return path
+
+
+def test_thesis_single_disc_crossing(tmp_path):
+    # thesis 2.9.1: a disc entering a cell, d(t) = R - V t; f_rho = d(delta I)/dt = g_rho = delta v.H
+    R, V, dt = 0.5, 1.0, 0.05
+    path = _explicit(tmp_path, "single", [[2.0, 1.5]], [[V, 0.0]], [6.0, 3.0], 1.0, dt, 0.5)
+    ds = coarse_grain(path, (12, 1), ["fields", "balance"], estimator="both")
+    delta = 1.0 / (math.pi * R * R)
+    t = ds.time.values
+    d = R - V * t
+    I2c = R * R * (np.arccos(d / R) - d / R * np.sqrt(1 - (d / R) ** 2))
+    cell = dict(cell_x=5, cell_y=0)  # [2.5, 3.0]
+    np.testing.assert_allclose(ds.mass.isel(**cell), delta * I2c, atol=1e-13)
+    g_rho = 2 * delta * V * np.sqrt(np.clip(V * t * (2 * R - V * t), 0, None))
+    # the Euler flux of an interval is dt * g_rho(t_n)
+    np.testing.assert_allclose(ds.mass_flux_euler.isel(**cell), dt * g_rho[:-1], atol=1e-13)
+    # the exact flux integrates f_rho = g_rho over the interval
+    np.testing.assert_allclose(ds.mass_flux.isel(**cell), np.diff(delta * I2c), atol=1e-13)
+
+
+@pytest.mark.parametrize("alpha", [0.7, 1.0])
+def test_thesis_two_disc_collision(tmp_path, alpha):
+    # thesis 2.9.2-2.9.3, fig. 2.10/2.11: discs with velocities +-V meet when disc 1's centre
+    # is on the wall at x = 4 of cell I = [4, 4 + R]; the interval (t' - dt, t'] holds the
+    # collision.  The contact is put 1e-9 before t' so that it falls inside the interval
+    # whatever the rounding of the contact time (an error of order 1e-9 in I).
+    R, V, dt, eps = 0.5, 1.0, 0.25, 1e-9
+    x1, x2 = 4.0 - V * dt, 5.0 + V * dt - 2 * V * eps
+    path = _explicit(tmp_path, "two", [[x1, 2.0], [x2, 2.0]], [[V, 0.0], [-V, 0.0]], [8.0, 4.0], alpha, dt, 2 * dt)
+    ds = coarse_grain(path, (16, 1), ["balance"]).isel(interval=0, cell_x=8, cell_y=0)
+    delta = 1.0 / (math.pi * R * R)
+    x = V * dt / R
+    acos_term = math.acos(x) - x * math.sqrt(1 - x * x)
+    f_p = -delta * V * R * R * (math.pi * alpha / 2 + acos_term)
+    collision = -delta * V * math.pi * R * R * (alpha + 1) / 2
+    flux = delta * V * R * R * (x * math.sqrt(1 - x * x) + math.asin(x))
+    tol = 1e-7  # the 1e-9 offset times the size of H
+    mx = ds.sel(component="x")
+    assert float(mx.momentum_change) == pytest.approx(f_p, abs=tol)
+    assert float(mx.momentum_collision) == pytest.approx(collision, abs=tol)
+    assert float(mx.momentum_flux) == pytest.approx(flux, abs=tol)
+    assert float(mx.momentum_collision + mx.momentum_flux) == pytest.approx(f_p, abs=tol)  # g_p = f_p
+    f_E = delta * V * V * R * R / 2 * (math.pi * alpha**2 / 2 - math.acos(x) + x * math.sqrt(1 - x * x))
+    assert float(ds.energy_change) == pytest.approx(f_E, abs=tol)
+    assert float(ds.energy_collision) == pytest.approx(delta * (alpha**2 - 1) * V * V / 2 * math.pi * R * R / 2, abs=tol)
+    assert float(ds.energy_collision + ds.energy_flux) == pytest.approx(f_E, abs=tol)  # g_E = f_E
+
+
+# -------------------------------------------------------------- temperature
+def test_T2_equals_wall_temperature_in_the_bulk(tmp_path):
+    # elastic gas between two thermal walls at T = 1: equilibrium at T everywhere
+    path = tmp_path / "eq.h5md"
+    granpost.simulate("thermal-walls-300-equal-elastic", path, progress=False,
+                      updates={"time.equilibrate": 50.0, "time.end": 250.0, "time.snapshot_every": 0.5})
+    # statistical error from 8 independent time blocks of 25 time units (the velocity
+    # correlation time is below one time unit at this density)
+    blocks = [coarse_grain(path, (5, 5), "temperature", snapshots=slice(50 * b, 50 * (b + 1))) for b in range(8)]
+    bulk = dict(cell_y=slice(1, 4))  # away from the Knudsen layers at the walls
+    per_block = np.array([float(b.T2.isel(**bulk).mean()) for b in blocks])
+    mean, err = per_block.mean(), per_block.std(ddof=1) / math.sqrt(len(per_block))
+    assert abs(mean - 1.0) < 3 * err + 1e-3, (mean, err)
+    whole = coarse_grain(path, (5, 5), "temperature")
+    assert not np.any(np.isnan(whole.T2)) and not np.any(np.isnan(whole.T1))
+    assert whole.T2.attrs["units"] and whole.T2.attrs["long_name"]
+
+
+def test_temperature_of_empty_instants(tmp_path):
+    # a single disc: its cell is empty most of the time; empty instants add nothing
+    path = _explicit(tmp_path, "lone", [[1.0, 1.0]], [[1.0, 0.5]], [6.0, 6.0], 1.0, 0.1, 20.0)
+    ds = coarse_grain(path, (3, 3), "temperature", kernel="both")
+    for v in ("T1", "T2", "T1_point", "T2_point"):
+        assert not np.any(np.isnan(ds[v].values[ds.temperature_samples.values > 0]))
+    # one grain: no fluctuation about its own cell mean
+    np.testing.assert_allclose(ds.T1_point.where(ds.temperature_samples_point > 0), 0.0, atol=1e-12)
+
+
+# ------------------------------------------------------------ chunks / output
+def test_time_chunks_combine_to_the_whole(walls_run):
+    q = "fields,balance,temperature"
+    whole = coarse_grain(walls_run, (7, 7), q, estimator="both", kernel="both")
+    parts = [coarse_grain(walls_run, (7, 7), q, estimator="both", kernel="both", snapshots=slice(a, b))
+             for a, b in ((0, 71), (70, 150), (149, 201))]
+    joined = combine(parts)
+    assert set(joined.data_vars) == set(whole.data_vars)
+    for v in whole.data_vars:
+        np.testing.assert_allclose(joined[v].values, whole[v].values, rtol=1e-12, atol=1e-12, err_msg=v)
+
+
+def test_netcdf_streaming_matches_memory(walls_run, tmp_path):
+    q = ["fields", "balance", "temperature"]
+    ds = coarse_grain(walls_run, (9, 9), q, snapshots=slice(0, 60))
+    out = coarse_grain_to_netcdf(walls_run, tmp_path / "f.nc", (9, 9), q, snapshots=slice(0, 60), chunk=7)
+    with xr.open_dataset(out) as f:
+        assert set(f.data_vars) == set(ds.data_vars)
+        for v in ds.data_vars:
+            np.testing.assert_array_equal(f[v].values, ds[v].values, err_msg=v)
+            assert f[v].attrs.get("units") and f[v].attrs.get("long_name"), v
+        assert f.attrs["estimator"] == "exact" and f.attrs["granpost_version"] == granpost.__version__
+        assert f.cell_x.attrs["bounds"] == "cell_x_bounds"
+        assert f.mass.encoding.get("zlib")
+    assert [p.name for p in tmp_path.iterdir()] == ["f.nc"]
+
+
+def test_cli_coarse_grain(walls_run, tmp_path, capsys):
+    from granpost.cli import main
+
+    out = tmp_path / "c.nc"
+    rc = main(["coarse-grain", str(walls_run.path), "--cells", "4", "4", "--quantities", "fields,temperature",
+               "--snapshots", "0:30", "--out", str(out), "--quiet"])
+    assert rc == 0 and out.exists()
+    assert main(["coarse-grain", str(walls_run.path), "--cells", "4", "--out", str(out), "--quiet"]) == 2
+    assert "give 2 counts" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------- MDAnalysis
+def _write_lammps_dump(path, run, frames, with_velocities=True):
+    s = run.snapshots
+    L = run.scene.box
+    with open(path, "w") as fh:
+        for k in frames:
+            pos = s.position[k].values
+            vel = s.velocity[k].values
+            fh.write(f"ITEM: TIMESTEP\n{k}\nITEM: NUMBER OF ATOMS\n{pos.shape[0]}\n")
+            fh.write(f"ITEM: BOX BOUNDS pp ff pp\n0 {L[0]}\n0 {L[1]}\n-0.5 0.5\n")
+            cols = "id type x y z" + (" vx vy vz" if with_velocities else "")
+            fh.write(f"ITEM: ATOMS {cols}\n")
+            for i in range(pos.shape[0]):
+                row = f"{i + 1} 1 {pos[i, 0]:.9f} {pos[i, 1]:.9f} 0.0"
+                if with_velocities:
+                    row += f" {vel[i, 0]:.9f} {vel[i, 1]:.9f} 0.0"
+                fh.write(row + "\n")
+
+
+def test_mdanalysis_lammps_dump_gives_the_same_fields(walls_run, tmp_path):
+    import MDAnalysis as mda
+
+    dump = tmp_path / "d.lammpstrj"
+    frames = [0, 5, 10, 15]
+    _write_lammps_dump(dump, walls_run, frames)
+    u = mda.Universe(str(dump), format="LAMMPSDUMP", dt=1.0)
+    ds_u = coarse_grain(u, (19, 19), "fields", dimension=2, diameter=1.0, mass=1.0,
+                        periodic=(True, False), box=walls_run.scene.box, kernel="both")
+    ds_r = coarse_grain(walls_run, (19, 19), "fields", kernel="both").isel(time=frames)
+    # MDAnalysis holds positions in float32: 1e-6 in a coordinate of 20 moves I by
+    # at most |H| 1e-6 ~ 1e-6 and the mass of a cell (delta = 4/pi) by ~2e-6
+    for v in ("mass", "number", "kinetic_energy", "mass_point"):
+        np.testing.assert_allclose(ds_u[v].values, ds_r[v].values, atol=2e-5, err_msg=v)
+
+
+def test_universe_without_velocities_or_balance(walls_run, tmp_path):
+    import MDAnalysis as mda
+
+    dump = tmp_path / "nov.lammpstrj"
+    _write_lammps_dump(dump, walls_run, [0, 1], with_velocities=False)
+    u = mda.Universe(str(dump), format="LAMMPSDUMP")
+    with pytest.raises(CoarseGrainError, match="run: the trajectory has no velocities"):
+        coarse_grain(u, (4, 4), "fields", dimension=2, diameter=1.0)
+    dump2 = tmp_path / "v.lammpstrj"
+    _write_lammps_dump(dump2, walls_run, [0, 1])
+    u2 = mda.Universe(str(dump2), format="LAMMPSDUMP")
+    with pytest.raises(CoarseGrainError, match="'balance' needs the event log"):
+        coarse_grain(u2, (4, 4), "balance", dimension=2, diameter=1.0)
+
+
+# ---------------------------------------------------------------- bad input
+@pytest.mark.parametrize("cells,match", [
+    ((19,), "cells: the run is 2-D, so give 2 counts"),
+    ((19, 19, 4), "give 2 counts"),
+    ((0, 5), "cells: axis x needs at least one cell"),
+    ((5, -1), "cells: axis y needs at least one cell"),
+])
+def test_bad_grid(walls_run, cells, match):
+    with pytest.raises(CoarseGrainError, match=match):
+        coarse_grain(walls_run, cells)
+
+
+def test_bad_options(walls_run):
+    with pytest.raises(CoarseGrainError, match="quantities: unknown quantity 'presure'"):
+        coarse_grain(walls_run, (4, 4), ["fields", "presure"])
+    with pytest.raises(CoarseGrainError, match="estimator: must be one of"):
+        coarse_grain(walls_run, (4, 4), "balance", estimator="rk4")
+    with pytest.raises(CoarseGrainError, match="kernel: must be one of"):
+        coarse_grain(walls_run, (4, 4), kernel="gauss")
+    with pytest.raises(CoarseGrainError, match="snapshots: selects no snapshot"):
+        coarse_grain(walls_run, (4, 4), snapshots=slice(500, 600))
+
+
+def _broken_copy(run, tmp_path, how):
+    import shutil
+
+    path = tmp_path / f"{how}.h5md"
+    shutil.copy(run.path, path)
+    with h5py.File(path, "r+") as f:
+        ev = f["granpost/events"]
+        if how == "truncated":
+            n = ev["time"].shape[0]
+            for k in ev:
+                ev[k].resize(n // 2, axis=0)
+        elif how == "order":
+            t = ev["time"][:1000]
+            t[500], t[501] = t[501], t[500] + 1.0
+            ev["time"][:1000] = t
+        elif how == "index":
+            i = ev["i"][:10]
+            i[3] = 10_000
+            ev["i"][:10] = i
+        elif how == "velocity":
+            v = ev["velocity_i_before"][:10]
+            v[4] += 0.5
+            ev["velocity_i_before"][:10] = v
+    return path
+
+
+@pytest.mark.parametrize("how,match", [
+    ("truncated", "truncated log"),
+    ("order", "out of time order at event"),
+    ("index", "event 3 names particle"),
+    ("velocity", "velocity before the event differs"),
+])
+def test_bad_event_log_leaves_no_file(walls_run, tmp_path, how, match):
+    path = _broken_copy(walls_run, tmp_path, how)
+    out = tmp_path / "out" / "f.nc"
+    with pytest.raises(EventLogError, match=match):
+        coarse_grain_to_netcdf(path, out, (5, 5), "fields,balance", chunk=4)
+    assert not out.exists() and list(out.parent.iterdir()) == []
+
+
+def test_balance_needs_the_log(tmp_path):
+    path = tmp_path / "nolog.h5md"
+    granpost.simulate("periodic-elastic-2d", path, progress=False,
+                      updates={"time.end": 1.0, "time.equilibrate": 0.0, "log_events": False})
+    with pytest.raises(CoarseGrainError, match="log_events: false"):
+        coarse_grain(path, (4, 4), "balance")
+
+
+def test_error_measures():
+    a = xr.DataArray(np.array([[1.0, -2.0], [3.0, 4.0]]), dims=("interval", "cell_x"), attrs={"units": "u"})
+    b = a + xr.DataArray(np.array([[0.5, 0.5], [-0.5, 0.5]]), dims=("interval", "cell_x"))
+    e = error_measures(a, b)
+    np.testing.assert_allclose(e.Er, [0.5, 0.5])
+    np.testing.assert_allclose(e.ECM, [0.5, 0.5])
+    # |a| - |b|: (1 - 1.5, 3 - 2.5) and (2 - 1.5, 4 - 4.5)
+    np.testing.assert_allclose(e.Er2, [0.0, 0.0])
+    assert float(e.Er_mean) == 0.5 and e.Er.attrs["units"] == "u"
+    with pytest.raises(CoarseGrainError, match="dim: both series need"):
+        error_measures(a, b, dim="time")
