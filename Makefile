@@ -27,6 +27,7 @@ test-all: $(STAMP)  ## every test, slow ones included
 bench: $(STAMP)  ## benchmarks (tables printed, JSON under benchmarks/results/)
 	$(BIN)/python benchmarks/generator.py
 	$(BIN)/python benchmarks/geometry.py
+	$(BIN)/python benchmarks/coarse_grain.py
 
 clean:
 	rm -rf $(VENV) results .pytest_cache

@@ -213,14 +213,17 @@ def test_T2_equals_wall_temperature_in_the_bulk(tmp_path):
     # elastic gas between two thermal walls at T = 1: equilibrium at T everywhere
     path = tmp_path / "eq.h5md"
     granpost.simulate("thermal-walls-300-equal-elastic", path, progress=False,
-                      updates={"time.equilibrate": 50.0, "time.end": 250.0, "time.snapshot_every": 0.5})
-    # statistical error from 8 independent time blocks of 25 time units (the velocity
-    # correlation time is below one time unit at this density)
-    blocks = [coarse_grain(path, (5, 5), "temperature", snapshots=slice(50 * b, 50 * (b + 1))) for b in range(8)]
+                      updates={"time.equilibrate": 50.0, "time.end": 450.0, "time.snapshot_every": 0.5,
+                               "log_events": False})
+    # statistical error from 8 blocks of 50 time units: the total kinetic energy (exchanged
+    # with the walls) has an autocorrelation of 0.9 at 0.5, 0.1 at 10 and 0.05 at 40 time
+    # units (measured on a 2000-unit run), so 50-unit blocks are close to independent
+    blocks = [coarse_grain(path, (5, 5), "temperature", snapshots=slice(100 * b, 100 * (b + 1) + 1))
+              for b in range(8)]
     bulk = dict(cell_y=slice(1, 4))  # away from the Knudsen layers at the walls
     per_block = np.array([float(b.T2.isel(**bulk).mean()) for b in blocks])
     mean, err = per_block.mean(), per_block.std(ddof=1) / math.sqrt(len(per_block))
-    assert abs(mean - 1.0) < 3 * err + 1e-3, (mean, err)
+    assert abs(mean - 1.0) < 3 * err, (mean, err)
     whole = coarse_grain(path, (5, 5), "temperature")
     assert not np.any(np.isnan(whole.T2)) and not np.any(np.isnan(whole.T1))
     assert whole.T2.attrs["units"] and whole.T2.attrs["long_name"]
