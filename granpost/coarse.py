@@ -279,7 +279,7 @@ class _Engine:
             what = ["volume"]
             if self.euler:
                 what.append("normal")
-            if self.gravity and "fields" in self.q:
+            if self.gravity and ("fields" in self.q or self.exact):
                 what.append("moment")
             ov = grid_overlaps(pos, src.radius, self.grid, what=what)
             p = ov.particle
@@ -292,7 +292,7 @@ class _Engine:
             nw = ov.volume / src.volume[p]
             f["number"] = bc(nw)
             f["nv"] = np.stack([bc(nw * v[:, a]) for a in range(d)], -1)
-            if self.gravity and "fields" in self.q:
+            if self.gravity and ("fields" in self.q or self.exact):
                 z = pos[p, d - 1]
                 f["potential_energy"] = self.gravity * bc(self.delta[p] * (z * ov.volume + ov.moment[:, d - 1]))
             if self.euler:
@@ -382,9 +382,12 @@ class _Engine:
         return out
 
     def _residuals(self, out, suffix):
-        for name in ("mass", "momentum", "energy"):
+        names = ("mass", "momentum", "energy") + (("potential_energy",) if "potential_energy_change" in out and not suffix else ())
+        for name in names:
             r = out[f"{name}_change"] - out[f"{name}_flux{suffix}"]
-            if name != "mass":
+            if name == "potential_energy":
+                r = r - out["potential_energy_gravity"]
+            elif name != "mass":
                 r = r - out[f"{name}_collision"]
                 if f"{name}_wall" in out:
                     r = r - out[f"{name}_wall"]
@@ -439,6 +442,13 @@ class _Engine:
             gp[:, d - 1] = -g * Q
             out["momentum_gravity"] = gp
             out["energy_gravity"] = -g * Qz
+            # potential energy U_c = g Σ δ (z I + K_z) depends on positions only, which are
+            # continuous: the segment sum of [U] telescopes to ΔU, and the exchange with
+            # the kinetic energy is +g ∫ Σ δ v_z I dt
+            dU = B.f["potential_energy"] - A.f["potential_energy"]
+            out["potential_energy_change"] = dU
+            out["potential_energy_gravity"] = g * Qz
+            out["potential_energy_flux"] = dU - g * Qz
         out["mass_flux"], out["momentum_flux"], out["energy_flux"] = flux_M, flux_P, flux_K
 
     def _gravity_quadrature(self, A, B, rows, prev_t, prev_r, prev_v):
@@ -637,6 +647,10 @@ _BAL_META = {
     "energy_wall": ("kinetic energy given by wall events in the cell", U_EN),
     "energy_gravity": ("work of gravity on the cell's content", U_EN),
     "energy_residual": ("kinetic energy change minus the sum of the terms", U_EN),
+    "potential_energy_change": ("change of the cell potential energy over the interval", U_EN),
+    "potential_energy_flux": ("potential energy advected into the cell", U_EN),
+    "potential_energy_gravity": ("kinetic energy turned into potential energy in the cell", U_EN),
+    "potential_energy_residual": ("potential energy change minus the sum of the terms", U_EN),
 }
 
 
@@ -903,8 +917,8 @@ def _final(ctx: _Context) -> xr.Dataset:
             skipped.append("momentum_wall, energy_wall: the box has no walls")
         if not src.gravity:
             skipped.append("momentum_gravity, energy_gravity: the scene has no gravity")
-        skipped.append("potential-energy balance: not computed (kinetic energy balance only, with the "
-                       "gravity exchange term)")
+        if src.gravity and ctx.estimator == "euler":
+            skipped.append("potential_energy_*: the potential-energy balance needs the exact estimator")
     if "fields" in ctx.quantities and not src.gravity:
         skipped.append("potential_energy: the scene has no gravity")
     frames = ctx.frames

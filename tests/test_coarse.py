@@ -128,6 +128,12 @@ def test_exact_residuals_gravity(gravity_run):
     # the impulse of gravity on the whole system is -N m g dt (the quadrature of a constant is exact)
     tot = cells_sum(ds.momentum_gravity.sel(component="y"))
     np.testing.assert_allclose(tot, -60 * 1.0 * 0.2, rtol=1e-12)
+    # K and U separately (thesis 6.26): what gravity takes from K it gives to U, cell by cell
+    _check_exact(ds, names=("potential_energy",))
+    np.testing.assert_allclose(ds.potential_energy_gravity, -ds.energy_gravity, rtol=0, atol=1e-14)
+    # the system's total energy changes only at the walls and in the (inelastic) collisions
+    dE = cells_sum(ds.energy_change + ds.potential_energy_change)
+    np.testing.assert_allclose(dE, cells_sum(ds.energy_wall + ds.energy_collision), atol=1e-10)
     assert "potential_energy" in coarse_grain(gravity_run, (6, 10), "fields", snapshots=slice(0, 2))
 
 
