@@ -38,10 +38,11 @@ import numpy as np
 import xarray as xr
 
 from . import __version__
+from . import stress as _st
 from .geometry import Grid, grid_overlaps, particle_volume
 from .io import Run, RunFileError, h5open, open_run
 
-QUANTITIES = ("fields", "balance", "temperature")
+QUANTITIES = ("fields", "balance", "temperature", "pressure", "heat_flux", "viscosity")
 ESTIMATORS = ("exact", "euler", "both")
 KERNELS = ("volume", "point", "both")
 AXES = "xyz"
@@ -265,6 +266,11 @@ class _Engine:
         self.point_kernel = kernel in ("point", "both")
         self.euler = "balance" in self.q and estimator in ("euler", "both")
         self.exact = "balance" in self.q and estimator in ("exact", "both")
+        self.pressure = "pressure" in self.q
+        self.heat = "heat_flux" in self.q
+        self.collisional = (self.pressure or self.heat) and src.run is not None and src.run.scene.log_events
+        self.eta_box = "viscosity" in self.q and all(src.periodic) and self.collisional
+        self.volume_kernel = self.volume_kernel or self.pressure or self.heat
         self.gravity = src.gravity
         self.nc = grid.n_cells
         self.delta = src.density
@@ -302,6 +308,16 @@ class _Engine:
                 f["flux_energy"] = bc(self.delta[p] * 0.5 * np.einsum("ka,ka->k", v, v) * vh)
                 if self.gravity:
                     f["vz_mass"] = bc(w * v[:, d - 1])
+        if (self.pressure or self.heat) and ov is not None:
+            Pk, Qk, _ = _st.kinetic(ov, vel, self.delta, src.volume, nc, d)
+            f["pressure_kinetic"] = Pk
+            f["heat_flux_kinetic"] = Qk
+            vv = vel[ov.particle]
+            ww = self.delta[ov.particle] * ov.volume
+            f["_lab_flux"] = _st._bincount_tensor(ov.cell, vv, vv, ww, nc)
+            e = 0.5 * np.einsum("ka,ka->k", vv, vv)
+            f["_lab_energy_flux"] = np.stack([np.bincount(ov.cell, weights=ww * e * vv[:, a], minlength=nc)
+                                              for a in range(d)], -1)
         if self.point_kernel:
             idx = np.floor((pos - np.asarray(self.grid.lo)) / self.grid.spacing).astype(np.int64)
             for ax in range(d):
@@ -332,6 +348,84 @@ class _Engine:
 
     # balance over one interval ----------------------------------------------
     def interval(self, A: _Frame, B: _Frame, ev: dict) -> dict:
+        rows = _participants(ev, self.d, self.src)
+        out = self._balance(A, B, rows) if "balance" in self.q else {}
+        if self.pressure or self.heat:
+            out.update(self._stress(A, B, ev, rows))
+        return out
+
+    def _stress(self, A, B, ev, rows) -> dict:
+        src, d, nc, grid = self.src, self.d, self.nc, self.grid
+        dt = B.t - A.t
+        Ac = grid.cell_volume
+        out = {}
+        if self.collisional:
+            coll = _st.pair_collisions(ev, d, src.box, src.periodic, src.mass)
+            want = set()
+            ov = None
+            if self.pressure:
+                want |= {"thesis", "ik", "ik_volume"}
+                if rows["particle"].size:
+                    ov = grid_overlaps(rows["position"], src.radius[rows["particle"]], grid, what="moment")
+            if self.heat:
+                want.add("heat")
+            col = _st.collisional(coll, rows, ov, src, grid, A.f, want)
+            if self.pressure:
+                for name in ("thesis", "ik", "ik_volume"):
+                    out[f"pressure_collisional_{name}"] = col[name] / (Ac * dt)
+                    out[f"pressure_collisional_{name}_elastic"] = col[name + "_elastic"] / (Ac * dt)
+                    out[f"pressure_collisional_{name}_inelastic"] = (col[name] - col[name + "_elastic"]) / (Ac * dt)
+                # the elastic/inelastic split of the collision terms of the balances
+                # (B.9/B.10, B.14/B.15): what an elastic collision would have given each grain
+                mP = np.zeros((nc, d))
+                mK = np.zeros(nc)
+                if ov is not None and len(ov):
+                    k = ov.particle
+                    pair = rows["wall"][k] == 0
+                    a = rows["particle"][k][pair]
+                    w = self.delta[a] * ov.volume[pair]
+                    dv_el = rows["dv_el"][k][pair]
+                    vb = rows["vb"][k][pair]
+                    ke_el = 0.5 * (np.einsum("ka,ka->k", vb + dv_el, vb + dv_el) - np.einsum("ka,ka->k", vb, vb))
+                    for ax in range(d):
+                        mP[:, ax] = np.bincount(ov.cell[pair], weights=w * dv_el[:, ax], minlength=nc)
+                    mK = np.bincount(ov.cell[pair], weights=w * ke_el, minlength=nc)
+                    dv = (rows["va"] - rows["vb"])[k][pair]
+                    dk = 0.5 * (np.einsum("ka,ka->k", rows["va"][k][pair], rows["va"][k][pair])
+                                - np.einsum("ka,ka->k", vb, vb))
+                    mP_all = np.stack([np.bincount(ov.cell[pair], weights=w * dv[:, ax], minlength=nc)
+                                       for ax in range(d)], -1)
+                    mK_all = np.bincount(ov.cell[pair], weights=w * dk, minlength=nc)
+                else:
+                    mP_all, mK_all = mP.copy(), mK.copy()
+                out["momentum_collision_elastic"] = mP
+                out["momentum_collision_inelastic"] = mP_all - mP
+                out["energy_collision_elastic"] = mK
+                out["energy_collision_inelastic"] = mK_all - mK
+                if src.walls:
+                    for face, arr in _st.wall_pressure(rows, src, grid, src.mass, dt).items():
+                        out[f"pressure_wall_{face}"] = arr
+            if self.heat:
+                out["heat_flux_collisional"] = col["heat_ik"] / (Ac * dt)
+            if self.eta_box:
+                prev_v, prev_t, prev_r, lv, lt, lr = _chain(A, B, rows, src, self.gravity)
+                S = _st.flight_stress(A, B, rows, lt, lv, prev_t, prev_v, src.mass, self.gravity, d)
+                S += np.einsum("ka,kb->ab", coll["dpi"], coll["rij"])
+                out["box_stress_integral"] = S
+                out["box_collisions"] = np.array(float(coll["i"].shape[0]))
+        if self.pressure:
+            out["pressure_kinetic_mean"] = 0.5 * (A.f["pressure_kinetic"] + B.f["pressure_kinetic"]) / Ac
+        if self.pressure or self.heat:
+            out["momentum_flux_kinetic"] = 0.5 * (A.f["_lab_flux"] + B.f["_lab_flux"]) / Ac
+            out["mass_density_mean"] = 0.5 * (A.f["mass"] + B.f["mass"]) / Ac
+            out["momentum_density_mean"] = 0.5 * (A.f["momentum"] + B.f["momentum"]) / Ac
+        if self.heat:
+            out["heat_flux_kinetic_mean"] = 0.5 * (A.f["heat_flux_kinetic"] + B.f["heat_flux_kinetic"]) / Ac
+            out["energy_flux_kinetic"] = 0.5 * (A.f["_lab_energy_flux"] + B.f["_lab_energy_flux"]) / Ac
+            out["kinetic_energy_density_mean"] = 0.5 * (A.f["ke_comp"].sum(-1) + B.f["ke_comp"].sum(-1)) / Ac
+        return out
+
+    def _balance(self, A: _Frame, B: _Frame, rows) -> dict:
         src, d, nc, g = self.src, self.d, self.nc, self.gravity
         dt = B.t - A.t
         out: dict[str, np.ndarray] = {}
@@ -342,7 +436,6 @@ class _Engine:
         out["momentum_change"] = fb["momentum"] - fa["momentum"]
         out["energy_change"] = KB - KA
 
-        rows = _participants(ev, d)
         zero_v = np.zeros((nc, d))
         C_P, C_K, F_P, F_K = zero_v.copy(), np.zeros(nc), zero_v.copy(), np.zeros(nc)
         if rows["particle"].size:
@@ -493,21 +586,32 @@ def _ez(d):
     return e
 
 
-def _participants(ev: dict, d: int) -> dict:
-    """One row per particle taking part in an event, sorted by (particle, time)."""
+def _participants(ev: dict, d: int, src=None) -> dict:
+    """One row per particle taking part in an event, sorted by (particle, time).
+
+    ``dv_el``: the velocity change an elastic collision would have given the grain
+    (``2μ ((v_j - v_i)·e) e / m``; zero for wall events).
+    """
     t, i, j = ev["time"], ev["i"].astype(np.int64), ev["j"].astype(np.int64)
     pair = j >= 0
+    dvi_el = np.zeros((t.size, d))
+    dvj_el = np.zeros((int(pair.sum()), d))
+    if src is not None and np.any(pair):
+        c = _st.pair_collisions(ev, d, src.box, src.periodic, src.mass)
+        dvi_el[pair] = c["dpi_el"] / src.mass[c["i"]][:, None]
+        dvj_el = -c["dpi_el"] / src.mass[c["j"]][:, None]
     time = np.concatenate([t, t[pair]])
     particle = np.concatenate([i, j[pair]])
     position = np.concatenate([ev["position_i"], ev["position_j"][pair]]).reshape(-1, d)
     vb = np.concatenate([ev["velocity_i_before"], ev["velocity_j_before"][pair]]).reshape(-1, d)
     va = np.concatenate([ev["velocity_i_after"], ev["velocity_j_after"][pair]]).reshape(-1, d)
     wall = np.concatenate([np.where(pair, 0, -j), np.zeros(int(pair.sum()), np.int64)])
+    dv_el = np.concatenate([dvi_el, dvj_el]).reshape(-1, d)
     # ties in time (a grain in two collisions at one instant) keep the log's order
     seq = np.concatenate([np.arange(t.size), np.nonzero(pair)[0]])
     order = np.lexsort((seq, time, particle))
     return dict(time=time[order], particle=particle[order], position=position[order],
-                vb=vb[order], va=va[order], wall=wall[order])
+                vb=vb[order], va=va[order], wall=wall[order], dv_el=dv_el[order])
 
 
 def _min_image(dx, box, periodic):
@@ -620,8 +724,40 @@ def _coords(grid: Grid, d: int) -> dict:
         coords[f"{name}_bounds"] = ((name, "bound"), np.stack([e[:-1], e[1:]], -1),
                                     {"units": U_LEN, "long_name": f"cell bounds, {AXES[ax]}"})
     coords["component"] = ("component", list(AXES[:d]), {"long_name": "vector component"})
+    coords["component2"] = ("component2", list(AXES[:d]), {"long_name": "second tensor index"})
     return coords
 
+
+_COMP_DIMS = {0: (), 1: ("component",), 2: ("component", "component2")}
+U_P = "grain_mass diameter-{d2} time-2"  # pressure: force per length (2D) / area (3D); d filled in
+U_Q = "grain_mass time-3"  # heat flux density in 2D: energy per time per length
+
+_STRESS_META = {
+    "pressure_collisional_thesis": ("collisional pressure tensor, thesis definition (3.10/6.39, first moment K)", "P"),
+    "pressure_collisional_ik": ("collisional pressure tensor, line-of-centres (Irving-Kirkwood) segments", "P"),
+    "pressure_collisional_ik_volume": ("collisional pressure tensor, line-of-centres with the Heaviside kernel", "P"),
+    "pressure_kinetic_mean": ("kinetic pressure tensor (3.16, about the instantaneous cell mean), mean of the "
+                              "interval's two snapshots", "P"),
+    "momentum_flux_kinetic": ("kinetic momentum flux density Σ δ v v I / A_c (lab frame), mean of the interval's "
+                              "two snapshots", "P"),
+    "energy_flux_kinetic": ("kinetic energy flux density Σ δ (v²/2) v I / A_c (lab frame), mean of the "
+                            "interval's two snapshots", "Q"),
+    "kinetic_energy_density_mean": ("kinetic energy density of the cell, mean of the interval's two snapshots",
+                                    "grain_mass diameter-d (d the dimension) diameter2 time-2"),
+    "mass_density_mean": ("mass density of the cell, mean of the interval's two snapshots", "grain_mass diameter-d (d the dimension)"),
+    "momentum_density_mean": ("momentum density of the cell, mean of the interval's two snapshots",
+                              "grain_mass diameter-d diameter time-1"),
+    "heat_flux_collisional": ("collisional heat flux density, line-of-centres segments", "Q"),
+    "heat_flux_kinetic_mean": ("kinetic heat flux density, mean of the interval's two snapshots", "Q"),
+    "momentum_collision_elastic": ("momentum given by pair collisions had they been elastic (B.5, B.12)", U_MOM),
+    "momentum_collision_inelastic": ("inelastic part of the collision momentum (B.6, B.13)", U_MOM),
+    "energy_collision_elastic": ("kinetic energy exchanged by pair collisions had they been elastic (B.9, B.14)", U_EN),
+    "energy_collision_inelastic": ("local energy sink: inelastic part of the collision energy (B.10, B.15)", U_EN),
+}
+for _name in ("thesis", "ik", "ik_volume"):
+    for _part, _what in (("elastic", "elastic part (B.5, B.16)"), ("inelastic", "inelastic part (B.6, B.17)")):
+        _STRESS_META[f"pressure_collisional_{_name}_{_part}"] = (
+            _STRESS_META[f"pressure_collisional_{_name}"][0] + ", " + _what, "P")
 
 _FIELD_META = {
     "mass": ("mass in the cell", U_MASS),
@@ -630,6 +766,8 @@ _FIELD_META = {
     "potential_energy": ("gravitational potential energy in the cell", U_EN),
     "number": ("number of grains in the cell (sum of I/V)", "1"),
     "velocity": ("cell mean velocity (number weighted, eq. 2.35; 0 in an empty cell)", U_VEL),
+    "pressure_kinetic": ("kinetic pressure tensor (3.16/6.40): Σ δ C C I / A_c", "P"),
+    "heat_flux_kinetic": ("kinetic heat flux density (3.15): Σ δ (C²/2) C I / A_c", "Q"),
 }
 _BAL_META = {
     "mass_change": ("change of the cell mass over the interval", U_MASS),
@@ -661,7 +799,8 @@ class _Accumulator:
         self.d = d
         self.s = {}
         for sfx in suffixes:
-            self.s[sfx] = dict(n=np.zeros(nc), t1=np.zeros((nc, d)), ke=np.zeros((nc, d)), v=np.zeros((nc, d)))
+            self.s[sfx] = dict(n=np.zeros(nc), t1=np.zeros((nc, d)), ke=np.zeros((nc, d)), v=np.zeros((nc, d)),
+                               nsum=np.zeros(nc), count=0)
 
     def add(self, f, sfx, mean_mass):
         N = f["number" + sfx]
@@ -675,6 +814,8 @@ class _Accumulator:
         c2 = (K2 - 2 * V * P + V * V * M[:, None]) / Nk[:, None]
         acc = self.s[sfx]
         acc["n"] += ok
+        acc["nsum"] += N
+        acc["count"] += 1
         acc["t1"] += np.where(ok[:, None], c2, 0.0)
         acc["ke"] += np.where(ok[:, None], K2 / Nk[:, None], 0.0)
         acc["v"] += np.where(ok[:, None], V, 0.0)
@@ -703,6 +844,9 @@ def _temperature_vars(acc: _Accumulator, shape, dims, d, mean_mass, sfx):
         put("T1_z", t1[:, 2], "vertical T1")
         put("T2_xy", t2c[:, :2].sum(-1) / 2, "in-plane T2")
         put("T2_z", t2c[:, 2], "vertical T2")
+    out["number_time_mean" + sfx] = (dims, (a["nsum"] / max(a["count"], 1)).reshape(shape), {
+        "units": "1", "long_name": "time mean of the number of grains in the cell" + tag,
+        "snapshots": int(a["count"])})
     out["temperature_samples" + sfx] = (dims, a["n"].reshape(shape).astype(np.int64),
                                         {"units": "1", "long_name": "snapshots with the cell non-empty" + tag})
     out["velocity_time_mean" + sfx] = (dims + ("component",), v.reshape(shape + (d,)),
@@ -753,6 +897,12 @@ def _prepare(
 ) -> _Context:
     """Validate the arguments and open the trajectory (see :func:`coarse_grain`)."""
     quantities = _validate(quantities, estimator, kernel)
+    # what the derived quantities need: viscosity the stresses and temperatures, the
+    # equation-of-state comparison of the pressure the temperatures and densities
+    if "viscosity" in quantities and "pressure" not in quantities:
+        quantities.append("pressure")
+    if ("pressure" in quantities or "heat_flux" in quantities) and "temperature" not in quantities:
+        quantities.append("temperature")
     src = _source(run, dimension=dimension, box=box, periodic=periodic, diameter=diameter, mass=mass,
                   gravity=gravity)
     grid = _grid(src, cells)
@@ -770,8 +920,9 @@ def _prepare(
     frames = range(len(src.times))[sel]
     if len(frames) == 0:
         raise CoarseGrainError(f"snapshots: selects no snapshot of the {len(src.times)} in the run")
-    if "balance" in quantities and len(frames) < 2:
-        raise CoarseGrainError("snapshots: 'balance' needs at least two snapshots (one interval)")
+    for q in ("balance", "pressure", "heat_flux", "viscosity"):
+        if q in quantities and len(frames) < 2:
+            raise CoarseGrainError(f"snapshots: {q!r} needs at least two snapshots (one interval)")
 
     eng = _Engine(src, grid, quantities, estimator, kernel)
     sfx_list = ([""] if kernel in ("volume", "both") else []) + (["_point"] if kernel in ("point", "both") else [])
@@ -782,7 +933,11 @@ def _prepare(
     mean_mass = float(src.mass.mean())
 
     reader = None
-    if "balance" in quantities:
+    has_log = src.run is not None and src.run.scene.log_events
+    if ("pressure" in quantities or "heat_flux" in quantities) and not has_log:
+        skipped.append("collisional pressure and heat flux, wall pressure, eta_box: the trajectory has no "
+                       "event log (kinetic parts only)")
+    if "balance" in quantities or (has_log and ("pressure" in quantities or "heat_flux" in quantities)):
         run_obj = src.run
         expected = None
         if run_obj.complete and "n_collisions" in run_obj.attrs:
@@ -813,6 +968,8 @@ class _Context:
     estimator: str
     kernel: str
     progress: bool
+    ke_sum: float = 0.0
+    ke_count: int = 0
 
     @property
     def cdims(self):
@@ -843,8 +1000,10 @@ def _chunks(ctx: _Context, chunk: int):
                 raise CoarseGrainError(f"run: snapshot {k} (t={t:g}) has non-finite positions or velocities")
             fr = eng.frame(t, pos, vel)
             times.append(t)
-            if "fields" in ctx.quantities:
-                _collect_fields(field_series, fr.f, ctx.sfx_list)
+            ctx.ke_sum += 0.5 * float(np.sum(src.mass[:, None] * vel * vel))
+            ctx.ke_count += 1
+            fr.f["_cell_volume"] = ctx.grid.cell_volume
+            _collect_fields(field_series, fr.f, ctx.sfx_list if "fields" in ctx.quantities else [])
             # a chunk that starts after snapshot 0 shares its first snapshot with the
             # previous chunk, which already counted it in the time averages
             if ctx.acc is not None and not (k == ctx.frames[0] and k > 0):
@@ -871,6 +1030,14 @@ def _chunks(ctx: _Context, chunk: int):
             bar.close()
 
 
+def _units(u, d):
+    if u == "P":  # force per unit length (2D) or area (3D)
+        return "grain_mass time-2" if d == 2 else "grain_mass diameter-1 time-2"
+    if u == "Q":  # energy per unit time and length (2D) or area (3D)
+        return "grain_mass diameter time-3" if d == 2 else "grain_mass time-3"
+    return u
+
+
 def _chunk_dataset(ctx, field_series, bal_series, times, ivals, n0) -> xr.Dataset:
     shape, cdims = ctx.grid.shape, ctx.cdims
     times = np.asarray(times)
@@ -885,21 +1052,41 @@ def _chunk_dataset(ctx, field_series, bal_series, times, ivals, n0) -> xr.Datase
             continue
         long, units = _FIELD_META[key.replace("_point", "")]
         tail = arr.shape[2:]
-        data[key] = (("time",) + cdims + (("component",) if tail else ()), arr.reshape((len(times),) + shape + tail),
+        data[key] = (("time",) + cdims + _COMP_DIMS[len(tail)], arr.reshape((len(times),) + shape + tail),
                      {"units": units, "long_name": long + (" (point kernel)" if key.endswith("_point") else "")})
-    if "balance" in ctx.quantities:
+    if ctx.reader is not None:
         iv = np.asarray(ivals, float).reshape(-1, 2)
         coords["interval"] = ("interval", np.arange(n0, n0 + len(iv)), {"long_name": "interval between snapshots"})
         coords["interval_start"] = ("interval", iv[:, 0], {"units": "time", "long_name": "interval start"})
         coords["interval_end"] = ("interval", iv[:, 1], {"units": "time", "long_name": "interval end"})
         for key, seq in bal_series.items():
             arr = np.stack(seq)
-            long, units = _BAL_META[key.replace("_euler", "")]
+            if key.startswith("pressure_wall_"):
+                face = key[len("pressure_wall_"):]
+                ax = "xyz".index(face[0])
+                tdims = tuple(c for a, c in enumerate(cdims) if a != ax)
+                data[key] = (("interval",) + tdims, arr, {
+                    "units": U_P, "long_name": f"pressure on the {face} wall: normal momentum delivered per unit "
+                    "time and length/area, over each cell along the wall (8.9)"})
+                continue
+            if key == "box_collisions":
+                data[key] = (("interval",), arr, {"units": "1", "long_name": "pair collisions in the interval"})
+                continue
+            if key == "box_stress_integral":
+                data[key] = (("interval", "component", "component2"), arr, {
+                    "units": U_MOM + " " + U_LEN, "long_name": "time integral over the interval of the box's total "
+                    "stress times its volume (flights exact, collisions Δp_i r_ij)"})
+                continue
+            meta = _BAL_META.get(key.replace("_euler", "")) or _STRESS_META[key]
+            long, units = meta
             if key.endswith("_euler"):
                 long += " (Euler estimator)"
             tail = arr.shape[2:]
-            data[key] = (("interval",) + cdims + (("component",) if tail else ()),
+            data[key] = (("interval",) + cdims + _COMP_DIMS[len(tail)],
                          arr.reshape((len(iv),) + shape + tail), {"units": units, "long_name": long})
+    d = ctx.src.dimension
+    for key, (dims, arr, attrs) in data.items():
+        attrs["units"] = _units(attrs["units"], d) if attrs["units"] != U_P else _units("P", d)
     return xr.Dataset(data, coords=coords)
 
 
@@ -942,6 +1129,10 @@ def _final(ctx: _Context) -> xr.Dataset:
         "dimension": d,
         "snapshots": f"{frames[0]}:{frames[-1] + 1}",
         "mean_grain_mass": ctx.mean_mass,
+        "grain_volume": float(src.volume.mean()),
+        "grain_diameter": float(2 * src.radius.mean()),
+        "box_volume": float(np.prod(src.box)),
+        "kinetic_temperature": 2.0 * ctx.ke_sum / max(ctx.ke_count, 1) / (d * src.n),
         "skipped": "; ".join(skipped) if skipped else "nothing",
         "units": "reduced: diameter D = 1, grain mass m = 1, k_B T_ref = 1",
     })
@@ -988,7 +1179,7 @@ def coarse_grain(run, cells, quantities=("fields",), estimator="exact", kernel="
     final = _final(ctx)
     ds = xr.merge(parts + [final], combine_attrs="override") if parts else final
     ds.attrs = dict(final.attrs)
-    return ds
+    return derived(ds)
 
 
 def coarse_grain_to_netcdf(run, out, cells, quantities=("fields",), estimator="exact", kernel="volume",
@@ -1026,12 +1217,19 @@ def coarse_grain_to_netcdf(run, out, cells, quantities=("fields",), estimator="e
                         if var.dims and var.dims[0] == dim:
                             nc.variables[name][n0 : n0 + m] = var.values
         final = _final(ctx)
+        attrs = dict(final.attrs)
         final = final.drop_vars([c for c in final.coords])
         if final.data_vars:
             final.to_netcdf(tmp, mode="a", engine="netcdf4", encoding=_encoding(final))
         with netCDF4.Dataset(tmp, "a") as nc:
-            for k, v in _final(ctx).attrs.items():
+            for k, v in attrs.items():
                 nc.setncattr(k, v)
+        with xr.open_dataset(tmp) as written:
+            extra = derived(written.load(), only_new=True)
+        if extra.data_vars:
+            extra.drop_vars([c for c in extra.coords if c in ("time", "interval") or c.startswith("cell_")
+                             or c.startswith("component")], errors="ignore").to_netcdf(
+                tmp, mode="a", engine="netcdf4", encoding=_encoding(extra))
         os.replace(tmp, out)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -1098,6 +1296,9 @@ def combine(parts: Sequence[xr.Dataset]) -> xr.Dataset:
         for name in ("T1", "T2", "T1_xy", "T1_z", "T2_xy", "T2_z"):
             if name + sfx in parts[0]:
                 ds[name + sfx].attrs = parts[0][name + sfx].attrs
+        cnt = [int(p["number_time_mean" + sfx].attrs.get("snapshots", 0)) for p in parts]
+        ds["number_time_mean" + sfx] = sum(p["number_time_mean" + sfx] * c for p, c in zip(parts, cnt)) / max(sum(cnt), 1)
+        ds["number_time_mean" + sfx].attrs = dict(parts[0]["number_time_mean" + sfx].attrs, snapshots=sum(cnt))
         ds[tn] = n
         ds["kinetic_temperature_sum" + sfx] = ke
         ds["t1_sum" + sfx] = t1
@@ -1106,10 +1307,18 @@ def combine(parts: Sequence[xr.Dataset]) -> xr.Dataset:
             ds[name].attrs = parts[0][name].attrs
     ds.attrs = dict(parts[0].attrs)
     ds.attrs["snapshots"] = ",".join(p.attrs.get("snapshots", "?") for p in parts)
-    return ds
+    w = [p.sizes.get("time", 0) for p in parts]
+    ds.attrs["kinetic_temperature"] = float(np.average([p.attrs["kinetic_temperature"] for p in parts], weights=w))
+    drop = [v for v in ds.data_vars if v.startswith(("pressure_total_", "p_", "eos_", "eta_", "heat_flux_total"))]
+    return derived(ds.drop_vars(drop))
 
 
 def _collect_fields(series, f, sfx_list):
+    for key in ("pressure_kinetic", "heat_flux_kinetic"):
+        if key in f:
+            series.setdefault(key, []).append(f[key] / f["_cell_volume"])
+    if not sfx_list:
+        return
     for sfx in sfx_list:
         N = f["number" + sfx]
         Nk = np.where(N > 0, N, 1.0)
@@ -1122,6 +1331,151 @@ def _collect_fields(series, f, sfx_list):
         series.setdefault("velocity" + sfx, []).append(np.where((N > 0)[:, None], f["nv" + sfx] / Nk[:, None], 0.0))
     series.setdefault("center_of_mass", []).append(f["com"])
     series.setdefault("center_of_mass_point", []).append(f["com_point"])
+
+
+# ---------------------------------------------------------------- derived
+def _diag(t, d):
+    return sum(t.isel(component=a, component2=a) for a in range(d))
+
+
+def _gradient(u, axis_dim, h, periodic):
+    """Centred differences of ``u`` along a cell dimension (periodic: wrapped; else one-sided at the ends)."""
+    if periodic:
+        return (u.roll({axis_dim: -1}, roll_coords=False) - u.roll({axis_dim: 1}, roll_coords=False)) / (2 * h)
+    ax = u.get_axis_num(axis_dim)
+    if u.sizes[axis_dim] < 2:
+        return xr.zeros_like(u)
+    return u.copy(data=np.gradient(u.values, h, axis=ax))
+
+
+def derived(ds: xr.Dataset, only_new: bool = False) -> xr.Dataset:
+    """Totals, scalar pressures, the equation-of-state comparison and the viscosities (PHYSICS.md §5–§7).
+
+    Computed from the per-interval stresses of a coarse-grained Dataset (also after
+    :func:`combine`).  With ``only_new`` only the new variables are returned.
+    """
+    q = ds.attrs.get("quantities", "").split(",")
+    d = int(ds.attrs.get("dimension", 2))
+    cdims = [f"cell_{AXES[a]}" for a in range(d)]
+    h = [float(x) for x in np.atleast_1d(ds.attrs.get("cell_size", [1.0] * d))]
+    Ac = float(np.prod(h))
+    periodic = [bool(p) for p in np.atleast_1d(ds.attrs.get("periodic", [0] * d))]
+    m = float(ds.attrs.get("mean_grain_mass", 1.0))
+    Vg = float(ds.attrs.get("grain_volume", math.pi / 4))
+    D = float(ds.attrs.get("grain_diameter", 1.0))
+    P_units = _units("P", d)
+    out = {}
+    if "pressure_kinetic_mean" in ds:
+        out["p_kinetic"] = (_diag(ds["pressure_kinetic_mean"], d) / d).assign_attrs(
+            units=P_units, long_name="scalar kinetic pressure Tr(P_kin)/d")
+        n = ds["number_time_mean"] / Ac if "number_time_mean" in ds else None
+        if n is not None:
+            phi = n * Vg
+            ref = _st.henderson(phi) if d == 2 else _st.carnahan_starling(phi)
+            out["eos_reference"] = ref.assign_attrs(units="1", long_name=(
+                "Henderson H(phi)" if d == 2 else "Carnahan-Starling") + " at the cell's mean packing fraction")
+        # the kinetic stress about the time-mean flow U of each cell, the one a pressure gauge
+        # (and the equation of state) sees: <Σ δ (v - U)(v - U) I>/A_c
+        if "momentum_flux_kinetic" in ds and "velocity_time_mean" in ds:
+            U = ds["velocity_time_mean"]
+            U2 = U.rename(component="component2")
+            g = ds["momentum_density_mean"]
+            g2 = g.rename(component="component2")
+            kin = ds["momentum_flux_kinetic"] - U * g2 - g * U2 + ds["mass_density_mean"] * U * U2
+            out["pressure_kinetic_flow"] = kin.transpose(*ds["momentum_flux_kinetic"].dims).assign_attrs(
+                units=P_units, long_name="kinetic pressure tensor about the cell's time-mean velocity")
+        else:
+            kin = ds["pressure_kinetic_mean"]
+        for name in ("thesis", "ik", "ik_volume"):
+            key = f"pressure_collisional_{name}"
+            if key not in ds:
+                continue
+            tot = kin + ds[key]
+            out[f"pressure_total_{name}"] = tot.assign_attrs(units=P_units, long_name=(
+                f"kinetic (about the time-mean flow) + collisional ({name}) pressure tensor"))
+            p = _diag(tot, d) / d
+            out[f"p_{name}"] = p.assign_attrs(units=P_units, long_name=f"scalar pressure Tr(P)/d, collisional part {name}")
+            if n is not None and "T2" in ds:
+                # p/(n T) = 1 + p_col/(n T): the kinetic part of the equation of state is n T2,
+                # the kinetic pressure about the time-mean flow (the thesis's P_kin, 3.16, is
+                # taken about the instantaneous cell mean and is n T1 on average)
+                pc = _diag(ds[key], d).mean("interval") / d
+                eos = 1.0 + pc / (n * ds["T2"])
+                out[f"eos_{name}"] = eos.assign_attrs(units="1", long_name=(
+                    f"p/(n T2) = 1 + p_col/(n T2) per cell, collisional part {name} (fig. 4.27)"))
+    if "energy_flux_kinetic" in ds and "velocity_time_mean" in ds:
+        # the kinetic heat flux about the cell's time-mean velocity U:
+        # Σ δ (|v-U|²/2)(v-U) I = E3 - K U - S·U + (U·P) U + (U²/2) P - (U²/2) M U
+        U = ds["velocity_time_mean"]
+        S = ds["momentum_flux_kinetic"]
+        SU = (S * U.rename(component="component2")).sum("component2")
+        P = ds["momentum_density_mean"]
+        UP = (U * P).sum("component")
+        U2 = (U * U).sum("component")
+        K = ds["kinetic_energy_density_mean"]
+        M = ds["mass_density_mean"]
+        qk = ds["energy_flux_kinetic"] - K * U - SU + UP * U + 0.5 * U2 * P - 0.5 * U2 * M * U
+        out["heat_flux_kinetic_flow"] = qk.transpose(*ds["energy_flux_kinetic"].dims).assign_attrs(
+            units=_units("Q", d), long_name="kinetic heat flux density about the cell's time-mean velocity")
+        if "heat_flux_collisional" in ds:
+            out["heat_flux_total"] = (out["heat_flux_kinetic_flow"] + ds["heat_flux_collisional"]).assign_attrs(
+                units=_units("Q", d), long_name="kinetic (about the time-mean flow) + collisional heat flux density")
+    if "viscosity" in q and "velocity_time_mean" in ds:
+        u = ds["velocity_time_mean"]
+        grad = {}
+        for a in range(2):
+            for b in range(2):
+                grad[a, b] = _gradient(u.isel(component=a), cdims[b], h[b], periodic[b])  # d u_a / d x_b
+        T = ds["T2"]
+        dt = float((ds["interval_end"] - ds["interval_start"]).mean()) if "interval_end" in ds else 1.0
+        eta_units = "grain_mass time-1" if d == 2 else "grain_mass diameter-1 time-1"
+        for name in ("thesis", "ik"):
+            key = f"pressure_total_{name}"
+            tot = out.get(key, ds.get(key))
+            if tot is None:
+                continue
+            Pm = tot.mean("interval")
+            pxx, pyy = Pm.isel(component=0, component2=0), Pm.isel(component=1, component2=1)
+            pxy = Pm.isel(component=0, component2=1) + Pm.isel(component=1, component2=0)
+            out[f"eta_d1_{name}"] = ((pxx - pyy) / (2 * (grad[1, 1] - grad[0, 0]))).assign_attrs(
+                units=eta_units, long_name=f"shear viscosity eta_D1 (3.23), {name} stress")
+            out[f"eta_d2_{name}"] = (-pxy / (2 * (grad[0, 1] + grad[1, 0]))).assign_attrs(
+                units=eta_units, long_name=f"shear viscosity eta_D2 (3.24), {name} stress")
+            series = 0.5 * (tot.isel(component=0, component2=1) + tot.isel(component=1, component2=0))
+            x = series.transpose("interval", *cdims).values
+            for est, fn, half in (("unbiased", _st.autocorr_thesis_unbiased, False),
+                                  ("biased", _st.autocorr_thesis_biased, False),
+                                  ("covariance", _st.autocov_fft, True)):
+                gk = _st.green_kubo(fn(x), dt, kappa=0.5, half_first=half)
+                eta = Ac / T.transpose(*cdims).values * gk
+                long = {"unbiased": "Green-Kubo, thesis's 'unbiased' correlation (3.27)",
+                        "biased": "Green-Kubo, thesis's 'biased' normalised correlation (3.28)",
+                        "covariance": "Green-Kubo, mean-subtracted covariance (FFT), half weight at lag 0"}[est]
+                out[f"eta_gk_{est}_{name}"] = xr.DataArray(eta, dims=cdims, attrs={
+                    "units": eta_units if est != "biased" else "grain_mass diameter2 time-1 (normalised C)",
+                    "long_name": f"shear viscosity per cell, {long}, {name} stress, kappa = 0.5"})
+        if d == 2:
+            out["eta_theory"] = (1.0 / (2.0 * D) * np.sqrt(m * T / math.pi)).assign_attrs(
+                units=eta_units, long_name="dilute hard-disc viscosity (1/(2D)) sqrt(m T/pi) (4.21)")
+        if "box_stress_integral" in ds and all(periodic):
+            A = ds["box_stress_integral"].values
+            Tk = float(ds.attrs["kinetic_temperature"])
+            n_part = round(float(ds.attrs["box_volume"]) * float(ds["number_time_mean"].sum()) / float(ds["number_time_mean"].size)
+                           / Ac) if "number_time_mean" in ds else 1
+            n_coll = float(ds["box_collisions"].sum())
+            tau = n_part * dt * A.shape[0] / max(2.0 * n_coll, 1.0)  # mean free time
+            window = (5.0 * tau, 20.0 * tau)
+            eta, lags, eta_t = _st.einstein_helfand(A, dt, float(ds.attrs["box_volume"]), Tk, window=window)
+            out["eta_box"] = xr.DataArray(eta, attrs={"units": eta_units, "long_name": (
+                "shear viscosity of the periodic box, Einstein-Helfand from the exactly integrated stress, "
+                "slope of the mean square integrated stress over lags of 5-20 mean free times"), "mean_free_time": tau,
+                "lag_window": list(window)})
+            out["helfand_msd"] = xr.DataArray(eta_t, dims=("lag",), coords={"lag": ("lag", lags, {"units": "time", "long_name": "lag"})},
+                                              attrs={"units": eta_units + " time", "long_name": "Einstein-Helfand <dG^2>/(2 V T)"})
+    new = xr.Dataset(out)
+    if only_new:
+        return new
+    return xr.merge([ds, new], combine_attrs="override")
 
 
 # ------------------------------------------------------------------ error
