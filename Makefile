@@ -28,6 +28,7 @@ bench: $(STAMP)  ## benchmarks (tables printed, JSON under benchmarks/results/)
 	$(BIN)/python benchmarks/generator.py
 	$(BIN)/python benchmarks/geometry.py
 	$(BIN)/python benchmarks/coarse_grain.py
+	$(BIN)/python benchmarks/pressure.py
 
 clean:
 	rm -rf $(VENV) results .pytest_cache

@@ -244,3 +244,78 @@ def segment_fraction(a, b, lo, hi, n=1_000_000):
     t = (np.arange(n) + 0.5) / n
     p = np.asarray(a)[None, :] + t[:, None] * (np.asarray(b) - np.asarray(a))[None, :]
     return float(np.mean(np.all((p >= lo) & (p <= hi), axis=1)))
+
+
+# --------------------------------------------------------------------------
+# Pressure and viscosity references (PHYSICS.md sections 5-6)
+# --------------------------------------------------------------------------
+def ik_stress_cells(ri, rij, dpi, edges, n=20_000):
+    """Cell-integrated line-of-centres stress sum_k dp_i (x) r_ij l_c by sampling each segment.
+
+    ``edges``: per axis the cell edges of a non-periodic grid covering every segment.
+    Error: a sampled fraction is off by at most 2/n per cell boundary it crosses.
+    """
+    d = ri.shape[1]
+    shape = tuple(len(e) - 1 for e in edges)
+    out = np.zeros(shape + (d, d))
+    for k in range(ri.shape[0]):
+        a = ri[k] - rij[k]
+        for idx in np.ndindex(*shape):
+            lo = np.array([edges[ax][idx[ax]] for ax in range(d)])
+            hi = np.array([edges[ax][idx[ax] + 1] for ax in range(d)])
+            f = segment_fraction(a, ri[k], lo, hi, n=n)
+            if f:
+                out[idx] += f * np.outer(dpi[k], rij[k])
+    return out
+
+
+def thesis_stress_cells(pos, dv, delta, R, edges):
+    """Cell-integrated thesis stress -sum_a (delta/d) dv_a (x) K_c(r_a), K by quadrature (disc_box)."""
+    d = pos.shape[1]
+    shape = tuple(len(e) - 1 for e in edges)
+    out = np.zeros(shape + (d, d))
+    for k in range(pos.shape[0]):
+        for idx in np.ndindex(*shape):
+            lo = [edges[ax][idx[ax]] for ax in range(d)]
+            hi = [edges[ax][idx[ax] + 1] for ax in range(d)]
+            _, K = disc_box(pos[k], R, lo, hi) if d == 2 else sphere_box(pos[k], R, lo, hi)
+            out[idx] += -(delta / d) * np.outer(dv[k], K)
+    return out
+
+
+def autocorrelations(x):
+    """The three estimators by direct double loops: thesis 3.27, thesis 3.28, mean-subtracted covariance."""
+    n = len(x)
+    mean = sum(x) / n
+    var = sum((v - mean) ** 2 for v in x) / n
+    unb, bia, cov = [], [], []
+    for tau in range(n):
+        s = sum(x[v] * x[v + tau] for v in range(n - tau))
+        c = sum((x[v] - mean) * (x[v + tau] - mean) for v in range(n - tau))
+        unb.append(s / (n - tau))
+        bia.append(c / n / var)
+        cov.append(c / (n - tau))
+    return np.array(unb), np.array(bia), np.array(cov)
+
+
+def helfand_msd(series, max_lag):
+    """<[G(t0 + t) - G(t0)]^2> of the running sum G of ``series`` (loops over origins)."""
+    G = np.concatenate([[0.0], np.cumsum(series)])
+    out = []
+    for lag in range(1, max_lag + 1):
+        vals = [(G[t0 + lag] - G[t0]) ** 2 for t0 in range(len(G) - lag)]
+        out.append(sum(vals) / len(vals))
+    return np.array(out)
+
+
+def enskog_viscosity_3d(phi, T=1.0, m=1.0, sigma=1.0):
+    """Enskog shear viscosity of hard spheres (Chapman & Cowling, 3rd ed., section 16.41).
+
+    eta_0 = 1.016 (5/(16 sigma^2)) sqrt(m T/pi) (the 1.016 is the higher Sonine correction);
+    eta_E/eta_0 = 1/chi + 0.8 b rho + 0.7614 (b rho)^2 chi with b rho = 4 phi and chi the
+    Carnahan-Starling contact value (1 - phi/2)/(1 - phi)^3.
+    """
+    eta0 = 1.016 * 5.0 / (16.0 * sigma**2) * math.sqrt(m * T / math.pi)
+    chi = (1 - phi / 2) / (1 - phi) ** 3
+    b = 4 * phi
+    return eta0 * (1 / chi + 0.8 * b + 0.7614 * b * b * chi)
