@@ -1227,9 +1227,10 @@ def coarse_grain_to_netcdf(run, out, cells, quantities=("fields",), estimator="e
         with xr.open_dataset(tmp) as written:
             extra = derived(written.load(), only_new=True)
         if extra.data_vars:
-            extra.drop_vars([c for c in extra.coords if c in ("time", "interval") or c.startswith("cell_")
-                             or c.startswith("component")], errors="ignore").to_netcdf(
-                tmp, mode="a", engine="netcdf4", encoding=_encoding(extra))
+            extra = extra.drop_vars([c for c in extra.coords if c in ("time", "interval", "interval_start",
+                                                                       "interval_end") or c.startswith("cell_")
+                                     or c.startswith("component")], errors="ignore")
+            extra.to_netcdf(tmp, mode="a", engine="netcdf4", encoding=_encoding(extra))
         os.replace(tmp, out)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -1309,8 +1310,7 @@ def combine(parts: Sequence[xr.Dataset]) -> xr.Dataset:
     ds.attrs["snapshots"] = ",".join(p.attrs.get("snapshots", "?") for p in parts)
     w = [p.sizes.get("time", 0) for p in parts]
     ds.attrs["kinetic_temperature"] = float(np.average([p.attrs["kinetic_temperature"] for p in parts], weights=w))
-    drop = [v for v in ds.data_vars if v.startswith(("pressure_total_", "p_", "eos_", "eta_", "heat_flux_total"))]
-    return derived(ds.drop_vars(drop))
+    return derived(ds)
 
 
 def _collect_fields(series, f, sfx_list):
@@ -1475,7 +1475,9 @@ def derived(ds: xr.Dataset, only_new: bool = False) -> xr.Dataset:
     new = xr.Dataset(out)
     if only_new:
         return new
-    return xr.merge([ds, new], combine_attrs="override")
+    # recomputed from the (possibly combined) inputs: the new values replace old ones
+    stale = [v for v in list(new.data_vars) + list(new.coords) if v in ds.variables and v not in ds.dims]
+    return xr.merge([ds.drop_vars(stale), new], combine_attrs="override")
 
 
 # ------------------------------------------------------------------ error
