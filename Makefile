@@ -14,9 +14,12 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)  ## create .venv with granpost and everything it needs
 
-demo: $(STAMP)  ## simulate the default scene (thermal walls, 300 discs) and print a summary
-	$(BIN)/granpost simulate thermal-walls-300 --set time.end=300 --out results/simulate/demo.h5md
-	$(BIN)/granpost info results/simulate/demo.h5md
+demo: $(STAMP)  ## the workflow's default target: every thesis figure, then the report
+	$(BIN)/snakemake --cores 2 --quiet rules
+	$(BIN)/snakemake --cores 2 --quiet rules --report results/report.html
+	@echo
+	@echo "figures (PNG + the data behind each, netCDF): results/figures/"
+	@echo "report with every figure and its caption:      results/report.html"
 
 test: $(STAMP)  ## the test suite (without the tests marked slow)
 	$(BIN)/python -m pytest -q

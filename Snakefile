@@ -1,13 +1,25 @@
-# granpost workflow: simulate -> coarse_grain -> figures (stages arrive with their issues).
-# For now the workflow runs the generator on the scenes listed in config/config.yaml.
+# granpost workflow: simulate -> coarse_grain -> figures (+ benchmarks).
+#   snakemake -c2                 every figure of the thesis's chapters 2, 4 and 5
+#   snakemake -c2 fig_4_27        one figure
+#   snakemake --report results/report.html
+#   snakemake --profile profiles/slurm --jobs 50    on a cluster
 configfile: "config/config.yaml"
+
+
+wildcard_constraints:
+    run="[A-Za-z0-9_-]+",
+    k=r"\d+",
+    n=r"\d+",
 
 
 include: "workflow/rules/common.smk"
 include: "workflow/rules/simulate.smk"
+include: "workflow/rules/coarse_grain.smk"
+include: "workflow/rules/figures.smk"
+include: "workflow/rules/benchmarks.smk"
 
 
 rule all:
     default_target: True
     input:
-        expand("results/simulate/{scene}.h5md", scene=config["scenes"]),
+        expand("results/figures/{name}.png", name=FIGURES),

@@ -1,7 +1,39 @@
-# Default configuration: short runs of the thesis's systems.
-scenes:
-  - thermal-walls-300
-overrides:
-  # shorter than the thesis (t = 100...1100) so that the default target is quick
-  thermal-walls-300:
-    time.end: 300.0
+# granpost workflow, embedded default configuration.
+# The thesis's systems (PHYSICS.md section 10) with shorter runs than the thesis's
+# t = 100...1100 (config/thesis.yaml has those), so that `make demo` draws every figure
+# in a few minutes on 2 cores.  Keys are validated by workflow/schemas/config.schema.yaml.
+
+# One simulation per entry: an embedded scene (`granpost scenes`) or a scene YAML path,
+# with dotted-key overrides (as `granpost simulate --set`).
+runs:
+  main:            # thesis ch. 4: 300 discs, walls T1 = 1 (bottom), T2 = 5 (top), q = 0.01
+    scene: thermal-walls-300
+    set: {time.equilibrate: 50.0, time.end: 150.0}
+  elastic:         # fig. 4.21a: q = 0
+    scene: thermal-walls-300-elastic
+    set: {time.equilibrate: 50.0, time.end: 150.0}
+  equal_elastic:   # fig. 4.21b: T1 = T2 = 1, q = 0
+    scene: thermal-walls-300-equal-elastic
+    set: {time.equilibrate: 50.0, time.end: 150.0}
+  q010:            # fig. 4.23: q = 0.1
+    scene: thermal-walls-300-q010
+    set: {time.equilibrate: 50.0, time.end: 150.0}
+  large:           # fig. 4.22: 4800 discs in 80 x 80
+    scene: thermal-walls-4800
+    set: {time.equilibrate: 20.0, time.end: 40.0, time.snapshot_every: 0.5}
+    quantities: fields,temperature
+  few:             # thesis ch. 5: 12 discs in 4 x 4, walls T1 = 1, T2 = 2
+    scene: few-discs-12
+    set: {time.equilibrate: 10.0, time.end: 60.0}
+    cells: [3, 3]
+
+# cells of the coarse-graining (per run `cells` overrides it)
+cells: [19, 19]
+# what each run is coarse-grained into (per run `quantities` overrides it)
+quantities: fields,balance,temperature,pressure,heat_flux,viscosity
+# independent time chunks per coarse-graining (one job each, joined by granpost.combine)
+chunks: 1
+# fig. 4.25: the main run on n x n cells
+pressure_grids: [3, 6, 9, 12, 18]
+# figs. 4.17, 4.20: the main run coarse-grained every k-th snapshot (dt = k x 0.1)
+dt_steps: [1, 2, 4, 8]

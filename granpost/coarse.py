@@ -1306,6 +1306,10 @@ def combine(parts: Sequence[xr.Dataset]) -> xr.Dataset:
         ds["velocity_time_mean" + sfx] = v
         for name in (tn, "kinetic_temperature_sum" + sfx, "t1_sum" + sfx, "velocity_time_mean" + sfx):
             ds[name].attrs = parts[0][name].attrs
+    # grid coordinates (cell bounds, components) that the per-variable subsets dropped
+    keep = {c: parts[0].coords[c] for c in parts[0].coords
+            if c not in ds.coords and not ({"time", "interval"} & set(parts[0].coords[c].dims))}
+    ds = ds.assign_coords(keep)
     ds.attrs = dict(parts[0].attrs)
     ds.attrs["snapshots"] = ",".join(p.attrs.get("snapshots", "?") for p in parts)
     w = [p.sizes.get("time", 0) for p in parts]

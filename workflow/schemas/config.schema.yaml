@@ -1,16 +1,39 @@
-$schema: "http://json-schema.org/draft-07/schema#"
-description: granpost workflow configuration
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: granpost workflow configuration (config/config.yaml)
 type: object
-properties:
-  scenes:
+$defs:
+  cells:
     type: array
-    description: embedded scene names (granpost scenes) or scene YAML paths
-    items: {type: string}
-    minItems: 1
-  overrides:
+    items: {type: integer, minimum: 1}
+    minItems: 2
+    maxItems: 3
+  quantities:
+    type: string
+    pattern: "^(fields|balance|temperature|pressure|heat_flux|viscosity)(,(fields|balance|temperature|pressure|heat_flux|viscosity))*$"
+properties:
+  runs:
     type: object
-    description: per scene, dotted-path overrides (e.g. time.end) applied before simulating
+    description: one simulation per entry, named as the figures refer to it
+    minProperties: 1
     additionalProperties:
       type: object
-required: [scenes]
+      properties:
+        scene: {type: string, description: embedded scene name or scene YAML path}
+        set: {type: object, description: dotted-key overrides of the scene}
+        cells: {$ref: "#/$defs/cells"}
+        quantities: {$ref: "#/$defs/quantities"}
+      required: [scene]
+      additionalProperties: false
+  cells: {$ref: "#/$defs/cells"}
+  quantities: {$ref: "#/$defs/quantities"}
+  chunks: {type: integer, minimum: 1, default: 1}
+  pressure_grids:
+    type: array
+    items: {type: integer, minimum: 1}
+    minItems: 1
+  dt_steps:
+    type: array
+    items: {type: integer, minimum: 1}
+    minItems: 2
+required: [runs, cells]
 additionalProperties: false

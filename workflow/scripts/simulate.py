@@ -1,11 +1,10 @@
-"""Thin wrapper: run one scene with granpost.simulate (no physics here)."""
+"""Thin wrapper: run one configured run with granpost.simulate (no physics here)."""
 
-import sys
+import contextlib
 
 from granpost import simulate
 
-with open(snakemake.log[0], "w") as log:  # noqa: F821
-    sys.stderr = log
-    summary = simulate(snakemake.wildcards.scene, snakemake.output[0],  # noqa: F821
+with open(snakemake.log[0], "w") as log, contextlib.redirect_stderr(log):  # noqa: F821
+    summary = simulate(snakemake.params.scene, snakemake.output[0],  # noqa: F821
                        updates=dict(snakemake.params.updates), progress=True)  # noqa: F821
     print(summary, file=log)

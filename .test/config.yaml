@@ -1,0 +1,19 @@
+# Tiny end-to-end case for `make test`: the same systems, a few time units each.
+runs:
+  main: {scene: thermal-walls-300, set: {time.equilibrate: 2.0, time.end: 6.0}}
+  elastic: {scene: thermal-walls-300-elastic, set: {time.equilibrate: 2.0, time.end: 4.0}}
+  equal_elastic: {scene: thermal-walls-300-equal-elastic, set: {time.equilibrate: 2.0, time.end: 4.0}}
+  q010: {scene: thermal-walls-300-q010, set: {time.equilibrate: 2.0, time.end: 4.0}}
+  large:
+    scene: thermal-walls-4800
+    set: {time.equilibrate: 0.5, time.end: 1.0, time.snapshot_every: 0.25}
+    quantities: fields,temperature
+  few:
+    scene: few-discs-12
+    set: {time.equilibrate: 1.0, time.end: 2.0}
+    cells: [3, 3]
+cells: [5, 5]
+quantities: fields,balance,temperature,pressure,heat_flux,viscosity
+chunks: 2
+pressure_grids: [3, 6]
+dt_steps: [1, 2]

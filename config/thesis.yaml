@@ -1,0 +1,19 @@
+# The thesis's run lengths: t = 100...1100, dt = 0.1 (10 000 intervals) for the thermal
+# walls, dt = 0.01 for the few discs.  Hours on a workstation: use a cluster
+# (profiles/slurm) and split the coarse-graining into time chunks.
+runs:
+  main: {scene: thermal-walls-300}
+  elastic: {scene: thermal-walls-300-elastic}
+  equal_elastic: {scene: thermal-walls-300-equal-elastic}
+  q010: {scene: thermal-walls-300-q010}
+  large:
+    scene: thermal-walls-4800
+    quantities: fields,temperature
+  few:
+    scene: few-discs-12
+    cells: [3, 3]
+cells: [19, 19]
+quantities: fields,balance,temperature,pressure,heat_flux,viscosity
+chunks: 10
+pressure_grids: [3, 6, 9, 12, 18]
+dt_steps: [1, 2, 4, 8, 16]

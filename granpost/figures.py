@@ -1,0 +1,569 @@
+"""The thesis's figures (chapters 2, 4, 5), drawn from coarse-grained datasets.
+
+Each figure is a :data:`SPECS` entry: a drawing *kind*, the inputs it needs (keys of
+the workflow's coarse-grained files), the variable(s) and the thesis's caption.
+:func:`draw` writes the PNG and the data behind it (netCDF).  The workflow calls it;
+nothing here simulates.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import xarray as xr  # noqa: E402
+
+from . import geometry as G  # noqa: E402
+from .stress import henderson  # noqa: E402
+
+#: inputs: "main" = thermal-walls-300 on the thesis grid; "elastic", "equal", "q010";
+#: "large" = thermal-walls-4800; "few" = few-discs-12; "grids" = main on 3..18 cells;
+#: "dt" = main coarse-grained every k-th snapshot; "run_main"/"run_few" = run files
+SPECS: dict[str, dict] = {
+    "fig_2_4": dict(kind="exact_crossing", inputs=[], split=2,
+                    caption="Portion of a disc while it passes from one cell to another (split between two cells only)."),
+    "fig_2_6": dict(kind="exact_crossing", inputs=[], split=4,
+                    caption="Portion of a disc while it passes from one cell to another (split among four cells)."),
+    "fig_2_9": dict(kind="exact_single", inputs=[],
+                    caption="Change of the density as a disc passes between cells without collisions: "
+                            "f_rho = d(delta I)/dt and g_rho = delta v.H coincide (R = V = delta = 1)."),
+    "fig_2_11": dict(kind="exact_two_disc", inputs=[],
+                     caption="Evolution of the momentum in a cell through a collision of discs in different cells "
+                             "(R = V = delta = 1, alpha = 0.7): f_p = g_p for every interval length."),
+    "fig_4_1": dict(kind="snapshot", inputs=["run_main"], grid="main",
+                    caption="A 2D system of 300 discs in a semi-periodic box; dotted lines: the measurement cells; "
+                            "circles: the discs' outlines, dots: their centres."),
+    "fig_4_2": dict(kind="com", inputs=["main"],
+                    caption="Centre of mass at different times, point particles (4.5) against discs with a mass "
+                            "density (4.6): the point one jumps when a disc crosses the periodic wall."),
+    "fig_4_3": dict(kind="cell_series", inputs=["main"], var="mass",
+                    caption="Mass in a cell over time, (a) a cell at mid height y = Ly/2, (b) a cell near the top wall."),
+    "fig_4_4": dict(kind="profile_stats", inputs=["main"], var="mass",
+                    caption="Statistics of the mass per cell: (a) time mean, (b) standard deviation; bars span the "
+                            "minimum and maximum over the cells at one height."),
+    "fig_4_5": dict(kind="cell_series", inputs=["main"], var="momentum", component="x",
+                    caption="x momentum in a cell over time: (a) central cell, (b) upper cell."),
+    "fig_4_6": dict(kind="profile_stats", inputs=["main"], var="momentum", component="x",
+                    caption="Statistics of the x momentum per cell: (a) time mean, (b) standard deviation."),
+    "fig_4_7": dict(kind="cell_series", inputs=["main"], var="momentum", component="y",
+                    caption="y momentum in a cell over time: (a) central cell, (b) upper cell."),
+    "fig_4_8": dict(kind="profile_stats", inputs=["main"], var="momentum", component="y",
+                    caption="Statistics of the y momentum per cell: (a) time mean, (b) standard deviation."),
+    "fig_4_9": dict(kind="quiver", inputs=["main"], var=["momentum", "velocity"],
+                    caption="Time-mean fields per cell: (a) momentum, (b) velocity."),
+    "fig_4_10": dict(kind="cell_series", inputs=["main"], var="kinetic_energy",
+                     caption="Kinetic energy in a cell over time: (a) central cell, (b) upper cell."),
+    "fig_4_11": dict(kind="profile_stats", inputs=["main"], var="kinetic_energy",
+                     caption="Statistics of the energy per cell: (a) time mean, (b) standard deviation."),
+    "fig_4_12": dict(kind="balance_error_series", inputs=["main"], balance="mass",
+                     caption="Error of the mass balance at different times in a cell at mid height: Euler "
+                             "estimator (the thesis's) and the exact free-flight estimator (round-off)."),
+    "fig_4_13": dict(kind="balance_terms", inputs=["main"], balance="mass", row="mid",
+                     caption="Mass balance term by term, cell at mid height."),
+    "fig_4_14": dict(kind="balance_terms", inputs=["main"], balance="momentum", component="x", row="mid",
+                     caption="x-momentum balance term by term, cell at mid height."),
+    "fig_4_15": dict(kind="balance_terms", inputs=["main"], balance="momentum", component="y", row="mid",
+                     caption="y-momentum balance term by term, cell at mid height."),
+    "fig_4_16": dict(kind="balance_terms", inputs=["main"], balance="momentum", component="y", row="bottom",
+                     caption="y-momentum balance term by term, cell next to the bottom thermal wall."),
+    "fig_4_17": dict(kind="error_dt", inputs=["dt"], balance="momentum",
+                     caption="Error of the momentum balance, averaged over every cell, against the interval dt: "
+                             "Euler (the thesis's, ~dt) and exact (round-off)."),
+    "fig_4_18": dict(kind="balance_terms", inputs=["main"], balance="energy", row="mid",
+                     caption="Terms of the energy balance in a cell at mid height."),
+    "fig_4_19": dict(kind="balance_terms", inputs=["main"], balance="energy", row="bottom",
+                     caption="Terms of the energy balance in a cell next to the bottom wall."),
+    "fig_4_20": dict(kind="error_dt", inputs=["dt"], balance="energy",
+                     caption="Error of the energy balance against dt, averaged over every cell."),
+    "fig_4_21": dict(kind="temperature_profile", inputs=["elastic", "equal_elastic"],
+                     caption="Granular temperature for two systems with elastic collisions, q = 0; bottom and top "
+                             "walls at T1 and T2, with the expected linear profile."),
+    "fig_4_22": dict(kind="temperature_map", inputs=["large"],
+                     caption="Time-mean temperature T2 per cell, 80 x 80 diameters, 4800 discs, q = 0."),
+    "fig_4_23": dict(kind="temperature_profile", inputs=["main", "q010"],
+                     caption="Temperature T2 per cell in systems of the same size with different inelasticities."),
+    "fig_4_24": dict(kind="quiver", inputs=["main"], var=["T2", "heat_flux_total"],
+                     caption="Heat flux: (a) local temperature, for reference; (b) the heat flux per cell (kinetic "
+                             "about the mean flow + line-of-centres collisional; the thesis drew the kinetic part 3.15 only)."),
+    "fig_4_25": dict(kind="pressure_grids", inputs=["grids"],
+                     caption="Time-mean P_xx per cell for different cell sizes in one simulation: the thesis's "
+                             "definition (3.13) depends on the cell size, the line-of-centres one does not."),
+    "fig_4_26": dict(kind="pressure_components", inputs=["main"],
+                     caption="Time-mean P_kin and P_col per cell, components xx, xy, yx, yy; P_col with the thesis's "
+                             "definition and with the line-of-centres stress (granpost)."),
+    "fig_4_27": dict(kind="eos", inputs=["main"],
+                     caption="Numerical pressure against theory: (a) scalar pressure against n T2, (b) p/(n T2) against "
+                             "Henderson's H(phi). The thesis's collisional pressure misses it; the line-of-centres "
+                             "stress (granpost) recovers it."),
+    "fig_4_28": dict(kind="eta_profile", inputs=["main"], var=["eta_d1", "eta_d2"],
+                     caption="eta_D1 and eta_D2 from the time-mean total pressure tensor."),
+    "fig_4_29": dict(kind="eta_profile", inputs=["main"], var=["eta_gk_biased"],
+                     caption="eta_GK with the thesis's biased estimator (3.28), thesis and line-of-centres stress."),
+    "fig_4_30": dict(kind="eta_profile", inputs=["main"], var=["eta_gk_unbiased", "eta_gk_covariance"],
+                     caption="eta_GK with the thesis's unbiased estimator (3.27) and, beside it, the mean-subtracted "
+                             "covariance (granpost), thesis and line-of-centres stress."),
+    "fig_4_31": dict(kind="eta_profile", inputs=["main"], var=["eta_gk_covariance", "eta_theory"],
+                     caption="Estimate of eta against the dilute theory with the local temperature (4.21)."),
+    "fig_5_1": dict(kind="snapshot", inputs=["run_few"], grid="few", arrows=True,
+                    caption="The few-disc system at one instant; arrows: velocities; dotted lines: the cells."),
+    "fig_5_2": dict(kind="maps", inputs=["few"], var=["mass", "kinetic_energy", "momentum:x", "momentum:y"],
+                    caption="Time-mean fields per cell: (a) mass, (b) energy, (c) x momentum, (d) y momentum."),
+    "fig_5_3": dict(kind="quiver", inputs=["few"], var=["velocity"],
+                    caption="Velocity field per measurement cell."),
+    "fig_5_4": dict(kind="balance_panels", inputs=["few"],
+                    caption="Balances term by term in the central cell: (a) mass, (b) energy, (c) x momentum, "
+                            "(d) y momentum."),
+    "fig_5_5": dict(kind="maps", inputs=["few"], var=["T1", "T2"],
+                    caption="Granular temperature per cell."),
+    "fig_5_6": dict(kind="pressure_components", inputs=["few"],
+                    caption="Time-mean P_col and P_kin per cell, components xx, xy, yx, yy."),
+    "fig_5_7": dict(kind="eos", inputs=["few"],
+                    caption="Scalar pressure per cell: (a) p against n T, (b) p/(nT) against H."),
+    "fig_5_8": dict(kind="eta_profile", inputs=["few"], var=["eta_gk_unbiased", "eta_gk_covariance", "eta_theory"],
+                    caption="eta_GK with the unbiased estimator (3.27), the covariance estimator and the theory."),
+}
+
+
+def _save(fig, png: Path, data: xr.Dataset, caption: str) -> None:
+    png = Path(png)
+    panels = sum(1 for a in fig.axes if a.get_label() != "<colorbar>")
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.suptitle(caption if len(caption) < 110 else caption[:107] + "...", fontsize=8)
+    fd, tmp = tempfile.mkstemp(suffix=".png", dir=png.parent)
+    os.close(fd)
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, png)
+    nc = png.with_suffix(".nc")
+    data.attrs["caption"] = caption
+    data.attrs["panels"] = panels
+    fd, tmp = tempfile.mkstemp(suffix=".nc", dir=png.parent)
+    os.close(fd)
+    data.to_netcdf(tmp)
+    os.replace(tmp, nc)
+
+
+def _open(inputs, key):
+    return xr.open_dataset(inputs[key]).load()
+
+
+def _sel_var(ds, var, component=None):
+    if ":" in var:
+        var, component = var.split(":")
+    da = ds[var]
+    if component is not None:
+        da = da.sel(component=component)
+    return da
+
+
+def _rows(ds):
+    return ds.cell_y.values
+
+
+def _profile(ax, da, label, **kw):
+    """Min/mean/max over the cells at one height (the thesis's bars)."""
+    y = da.cell_y.values
+    mean = da.mean("cell_x").values
+    lo = da.min("cell_x").values
+    hi = da.max("cell_x").values
+    ax.errorbar(y, mean, yerr=[mean - lo, hi - mean], fmt="o-", ms=3, capsize=2, label=label, **kw)
+
+
+# ------------------------------------------------------------------- kinds
+def _exact_crossing(spec, inputs):
+    R, V = 0.5, 1.0
+    t = np.linspace(-1.2, 1.2, 241)
+    if spec["split"] == 2:
+        cells = {"left": ([-5, -5], [0, 5]), "right": ([0, -5], [5, 5])}
+        path = lambda s: [V * s, 0.0]  # noqa: E731
+    else:
+        cells = {"lower left": ([-5, -5], [0, 0]), "lower right": ([0, -5], [5, 0]),
+                 "upper left": ([-5, 0], [0, 5]), "upper right": ([0, 0], [5, 5])}
+        path = lambda s: [V * s / math.sqrt(2) + 0.1, V * s / math.sqrt(2)]  # noqa: E731
+    vol = {k: np.array([G.overlap_volume(path(s), R, lo, hi) for s in t]) / (math.pi * R * R)
+           for k, (lo, hi) in cells.items()}
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for k, v in vol.items():
+        ax.plot(t, v, label=k)
+    ax.plot(t, sum(vol.values()), "k:", label="sum")
+    ax.set_xlabel("t (centre on the wall at t = 0)")
+    ax.set_ylabel("I_c / V")
+    ax.legend(fontsize=7)
+    data = xr.Dataset({k.replace(" ", "_"): ("t", v) for k, v in vol.items()}, coords={"t": t})
+    return fig, data
+
+
+def _exact_single(spec, inputs):
+    R = V = 1.0
+    delta = 1.0
+    t = np.linspace(0.0, 2.0, 201)
+    centre = lambda s: [-R + V * s, 0.0]  # noqa: E731  # d(t) = R - V t from the wall x = 0
+    I = np.array([G.overlap_volume(centre(s), R, [0, -5], [5, 5]) for s in t])
+    H = np.array([G.surface_normal_integral(centre(s), R, [0, -5], [5, 5])[0] for s in t])
+    g = delta * V * H
+    f = np.gradient(delta * I, t)
+    f_exact = 2 * delta * V * np.sqrt(np.clip(V * t * (2 * R - V * t), 0, None))
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(t, g, label="g_rho = delta v.H (exact H)")
+    ax.plot(t, f, "--", label="f_rho = d(delta I)/dt (finite difference)")
+    ax.plot(t, f_exact, ":", label="2 delta V sqrt(Vt(2R - Vt))")
+    ax.set_xlabel("t")
+    ax.set_ylabel("rate of mass change")
+    ax.legend(fontsize=7)
+    return fig, xr.Dataset({"f_rho": ("t", f), "g_rho": ("t", g), "closed_form": ("t", f_exact)}, coords={"t": t})
+
+
+def _exact_two_disc(spec, inputs):
+    R = V = delta = 1.0
+    alpha = 0.7
+    dt = np.linspace(0.0, 1.0, 101)
+    x = V * dt / R
+    f_p = -delta * V * R**2 * (math.pi * alpha / 2 + np.arccos(x) - x * np.sqrt(1 - x * x))
+    # g_p from the geometry kernels: collision term + flux integral of delta v (v.H) dt
+    coll = -delta * V * math.pi * R**2 * (alpha + 1) / 2
+    g_p = []
+    for T in dt:
+        s = np.linspace(-T, 0.0, 201)
+        H = np.array([G.surface_normal_integral([V * u, 0.0], R, [0, -5], [R, 5])[0] for u in s])
+        g_p.append(coll + delta * V * V * np.trapezoid(H, s) if T > 0 else coll)
+    g_p = np.array(g_p)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(-dt, f_p, label="f_p (change of momentum, closed form)")
+    ax.plot(-dt, g_p, "--", label="g_p (collision + flux, geometry kernels)")
+    ax.set_xlabel("t - t' = -dt")
+    ax.set_ylabel("x momentum change in cell I")
+    ax.legend(fontsize=7)
+    return fig, xr.Dataset({"f_p": ("dt", f_p), "g_p": ("dt", g_p)}, coords={"dt": dt})
+
+
+def _snapshot(spec, inputs):
+    from .io import open_run
+
+    run = open_run(inputs[spec["inputs"][0]])
+    s = run.snapshots
+    k = run.n_snapshots // 2
+    pos = s.position[k].values
+    vel = s.velocity[k].values
+    sc = run.scene
+    cells = spec.get("cells", (19, 19))
+    fig, ax = plt.subplots(figsize=(5, 5))
+    for p in pos:
+        ax.add_patch(plt.Circle(p, sc.diameter / 2, fill=False, lw=0.6))
+    ax.plot(pos[:, 0], pos[:, 1], "k.", ms=2)
+    if spec.get("arrows"):
+        ax.quiver(pos[:, 0], pos[:, 1], vel[:, 0], vel[:, 1], color="C3", angles="xy")
+    for ax_i, n in enumerate(cells):
+        for e in np.linspace(0, sc.box[ax_i], n + 1):
+            (ax.axvline if ax_i == 0 else ax.axhline)(e, ls=":", lw=0.5, color="0.5")
+    ax.set_xlim(0, sc.box[0])
+    ax.set_ylim(0, sc.box[1])
+    ax.set_aspect("equal")
+    return fig, xr.Dataset({"position": (("particle", "component"), pos),
+                            "velocity": (("particle", "component"), vel)}, attrs={"time": float(s.time[k])})
+
+
+def _com(spec, inputs):
+    ds = _open(inputs, "main")
+    fig, axs = plt.subplots(1, 2, figsize=(9, 3.5), sharey=True)
+    for ax, v, title in ((axs[0], "center_of_mass_point", "(a) point particles (4.5)"),
+                         (axs[1], "center_of_mass", "(b) discs with a mass density (4.6)")):
+        ax.plot(ds.time, ds[v].sel(component="x"), lw=0.7)
+        ax.set_title(title, fontsize=8)
+        ax.set_xlabel("t")
+    axs[0].set_ylabel("x of the centre of mass")
+    return fig, ds[["center_of_mass", "center_of_mass_point"]]
+
+
+def _cells_of_interest(ds):
+    nx, ny = ds.sizes["cell_x"], ds.sizes["cell_y"]
+    return {"central": dict(cell_x=nx // 2, cell_y=ny // 2), "upper": dict(cell_x=nx // 2, cell_y=(5 * ny) // 6),
+            "bottom": dict(cell_x=nx // 2, cell_y=0), "mid": dict(cell_x=nx // 2, cell_y=ny // 2)}
+
+
+def _cell_series(spec, inputs):
+    ds = _open(inputs, "main")
+    where = _cells_of_interest(ds)
+    fig, axs = plt.subplots(1, 2, figsize=(9, 3.5))
+    data = {}
+    for ax, (name, tag) in zip(axs, (("central", "(a)"), ("upper", "(b)"))):
+        for sfx, label in (("", "discs (volume kernel)"), ("_point", "point particles")):
+            da = _sel_var(ds, spec["var"] + sfx, spec.get("component")).isel(**where[name])
+            ax.plot(ds.time, da, lw=0.7, label=label)
+            data[f"{name}{sfx}"] = da.drop_vars([c for c in da.coords if c != "time"])
+        ax.set_title(f"{tag} {name} cell", fontsize=8)
+        ax.set_xlabel("t")
+    axs[0].legend(fontsize=7)
+    axs[0].set_ylabel(spec["var"] + (f" ({spec['component']})" if spec.get("component") else ""))
+    return fig, xr.Dataset(data)
+
+
+def _profile_stats(spec, inputs):
+    ds = _open(inputs, "main")
+    fig, axs = plt.subplots(1, 2, figsize=(9, 3.5))
+    data = {}
+    for sfx, label in (("", "discs"), ("_point", "points")):
+        da = _sel_var(ds, spec["var"] + sfx, spec.get("component"))
+        m, s = da.mean("time"), da.std("time")
+        _profile(axs[0], m, label)
+        _profile(axs[1], s, label)
+        data["mean" + sfx], data["std" + sfx] = m, s
+    axs[0].set_title("(a) time mean", fontsize=8)
+    axs[1].set_title("(b) standard deviation", fontsize=8)
+    for ax in axs:
+        ax.set_xlabel("y (cell centre)")
+    axs[0].legend(fontsize=7)
+    return fig, xr.Dataset(data)
+
+
+def _quiver(spec, inputs):
+    ds = _open(inputs, spec["inputs"][0])
+    vs = spec["var"]
+    fig, axs = plt.subplots(1, len(vs), figsize=(4.5 * len(vs), 4), squeeze=False)
+    X, Y = np.meshgrid(ds.cell_x, ds.cell_y, indexing="ij")
+    data = {}
+    for ax, v in zip(axs[0], vs):
+        da = ds[v]
+        if "time" in da.dims:
+            da = da.mean("time")
+        if "interval" in da.dims:
+            da = da.mean("interval")
+        if "component" in da.dims:
+            ax.quiver(X, Y, da.sel(component="x"), da.sel(component="y"), angles="xy")
+        else:
+            m = ax.pcolormesh(ds.cell_x_bounds[:, 0].values.tolist() + [float(ds.cell_x_bounds[-1, 1])],
+                              ds.cell_y_bounds[:, 0].values.tolist() + [float(ds.cell_y_bounds[-1, 1])], da.values.T)
+            fig.colorbar(m, ax=ax)
+        ax.set_title(v, fontsize=8)
+        ax.set_aspect("equal")
+        data[v] = da
+    return fig, xr.Dataset(data)
+
+
+def _balance_terms(spec, inputs):
+    ds = _open(inputs, "main")
+    cell = _cells_of_interest(ds)[spec["row"]]
+    b = spec["balance"]
+    comp = spec.get("component")
+    terms = [v for v in ds.data_vars if v.startswith(b + "_") and ds[v].dims[0] == "interval"
+             and not v.endswith(("_residual", "_residual_euler", "_elastic", "_inelastic")) and v != f"{b}_change"]
+    fig, ax = plt.subplots(figsize=(8, 4))
+    data = {}
+    t = ds.interval_start.values
+    ch = _sel_var(ds, f"{b}_change", comp).isel(**cell)
+    ax.plot(t, ch, "k", lw=1.2, label="change")
+    data["change"] = ch
+    for v in terms:
+        da = _sel_var(ds, v, comp).isel(**cell)
+        ax.plot(t, da, lw=0.6, label=v.replace(b + "_", ""))
+        data[v] = da
+    ax.set_xlabel("t")
+    ax.set_ylabel(b + (f" ({comp})" if comp else ""))
+    ax.legend(fontsize=6, ncol=3)
+    return fig, xr.Dataset({k: v.drop_vars([c for c in v.coords if c not in ("interval",)]) for k, v in data.items()})
+
+
+def _balance_error_series(spec, inputs):
+    ds = _open(inputs, "main")
+    cell = _cells_of_interest(ds)["mid"]
+    b = spec["balance"]
+    fig, ax = plt.subplots(figsize=(8, 4))
+    t = ds.interval_start.values
+    e = ds[f"{b}_residual_euler"].isel(**cell)
+    x = ds[f"{b}_residual"].isel(**cell)
+    ax.plot(t, e, lw=0.7, label="Euler (thesis)")
+    ax.plot(t, x, lw=0.7, label="exact (granpost)")
+    ax.set_xlabel("t")
+    ax.set_ylabel(f"{b}: change - sum of terms")
+    ax.legend(fontsize=7)
+    return fig, xr.Dataset({"euler": e, "exact": x})
+
+
+def _error_dt(spec, inputs):
+    paths = inputs["dt"] if isinstance(inputs["dt"], (list, tuple)) else [inputs["dt"]]
+    b = spec["balance"]
+    rows = []
+    for p in paths:
+        ds = xr.open_dataset(p)
+        dt = float((ds.interval_end - ds.interval_start).mean())
+        rows.append((dt, float(np.abs(ds[f"{b}_residual_euler"]).mean()), float(np.abs(ds[f"{b}_residual"]).mean())))
+        ds.close()
+    rows.sort()
+    dt, eu, ex = (np.array(c) for c in zip(*rows))
+    fig, ax = plt.subplots(figsize=(5, 4))
+    ax.loglog(dt, eu, "o-", label="Euler (thesis)")
+    ax.loglog(dt, np.maximum(ex, 1e-300), "s-", label="exact (granpost)")
+    ax.loglog(dt, eu[0] * dt / dt[0], "k:", label="~ dt")
+    ax.set_xlabel("dt")
+    ax.set_ylabel(f"Er of the {b} balance (mean over cells)")
+    ax.legend(fontsize=7)
+    return fig, xr.Dataset({"Er_euler": ("dt", eu), "Er_exact": ("dt", ex)}, coords={"dt": dt})
+
+
+def _temperature_profile(spec, inputs):
+    fig, axs = plt.subplots(1, len(spec["inputs"]), figsize=(4.5 * len(spec["inputs"]), 3.5), squeeze=False)
+    data = {}
+    for ax, key in zip(axs[0], spec["inputs"]):
+        ds = _open(inputs, key)
+        _profile(ax, ds.T1, "T1")
+        _profile(ax, ds.T2, "T2")
+        ax.set_title(key, fontsize=8)
+        ax.set_xlabel("y")
+        data[f"T1_{key}"], data[f"T2_{key}"] = ds.T1, ds.T2
+        ax.legend(fontsize=7)
+    return fig, xr.Dataset({k: v.rename({d: f"{d}_{k.split('_', 1)[1]}" for d in v.dims})
+                            for k, v in data.items()})
+
+
+def _temperature_map(spec, inputs):
+    ds = _open(inputs, "large")
+    fig, ax = plt.subplots(figsize=(5, 4.5))
+    m = ax.pcolormesh(np.r_[ds.cell_x_bounds[:, 0], ds.cell_x_bounds[-1, 1]],
+                      np.r_[ds.cell_y_bounds[:, 0], ds.cell_y_bounds[-1, 1]], ds.T2.values.T)
+    fig.colorbar(m, ax=ax, label="T2")
+    ax.set_aspect("equal")
+    return fig, ds[["T2"]]
+
+
+def _pressure_grids(spec, inputs):
+    paths = inputs["grids"] if isinstance(inputs["grids"], (list, tuple)) else [inputs["grids"]]
+    fig, axs = plt.subplots(1, 2, figsize=(9, 3.5), sharey=True)
+    data = {}
+    for p in paths:
+        ds = xr.open_dataset(p)
+        n = ds.sizes["cell_x"]
+        for ax, name in zip(axs, ("thesis", "ik")):
+            da = ds[f"pressure_total_{name}"].sel(component="x", component2="x").mean("interval")
+            _profile(ax, da, f"{n} x {n}")
+            data[f"{name}_{n}"] = da.rename(cell_x=f"cell_x_{n}", cell_y=f"cell_y_{n}").drop_vars(
+                [c for c in da.coords], errors="ignore")
+        ds.close()
+    axs[0].set_title("thesis definition", fontsize=8)
+    axs[1].set_title("line of centres (granpost)", fontsize=8)
+    axs[0].set_ylabel("P_xx")
+    for ax in axs:
+        ax.set_xlabel("y")
+    axs[1].legend(fontsize=6)
+    return fig, xr.Dataset(data)
+
+
+def _pressure_components(spec, inputs):
+    ds = _open(inputs, spec["inputs"][0])
+    fig, axs = plt.subplots(2, 2, figsize=(9, 7))
+    data = {}
+    for ax, (a, b) in zip(axs.ravel(), (("x", "x"), ("x", "y"), ("y", "x"), ("y", "y"))):
+        for v, label in (("pressure_kinetic_flow", "kinetic"), ("pressure_collisional_thesis", "collisional, thesis"),
+                         ("pressure_collisional_ik", "collisional, line of centres")):
+            da = ds[v].sel(component=a, component2=b).mean("interval").drop_vars(["component", "component2"])
+            _profile(ax, da, label)
+            data[f"{v}_{a}{b}"] = da
+        ax.set_title(f"{a}{b}", fontsize=8)
+        ax.set_xlabel("y")
+    axs[0, 0].legend(fontsize=6)
+    return fig, xr.Dataset(data)
+
+
+def _eos(spec, inputs):
+    ds = _open(inputs, spec["inputs"][0])
+    Ac = float(np.prod(ds.attrs["cell_size"]))
+    n = ds.number_time_mean / Ac
+    nT = n * ds.T2
+    fig, axs = plt.subplots(1, 2, figsize=(9, 3.8))
+    data = {"nT2": nT, "eos_reference": ds.eos_reference}
+    for name, label in (("thesis", "thesis"), ("ik", "line of centres (granpost)")):
+        p = ds[f"p_{name}"].mean("interval")
+        axs[0].plot(nT.values.ravel(), p.values.ravel(), ".", label=label)
+        axs[1].plot((n * float(ds.attrs["grain_volume"])).values.ravel(), ds[f"eos_{name}"].values.ravel(), ".", label=label)
+        data[f"p_{name}"], data[f"eos_{name}"] = p, ds[f"eos_{name}"]
+    phi = np.linspace(0.01, 0.8, 100)
+    axs[1].plot(phi, henderson(phi), "k-", label="Henderson H(phi)")
+    lim = float(nT.max())
+    axs[0].plot([0, lim], [0, lim], "k:", label="p = n T2")
+    axs[0].set_xlabel("n T2")
+    axs[0].set_ylabel("p")
+    axs[1].set_xlabel("phi (cell)")
+    axs[1].set_ylabel("p / (n T2)")
+    for ax in axs:
+        ax.legend(fontsize=6)
+    return fig, xr.Dataset(data)
+
+
+def _eta_profile(spec, inputs):
+    ds = _open(inputs, spec["inputs"][0])
+    fig, ax = plt.subplots(figsize=(7, 4))
+    data = {}
+    for v in spec["var"]:
+        names = [v] if v in ds else [f"{v}_{d}" for d in ("thesis", "ik") if f"{v}_{d}" in ds]
+        for name in names:
+            _profile(ax, ds[name], name)
+            data[name] = ds[name]
+    ax.set_xlabel("y")
+    ax.set_ylabel("eta")
+    ax.legend(fontsize=6)
+    return fig, xr.Dataset(data)
+
+
+def _maps(spec, inputs):
+    ds = _open(inputs, spec["inputs"][0])
+    vs = spec["var"]
+    fig, axs = plt.subplots(1, len(vs), figsize=(3.6 * len(vs), 3.4), squeeze=False)
+    data = {}
+    for ax, v in zip(axs[0], vs):
+        da = _sel_var(ds, v)
+        if "time" in da.dims:
+            da = da.mean("time")
+        m = ax.pcolormesh(np.r_[ds.cell_x_bounds[:, 0], ds.cell_x_bounds[-1, 1]],
+                          np.r_[ds.cell_y_bounds[:, 0], ds.cell_y_bounds[-1, 1]], da.values.T)
+        fig.colorbar(m, ax=ax)
+        ax.set_title(v, fontsize=8)
+        ax.set_aspect("equal")
+        data[v.replace(":", "_")] = da.drop_vars([c for c in da.coords if c == "component"], errors="ignore")
+    return fig, xr.Dataset(data)
+
+
+def _balance_panels(spec, inputs):
+    ds = _open(inputs, spec["inputs"][0])
+    cell = _cells_of_interest(ds)["mid"]
+    fig, axs = plt.subplots(2, 2, figsize=(10, 7))
+    data = {}
+    t = ds.interval_start.values
+    for ax, (b, comp, tag) in zip(axs.ravel(), (("mass", None, "(a) mass"), ("energy", None, "(b) energy"),
+                                                ("momentum", "x", "(c) x momentum"), ("momentum", "y", "(d) y momentum"))):
+        ch = _sel_var(ds, f"{b}_change", comp).isel(**cell)
+        res = _sel_var(ds, f"{b}_residual", comp).isel(**cell)
+        ax.plot(t, ch, "k", lw=1, label="change")
+        ax.plot(t, ch - res, "C1--", lw=0.8, label="sum of terms (exact)")
+        ax.set_title(tag, fontsize=8)
+        data[f"{b}{comp or ''}_change"] = ch.drop_vars([c for c in ch.coords if c != "interval"])
+        data[f"{b}{comp or ''}_terms"] = (ch - res).drop_vars([c for c in ch.coords if c != "interval"])
+    axs[0, 0].legend(fontsize=6)
+    return fig, xr.Dataset(data)
+
+
+_KINDS = {
+    "exact_crossing": _exact_crossing, "exact_single": _exact_single, "exact_two_disc": _exact_two_disc,
+    "snapshot": _snapshot, "com": _com, "cell_series": _cell_series, "profile_stats": _profile_stats,
+    "quiver": _quiver, "balance_terms": _balance_terms, "balance_error_series": _balance_error_series,
+    "error_dt": _error_dt, "temperature_profile": _temperature_profile, "temperature_map": _temperature_map,
+    "pressure_grids": _pressure_grids, "pressure_components": _pressure_components, "eos": _eos,
+    "eta_profile": _eta_profile, "maps": _maps, "balance_panels": _balance_panels,
+}
+
+
+def draw(name: str, inputs: dict, png: str | Path, **overrides) -> Path:
+    """Draw figure ``name`` from ``inputs`` (key -> file or list of files) into ``png`` (+ ``.nc``)."""
+    if name not in SPECS:
+        raise ValueError(f"name: no figure {name!r}; known: {', '.join(sorted(SPECS))}")
+    spec = dict(SPECS[name], **overrides)
+    missing = [k for k in spec["inputs"] if k not in inputs]
+    if missing:
+        raise ValueError(f"inputs: figure {name} needs {', '.join(missing)}")
+    fig, data = _KINDS[spec["kind"]](spec, inputs)
+    _save(fig, Path(png), data, spec["caption"])
+    return Path(png)

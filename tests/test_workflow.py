@@ -1,0 +1,117 @@
+"""The Snakemake workflow: schema, lint, dry runs, and the tiny end-to-end case (.test/config.yaml)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import xarray as xr
+import yaml
+
+from granpost.figures import SPECS
+
+ROOT = Path(__file__).resolve().parents[1]
+SNAKEMAKE = [sys.executable, "-m", "snakemake"]
+
+
+def _smk(args, cwd=ROOT, **kw):
+    return subprocess.run(SNAKEMAKE + args, cwd=cwd, capture_output=True, text=True, **kw)
+
+
+def _validate(cfg):
+    from snakemake.utils import validate
+
+    validate(cfg, schema=str(ROOT / "workflow/schemas/config.schema.yaml"))
+
+
+@pytest.mark.parametrize("path,value,match", [
+    (("cells",), [0, 5], "cells"),
+    (("quantities",), "fields,presure", "quantities"),
+    (("runs", "main", "cells"), [19], "cells"),
+    (("runs", "main", "scene"), None, "scene"),
+    (("chunks",), 0, "chunks"),
+    (("colour",), "blue", "colour"),
+])
+def test_schema_rejects_bad_values_by_name(path, value, match):
+    cfg = yaml.safe_load((ROOT / "config/config.yaml").read_text())
+    _validate(cfg)  # the shipped one passes
+    node = cfg
+    for key in path[:-1]:
+        node = node[key]
+    if value is None:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    with pytest.raises(Exception, match=match):
+        _validate(cfg)
+
+
+def test_lint_and_dry_runs():
+    res = _smk(["--lint"])
+    assert res.returncode == 0, res.stdout + res.stderr
+    for extra in ([], ["--configfile", "config/thesis.yaml"], ["--profile", "profiles/slurm", "--jobs", "10"]):
+        res = _smk(["-n", "-c1", *extra])
+        assert res.returncode == 0, (extra, res.stderr[-2000:])
+        assert "fig_4_27" in res.stdout and "fig_5_8" in res.stdout
+    # one figure by name
+    res = _smk(["-n", "-c1", "fig_4_27"])
+    assert res.returncode == 0 and "coarse_grain" in res.stdout and "fig_4_31" not in res.stdout
+
+
+# what each kind of figure must hold: its panels and the series behind it
+EXPECT = {
+    "exact_crossing": (1, None), "exact_single": (1, {"f_rho", "g_rho", "closed_form"}),
+    "exact_two_disc": (1, {"f_p", "g_p"}), "snapshot": (1, {"position", "velocity"}),
+    "com": (2, {"center_of_mass", "center_of_mass_point"}), "cell_series": (2, {"central", "upper", "central_point"}),
+    "profile_stats": (2, {"mean", "std", "mean_point", "std_point"}), "quiver": (None, None),
+    "balance_terms": (1, {"change"}), "balance_error_series": (1, {"euler", "exact"}),
+    "error_dt": (1, {"Er_euler", "Er_exact"}), "temperature_profile": (2, None), "temperature_map": (1, {"T2"}),
+    "pressure_grids": (2, None), "pressure_components": (4, None),
+    "eos": (2, {"p_thesis", "p_ik", "eos_thesis", "eos_ik", "eos_reference"}), "eta_profile": (1, None),
+    "maps": (None, None), "balance_panels": (4, None),
+}
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """Every figure of the tiny configuration, in a scratch copy of the workflow."""
+    work = tmp_path_factory.mktemp("wf")
+    for name in ("Snakefile", "workflow", "config", ".test", "profiles"):
+        src = ROOT / name
+        (shutil.copytree if src.is_dir() else shutil.copy)(src, work / name)
+    res = _smk(["-c2", "--configfile", ".test/config.yaml"], cwd=work)
+    assert res.returncode == 0, res.stderr[-4000:]
+    res = _smk(["-c1", "--configfile", ".test/config.yaml", "--report", "results/report.html"], cwd=work)
+    assert res.returncode == 0, res.stderr[-2000:]
+    return work
+
+
+def test_end_to_end_every_figure(tiny):
+    for name, spec in SPECS.items():
+        png = tiny / "results/figures" / f"{name}.png"
+        assert png.stat().st_size > 5000, name
+        with xr.open_dataset(png.with_suffix(".nc")) as data:
+            panels, names = EXPECT[spec["kind"]]
+            assert data.attrs["caption"] == spec["caption"]
+            if panels is not None:
+                assert int(data.attrs["panels"]) == panels, (name, data.attrs["panels"])
+            if names is not None:
+                assert names <= set(data.data_vars), (name, set(data.data_vars))
+            assert len(data.data_vars) >= 1
+    assert (tiny / "results/report.html").stat().st_size > 100_000
+    # logs per stage, and the time chunks joined (2 chunks in .test/config.yaml)
+    assert (tiny / "logs/coarse_grain/main_1.log").exists()
+    assert not list((tiny / "results/coarse_grain/chunks").glob("*.nc"))  # temp() chunks removed
+
+
+def test_chunked_coarse_graining_matches_one_piece(tiny):
+    import granpost
+
+    run = tiny / "results/simulate/main.h5md"
+    with xr.open_dataset(tiny / "results/coarse_grain/main.nc") as joined:
+        whole = granpost.coarse_grain(run, (5, 5), joined.attrs["quantities"], estimator="both", kernel="both")
+        for v in ("mass", "momentum_residual", "pressure_collisional_ik", "T2", "eos_ik"):
+            xr.testing.assert_allclose(joined[v], whole[v], rtol=1e-10, atol=1e-12)

@@ -1,0 +1,27 @@
+# Stage 3: one rule per thesis figure, named after it (snakemake fig_4_27).
+for _name in FIGURES:
+
+    rule:
+        name:
+            _name
+        input:
+            **figure_inputs(_name),
+        output:
+            png=report(
+                f"results/figures/{_name}.png",
+                caption=f"../report/{_name}.rst",
+                category=f"chapter {_name.split('_')[1]}",
+            ),
+            data=f"results/figures/{_name}.nc",
+        log:
+            f"logs/figures/{_name}.log",
+        params:
+            name=_name,
+        threads: 1
+        conda:
+            "../envs/granpost.yaml"
+        resources:
+            mem_mb=2000,
+            runtime=20,
+        script:
+            "../scripts/figure.py"
