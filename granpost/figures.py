@@ -93,8 +93,9 @@ SPECS: dict[str, dict] = {
                      caption="Heat flux: (a) local temperature, for reference; (b) the heat flux per cell (kinetic "
                              "about the mean flow + line-of-centres collisional; the thesis drew the kinetic part 3.15 only)."),
     "fig_4_25": dict(kind="pressure_grids", inputs=["grids"],
-                     caption="Time-mean P_xx per cell for different cell sizes in one simulation: the thesis's "
-                             "definition (3.13) depends on the cell size, the line-of-centres one does not."),
+                     caption="Time-mean P_xx per cell for different cell sizes (3 x 3 to 18 x 18) in one simulation, "
+                             "kinetic + collisional with the thesis's definition (3.13) and with the line-of-centres "
+                             "stress (granpost)."),
     "fig_4_26": dict(kind="pressure_components", inputs=["main"],
                      caption="Time-mean P_kin and P_col per cell, components xx, xy, yx, yy; P_col with the thesis's "
                              "definition and with the line-of-centres stress (granpost)."),

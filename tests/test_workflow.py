@@ -53,11 +53,11 @@ def test_lint_and_dry_runs():
     res = _smk(["--lint"])
     assert res.returncode == 0, res.stdout + res.stderr
     for extra in ([], ["--configfile", "config/thesis.yaml"], ["--profile", "profiles/slurm", "--jobs", "10"]):
-        res = _smk(["-n", "-c1", *extra])
+        res = _smk(["-n", "--forceall", "-c1", *extra])
         assert res.returncode == 0, (extra, res.stderr[-2000:])
         assert "fig_4_27" in res.stdout and "fig_5_8" in res.stdout
     # one figure by name
-    res = _smk(["-n", "-c1", "fig_4_27"])
+    res = _smk(["-n", "--forceall", "-c1", "fig_4_27"])
     assert res.returncode == 0 and "coarse_grain" in res.stdout and "fig_4_31" not in res.stdout
 
 
