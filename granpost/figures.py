@@ -65,8 +65,10 @@ SPECS: dict[str, dict] = {
     "fig_4_12": dict(kind="balance_error_series", inputs=["main"], balance="mass",
                      caption="Error of the mass balance at different times in a cell at mid height: Euler "
                              "estimator (the thesis's) and the exact free-flight estimator (round-off)."),
-    "fig_4_13": dict(kind="balance_terms", inputs=["main"], balance="mass", row="mid",
-                     caption="Mass balance term by term, cell at mid height."),
+    "fig_4_13": dict(kind="error_dt", inputs=["dt"], balance="mass",
+                     caption="Errors of the mass balance against the interval dt, averaged over every cell: Er, "
+                             "|Er2| and ECM of the Euler estimator (the thesis's; its list of figures calls this "
+                             "one 'mass balance term by term', its text describes Er ~ dt) and Er of the exact one."),
     "fig_4_14": dict(kind="balance_terms", inputs=["main"], balance="momentum", component="x", row="mid",
                      caption="x-momentum balance term by term, cell at mid height."),
     "fig_4_15": dict(kind="balance_terms", inputs=["main"], balance="momentum", component="y", row="mid",
@@ -84,7 +86,7 @@ SPECS: dict[str, dict] = {
                      caption="Error of the energy balance against dt, averaged over every cell."),
     "fig_4_21": dict(kind="temperature_profile", inputs=["elastic", "equal_elastic"],
                      caption="Granular temperature for two systems with elastic collisions, q = 0; bottom and top "
-                             "walls at T1 and T2, with the expected linear profile."),
+                             "walls at T1 and T2; dotted: the linear profile between the wall temperatures."),
     "fig_4_22": dict(kind="temperature_map", inputs=["large"],
                      caption="Time-mean temperature T2 per cell, 80 x 80 diameters, 4800 discs, q = 0."),
     "fig_4_23": dict(kind="temperature_profile", inputs=["main", "q010"],
@@ -393,18 +395,42 @@ def _error_dt(spec, inputs):
     for p in paths:
         ds = xr.open_dataset(p)
         dt = float((ds.interval_end - ds.interval_start).mean())
-        rows.append((dt, float(np.abs(ds[f"{b}_residual_euler"]).mean()), float(np.abs(ds[f"{b}_residual"]).mean())))
+        ch = ds[f"{b}_change"]
+        re = ds[f"{b}_residual_euler"]
+        # A = change (left side), B = sum of the terms = change - residual (4.7-4.9)
+        er2 = float((np.abs(ch) - np.abs(ch - re)).mean())
+        rows.append((dt, float(np.abs(re).mean()), float(np.sqrt((re**2).mean())), er2,
+                     float(np.abs(ds[f"{b}_residual"]).mean())))
         ds.close()
     rows.sort()
-    dt, eu, ex = (np.array(c) for c in zip(*rows))
+    dt, eu, ecm, er2, ex = (np.array(c) for c in zip(*rows))
     fig, ax = plt.subplots(figsize=(5, 4))
-    ax.loglog(dt, eu, "o-", label="Euler (thesis)")
-    ax.loglog(dt, np.maximum(ex, 1e-300), "s-", label="exact (granpost)")
+    ax.loglog(dt, eu, "o-", label="Er, Euler (thesis)")
+    ax.loglog(dt, np.abs(er2), "^-", label="|Er2|, Euler")
+    ax.loglog(dt, ecm, "v-", label="ECM, Euler")
+    floor = 1e-16 * float(eu.max())  # an exact zero is drawn at round-off level
+    ax.loglog(dt, np.maximum(ex, floor), "s-", label="Er, exact (granpost; 0 drawn at 1e-16 max Er)")
     ax.loglog(dt, eu[0] * dt / dt[0], "k:", label="~ dt")
     ax.set_xlabel("dt")
-    ax.set_ylabel(f"Er of the {b} balance (mean over cells)")
+    ax.set_ylabel(f"error of the {b} balance (mean over cells)")
     ax.legend(fontsize=7)
-    return fig, xr.Dataset({"Er_euler": ("dt", eu), "Er_exact": ("dt", ex)}, coords={"dt": dt})
+    return fig, xr.Dataset({"Er_euler": ("dt", eu), "Er2_euler": ("dt", er2), "ECM_euler": ("dt", ecm),
+                            "Er_exact": ("dt", ex)}, coords={"dt": dt})
+
+
+def _wall_line(ds):
+    """The linear temperature profile between two thermal walls (the elastic gas's, PHYSICS.md §4)."""
+    import yaml
+
+    try:
+        sc = yaml.safe_load(ds.attrs["scene"])
+        lo, hi = sc["walls"]["y_low"], sc["walls"]["y_high"]
+        if lo["kind"] != "thermal" or hi["kind"] != "thermal":
+            return None
+        L = float(sc["box"][1])
+        return [0.0, L], [float(lo["temperature"]), float(hi["temperature"])]
+    except (KeyError, TypeError, ValueError, yaml.YAMLError):
+        return None
 
 
 def _temperature_profile(spec, inputs):
@@ -414,6 +440,9 @@ def _temperature_profile(spec, inputs):
         ds = _open(inputs, key)
         _profile(ax, ds.T1, "T1")
         _profile(ax, ds.T2, "T2")
+        line = _wall_line(ds)
+        if line is not None:
+            ax.plot(*line, "k:", label="linear profile between the walls")
         ax.set_title(key, fontsize=8)
         ax.set_xlabel("y")
         data[f"T1_{key}"], data[f"T2_{key}"] = ds.T1, ds.T2

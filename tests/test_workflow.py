@@ -68,7 +68,7 @@ EXPECT = {
     "com": (2, {"center_of_mass", "center_of_mass_point"}), "cell_series": (2, {"central", "upper", "central_point"}),
     "profile_stats": (2, {"mean", "std", "mean_point", "std_point"}), "quiver": (None, None),
     "balance_terms": (1, {"change"}), "balance_error_series": (1, {"euler", "exact"}),
-    "error_dt": (1, {"Er_euler", "Er_exact"}), "temperature_profile": (2, None), "temperature_map": (1, {"T2"}),
+    "error_dt": (1, {"Er_euler", "Er2_euler", "ECM_euler", "Er_exact"}), "temperature_profile": (2, None), "temperature_map": (1, {"T2"}),
     "pressure_grids": (2, None), "pressure_components": (4, None),
     "eos": (2, {"p_thesis", "p_ik", "eos_thesis", "eos_ik", "eos_reference"}), "eta_profile": (1, None),
     "maps": (None, None), "balance_panels": (4, None),
