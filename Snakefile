@@ -23,3 +23,4 @@ rule all:
     default_target: True
     input:
         expand("results/figures/{name}.png", name=FIGURES),
+        expand("results/coarse_grain/{run}.nc", run=RUNS),

@@ -1,7 +1,7 @@
 # Tiny end-to-end case for `make test`: the same systems, a few time units each.
 runs:
   main: {scene: thermal-walls-300, set: {time.equilibrate: 2.0, time.end: 6.0}}
-  elastic: {scene: thermal-walls-300-elastic, set: {time.equilibrate: 2.0, time.end: 4.0}}
+  elastic: {scene: thermal-walls-300-elastic, set: {time.equilibrate: 2.0, time.end: 4.0}, seeds: [1, 2]}
   equal_elastic: {scene: thermal-walls-300-equal-elastic, set: {time.equilibrate: 2.0, time.end: 4.0}}
   q010: {scene: thermal-walls-300-q010, set: {time.equilibrate: 2.0, time.end: 4.0}}
   large:

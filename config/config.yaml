@@ -4,7 +4,8 @@
 # in a few minutes on 2 cores.  Keys are validated by workflow/schemas/config.schema.yaml.
 
 # One simulation per entry: an embedded scene (`granpost scenes`) or a scene YAML path,
-# with dotted-key overrides (as `granpost simulate --set`).
+# with dotted-key overrides (as `granpost simulate --set`).  `seeds: [1, 2, 3]` makes
+# independent runs NAME_s1, NAME_s2, ... (one job each); the figures read the first.
 runs:
   main:            # thesis ch. 4: 300 discs, walls T1 = 1 (bottom), T2 = 5 (top), q = 0.01
     scene: thermal-walls-300

@@ -105,6 +105,13 @@ def test_end_to_end_every_figure(tiny):
     # logs per stage, and the time chunks joined (2 chunks in .test/config.yaml)
     assert (tiny / "logs/coarse_grain/main_1.log").exists()
     assert not list((tiny / "results/coarse_grain/chunks").glob("*.nc"))  # temp() chunks removed
+    # `seeds: [1, 2]` in .test/config.yaml: two independent runs of one entry
+    import granpost
+
+    a, b = (granpost.open_run(tiny / f"results/simulate/elastic_s{s}.h5md") for s in (1, 2))
+    assert a.scene.initial["seed"] == 1 and b.scene.initial["seed"] == 2
+    assert a.n_events != b.n_events or not (a.snapshots.velocity[1] == b.snapshots.velocity[1]).all()
+    assert (tiny / "results/coarse_grain/elastic_s2.nc").exists()
 
 
 def test_chunked_coarse_graining_matches_one_piece(tiny):

@@ -39,15 +39,15 @@ rule coarse_grain:
 
 
 rule coarse_grain_grid:
-    """Fig. 4.25: the main run's stresses on n x n cells."""
+    """Fig. 4.25: a run's stresses on n x n cells."""
     input:
-        "results/simulate/main.h5md",
+        "results/simulate/{run}.h5md",
     output:
-        "results/coarse_grain/grids/main_{n}.nc",
+        "results/coarse_grain/grids/{run}_{n}.nc",
     log:
-        "logs/coarse_grain/grids_main_{n}.log",
+        "logs/coarse_grain/grids_{run}_{n}.log",
     params:
-        cells=lambda wc: [int(wc.n)] * len(cells_of("main")),
+        cells=lambda wc: [int(wc.n)] * len(cells_of(wc.run)),
         quantities="pressure",
     threads: 2
     conda:
@@ -60,15 +60,15 @@ rule coarse_grain_grid:
 
 
 rule coarse_grain_dt:
-    """Figs. 4.17, 4.20: the main run's balances every k-th snapshot (both estimators)."""
+    """Figs. 4.13, 4.17, 4.20: a run's balances every k-th snapshot (both estimators)."""
     input:
-        "results/simulate/main.h5md",
+        "results/simulate/{run}.h5md",
     output:
-        "results/coarse_grain/dt/main_step{k}.nc",
+        "results/coarse_grain/dt/{run}_step{k}.nc",
     log:
-        "logs/coarse_grain/dt_main_step{k}.log",
+        "logs/coarse_grain/dt_{run}_step{k}.log",
     params:
-        cells=lambda wc: cells_of("main"),
+        cells=lambda wc: cells_of(wc.run),
         quantities="balance",
         step=lambda wc: int(wc.k),
     threads: 2

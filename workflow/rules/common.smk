@@ -9,10 +9,30 @@ FIGURES = sorted(FIGURE_SPECS, key=lambda n: tuple(int(x) for x in n.split("_")[
 CHUNKS = int(config.get("chunks", 1))
 
 
+def _expand_runs(runs):
+    """One run per entry, or per seed: `seeds: [1, 2, 3]` makes runs NAME_s1, NAME_s2, ...
+    (independent jobs); the figures read the first seed's run under the entry's name."""
+    out, alias = {}, {}
+    for name, r in runs.items():
+        seeds = r.get("seeds")
+        if not seeds:
+            out[name], alias[name] = r, name
+            continue
+        for s in seeds:
+            rr = {k: v for k, v in r.items() if k != "seeds"}
+            rr["set"] = dict(r.get("set", {}), **{"initial.seed": int(s)})
+            out[f"{name}_s{s}"] = rr
+        alias[name] = f"{name}_s{seeds[0]}"
+    return out, alias
+
+
+RUNS, RUN_ALIAS = _expand_runs(config["runs"])
+
+
 def run_config(run):
-    if run not in config["runs"]:
-        raise ValueError(f"config: no run named {run!r} under runs (have {', '.join(config['runs'])})")
-    return config["runs"][run]
+    if run not in RUNS:
+        raise ValueError(f"config: no run named {run!r} under runs (have {', '.join(RUNS)})")
+    return RUNS[run]
 
 
 def cells_of(run):
@@ -28,11 +48,13 @@ def figure_inputs(name):
     out = {}
     for key in FIGURE_SPECS[name]["inputs"]:
         if key == "grids":
-            out[key] = expand("results/coarse_grain/grids/main_{n}.nc", n=config["pressure_grids"])
+            out[key] = expand("results/coarse_grain/grids/{run}_{n}.nc", run=RUN_ALIAS["main"],
+                              n=config["pressure_grids"])
         elif key == "dt":
-            out[key] = expand("results/coarse_grain/dt/main_step{k}.nc", k=config["dt_steps"])
+            out[key] = expand("results/coarse_grain/dt/{run}_step{k}.nc", run=RUN_ALIAS["main"],
+                              k=config["dt_steps"])
         elif key.startswith("run_"):
-            out[key] = f"results/simulate/{key[4:]}.h5md"
+            out[key] = f"results/simulate/{RUN_ALIAS[key[4:]]}.h5md"
         else:
-            out[key] = f"results/coarse_grain/{key}.nc"
+            out[key] = f"results/coarse_grain/{RUN_ALIAS[key]}.nc"
     return out

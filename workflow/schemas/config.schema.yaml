@@ -20,6 +20,11 @@ properties:
       properties:
         scene: {type: string, description: embedded scene name or scene YAML path}
         set: {type: object, description: dotted-key overrides of the scene}
+        seeds:
+          type: array
+          description: independent runs NAME_s<seed> (initial.seed); the figures read the first
+          items: {type: integer, minimum: 0}
+          minItems: 1
         cells: {$ref: "#/$defs/cells"}
         quantities: {$ref: "#/$defs/quantities"}
       required: [scene]
