@@ -4,8 +4,8 @@ import os
 import pytest
 from hypothesis import settings
 
-# property tests: 150 examples in `make test`; HYPOTHESIS_PROFILE=thorough for a deep search
-settings.register_profile("ci", max_examples=150, deadline=None)
+# property tests: 150 fixed examples in `make test`; HYPOTHESIS_PROFILE=thorough for a random deep search
+settings.register_profile("ci", max_examples=150, deadline=None, derandomize=True)  # reproducible in CI
 settings.register_profile("thorough", max_examples=3000, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
