@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+import granpost
 from granpost import Scene
 from granpost._kernels import ed
 from granpost.engine import CollapseError, Engine
@@ -224,3 +225,29 @@ def test_tc_model_tames_collapse():
     eng = Engine(sc, pos, vel)
     eng.run_until(20.0, log_on=False, batch=10_000)
     assert eng.stats[ed.S_TC] > 0
+
+
+def test_gravity_pairs_meet_at_contact(tmp_path):
+    """Under gravity each particle's velocity is stored at its own last update: the pair
+    prediction must bring both to the same time (a bug once let grains overlap by 0.18 D)."""
+    doc = dict(name="g", dimension=2, box=[12.0, 20.0], periodic=[True, False],
+               particles=dict(count=100, diameter=1.0), restitution=0.9, gravity=1.0,
+               walls=dict(y_low=dict(kind="thermal", temperature=2.0), y_high=dict(kind="hard", restitution=1.0)),
+               initial=dict(kind="random", temperature=2.0, seed=3),
+               time=dict(equilibrate=5.0, end=55.0, snapshot_every=0.5))
+    path = tmp_path / "g.h5md"
+    granpost.simulate(Scene.from_dict(doc), path, progress=False)
+    run = granpost.open_run(path)
+    ev = run.events.load()
+    pair = ev.j.values >= 0
+    assert pair.sum() > 1000
+    dr = ev.position_i.values[pair] - ev.position_j.values[pair]
+    dr[:, 0] -= 12.0 * np.round(dr[:, 0] / 12.0)
+    # positions at contact are exact to the round-off of a flight of a few time units
+    np.testing.assert_allclose(np.linalg.norm(dr, axis=1), 1.0, atol=1e-9)
+    pos = run.snapshots.position.values
+    for p in pos:
+        d = p[:, None, :] - p[None, :, :]
+        d[..., 0] -= 12.0 * np.round(d[..., 0] / 12.0)
+        dist = np.sqrt((d**2).sum(-1)) + 10 * np.eye(len(p))
+        assert dist.min() > 1.0 - 1e-9

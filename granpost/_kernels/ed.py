@@ -253,6 +253,10 @@ def _pair_time(pos, vel, tp, rad, box, periodic, i, j, t, g):
             xj -= 0.5 * g * dtj * dtj
         dx = _min_image(xj - xi, box[k], periodic[k])
         dv = vel[j, k] - vel[i, k]
+        if g != 0.0 and k == d - 1:
+            # velocities are stored at each particle's own last update: bring both to t
+            # (the relative motion is then a straight line, gravity acting on both alike)
+            dv -= g * (dtj - dti)
         b += dx * dv
         dr2 += dx * dx
         dv2 += dv * dv
