@@ -29,7 +29,6 @@ from __future__ import annotations
 import math
 import os
 import tempfile
-import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,8 +38,8 @@ import xarray as xr
 
 from . import __version__
 from . import stress as _st
-from .geometry import Grid, grid_overlaps, particle_volume
-from .io import Run, RunFileError, h5open, open_run
+from .geometry import Grid, grid_overlaps
+from .io import Run, h5open, open_run
 
 QUANTITIES = ("fields", "balance", "temperature", "pressure", "heat_flux", "viscosity")
 ESTIMATORS = ("exact", "euler", "both")
@@ -231,14 +230,6 @@ class _EventReader:
 
 
 # ------------------------------------------------------------ per snapshot
-def _wrap(pos, box, periodic):
-    out = pos.copy()
-    for ax, p in enumerate(periodic):
-        if p:
-            out[:, ax] = np.mod(out[:, ax], box[ax])
-    return out
-
-
 def _cap(dist, R, d):
     """Part of a particle beyond a plane at signed distance ``dist`` (≥ R: nothing)."""
     u = np.clip(dist / R, -1.0, 1.0)
@@ -278,7 +269,7 @@ class _Engine:
     # fields at one snapshot -------------------------------------------------
     def frame(self, t, pos, vel) -> _Frame:
         src, d, nc = self.src, self.d, self.nc
-        pos = _wrap(pos, src.box, src.periodic)
+        pos = _st.wrap(pos, src.box, src.periodic)
         f: dict[str, np.ndarray] = {}
         ov = None
         if self.volume_kernel:
@@ -315,9 +306,10 @@ class _Engine:
             vv = vel[ov.particle]
             ww = self.delta[ov.particle] * ov.volume
             f["_lab_flux"] = _st._bincount_tensor(ov.cell, vv, vv, ww, nc)
-            e = 0.5 * np.einsum("ka,ka->k", vv, vv)
-            f["_lab_energy_flux"] = np.stack([np.bincount(ov.cell, weights=ww * e * vv[:, a], minlength=nc)
-                                              for a in range(d)], -1)
+            if self.heat:
+                e = 0.5 * np.einsum("ka,ka->k", vv, vv)
+                f["_lab_energy_flux"] = np.stack([np.bincount(ov.cell, weights=ww * e * vv[:, a], minlength=nc)
+                                                  for a in range(d)], -1)
         if self.point_kernel:
             idx = np.floor((pos - np.asarray(self.grid.lo)) / self.grid.spacing).astype(np.int64)
             for ax in range(d):
@@ -348,19 +340,20 @@ class _Engine:
 
     # balance over one interval ----------------------------------------------
     def interval(self, A: _Frame, B: _Frame, ev: dict) -> dict:
-        rows = _participants(ev, self.d, self.src)
+        src = self.src
+        coll = _st.pair_collisions(ev, self.d, src.box, src.periodic, src.mass) if self.collisional else None
+        rows = _participants(ev, self.d, coll, src.mass)
         out = self._balance(A, B, rows) if "balance" in self.q else {}
         if self.pressure or self.heat:
-            out.update(self._stress(A, B, ev, rows))
+            out.update(self._stress(A, B, coll, rows))
         return out
 
-    def _stress(self, A, B, ev, rows) -> dict:
+    def _stress(self, A, B, coll, rows) -> dict:
         src, d, nc, grid = self.src, self.d, self.nc, self.grid
         dt = B.t - A.t
         Ac = grid.cell_volume
         out = {}
         if self.collisional:
-            coll = _st.pair_collisions(ev, d, src.box, src.periodic, src.mass)
             want = set()
             ov = None
             if self.pressure:
@@ -572,7 +565,7 @@ class _Engine:
             r = r0 + v0 * s[:, None]
             r[:, d - 1] -= 0.5 * g * s * s
             vz = v0[:, d - 1] - g * s
-            ov = grid_overlaps(_wrap(r, src.box, src.periodic), src.radius[p], self.grid, what="volume")
+            ov = grid_overlaps(_st.wrap(r, src.box, src.periodic), src.radius[p], self.grid, what="volume")
             k = ov.particle
             ww = 0.5 * wq * h[k] * self.delta[p[k]] * ov.volume
             Q += np.bincount(ov.cell, weights=ww, minlength=nc)
@@ -586,9 +579,10 @@ def _ez(d):
     return e
 
 
-def _participants(ev: dict, d: int, src=None) -> dict:
+def _participants(ev: dict, d: int, coll=None, mass=None) -> dict:
     """One row per particle taking part in an event, sorted by (particle, time).
 
+    With the pair collisions ``coll`` (:func:`granpost.stress.pair_collisions`), also
     ``dv_el``: the velocity change an elastic collision would have given the grain
     (``2μ ((v_j - v_i)·e) e / m``; zero for wall events).
     """
@@ -596,10 +590,9 @@ def _participants(ev: dict, d: int, src=None) -> dict:
     pair = j >= 0
     dvi_el = np.zeros((t.size, d))
     dvj_el = np.zeros((int(pair.sum()), d))
-    if src is not None and np.any(pair):
-        c = _st.pair_collisions(ev, d, src.box, src.periodic, src.mass)
-        dvi_el[pair] = c["dpi_el"] / src.mass[c["i"]][:, None]
-        dvj_el = -c["dpi_el"] / src.mass[c["j"]][:, None]
+    if coll is not None and np.any(pair):
+        dvi_el[pair] = coll["dpi_el"] / mass[coll["i"]][:, None]
+        dvj_el = -coll["dpi_el"] / mass[coll["j"]][:, None]
     time = np.concatenate([t, t[pair]])
     particle = np.concatenate([i, j[pair]])
     position = np.concatenate([ev["position_i"], ev["position_j"][pair]]).reshape(-1, d)
@@ -612,13 +605,6 @@ def _participants(ev: dict, d: int, src=None) -> dict:
     order = np.lexsort((seq, time, particle))
     return dict(time=time[order], particle=particle[order], position=position[order],
                 vb=vb[order], va=va[order], wall=wall[order], dv_el=dv_el[order])
-
-
-def _min_image(dx, box, periodic):
-    for ax, p in enumerate(periodic):
-        if p:
-            dx[:, ax] -= box[ax] * np.round(dx[:, ax] / box[ax])
-    return dx
 
 
 def _chain(A, B, rows, src, g):
@@ -652,7 +638,7 @@ def _chain(A, B, rows, src, g):
             expect[:, d - 1] -= 0.5 * g * s * s
         _check(rows["vb"] - v_in, _VEL_TOL, rows, "velocity before the event differs from the flight that "
                "ends there", p)
-        _check(_min_image(rows["position"] - expect, src.box, src.periodic), _POS_TOL, rows,
+        _check(_st.min_image(rows["position"] - expect, src.box, src.periodic), _POS_TOL, rows,
                "position at contact is not on the particle's flight", p)
     lt, lr, lv = _last(A, rows, n)
     s = B.t - lt
@@ -662,7 +648,7 @@ def _chain(A, B, rows, src, g):
         v_end[:, d - 1] -= g * s
         expect[:, d - 1] -= 0.5 * g * s * s
     dv = np.abs(B.vel - v_end).max(axis=1)
-    dr = np.abs(_min_image(B.pos - expect, src.box, src.periodic)).max(axis=1)
+    dr = np.abs(_st.min_image(B.pos - expect, src.box, src.periodic)).max(axis=1)
     if np.any(dv > _VEL_TOL * (1 + np.abs(B.vel).max())) or np.any(dr > _POS_TOL):
         bad = int(np.argmax(np.maximum(dv, dr)))
         raise EventLogError(
@@ -729,7 +715,7 @@ def _coords(grid: Grid, d: int) -> dict:
 
 
 _COMP_DIMS = {0: (), 1: ("component",), 2: ("component", "component2")}
-U_P = "grain_mass diameter-{d2} time-2"  # pressure: force per length (2D) / area (3D); d filled in
+U_P = "P"  # pressure: force per length (2D) / area (3D), resolved by _units
 U_Q = "grain_mass time-3"  # heat flux density in 2D: energy per time per length
 
 _STRESS_META = {
@@ -802,7 +788,7 @@ class _Accumulator:
             self.s[sfx] = dict(n=np.zeros(nc), t1=np.zeros((nc, d)), ke=np.zeros((nc, d)), v=np.zeros((nc, d)),
                                nsum=np.zeros(nc), count=0)
 
-    def add(self, f, sfx, mean_mass):
+    def add(self, f, sfx):
         N = f["number" + sfx]
         ok = N > 0
         Nk = np.where(ok, N, 1.0)
@@ -819,7 +805,6 @@ class _Accumulator:
         acc["t1"] += np.where(ok[:, None], c2, 0.0)
         acc["ke"] += np.where(ok[:, None], K2 / Nk[:, None], 0.0)
         acc["v"] += np.where(ok[:, None], V, 0.0)
-        self.mean_mass = mean_mass
 
 
 def _temperature_vars(acc: _Accumulator, shape, dims, d, mean_mass, sfx):
@@ -1008,7 +993,7 @@ def _chunks(ctx: _Context, chunk: int):
             # previous chunk, which already counted it in the time averages
             if ctx.acc is not None and not (k == ctx.frames[0] and k > 0):
                 for sfx in ctx.sfx_list:
-                    ctx.acc.add(fr.f, sfx, ctx.mean_mass)
+                    ctx.acc.add(fr.f, sfx)
             if ctx.reader is not None and prev is not None:
                 ev = ctx.reader.interval(prev_k, k)
                 b = eng.interval(prev, fr, ev)
@@ -1086,7 +1071,7 @@ def _chunk_dataset(ctx, field_series, bal_series, times, ivals, n0) -> xr.Datase
                          arr.reshape((len(iv),) + shape + tail), {"units": units, "long_name": long})
     d = ctx.src.dimension
     for key, (dims, arr, attrs) in data.items():
-        attrs["units"] = _units(attrs["units"], d) if attrs["units"] != U_P else _units("P", d)
+        attrs["units"] = _units(attrs["units"], d)
     return xr.Dataset(data, coords=coords)
 
 
@@ -1132,6 +1117,7 @@ def _final(ctx: _Context) -> xr.Dataset:
         "grain_volume": float(src.volume.mean()),
         "grain_diameter": float(2 * src.radius.mean()),
         "box_volume": float(np.prod(src.box)),
+        "particles": src.n,
         "kinetic_temperature": 2.0 * ctx.ke_sum / max(ctx.ke_count, 1) / (d * src.n),
         "skipped": "; ".join(skipped) if skipped else "nothing",
         "units": "reduced: diameter D = 1, grain mass m = 1, k_B T_ref = 1",
@@ -1464,8 +1450,7 @@ def derived(ds: xr.Dataset, only_new: bool = False) -> xr.Dataset:
         if "box_stress_integral" in ds and all(periodic):
             A = ds["box_stress_integral"].values
             Tk = float(ds.attrs["kinetic_temperature"])
-            n_part = round(float(ds.attrs["box_volume"]) * float(ds["number_time_mean"].sum()) / float(ds["number_time_mean"].size)
-                           / Ac) if "number_time_mean" in ds else 1
+            n_part = int(ds.attrs["particles"])
             n_coll = float(ds["box_collisions"].sum())
             tau = n_part * dt * A.shape[0] / max(2.0 * n_coll, 1.0)  # mean free time
             window = (5.0 * tau, 20.0 * tau)
@@ -1513,16 +1498,10 @@ def to_netcdf(ds: xr.Dataset, path: str | Path) -> Path:
     """Write ``ds`` compressed (netCDF4, zlib) via a temporary file and rename."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    enc = {}
-    for name, var in ds.variables.items():
-        if var.dtype.kind in "fiu" and var.ndim >= 1 and name not in ds.coords:
-            enc[name] = {"zlib": True, "complevel": 4, "shuffle": True}
-        if var.dtype.kind == "f" and name in ds.coords:
-            enc[name] = {"_FillValue": None}
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
-        ds.to_netcdf(tmp, engine="netcdf4", encoding=enc)
+        ds.to_netcdf(tmp, engine="netcdf4", encoding=_encoding(ds))
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

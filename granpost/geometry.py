@@ -333,6 +333,13 @@ def iter_grid_overlaps(
         yield _overlaps(pos[start : start + chunk], rad[start : start + chunk], grid, start, nq)
 
 
+def _offsets(counts):
+    """Row offsets of a sparse output: the rows of item ``i`` are ``offsets[i]:offsets[i+1]``."""
+    offsets = np.zeros(counts.shape[0] + 1, np.int64)
+    np.cumsum(counts, out=offsets[1:])
+    return offsets
+
+
 def _overlaps(pos, rad, grid: Grid, first: int, nq: int) -> CellOverlaps:
     lo, h, shape, per = grid._arrays()
     d = grid.dimension
@@ -340,8 +347,7 @@ def _overlaps(pos, rad, grid: Grid, first: int, nq: int) -> CellOverlaps:
     counts = np.empty(n, np.int64)
     if n:
         _k.count_cells(pos, rad, lo, h, shape, per, counts)
-    offsets = np.zeros(n + 1, np.int64)
-    np.cumsum(counts, out=offsets[1:])
+    offsets = _offsets(counts)
     total = int(offsets[-1])
     cell = np.empty(total, np.int64)
     val = np.empty((total, nq))
@@ -385,8 +391,7 @@ def grid_segments(starts, vectors, grid: Grid) -> SegmentFractions:
     counts = np.empty(n, np.int64)
     if n:
         _k.count_segment_cells(a, r, lo, h, shape, per, counts)
-    offsets = np.zeros(n + 1, np.int64)
-    np.cumsum(counts, out=offsets[1:])
+    offsets = _offsets(counts)
     cell = np.empty(int(offsets[-1]), np.int64)
     frac = np.empty(int(offsets[-1]))
     if n:

@@ -46,7 +46,17 @@ def kinetic(ov, vel, delta, volume, nc, d):
     return P, Q, V
 
 
-def _min_image(dx, box, periodic):
+def wrap(pos, box, periodic):
+    """Positions wrapped into the box along the periodic axes (a copy)."""
+    out = pos.copy()
+    for ax, per in enumerate(periodic):
+        if per:
+            out[:, ax] = np.mod(out[:, ax], box[ax])
+    return out
+
+
+def min_image(dx, box, periodic):
+    """Minimum-image separations along the periodic axes (a copy)."""
     dx = dx.copy()
     for ax, per in enumerate(periodic):
         if per:
@@ -61,7 +71,7 @@ def pair_collisions(ev, d, box, periodic, mass):
     j = ev["j"][pair].astype(np.int64)
     ri = ev["position_i"][pair].reshape(-1, d)
     rj = ev["position_j"][pair].reshape(-1, d)
-    rij = _min_image(ri - rj, box, periodic)
+    rij = min_image(ri - rj, box, periodic)
     dpi = mass[i][:, None] * (ev["velocity_i_after"][pair] - ev["velocity_i_before"][pair]).reshape(-1, d)
     # the elastic part of the same collision (B.5, B.12): Δv_i = ((v_j - v_i)·e) e, e = r_ij/|r_ij|
     # pointing from j to i (equal masses; for unequal masses the reduced mass)
@@ -137,10 +147,7 @@ def collisional(coll, rows, row_ov_moment, src, grid, A_fields, want, nodes=IK_V
         R = src.radius[coll["i"]]
         V = src.volume[coll["i"]]
         for sq, wq in zip(s, w):
-            pts = coll["rj"] + sq * coll["rij"]
-            for ax, per in enumerate(src.periodic):
-                if per:
-                    pts[:, ax] = np.mod(pts[:, ax], src.box[ax])
+            pts = wrap(coll["rj"] + sq * coll["rij"], src.box, src.periodic)
             ov = grid_overlaps(pts, R, grid, what="volume")
             k = ov.particle
             ww = wq * ov.volume / V[k]
@@ -217,37 +224,37 @@ def flight_stress(A, B, rows, lt, lv, prev_t, prev_v, mass, g, d):
 
 
 # ---------------------------------------------------------------- viscosity
+def _lagged_sums(y):
+    """``S(τ) = Σ_{v < N-τ} y_v y_{v+τ}`` along axis 0, by zero-padded FFT."""
+    n = y.shape[0]
+    m = 1 << int(math.ceil(math.log2(2 * n)))
+    f = np.fft.rfft(y, n=m, axis=0)
+    return np.fft.irfft(f * np.conj(f), n=m, axis=0)[:n]
+
+
+def _per_pair(s, n, ndim):
+    """Divide each lag's sum by its number of pairs, ``N - τ``."""
+    return s / (n - np.arange(n)).reshape((n,) + (1,) * (ndim - 1))
+
+
 def autocov_fft(x, axis=0):
     """Mean-subtracted autocovariance ``C(τ) = (1/(N-τ)) Σ_v (x_v - x̄)(x_{v+τ} - x̄)`` by FFT."""
     x = np.moveaxis(np.asarray(x, float), axis, 0)
-    n = x.shape[0]
-    y = x - x.mean(axis=0)
-    m = 1 << int(math.ceil(math.log2(2 * n)))
-    f = np.fft.rfft(y, n=m, axis=0)
-    c = np.fft.irfft(f * np.conj(f), n=m, axis=0)[:n]
-    c /= (n - np.arange(n)).reshape((n,) + (1,) * (x.ndim - 1))
+    c = _per_pair(_lagged_sums(x - x.mean(axis=0)), x.shape[0], x.ndim)
     return np.moveaxis(c, 0, axis)
 
 
 def autocorr_thesis_unbiased(x, axis=0):
     """Thesis 3.27: ``C(τ) = (1/(N-τ)) Σ_v P(v) P(v+τ)`` (no mean subtracted), by FFT."""
     x = np.moveaxis(np.asarray(x, float), axis, 0)
-    n = x.shape[0]
-    m = 1 << int(math.ceil(math.log2(2 * n)))
-    f = np.fft.rfft(x, n=m, axis=0)
-    c = np.fft.irfft(f * np.conj(f), n=m, axis=0)[:n]
-    c /= (n - np.arange(n)).reshape((n,) + (1,) * (x.ndim - 1))
+    c = _per_pair(_lagged_sums(x), x.shape[0], x.ndim)
     return np.moveaxis(c, 0, axis)
 
 
 def autocorr_thesis_biased(x, axis=0):
     """Thesis 3.28: mean-subtracted, ``Σ`` divided by ``N`` and by the variance (a correlation coefficient)."""
     x = np.moveaxis(np.asarray(x, float), axis, 0)
-    n = x.shape[0]
-    y = x - x.mean(axis=0)
-    m = 1 << int(math.ceil(math.log2(2 * n)))
-    f = np.fft.rfft(y, n=m, axis=0)
-    c = np.fft.irfft(f * np.conj(f), n=m, axis=0)[:n] / n
+    c = _lagged_sums(x - x.mean(axis=0)) / x.shape[0]
     var = c[0]
     c = c / np.where(var > 0, var, 1.0)
     return np.moveaxis(c, 0, axis)
