@@ -44,6 +44,19 @@ def jit_inline(func):
     return jit(func, inline=INLINE_HELPERS)
 
 
+#: the event-loop kernels allocate nothing, so they are compiled without numba's
+#: runtime (NRT). With it, every array handed to an inlined helper is
+#: reference-counted on entry and exit (an atomic increment and decrement each);
+#: in the event loop that was most of the cost of a prediction (190 ns of a
+#: 200 ns prediction with no neighbours). ``_nrt`` is numba's flag for that.
+NRT_FREE = {"_nrt": False}
+
+
+def jit_kernel(func):
+    """Compile an allocation-free hot kernel without reference counting."""
+    return jit(func, **NRT_FREE)
+
+
 def jit_parallel(func):
     """Compile a kernel whose outer loop is a ``numba.prange`` over blocks."""
     return jit(func, parallel=PARALLEL)
@@ -53,7 +66,7 @@ def jit(func=None, **overrides):
     """Compile ``func`` with the project's numba settings.
 
     ``overrides`` is for the documented variants above (``inline``,
-    ``parallel``) only.
+    ``parallel``, ``_nrt``) only.
     """
     options = dict(
         cache=CACHE,

@@ -84,6 +84,10 @@ class Engine:
         self.counter = np.zeros(n, np.int64)
         self.box = np.array(scene.box, dtype=np.float64)
         self.periodic = np.array(scene.periodic, dtype=np.bool_)
+        # the kernels take box and periodic flags as tuples: their length (the
+        # dimension) is then a compile-time constant and the loops over axes unroll
+        self._box = tuple(float(x) for x in self.box)
+        self._periodic = tuple(bool(x) for x in self.periodic)
         nf = 2 * d
         self.wkind = np.zeros(nf, np.int64)
         self.wtemp = np.zeros(nf)
@@ -132,6 +136,7 @@ class Engine:
         self.stats = np.zeros(ed.N_STATS, np.int64)
         self.virial = np.zeros((d, d))
         self.wall_impulse = np.zeros(nf)
+        self.work = np.zeros((3, 3))
         self.tnow = np.array([float(t)])
         self.log_capacity = int(log_capacity)
         self._new_log_buffers()
@@ -175,7 +180,7 @@ class Engine:
         t = self.time
         ok = ed.rebuild_all(
             t, self.pos, self.vel, self.tp, self.rad, self.cpos, self.counter, self.nbr,
-            self.nnbr, self.box, self.periodic, self.wkind, self.ncell, self.clen,
+            self.nnbr, self._box, self._periodic, self.wkind, self.ncell, self.clen,
             self.cfirst, self.cnext, self.cprev, self.cof, self.ev_time, self.ev_type,
             self.ev_partner, self.ev_pcount, self.heap, self.hpos, self.shell,
             self.scene.gravity)
@@ -193,10 +198,10 @@ class Engine:
         st = ed.run_events(
             float(t_stop), int(max_events), self.tnow, self.pos, self.vel, self.tp,
             self.rad, self.mass, self.last, self.cpos, self.counter, self.nbr, self.nnbr,
-            self.box, self.periodic, self.wkind, self.wtemp, self.walpha, self.wdiffuse,
+            self._box, self._periodic, self.wkind, self.wtemp, self.walpha, self.wdiffuse,
             self.ncell, self.clen, self.cfirst, self.cnext, self.cprev, self.cof,
             self.ev_time, self.ev_type, self.ev_partner, self.ev_pcount, self.heap,
-            self.hpos, self.rng, self.fpar, self.stats, self.virial, self.wall_impulse,
+            self.hpos, self.rng, self.fpar, self.stats, self.virial, self.wall_impulse, self.work,
             bool(log_on), self.log_count, self.log["time"], self.log["i"], self.log["j"],
             self.log["position_i"], self.log["position_j"], self.log["velocity_i_before"],
             self.log["velocity_i_after"], self.log["velocity_j_before"],
@@ -246,7 +251,7 @@ class Engine:
         """Positions (wrapped) and velocities at time ``t`` (no event may lie before t)."""
         p = np.empty_like(self.pos)
         v = np.empty_like(self.vel)
-        ed.positions_at(float(t), self.pos, self.vel, self.tp, self.box, self.periodic,
+        ed.positions_at(float(t), self.pos, self.vel, self.tp, self._box, self._periodic,
                         self.scene.gravity, p, v)
         return p, v
 

@@ -2,6 +2,7 @@
 
 import math
 
+import numba
 import numpy as np
 import pytest
 from scipy import stats
@@ -63,8 +64,8 @@ def test_collision_rule_general_masses(mi, mj, alpha):
     pos = np.array([[0.0, 0.0, 0.0], [0.6, 0.8, 0.0]])
     vel = np.array([[1.0, 0.5, -0.2], [-0.3, -1.0, 0.4]])
     mass = np.array([mi, mj])
-    box = np.array([100.0, 100.0, 100.0])
-    periodic = np.zeros(3, np.bool_)
+    box = (100.0, 100.0, 100.0)
+    periodic = (False, False, False)
     virial = np.zeros((3, 3))
     v0 = vel.copy()
     assert ed._collide_pair(0, 1, pos, vel, mass, box, periodic, alpha, virial, np.empty(3))
@@ -251,3 +252,27 @@ def test_gravity_pairs_meet_at_contact(tmp_path):
         d[..., 0] -= 12.0 * np.round(d[..., 0] / 12.0)
         dist = np.sqrt((d**2).sum(-1)) + 10 * np.eye(len(p))
         assert dist.min() > 1.0 - 1e-9
+
+
+@pytest.mark.skipif(numba.config.DISABLE_JIT, reason="inspects compiled code")
+def test_event_loop_does_no_reference_counting():
+    """The event loop is compiled without numba's runtime (granpost/_numba.py): with
+    it, each array handed to an inlined helper cost an atomic incref and decref, which
+    was most of the time of a prediction. This guards the flag: the loop is compiled
+    afresh (cached code cannot be inspected) with the kernel's own options."""
+    sc = two_body(2, 1.0, [1.0, 0.0], [-1.0, 0.0], [2.0, 2.0], [4.0, 2.2])
+    pos, vel = initial_state(sc)
+    Engine(sc, pos, vel).run_until(1.0, log_on=True)
+    kernel = ed.run_events
+    fresh = numba.njit(**kernel.targetoptions)(kernel.py_func)
+    sig = kernel.signatures[0]
+    fresh.compile(sig)
+    llvm = fresh.inspect_llvm(sig)
+    assert "run_events" in llvm  # the real code, not the placeholder of cached code
+    assert "NRT_incref" not in llvm and "NRT_decref" not in llvm
+    # the check can fail: the (smaller) rebuild kernel compiled with the runtime does
+    # count the references of the arrays it hands to its inlined helpers
+    rebuild = ed.rebuild_all
+    with_nrt = numba.njit(**{**rebuild.targetoptions, "_nrt": True})(rebuild.py_func)
+    with_nrt.compile(rebuild.signatures[0])
+    assert "NRT_incref" in with_nrt.inspect_llvm(rebuild.signatures[0])

@@ -19,6 +19,10 @@ Design (see ``docs/generator.md``):
   wall flights parabolic and the shell test conservative (pair motion stays
   straight).
 
+``box`` and ``periodic`` are tuples (not arrays): the dimension ``d = len(box)``
+is then a compile-time constant, so every loop over axes unrolls and numba
+compiles one specialised kernel per dimension.
+
 Every float operation that decides an event's time is plain IEEE arithmetic
 (no fastmath), so a run is bit-for-bit reproducible.
 """
@@ -30,7 +34,7 @@ import math
 
 import numpy as np
 
-from .._numba import jit, jit_inline
+from .._numba import jit_inline, jit_kernel
 
 INF = np.inf
 
@@ -143,7 +147,7 @@ def heap_update(heap, hpos, key, i):
         _heap_down(heap, hpos, key, k)
 
 
-@jit
+@jit_kernel
 def heap_build(heap, hpos, key):
     n = heap.shape[0]
     for i in range(n):
@@ -168,9 +172,8 @@ def _min_image(dx, length, periodic):
 
 
 @jit_inline
-def _advance(pos, vel, tp, i, t, g):
+def _advance(pos, vel, tp, i, t, g, d):
     """Move particle ``i`` to time ``t`` (parabola along the last axis)."""
-    d = pos.shape[1]
     dt = t - tp[i]
     if dt != 0.0:
         for k in range(d):
@@ -183,7 +186,7 @@ def _advance(pos, vel, tp, i, t, g):
 
 @jit_inline
 def _cell_index(cpos, i, box, ncell, clen):
-    d = cpos.shape[1]
+    d = len(box)
     idx = 0
     stride = 1
     for k in range(d):
@@ -237,36 +240,60 @@ def _nbr_remove(nbr, nnbr, j, i):
 # event prediction
 # --------------------------------------------------------------------------
 @jit_inline
-def _pair_time(pos, vel, tp, rad, box, periodic, i, j, t, g):
-    """Absolute time of the next contact of i and j, or inf (prediction at t)."""
-    d = pos.shape[1]
-    dti = t - tp[i]
-    dtj = t - tp[j]
+def _state_at(pos, vel, tp, i, t, g, d):
+    """Position and velocity of particle i at time t, as 3-tuples (zero beyond d)."""
+    dt = t - tp[i]
+    x0 = pos[i, 0] + vel[i, 0] * dt
+    x1 = pos[i, 1] + vel[i, 1] * dt
+    v0 = vel[i, 0]
+    v1 = vel[i, 1]
+    x2 = 0.0
+    v2 = 0.0
+    if d == 3:
+        x2 = pos[i, 2] + vel[i, 2] * dt
+        v2 = vel[i, 2]
+    if g != 0.0:
+        if d == 3:
+            x2 -= 0.5 * g * dt * dt
+            v2 -= g * dt
+        else:
+            x1 -= 0.5 * g * dt * dt
+            v1 -= g * dt
+    return (x0, x1, x2), (v0, v1, v2)
+
+
+@jit_inline
+def _pair_time(xi, vi, ri, pos, vel, tp, rad, box, periodic, j, t, g, horizon):
+    """Absolute time of the next contact of a particle at ``xi``, ``vi`` (its state
+    at t, radius ``ri``) with particle j, or inf; also inf when the contact cannot
+    come before ``horizon``.
+
+    Under gravity both states are taken at t, so the relative motion is a straight
+    line (gravity acts on both alike).
+    """
+    d = len(box)
+    xj, vj = _state_at(pos, vel, tp, j, t, g, d)
     b = 0.0
     dr2 = 0.0
     dv2 = 0.0
     for k in range(d):
-        xi = pos[i, k] + vel[i, k] * dti
-        xj = pos[j, k] + vel[j, k] * dtj
-        if g != 0.0 and k == d - 1:
-            xi -= 0.5 * g * dti * dti
-            xj -= 0.5 * g * dtj * dtj
-        dx = _min_image(xj - xi, box[k], periodic[k])
-        dv = vel[j, k] - vel[i, k]
-        if g != 0.0 and k == d - 1:
-            # velocities are stored at each particle's own last update: bring both to t
-            # (the relative motion is then a straight line, gravity acting on both alike)
-            dv -= g * (dtj - dti)
+        dx = _min_image(xj[k] - xi[k], box[k], periodic[k])
+        dv = vj[k] - vi[k]
         b += dx * dv
         dr2 += dx * dx
         dv2 += dv * dv
     if b >= 0.0:
         return INF
-    sig = rad[i] + rad[j]
+    sig = ri + rad[j]
     c = dr2 - sig * sig
     if c <= 0.0:
         # in contact (or overlapping by round-off) and approaching: collide now
         return t
+    # the contact time c / (-b + sqrt(b^2 - dv2 c)) is at least c / (-2b): skip the
+    # square root and division when that bound already lies beyond the horizon (the
+    # margin 1e-10 covers the rounding of both sides, so no event changes)
+    if c > -2.0 * b * (horizon - t) * (1.0 + 1e-10):
+        return INF
     disc = b * b - dv2 * c
     if disc <= 0.0:
         return INF
@@ -276,7 +303,7 @@ def _pair_time(pos, vel, tp, rad, box, periodic, i, j, t, g):
 @jit_inline
 def _wall_time(pos, vel, tp, rad, box, wkind, i, g):
     """Earliest wall contact of particle i: (absolute time, face)."""
-    d = pos.shape[1]
+    d = len(box)
     best = INF
     face = -1
     for k in range(d):
@@ -333,9 +360,8 @@ def _wall_time(pos, vel, tp, rad, box, wkind, i, g):
 
 
 @jit_inline
-def _shell_time(pos, vel, tp, cpos, i, shell, g):
+def _shell_time(pos, vel, tp, cpos, i, shell, g, d):
     """Time by which particle i may leave its shell (exact without gravity)."""
-    d = pos.shape[1]
     b = 0.0
     v2 = 0.0
     c = 0.0
@@ -372,14 +398,16 @@ def predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wk
     typ = EV_WALL if face >= 0 else EV_NONE
     partner = face
     pcount = 0
-    ts = _shell_time(pos, vel, tp, cpos, i, shell, g)
+    ts = _shell_time(pos, vel, tp, cpos, i, shell, g, len(box))
     if ts < best:
         best = ts
         typ = EV_SHELL
         partner = -1
+    xi, vi = _state_at(pos, vel, tp, i, t, g, len(box))
+    ri = rad[i]
     for k in range(nnbr[i]):
         j = nbr[i, k]
-        tc = _pair_time(pos, vel, tp, rad, box, periodic, i, j, t, g)
+        tc = _pair_time(xi, vi, ri, pos, vel, tp, rad, box, periodic, j, t, g, best)
         if tc < best:
             best = tc
             typ = EV_PAIR
@@ -418,12 +446,12 @@ def _scan_cells(i, cpos, rad, box, periodic, ncell, clen, cfirst, cnext, nbr, nn
 
     Returns False when a list would overflow.
     """
-    d = cpos.shape[1]
+    d = len(box)
     cap = nbr.shape[1]
     c0i, lo0, hi0 = _cell_range(cpos[i, 0], clen[0], ncell[0], periodic[0])
     c1i, lo1, hi1 = _cell_range(cpos[i, 1], clen[1], ncell[1], periodic[1])
     if d == 3:
-        c2i, lo2, hi2 = _cell_range(cpos[i, 2], clen[2], ncell[2], periodic[2])
+        c2i, lo2, hi2 = _cell_range(cpos[i, 2], clen[2], ncell[2], periodic[d - 1])
     else:
         c2i, lo2, hi2 = 0, 0, 0
     nc0 = ncell[0]
@@ -444,7 +472,7 @@ def _scan_cells(i, cpos, rad, box, periodic, ncell, clen, cfirst, cnext, nbr, nn
             for cc in range(lo2, hi2 + 1):
                 c2 = c2i + cc
                 if d == 3 and (c2 < 0 or c2 >= nc2):
-                    if not periodic[2]:
+                    if not periodic[d - 1]:
                         continue
                     c2 = (c2 + nc2) % nc2
                 j = cfirst[c0 + nc0 * (c1 + nc1 * c2)]
@@ -468,7 +496,7 @@ def _scan_cells(i, cpos, rad, box, periodic, ncell, clen, cfirst, cnext, nbr, nn
 
 @jit_inline
 def _wrap(pos, i, box, periodic):
-    d = pos.shape[1]
+    d = len(box)
     for k in range(d):
         if periodic[k]:
             x = pos[i, k]
@@ -482,7 +510,7 @@ def _wrap(pos, i, box, periodic):
 @jit_inline
 def _rebuild_one(i, pos, rad, cpos, box, periodic, ncell, clen, cfirst, cnext, cprev, cof,
                  nbr, nnbr, shell):
-    d = pos.shape[1]
+    d = len(box)
     for k in range(nnbr[i]):
         _nbr_remove(nbr, nnbr, nbr[i, k], i)
     nnbr[i] = 0
@@ -495,7 +523,7 @@ def _rebuild_one(i, pos, rad, cpos, box, periodic, ncell, clen, cfirst, cnext, c
                        shell, False)
 
 
-@jit
+@jit_kernel
 def rebuild_all(t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind,
                 ncell, clen, cfirst, cnext, cprev, cof, ev_time, ev_type, ev_partner,
                 ev_pcount, heap, hpos, shell, g):
@@ -504,9 +532,9 @@ def rebuild_all(t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, w
     Returns False when a neighbour list overflows.
     """
     n = pos.shape[0]
-    d = pos.shape[1]
+    d = len(box)
     for i in range(n):
-        _advance(pos, vel, tp, i, t, g)
+        _advance(pos, vel, tp, i, t, g, d)
         tp[i] = t
         _wrap(pos, i, box, periodic)
         for k in range(d):
@@ -535,7 +563,7 @@ def _collide_pair(i, j, pos, vel, mass, box, periodic, alpha, virial, dx):
 
     ``dx`` is scratch space of length 3.
     """
-    d = pos.shape[1]
+    d = len(box)
     r2 = 0.0
     b = 0.0
     for k in range(d):
@@ -583,7 +611,7 @@ def _collide_wall(i, face, vel, mass, wkind, wtemp, walpha, wdiffuse, rng, elast
 def _log(lc, ltime, li, lj, lri, lrj, lvib, lvia, lvjb, lvja, t, i, j, pos, vel, vib, vjb,
          box, periodic):
     n = lc[0]
-    d = pos.shape[1]
+    d = len(box)
     ltime[n] = t
     li[n] = i
     lj[n] = j
@@ -611,26 +639,28 @@ def _log(lc, ltime, li, lj, lri, lrj, lvib, lvia, lvjb, lvja, t, i, j, pos, vel,
 # --------------------------------------------------------------------------
 # the event loop
 # --------------------------------------------------------------------------
-@jit
+@jit_kernel
 def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, counter,
                nbr, nnbr, box, periodic, wkind, wtemp, walpha, wdiffuse, ncell, clen,
                cfirst, cnext, cprev, cof, ev_time, ev_type, ev_partner, ev_pcount,
-               heap, hpos, rng, fpar, stats, virial, wall_impulse, log_on, lc, ltime, li, lj,
-               lri, lrj, lvib, lvia, lvjb, lvja):
+               heap, hpos, rng, fpar, stats, virial, wall_impulse, work, log_on, lc, ltime, li,
+               lj, lri, lrj, lvib, lvia, lvjb, lvja):
     """Process events in time order up to ``t_stop`` (exclusive of later events).
 
     ``fpar = [alpha, tc, g, shell]``; ``tnow`` is a length-1 array holding the
-    time of the last processed event. Returns a status code ``ST_*``.
+    time of the last processed event; ``work`` is (3, 3) scratch space (the loop
+    allocates nothing: it is compiled without numba's reference counting).
+    Returns a status code ``ST_*``.
     """
     alpha = fpar[0]
     tc = fpar[1]
     g = fpar[2]
     shell = fpar[3]
-    d = cpos.shape[1]
+    d = len(box)
     cap_log = ltime.shape[0]
-    vib = np.empty(3)
-    vjb = np.empty(3)
-    scratch = np.empty(3)
+    vib = work[0]  # velocities before the event, for the log
+    vjb = work[1]
+    scratch = work[2]
     done = 0
     while True:
         if done >= max_events:
@@ -653,8 +683,8 @@ def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, co
                         wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
                 heap_update(heap, hpos, ev_time, i)
                 continue
-            _advance(pos, vel, tp, i, t, g)
-            _advance(pos, vel, tp, j, t, g)
+            _advance(pos, vel, tp, i, t, g, d)
+            _advance(pos, vel, tp, j, t, g, d)
             for k in range(d):
                 vib[k] = vel[i, k]
                 vjb[k] = vel[j, k]
@@ -681,7 +711,7 @@ def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, co
             heap_update(heap, hpos, ev_time, j)
         elif typ == EV_WALL:
             face = ev_partner[i]
-            _advance(pos, vel, tp, i, t, g)
+            _advance(pos, vel, tp, i, t, g, d)
             for k in range(d):
                 vib[k] = vel[i, k]
             k = face // 2
@@ -704,7 +734,7 @@ def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, co
                     wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
             heap_update(heap, hpos, ev_time, i)
         elif typ == EV_SHELL:
-            _advance(pos, vel, tp, i, t, g)
+            _advance(pos, vel, tp, i, t, g, d)
             stats[S_SHELL] += 1
             if not _rebuild_one(i, pos, rad, cpos, box, periodic, ncell, clen, cfirst,
                                 cnext, cprev, cof, nbr, nnbr, shell):
@@ -719,11 +749,11 @@ def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, co
             return ST_REACHED
 
 
-@jit
+@jit_kernel
 def positions_at(t, pos, vel, tp, box, periodic, g, out_pos, out_vel):
     """Positions (wrapped into the box) and velocities of all particles at time t."""
     n = pos.shape[0]
-    d = pos.shape[1]
+    d = len(box)
     for i in range(n):
         dt = t - tp[i]
         for k in range(d):
