@@ -129,8 +129,7 @@ class Engine:
         self.ev_type = np.zeros(n, np.int64)
         self.ev_partner = np.zeros(n, np.int64)
         self.ev_pcount = np.zeros(n, np.int64)
-        self.heap = np.arange(n, dtype=np.int64)
-        self.hpos = np.arange(n, dtype=np.int64)
+        self.queue = ed.queue_arrays(n)
         self.rng = _seed_rng(scene.initial["seed"])
         self.fpar = np.array([scene.restitution, scene.tc, scene.gravity, shell])
         self.stats = np.zeros(ed.N_STATS, np.int64)
@@ -139,6 +138,7 @@ class Engine:
         self.work = np.zeros((3, 3))
         self.tnow = np.array([float(t)])
         self.log_capacity = int(log_capacity)
+        self._log_pool: list[dict[str, np.ndarray]] = []
         self._new_log_buffers()
         if state is not None:  # a checkpoint: restore counters, RNG, statistics
             for k in _STATE_ARRAYS:
@@ -159,6 +159,11 @@ class Engine:
         return int(self.stats[ed.S_WALL])
 
     def _new_log_buffers(self):
+        """Start an empty log buffer, reusing one given back by :meth:`recycle_log`."""
+        self.log_count = np.zeros(1, np.int64)
+        if self._log_pool:
+            self.log = self._log_pool.pop()
+            return
         c, d = self.log_capacity, self.d
         self.log = {
             "time": np.zeros(c), "i": np.zeros(c, np.int64), "j": np.zeros(c, np.int64),
@@ -166,14 +171,33 @@ class Engine:
             "velocity_i_before": np.zeros((c, d)), "velocity_i_after": np.zeros((c, d)),
             "velocity_j_before": np.zeros((c, d)), "velocity_j_after": np.zeros((c, d)),
         }
-        self.log_count = np.zeros(1, np.int64)
+
+    def log_view(self) -> dict[str, np.ndarray]:
+        """The filled part of the log buffer (views; the engine goes on appending)."""
+        n = int(self.log_count[0])
+        return {k: v[:n] for k, v in self.log.items()}
 
     def take_log(self) -> dict[str, np.ndarray]:
         """Hand over the filled part of the log buffer and start a new buffer."""
-        n = int(self.log_count[0])
-        out = {k: v[:n] for k, v in self.log.items()}
+        out = self.log_view()
         self._new_log_buffers()
         return out
+
+    def recycle_log(self, buf: dict[str, np.ndarray]) -> None:
+        """Give back a buffer from :meth:`take_log` once it is written (any thread).
+
+        Reusing buffers spares a fresh allocation, and its page faults, per buffer.
+        """
+        full = {k: v if v.base is None else v.base for k, v in buf.items()}
+        if all(v.shape[0] == self.log_capacity for v in full.values()):
+            self._log_pool.append(full)
+
+    def preload_log(self, buf: dict[str, np.ndarray]) -> None:
+        """Put already logged events (a resumed run's partial chunk) in the buffer."""
+        n = len(buf["time"])
+        for k, v in self.log.items():
+            v[:n] = buf[k]
+        self.log_count[0] = n
 
     def rebuild(self) -> None:
         """Synchronise all particles to the current time, rebuild lists, predict all."""
@@ -182,7 +206,7 @@ class Engine:
             t, self.pos, self.vel, self.tp, self.rad, self.cpos, self.counter, self.nbr,
             self.nnbr, self._box, self._periodic, self.wkind, self.ncell, self.clen,
             self.cfirst, self.cnext, self.cprev, self.cof, self.ev_time, self.ev_type,
-            self.ev_partner, self.ev_pcount, self.heap, self.hpos, self.shell,
+            self.ev_partner, self.ev_pcount, self.queue, self.shell,
             self.scene.gravity)
         if not ok:
             self._overflow()
@@ -200,8 +224,8 @@ class Engine:
             self.rad, self.mass, self.last, self.cpos, self.counter, self.nbr, self.nnbr,
             self._box, self._periodic, self.wkind, self.wtemp, self.walpha, self.wdiffuse,
             self.ncell, self.clen, self.cfirst, self.cnext, self.cprev, self.cof,
-            self.ev_time, self.ev_type, self.ev_partner, self.ev_pcount, self.heap,
-            self.hpos, self.rng, self.fpar, self.stats, self.virial, self.wall_impulse, self.work,
+            self.ev_time, self.ev_type, self.ev_partner, self.ev_pcount, self.queue,
+            self.rng, self.fpar, self.stats, self.virial, self.wall_impulse, self.work,
             bool(log_on), self.log_count, self.log["time"], self.log["i"], self.log["j"],
             self.log["position_i"], self.log["position_j"], self.log["velocity_i_before"],
             self.log["velocity_i_after"], self.log["velocity_j_before"],

@@ -12,6 +12,7 @@ import numpy as np
 from ._kernels import ed
 from .engine import Engine
 from .initial import initial_state
+from .io import _EVENT_CHUNK as EVENT_CHUNK
 from .io import RunFileError, RunWriter, atomic_save_npz
 from .scene import Scene, load_scene
 
@@ -106,7 +107,7 @@ def _write_checkpoint(path: Path, eng: Engine, k: int, writer: RunWriter, ke_sum
 
 
 def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = True,
-             updates: dict | None = None, log_capacity: int = 1 << 16) -> Summary:
+             updates: dict | None = None) -> Summary:
     """Simulate a scene and write ``out`` (H5MD snapshots + event log).
 
     Parameters
@@ -140,14 +141,16 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
         if str(ck["scene"]) != sc.to_yaml():
             raise RunFileError(f"checkpoint {ck_path} was written for a different scene; "
                                "run without --resume to start again")
-        eng = Engine.from_checkpoint(sc, ck, log_capacity=log_capacity)
+        eng = Engine.from_checkpoint(sc, ck, log_capacity=EVENT_CHUNK)
         k0 = int(ck["snapshot"][0])
         ke_sum = float(ck["ke_sum"][0])
         writer = RunWriter(out, sc, resume_counts=(int(ck["n_frames"][0]), int(ck["n_events"][0])))
+        eng.preload_log(writer.resume_tail)
         resumed = True
     else:
         pos, vel = initial_state(sc)
-        eng = Engine(sc, pos, vel, t=0.0, log_capacity=log_capacity)
+        # one log buffer per chunk of the file: buffers are written whole, never copied
+        eng = Engine(sc, pos, vel, t=0.0, log_capacity=EVENT_CHUNK)
         if sc.equilibrate > 0:
             bar = _Progress(progress, 0.0, sc.equilibrate, f"{sc.name} equilibrate")
             try:
@@ -174,13 +177,14 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
     try:
         for k in range(k0 + 1, n_snap):
             t_k = sc.snapshot_time(k)
-            eng.run_until(t_k, log_on=log_on, on_log=writer.add_events, progress=bar)
+            eng.run_until(t_k, log_on=log_on, progress=bar,
+                          on_log=lambda buf: writer.add_events(buf, eng.recycle_log))
             eng.tnow[0] = t_k
             p, v = eng.state_at(t_k)
             writer.add_snapshot(t_k, p, v, writer.events_received + int(eng.log_count[0]))
             ke_sum += 0.5 * sc.mass * float((v * v).sum())
             if k % ck_stride == 0 or k == n_snap - 1:
-                writer.add_events(eng.take_log())
+                writer.write_partial(eng.log_view())
                 eng.rebuild()
                 writer.sync()
                 _write_checkpoint(ck_path, eng, k, writer, ke_sum)

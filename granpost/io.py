@@ -44,6 +44,12 @@ EVENT_FIELDS = ("time", "i", "j", "position_i", "position_j", "velocity_i_before
 _VECTOR_FIELDS = EVENT_FIELDS[3:]
 _EVENT_CHUNK = 1 << 16
 _COMPRESSION = dict(compression="lzf", shuffle=True)
+#: event positions and velocities are stored without a filter: lzf + shuffle
+#: shrinks them by only 3-7 % and writes them at about 130 MB/s, slower than the
+#: engine logs them (benchmarks/generator.py); time, i and j still compress
+#: (1.5x and 4x) at little cost. A vector dataset of the log is thus 5 % larger.
+_EVENT_COMPRESSION = {name: ({} if name in _VECTOR_FIELDS else _COMPRESSION)
+                      for name in EVENT_FIELDS}
 UNITS_NOTE = ("reduced units: length = particle diameter, mass = particle mass, energy = "
               "k_B T_ref; 'Angstrom'/'ps' unit labels are placeholders so that MDAnalysis "
               "reads the numbers unchanged")
@@ -93,9 +99,10 @@ class RunWriter:
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="granpost-writer")
         self._pending = []
         self._frames: list[tuple[float, np.ndarray, np.ndarray]] = []
-        self._stage: list[dict] = []
-        self._staged = 0
-        self.events_received = 0 if resume_counts is None else int(resume_counts[1])
+        #: events handed over in whole buffers (they start on chunk boundaries);
+        #: a resumed run's partial last chunk is in ``resume_tail`` for the engine
+        self.events_received = 0
+        self.resume_tail: dict[str, np.ndarray] | None = None
         if resume_counts is None:
             self._create()
         else:
@@ -143,13 +150,12 @@ class RunWriter:
             dtype = np.int32 if name in ("i", "j") else np.float64
             ds = ev.create_dataset(name, shape=shape, maxshape=(None,) + shape[1:],
                                    chunks=(_EVENT_CHUNK,) + shape[1:], dtype=dtype,
-                                   **_COMPRESSION)
+                                   **_EVENT_COMPRESSION[name])
             ds.attrs["long_name"], ds.attrs["units"] = _EVENT_ATTRS[name]
         f.flush()
         self.f = f
         self.n_frames = 0
         self.n_events = 0
-        self._aligned = 0
 
     @staticmethod
     def _time_series(group, shape, unit):
@@ -199,10 +205,10 @@ class RunWriter:
             for e0 in range(0, n_al, _EVENT_CHUNK * 16):
                 e1 = min(n_al, e0 + _EVENT_CHUNK * 16)
                 self._write_events(e0, {name: ev[name][e0:e1] for name in EVENT_FIELDS})
-            # the partial last chunk goes back to the staging buffer
-            self._aligned = n_al
-            self._stage = [{name: ev[name][n_al:n_events] for name in EVENT_FIELDS}]
-            self._staged = n_events - n_al
+            # the partial last chunk goes back to the engine's log buffer, which is
+            # written whole when it fills (so every buffer starts on a chunk boundary)
+            self.resume_tail = {name: ev[name][n_al:n_events] for name in EVENT_FIELDS}
+            self.events_received = n_al
             self.n_events = n_events
         self.f.close()
         os.replace(self.path, final)
@@ -257,39 +263,38 @@ class RunWriter:
         se[k0:k0 + nt] = counts
         se.flush()
 
-    def add_events(self, buf: dict[str, np.ndarray]):
-        """Queue events; they are written in whole, aligned chunks.
+    def add_events(self, buf: dict[str, np.ndarray], recycle=None):
+        """Queue a filled event buffer; ``recycle(buf)`` is called once it is written.
 
-        Writing a partial compressed chunk and later rewriting it leaves dead
-        space in the file and costs a recompression, so events wait in a staging
-        buffer until a chunk is full (a checkpoint flushes the partial tail once).
+        Buffers hold one chunk (the engine's log capacity) and follow each other,
+        so each is written as whole, aligned chunks: no copy, no recompression. A
+        shorter buffer ends the log (a checkpoint writes its partial buffer with
+        :meth:`write_partial` instead).
         """
         n = len(buf["time"])
         if n == 0:
             return
+        e0 = self.events_received
+        if e0 % _EVENT_CHUNK:
+            raise RuntimeError(f"event buffer starts at event {e0}, inside a chunk of "
+                               f"{_EVENT_CHUNK}: only the last buffer of a log may be short")
         self.events_received += n
-        self._stage.append(buf)
-        self._staged += n
-        if self._staged >= _EVENT_CHUNK:
-            self._flush_events(partial=False)
+        self.n_events = max(self.n_events, self.events_received)
+        self._submit(self._write_events, e0, buf, recycle)
 
-    def _flush_events(self, partial: bool):
-        if self._staged == 0:
-            return
-        joined = {name: np.concatenate([b[name] for b in self._stage]) for name in EVENT_FIELDS}
-        n_full = (self._staged // _EVENT_CHUNK) * _EVENT_CHUNK
-        n_write = self._staged if partial else n_full
-        e0 = self._aligned
-        if n_write:
-            self._submit(self._write_events, e0, {k: v[:n_write] for k, v in joined.items()})
-        self.n_events = e0 + self._staged
-        # what is past the last whole chunk stays staged (and is rewritten whole later)
-        self._aligned = e0 + n_full
-        rest = {k: v[n_full:] for k, v in joined.items()}
-        self._stage = [rest] if self._staged > n_full else []
-        self._staged -= n_full
+    def write_partial(self, buf: dict[str, np.ndarray]):
+        """Write the engine's partly filled buffer (a checkpoint or the end of a run).
 
-    def _write_events(self, e0, buf):
+        The events stay in the engine's buffer, which goes on filling and is written
+        whole by :meth:`add_events` when full; :meth:`sync` must follow before the
+        buffer is reused.
+        """
+        n = len(buf["time"])
+        self.n_events = self.events_received + n
+        if n:
+            self._submit(self._write_events, self.events_received, buf, None)
+
+    def _write_events(self, e0, buf, recycle=None):
         ev = self.f["granpost/events"]
         n = len(buf["time"])
         for name in EVENT_FIELDS:
@@ -298,6 +303,8 @@ class RunWriter:
                 ds.resize(e0 + n, axis=0)
             ds[e0:e0 + n] = buf[name]
             ds.flush()
+        if recycle is not None:
+            recycle(buf)
 
     def _submit(self, fn, *args):
         # bounded memory: never more than a few buffers waiting for the writer
@@ -309,7 +316,6 @@ class RunWriter:
     def sync(self):
         """Write everything queued and flush the file; re-raise a writer error."""
         self._flush_frames()
-        self._flush_events(partial=True)
         for p in self._pending:
             p.result()
         self._pending = []

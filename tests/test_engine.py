@@ -5,6 +5,8 @@ import math
 import numba
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from scipy import stats
 
 import granpost
@@ -276,3 +278,57 @@ def test_event_loop_does_no_reference_counting():
     with_nrt = numba.njit(**{**rebuild.targetoptions, "_nrt": True})(rebuild.py_func)
     with_nrt.compile(rebuild.signatures[0])
     assert "NRT_incref" in with_nrt.inspect_llvm(rebuild.signatures[0])
+
+
+def _queue_contents(queue, n):
+    """Every particle exactly once, where qbin says (tree, a bucket list or overflow)."""
+    heap, hpos, qbin, qnext, qprev, qhead, qint, qflt = queue
+    where = np.full(n, -2)
+    for k in range(qint[ed.Q_SIZE]):
+        assert hpos[heap[k]] == k
+        where[heap[k]] = ed.Q_TREE
+    listed = 0
+    for slot in range(len(qhead)):
+        i, prev = qhead[slot], -1
+        while i >= 0:
+            assert where[i] == -2 and qprev[i] == prev
+            where[i] = slot
+            listed += slot < len(qhead) - 1
+            prev, i = i, qnext[i]
+    np.testing.assert_array_equal(where, qbin)
+    assert listed == qint[ed.Q_LISTED]
+
+
+@given(n=st.integers(1, 30), per_bucket=st.sampled_from([0.3, 8.0, 200.0]),
+       ops=st.lists(st.tuples(st.integers(0, 10**6),
+                              st.sampled_from(["near", "edge", "far", "inf", "now"]),
+                              st.floats(0.0, 1.0)), min_size=1, max_size=200))
+def test_event_calendar_pops_in_time_order(n, per_bucket, ops):
+    """The calendar's top is always an earliest event (the obvious reference: the
+    minimum of all keys), through ties, events about one list span ahead (at the
+    edge of the bucket lists and the overflow), far beyond it, at infinity, and jumps
+    over empty buckets."""
+    key = np.random.default_rng(n).exponential(1.0, n)
+    queue = ed.queue_arrays(n)
+    ed.queue_build(queue, key, 0.0, per_bucket)
+    now = 0.0
+
+    span = (len(queue[5]) - 1) * queue[7][1]  # buckets x width
+
+    def later(kind, u):
+        return {"near": now + 2.0 * u, "edge": now + span * (0.9 + 0.2 * u),
+                "far": now + 1e3 * span * (1.0 + u), "inf": math.inf, "now": now}[kind]
+
+    for who, kind, u in ops:
+        _queue_contents(queue, n)
+        top = ed.queue_top(queue, key)
+        if top < 0:
+            assert np.isinf(key).all()
+        else:
+            assert key[top] == key.min()
+            now = key[top]
+            key[top] = later(kind, u)  # the event happened: its particle is rescheduled
+            ed.queue_update(queue, key, top)
+        j = who % n  # and a partner or neighbour with it
+        key[j] = later(["near", "edge", "far", "now", "inf"][who % 5], u)
+        ed.queue_update(queue, key, j)

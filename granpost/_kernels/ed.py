@@ -11,7 +11,7 @@ Design (see ``docs/generator.md``):
   centres ``cpos`` are closer than ``sigma_ij + 2 shell``; a particle that may
   leave the sphere of radius ``shell`` about its centre schedules a *shell*
   event that rebuilds its list from a cell grid of the shell centres;
-* one scheduled event per particle (its earliest) in an indexed binary heap;
+* one scheduled event per particle (its earliest) in an event calendar;
   an event with a partner stores the partner's collision counter, so events
   made stale by a later collision of the partner are dropped lazily;
 * walls: per face ``f = 2 axis + side`` (side 0 low, 1 high) a kind
@@ -99,10 +99,38 @@ def rng_normal(s):
 
 
 # --------------------------------------------------------------------------
-# indexed binary min-heap of particles keyed on their event time
+# event calendar (Paul 2007): a small binary heap (the "tree") holds the events of
+# the current time bucket and earlier; later buckets are unsorted doubly linked
+# lists, and events beyond the last bucket wait in an overflow list. Inserting,
+# removing and rescheduling cost O(1) but for the few events in the tree.
+#
+# queue = (heap, hpos, qbin, qnext, qprev, qhead, qint, qflt):
+#   heap[:size], hpos[i]   the tree, an indexed binary min-heap keyed on key[i]
+#   qbin[i]                where i waits: Q_TREE, a bucket slot 0..nb-1, or nb (overflow)
+#   qnext, qprev, qhead    the lists (qhead[nb] is the overflow list)
+#   qint = [cur, size, next_scan, n_listed]: cur is the bucket the tree covers
+#          (buckets counted from t0), next_scan the bucket at which the overflow is
+#          next sorted into the lists, n_listed the number of events in bucket lists
+#   qflt = [t0, width]
 # --------------------------------------------------------------------------
+Q_TREE = -1
+Q_CUR = 0
+Q_SIZE = 1
+Q_SCAN = 2
+Q_LISTED = 3
+_Q_FAR = 1 << 62  # bucket of events at infinity (never leave the overflow)
+
+
 @jit_inline
-def _heap_up(heap, hpos, key, k):
+def _bucket(t, qflt):
+    x = (t - qflt[0]) / qflt[1]
+    if x < 4.0e18:  # false for inf and nan
+        return int(math.floor(x))
+    return _Q_FAR
+
+
+@jit_inline
+def _tree_up(heap, hpos, key, k):
     p = heap[k]
     kp = key[p]
     while k > 0:
@@ -118,8 +146,7 @@ def _heap_up(heap, hpos, key, k):
 
 
 @jit_inline
-def _heap_down(heap, hpos, key, k):
-    n = heap.shape[0]
+def _tree_down(heap, hpos, key, k, n):
     p = heap[k]
     kp = key[p]
     while True:
@@ -139,22 +166,172 @@ def _heap_down(heap, hpos, key, k):
 
 
 @jit_inline
-def heap_update(heap, hpos, key, i):
-    k = hpos[i]
-    if k > 0 and key[heap[(k - 1) >> 1]] > key[i]:
-        _heap_up(heap, hpos, key, k)
+def _tree_fix(heap, hpos, key, k, n):
+    """Restore the heap order at slot k after its key changed."""
+    if k > 0 and key[heap[(k - 1) >> 1]] > key[heap[k]]:
+        _tree_up(heap, hpos, key, k)
     else:
-        _heap_down(heap, hpos, key, k)
+        _tree_down(heap, hpos, key, k, n)
+
+
+@jit_inline
+def _link(qnext, qprev, qhead, qbin, i, slot):
+    h = qhead[slot]
+    qnext[i] = h
+    qprev[i] = -1
+    if h >= 0:
+        qprev[h] = i
+    qhead[slot] = i
+    qbin[i] = slot
+
+
+@jit_inline
+def _unlink(qnext, qprev, qhead, i, slot):
+    p = qprev[i]
+    nx = qnext[i]
+    if p >= 0:
+        qnext[p] = nx
+    else:
+        qhead[slot] = nx
+    if nx >= 0:
+        qprev[nx] = p
+
+
+@jit_inline
+def _q_insert(queue, key, i):
+    heap, hpos, qbin, qnext, qprev, qhead, qint, qflt = queue
+    nb = qhead.shape[0] - 1
+    ab = _bucket(key[i], qflt)
+    cur = qint[Q_CUR]
+    if ab <= cur:
+        k = qint[Q_SIZE]
+        qint[Q_SIZE] = k + 1
+        heap[k] = i
+        hpos[i] = k
+        qbin[i] = Q_TREE
+        _tree_up(heap, hpos, key, k)
+    elif ab < cur + nb:
+        _link(qnext, qprev, qhead, qbin, i, ab & (nb - 1))
+        qint[Q_LISTED] += 1
+    else:
+        _link(qnext, qprev, qhead, qbin, i, nb)
+
+
+@jit_inline
+def queue_update(queue, key, i):
+    """Reschedule particle i after ``key[i]`` (its event time) changed."""
+    heap, hpos, qbin, qnext, qprev, qhead, qint, qflt = queue
+    nb = qhead.shape[0] - 1
+    where = qbin[i]
+    if where == Q_TREE:
+        n = qint[Q_SIZE]
+        if _bucket(key[i], qflt) <= qint[Q_CUR]:
+            _tree_fix(heap, hpos, key, hpos[i], n)
+            return
+        k = hpos[i]
+        n -= 1
+        qint[Q_SIZE] = n
+        if k != n:
+            last = heap[n]
+            heap[k] = last
+            hpos[last] = k
+            _tree_fix(heap, hpos, key, k, n)
+    else:
+        _unlink(qnext, qprev, qhead, i, where)
+        if where < nb:
+            qint[Q_LISTED] -= 1
+    _q_insert(queue, key, i)
+
+
+@jit_inline
+def queue_top(queue, key):
+    """The particle with the earliest event, or -1 if every event lies at infinity."""
+    heap, hpos, qbin, qnext, qprev, qhead, qint, qflt = queue
+    nb = qhead.shape[0] - 1
+    while qint[Q_SIZE] == 0:
+        if qint[Q_LISTED] == 0:
+            # only the overflow is left: jump to its earliest bucket
+            m = _Q_FAR
+            i = qhead[nb]
+            while i >= 0:
+                ab = _bucket(key[i], qflt)
+                if ab < m:
+                    m = ab
+                i = qnext[i]
+            if m == _Q_FAR:
+                return -1
+            qint[Q_CUR] = m - 1
+            qint[Q_SCAN] = m
+        cur = qint[Q_CUR] + 1
+        qint[Q_CUR] = cur
+        if cur >= qint[Q_SCAN]:
+            # sort the overflow events that now fall within nb buckets into the lists
+            i = qhead[nb]
+            while i >= 0:
+                nx = qnext[i]
+                ab = _bucket(key[i], qflt)
+                if ab < cur + nb:
+                    _unlink(qnext, qprev, qhead, i, nb)
+                    _link(qnext, qprev, qhead, qbin, i, ab & (nb - 1))
+                    qint[Q_LISTED] += 1
+                i = nx
+            qint[Q_SCAN] = cur + nb
+        # the bucket's events go into the tree
+        slot = cur & (nb - 1)
+        i = qhead[slot]
+        qhead[slot] = -1
+        while i >= 0:
+            nx = qnext[i]
+            k = qint[Q_SIZE]
+            qint[Q_SIZE] = k + 1
+            heap[k] = i
+            hpos[i] = k
+            qbin[i] = Q_TREE
+            _tree_up(heap, hpos, key, k)
+            qint[Q_LISTED] -= 1
+            i = nx
+    return heap[0]
 
 
 @jit_kernel
-def heap_build(heap, hpos, key):
-    n = heap.shape[0]
+def queue_build(queue, key, t, per_bucket):
+    """Schedule every particle; buckets hold ``per_bucket`` events on average."""
+    heap, hpos, qbin, qnext, qprev, qhead, qint, qflt = queue
+    n = key.shape[0]
+    nb = qhead.shape[0] - 1
+    # mean time ahead of the finite events: about n events fall within it
+    s = 0.0
+    m = 0
     for i in range(n):
-        heap[i] = i
-        hpos[i] = i
-    for k in range(n // 2 - 1, -1, -1):
-        _heap_down(heap, hpos, key, k)
+        if key[i] < INF:
+            s += key[i] - t
+            m += 1
+    horizon = s / m if m > 0 and s > 0.0 else 1.0
+    qflt[0] = t
+    qflt[1] = per_bucket * horizon / max(n, 1)
+    qhead[:] = -1
+    qint[Q_CUR] = 0
+    qint[Q_SIZE] = 0
+    qint[Q_SCAN] = nb
+    qint[Q_LISTED] = 0
+    for i in range(n):
+        _q_insert(queue, key, i)
+
+
+#: events per calendar bucket on average (measured: 3 is within noise of the best
+#: in 2D and 3D; 8 and 16 cost 3-5 %)
+QUEUE_PER_BUCKET = 3.0
+
+
+def queue_arrays(n: int):
+    """Arrays of an event calendar for n particles: the bucket lists span about
+    three mean event horizons (later events wait in the overflow list)."""
+    nb = 16
+    while nb < 3 * n / QUEUE_PER_BUCKET:
+        nb *= 2
+    return (np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, np.int64),
+            np.full(n, -1, np.int64), np.full(n, -1, np.int64), np.full(nb + 1, -1, np.int64),
+            np.zeros(4, np.int64), np.zeros(2))
 
 
 # --------------------------------------------------------------------------
@@ -526,7 +703,7 @@ def _rebuild_one(i, pos, rad, cpos, box, periodic, ncell, clen, cfirst, cnext, c
 @jit_kernel
 def rebuild_all(t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind,
                 ncell, clen, cfirst, cnext, cprev, cof, ev_time, ev_type, ev_partner,
-                ev_pcount, heap, hpos, shell, g):
+                ev_pcount, queue, shell, g):
     """Synchronise every particle to time t, rebuild all lists, predict all events.
 
     Returns False when a neighbour list overflows.
@@ -550,7 +727,7 @@ def rebuild_all(t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, w
     for i in range(n):
         predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind,
                 ev_time, ev_type, ev_partner, ev_pcount, shell, g)
-    heap_build(heap, hpos, ev_time)
+    queue_build(queue, ev_time, t, QUEUE_PER_BUCKET)
     return True
 
 
@@ -643,7 +820,7 @@ def _log(lc, ltime, li, lj, lri, lrj, lvib, lvia, lvjb, lvja, t, i, j, pos, vel,
 def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, counter,
                nbr, nnbr, box, periodic, wkind, wtemp, walpha, wdiffuse, ncell, clen,
                cfirst, cnext, cprev, cof, ev_time, ev_type, ev_partner, ev_pcount,
-               heap, hpos, rng, fpar, stats, virial, wall_impulse, work, log_on, lc, ltime, li,
+               queue, rng, fpar, stats, virial, wall_impulse, work, log_on, lc, ltime, li,
                lj, lri, lrj, lvib, lvia, lvjb, lvja):
     """Process events in time order up to ``t_stop`` (exclusive of later events).
 
@@ -667,7 +844,10 @@ def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, co
             return ST_MAX_EVENTS
         if log_on and lc[0] >= cap_log:
             return ST_LOG_FULL
-        i = heap[0]
+        i = queue_top(queue, ev_time)
+        if i < 0:  # no particle has an event (all at rest, nothing in reach)
+            tnow[0] = t_stop
+            return ST_REACHED
         t = ev_time[i]
         if t > t_stop:
             return ST_REACHED
@@ -681,7 +861,7 @@ def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, co
                 stats[S_STALE] += 1
                 predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
                         wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
-                heap_update(heap, hpos, ev_time, i)
+                queue_update(queue, ev_time, i)
                 continue
             _advance(pos, vel, tp, i, t, g, d)
             _advance(pos, vel, tp, j, t, g, d)
@@ -705,10 +885,10 @@ def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, co
                 stats[S_STALE] += 1
             predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
                     wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
-            heap_update(heap, hpos, ev_time, i)
+            queue_update(queue, ev_time, i)
             predict(j, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
                     wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
-            heap_update(heap, hpos, ev_time, j)
+            queue_update(queue, ev_time, j)
         elif typ == EV_WALL:
             face = ev_partner[i]
             _advance(pos, vel, tp, i, t, g, d)
@@ -732,7 +912,7 @@ def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, co
                 stats[S_STALE] += 1
             predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
                     wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
-            heap_update(heap, hpos, ev_time, i)
+            queue_update(queue, ev_time, i)
         elif typ == EV_SHELL:
             _advance(pos, vel, tp, i, t, g, d)
             stats[S_SHELL] += 1
@@ -742,7 +922,7 @@ def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, co
                 return ST_NBR_OVERFLOW
             predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
                     wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
-            heap_update(heap, hpos, ev_time, i)
+            queue_update(queue, ev_time, i)
         else:
             # a particle with no event at all (at rest, nothing in reach)
             tnow[0] = t_stop
