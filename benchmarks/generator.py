@@ -2,11 +2,16 @@
 
 Fully periodic elastic systems, N = 4000: 2D at phi = 0.3, 0.5, 0.6 and 3D at
 phi = 0.3, 0.5. Compile time and equilibration are kept out of the timing (a
-warm-up run compiles the kernels and equilibrates from the lattice). The "log on"
-column runs granpost.simulate, which writes snapshots and the compressed event log
-to an H5MD file; "log off" runs the same engine without writing events.
+warm-up run compiles the kernels and equilibrates from the lattice).
 
-    .venv/bin/python benchmarks/generator.py [--collisions 2e6] [--out benchmarks/results/generator.json]
+Three rates per case, measured in the same run:
+* "engine": the event loop alone (no snapshots, no log), the number to compare
+  with the C reference;
+* "sim, no log" and "sim, log": granpost.simulate writing the H5MD file (10
+  snapshots, checkpoints) without and with the event log; "log cost" is
+  1 - log/no log, the cost of the log itself.
+
+    .venv/bin/python benchmarks/generator.py [--collisions 4e6] [--out benchmarks/results/generator.json]
 
 Reference (PERFORMANCE.md, fastest C code on these machines, one core):
 2D 0.97 / 1.52 / 1.75 x 10^6, 3D 0.70 / 1.33 x 10^6 collisions per second.
@@ -52,39 +57,49 @@ def collision_rate(d, n, phi):
     return (e.n_collisions - c0) / 2.0, e
 
 
+def simulate_rate(d, n, phi, span, log):
+    """Collisions per second of granpost.simulate over the recorded window."""
+    with tempfile.TemporaryDirectory() as tmp:
+        sc = scene(d, n, phi, span, log)
+        s = simulate(sc, Path(tmp) / "b.h5md", progress=False,
+                     updates={"time.equilibrate": 4.0, "time.end": 4.0 + span,
+                              "time.snapshot_every": span / 10})
+    return s.collisions_per_second
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=4000)
-    ap.add_argument("--collisions", type=float, default=2e6)
+    ap.add_argument("--collisions", type=float, default=4e6)
     ap.add_argument("--out", default="benchmarks/results/generator.json")
     args = ap.parse_args()
     rows = []
     for (d, phi), ref in REFERENCE.items():
         rate, eng = collision_rate(d, args.n, phi)
         span = args.collisions / rate
-        # log off: the engine alone, from the equilibrated state
+        # the engine alone, from the equilibrated state: no snapshots, no log
         t0 = eng.time
         c0 = eng.n_collisions
         w0 = time.perf_counter()
         eng.run_until(t0 + span, log_on=False)
-        off = (eng.n_collisions - c0) / (time.perf_counter() - w0)
-        # log on: the full simulate() path, events written to a compressed H5MD file
-        with tempfile.TemporaryDirectory() as tmp:
-            sc = scene(d, args.n, phi, span, True)
-            s = simulate(sc, Path(tmp) / "b.h5md", progress=False,
-                         updates={"time.equilibrate": 4.0, "time.end": 4.0 + span,
-                                  "time.snapshot_every": span / 10})
-        # simulate's wall time includes the (warm) set-up and equilibration: time it apart
-        on = s.collisions_per_second
+        engine = (eng.n_collisions - c0) / (time.perf_counter() - w0)
+        # the full simulate() path (snapshots, checkpoints, H5MD file) without and with
+        # the event log: their ratio is the cost of the log itself
+        off = simulate_rate(d, args.n, phi, span, False)
+        on = simulate_rate(d, args.n, phi, span, True)
         rows.append(dict(dimension=d, phi=phi, n=args.n, collisions=int(eng.n_collisions - c0),
-                         log_off=off, log_on=on, log_cost=1 - on / off, reference=ref,
-                         fraction_of_reference=off / ref))
-        print(f"{d}D phi={phi}: off {off:.3e}/s  on {on:.3e}/s", flush=True)
+                         engine=engine, simulate_log_off=off, simulate_log_on=on,
+                         log_cost=1 - on / off, reference=ref,
+                         engine_over_reference=engine / ref))
+        print(f"{d}D phi={phi}: engine {engine:.3e}/s  simulate {off:.3e}/s, with log "
+              f"{on:.3e}/s", flush=True)
     print()
-    print(f"{'case':<12}{'log off /s':>12}{'log on /s':>12}{'log cost':>10}{'C ref /s':>11}{'off/ref':>9}")
+    print(f"{'case':<12}{'engine /s':>11}{'C ref /s':>11}{'eng/ref':>9}{'sim, no log':>13}"
+          f"{'sim, log':>11}{'log cost':>10}")
     for r in rows:
-        print(f"{r['dimension']}D phi={r['phi']:<5}{r['log_off']:>12.3e}{r['log_on']:>12.3e}"
-              f"{100 * r['log_cost']:>9.1f}%{r['reference']:>11.2e}{r['fraction_of_reference']:>9.2f}")
+        print(f"{r['dimension']}D phi={r['phi']:<5}{r['engine']:>11.3e}{r['reference']:>11.2e}"
+              f"{r['engine_over_reference']:>9.2f}{r['simulate_log_off']:>13.3e}"
+              f"{r['simulate_log_on']:>11.3e}{100 * r['log_cost']:>9.1f}%")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(dict(machine=platform.processor() or platform.machine(),

@@ -459,16 +459,18 @@ def _pair_time(xi, vi, ri, pos, vel, tp, rad, box, periodic, j, t, g, horizon):
         b += dx * dv
         dr2 += dx * dx
         dv2 += dv * dv
-    if b >= 0.0:
-        return INF
     sig = ri + rad[j]
     c = dr2 - sig * sig
     if c <= 0.0:
-        # in contact (or overlapping by round-off) and approaching: collide now
-        return t
-    # the contact time c / (-b + sqrt(b^2 - dv2 c)) is at least c / (-2b): skip the
-    # square root and division when that bound already lies beyond the horizon (the
-    # margin 1e-10 covers the rounding of both sides, so no event changes)
+        # in contact (or overlapping by round-off): collide now if approaching
+        return t if b < 0.0 else INF
+    # the contact time c / (-b + sqrt(b^2 - dv2 c)) is at least c / (-2b) when b < 0.
+    # One test drops receding pairs (b >= 0: the right side is <= 0 < c) and those
+    # whose contact cannot come before the horizon, without a square root or
+    # division, and with one branch instead of two (receding is a coin toss, and
+    # mispredicted). The margin 1e-10 covers the rounding of both sides, so no
+    # event changes; b = 0 with an infinite horizon gives nan (false) and falls
+    # through to disc < 0.
     if c > -2.0 * b * (horizon - t) * (1.0 + 1e-10):
         return INF
     disc = b * b - dv2 * c
