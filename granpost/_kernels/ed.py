@@ -605,34 +605,47 @@ def predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wk
 # --------------------------------------------------------------------------
 @jit_inline
 def _cell_range(x, clen, nc, periodic):
-    """Cell of coordinate x and the range of neighbour-cell offsets (no duplicates)."""
+    """Cell of coordinate x, the range of neighbour-cell offsets (no duplicates), and
+    the distances from x to the lower and upper faces of its cell (0 when the
+    offsets do not tell the two sides apart)."""
     c = int(math.floor(x / clen))
     if c < 0:
         c = 0
     elif c >= nc:
         c = nc - 1
     if nc == 1:
-        return c, 0, 0
+        return c, 0, 0, 0.0, 0.0
     if periodic and nc == 2:
-        return c, 0, 1
-    return c, -1, 1
+        return c, 0, 1, 0.0, 0.0
+    return c, -1, 1, max(0.0, x - c * clen), max(0.0, (c + 1) * clen - x)
+
+
+@jit_inline
+def _face_gap(a, glo, ghi):
+    """Distance along one axis from a point to the neighbour cell at offset a."""
+    return glo if a < 0 else (ghi if a > 0 else 0.0)
 
 
 @jit_inline
 def _scan_cells(i, cpos, rad, box, periodic, ncell, clen, cfirst, cnext, nbr, nnbr,
-                shell, only_greater):
+                shell, rmax, only_greater):
     """Add the neighbours of i (by shell centres) to both lists.
 
+    Neighbour cells farther from i than the largest reach (``rmax`` is the largest
+    radius) are skipped: in 3D about a quarter of the 27.
     Returns False when a list would overflow.
     """
     d = len(box)
     cap = nbr.shape[1]
-    c0i, lo0, hi0 = _cell_range(cpos[i, 0], clen[0], ncell[0], periodic[0])
-    c1i, lo1, hi1 = _cell_range(cpos[i, 1], clen[1], ncell[1], periodic[1])
+    far = rad[i] + rmax + 2.0 * shell
+    far2 = far * far * (1.0 + 1e-9)  # margin: the rounding of the cell faces
+    c0i, lo0, hi0, glo0, ghi0 = _cell_range(cpos[i, 0], clen[0], ncell[0], periodic[0])
+    c1i, lo1, hi1, glo1, ghi1 = _cell_range(cpos[i, 1], clen[1], ncell[1], periodic[1])
     if d == 3:
-        c2i, lo2, hi2 = _cell_range(cpos[i, 2], clen[2], ncell[2], periodic[d - 1])
+        c2i, lo2, hi2, glo2, ghi2 = _cell_range(cpos[i, 2], clen[2], ncell[2],
+                                                periodic[d - 1])
     else:
-        c2i, lo2, hi2 = 0, 0, 0
+        c2i, lo2, hi2, glo2, ghi2 = 0, 0, 0, 0.0, 0.0
     nc0 = ncell[0]
     nc1 = ncell[1]
     nc2 = ncell[2] if d == 3 else 1
@@ -642,13 +655,21 @@ def _scan_cells(i, cpos, rad, box, periodic, ncell, clen, cfirst, cnext, nbr, nn
             if not periodic[0]:
                 continue
             c0 = (c0 + nc0) % nc0
+        g0 = _face_gap(a, glo0, ghi0)
         for bb in range(lo1, hi1 + 1):
             c1 = c1i + bb
             if c1 < 0 or c1 >= nc1:
                 if not periodic[1]:
                     continue
                 c1 = (c1 + nc1) % nc1
+            g1 = _face_gap(bb, glo1, ghi1)
+            g01 = g0 * g0 + g1 * g1
+            if g01 >= far2:
+                continue
             for cc in range(lo2, hi2 + 1):
+                g2 = _face_gap(cc, glo2, ghi2)
+                if g01 + g2 * g2 >= far2:
+                    continue
                 c2 = c2i + cc
                 if d == 3 and (c2 < 0 or c2 >= nc2):
                     if not periodic[d - 1]:
@@ -674,6 +695,15 @@ def _scan_cells(i, cpos, rad, box, periodic, ncell, clen, cfirst, cnext, nbr, nn
 
 
 @jit_inline
+def _largest(a):
+    """max(a) without numba's runtime (np.max iterates with it)."""
+    m = -INF
+    for x in a:
+        m = max(m, x)
+    return m
+
+
+@jit_inline
 def _wrap(pos, i, box, periodic):
     d = len(box)
     for k in range(d):
@@ -688,7 +718,7 @@ def _wrap(pos, i, box, periodic):
 
 @jit_inline
 def _rebuild_one(i, pos, rad, cpos, box, periodic, ncell, clen, cfirst, cnext, cprev, cof,
-                 nbr, nnbr, shell):
+                 nbr, nnbr, shell, rmax):
     d = len(box)
     for k in range(nnbr[i]):
         _nbr_remove(nbr, nnbr, nbr[i, k], i)
@@ -699,7 +729,7 @@ def _rebuild_one(i, pos, rad, cpos, box, periodic, ncell, clen, cfirst, cnext, c
     _cell_remove(cfirst, cnext, cprev, cof, i)
     _cell_insert(cfirst, cnext, cprev, cof, i, _cell_index(cpos, i, box, ncell, clen))
     return _scan_cells(i, cpos, rad, box, periodic, ncell, clen, cfirst, cnext, nbr, nnbr,
-                       shell, False)
+                       shell, rmax, False)
 
 
 @jit_kernel
@@ -722,9 +752,10 @@ def rebuild_all(t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, w
     for i in range(n):
         _cell_insert(cfirst, cnext, cprev, cof, i, _cell_index(cpos, i, box, ncell, clen))
     nnbr[:] = 0
+    rmax = _largest(rad)
     for i in range(n):
         if not _scan_cells(i, cpos, rad, box, periodic, ncell, clen, cfirst, cnext, nbr,
-                           nnbr, shell, True):
+                           nnbr, shell, rmax, True):
             return False
     for i in range(n):
         predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind,
@@ -835,6 +866,7 @@ def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, co
     tc = fpar[1]
     g = fpar[2]
     shell = fpar[3]
+    rmax = _largest(rad)
     d = len(box)
     cap_log = ltime.shape[0]
     vib = work[0]  # velocities before the event, for the log
@@ -919,7 +951,7 @@ def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, co
             _advance(pos, vel, tp, i, t, g, d)
             stats[S_SHELL] += 1
             if not _rebuild_one(i, pos, rad, cpos, box, periodic, ncell, clen, cfirst,
-                                cnext, cprev, cof, nbr, nnbr, shell):
+                                cnext, cprev, cof, nbr, nnbr, shell, rmax):
                 stats[S_ERRPART] = i
                 return ST_NBR_OVERFLOW
             predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
