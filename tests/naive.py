@@ -15,6 +15,17 @@ def min_image(dx, box, periodic):
     return dx
 
 
+def neighbour_pairs(cpos, box, periodic, reach):
+    """Every pair (i < j) whose shell centres are closer than ``reach`` (all pairs)."""
+    n = len(cpos)
+    out = set()
+    for i in range(n):
+        for j in range(i + 1, n):
+            if np.linalg.norm(min_image(cpos[j] - cpos[i], box, periodic)) < reach:
+                out.add((i, j))
+    return out
+
+
 def collide(vi, vj, ri, rj, mi, mj, alpha):
     """Post-collision velocities of smooth inelastic spheres (PHYSICS.md section 9)."""
     e = (rj - ri) / np.linalg.norm(rj - ri)

@@ -332,3 +332,23 @@ def test_event_calendar_pops_in_time_order(n, per_bucket, ops):
         j = who % n  # and a partner or neighbour with it
         key[j] = later(["near", "edge", "far", "now", "inf"][who % 5], u)
         ed.queue_update(queue, key, j)
+
+
+@pytest.mark.parametrize("scene", ["periodic-2d", "periodic-3d", "walls-3d"])
+def test_neighbour_lists_hold_every_pair_within_reach(scene):
+    """After many single-particle rebuilds (shell events), the lists hold exactly the
+    pairs whose shell centres are within sigma + 2 shell: the cell scan (which skips
+    cells beyond that reach) against all pairs."""
+    sc = {"periodic-2d": lambda: periodic_scene(2, 300, 0.3),
+          "periodic-3d": lambda: periodic_scene(3, 300, 0.35),
+          "walls-3d": lambda: thermal_box("keep", n=200, d=3)}[scene]()
+    pos, vel = initial_state(sc)
+    eng = Engine(sc, pos, vel)
+    eng.run_until(5.0, log_on=False)
+    assert eng.stats[ed.S_SHELL] > 5 * sc.count  # every list rebuilt several times
+    lists = {(min(i, j), max(i, j)) for i in range(sc.count) for j in eng.nbr[i, :eng.nnbr[i]]}
+    for i in range(sc.count):  # symmetric, no duplicates
+        row = list(eng.nbr[i, :eng.nnbr[i]])
+        assert len(set(row)) == len(row) and all(i in eng.nbr[j, :eng.nnbr[j]] for j in row)
+    reach = sc.diameter + 2 * eng.shell
+    assert lists == naive.neighbour_pairs(eng.cpos, eng.box, eng.periodic, reach)
