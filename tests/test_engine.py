@@ -1,6 +1,11 @@
 """The event-driven engine against analytic collisions and a brute-force reference."""
 
+import json
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -16,6 +21,8 @@ from granpost.engine import CollapseError, Engine
 from granpost.initial import initial_state
 from tests import naive
 from tests.conftest import periodic_scene
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def two_body(d, alpha, v1, v2, r1, r2, box=10.0):
@@ -352,3 +359,33 @@ def test_neighbour_lists_hold_every_pair_within_reach(scene):
         assert len(set(row)) == len(row) and all(i in eng.nbr[j, :eng.nnbr[j]] for j in row)
     reach = sc.diameter + 2 * eng.shell
     assert lists == naive.neighbour_pairs(eng.cpos, eng.box, eng.periodic, reach)
+
+
+def test_pure_python_engine_matches_compiled():
+    """The event loop runs unchanged as plain Python (NUMBA_DISABLE_JIT=1, for coverage):
+    the same events, walls and gravity included."""
+    code = (
+        "import json, numpy as np; from granpost import Scene; from granpost.engine import Engine;"
+        "from granpost.initial import initial_state;"
+        "sc=Scene.from_dict(dict(name='g', dimension=2, box=[8.0, 8.0], periodic=[True, False],"
+        " particles=dict(count=20, diameter=1.0), restitution=0.9, gravity=0.5,"
+        " walls=dict(y_low=dict(kind='thermal', temperature=1.0), y_high=dict(kind='hard')),"
+        " initial=dict(kind='lattice', temperature=1.0, seed=3), time=dict(end=1.0, snapshot_every=1.0)));"
+        "p,v=initial_state(sc); e=Engine(sc,p,v); e.run_until(3.0, log_on=True); L=e.take_log();"
+        "print(json.dumps([L['i'].tolist(), L['j'].tolist(), L['time'].tolist(),"
+        " L['velocity_i_after'].tolist()]))"
+    )
+    env = dict(os.environ)
+    outs = []
+    for flag in ("0", "1"):
+        env["NUMBA_DISABLE_JIT"] = flag
+        res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                             text=True, check=True, cwd=ROOT)
+        outs.append(json.loads(res.stdout))
+    (ia, ja, ta, va), (ib, jb, tb, vb) = outs
+    assert len(ia) > 50 and min(ja) < 0  # pairs and walls
+    assert ia == ib and ja == jb
+    # compiled and interpreted arithmetic are both plain IEEE (no fastmath): equal to
+    # round-off accumulated over the run
+    np.testing.assert_allclose(ta, tb, rtol=1e-12)
+    np.testing.assert_allclose(va, vb, rtol=0, atol=1e-9)
