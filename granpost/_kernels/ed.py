@@ -452,13 +452,10 @@ def _pair_time(xi, vi, ri, pos, vel, tp, rad, box, periodic, j, t, g, horizon):
     xj, vj = _state_at(pos, vel, tp, j, t, g, d)
     b = 0.0
     dr2 = 0.0
-    dv2 = 0.0
     for k in range(d):
         dx = _min_image(xj[k] - xi[k], box[k], periodic[k])
-        dv = vj[k] - vi[k]
-        b += dx * dv
+        b += dx * (vj[k] - vi[k])
         dr2 += dx * dx
-        dv2 += dv * dv
     sig = ri + rad[j]
     c = dr2 - sig * sig
     if c <= 0.0:
@@ -473,6 +470,9 @@ def _pair_time(xi, vi, ri, pos, vel, tp, rad, box, periodic, j, t, g, horizon):
     # through to disc < 0.
     if c > -2.0 * b * (horizon - t) * (1.0 + 1e-10):
         return INF
+    dv2 = 0.0  # only for the few pairs left
+    for k in range(d):
+        dv2 += (vj[k] - vi[k]) * (vj[k] - vi[k])
     disc = b * b - dv2 * c
     if disc <= 0.0:
         return INF
