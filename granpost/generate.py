@@ -100,10 +100,11 @@ class _Progress:
             self.bar.close()
 
 
-def _write_checkpoint(path: Path, eng: Engine, k: int, writer: RunWriter, ke_sum: float):
+def _write_checkpoint(path: Path, eng: Engine, k: int, writer: RunWriter, ke_sum: float,
+                      scene_yaml: str):
     atomic_save_npz(path, snapshot=np.array([k]), n_frames=np.array([writer.n_frames]),
                     n_events=np.array([writer.n_events]), ke_sum=np.array([ke_sum]),
-                    scene=np.array(eng.scene.to_yaml()), **eng.checkpoint())
+                    scene=np.array(scene_yaml), **eng.checkpoint())
 
 
 def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = True,
@@ -130,6 +131,7 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
     sc: Scene = load_scene(scene)
     if updates:
         sc = sc.with_updates(updates)
+    scene_yaml = sc.to_yaml()
     out = Path(out)
     ck_path = checkpoint_path(out)
     wall0 = _time.perf_counter()
@@ -138,7 +140,7 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
     resumed = False
     if resume and ck_path.exists():
         ck = dict(np.load(ck_path, allow_pickle=False))
-        if str(ck["scene"]) != sc.to_yaml():
+        if str(ck["scene"]) != scene_yaml:
             raise RunFileError(f"checkpoint {ck_path} was written for a different scene; "
                                "run without --resume to start again")
         eng = Engine.from_checkpoint(sc, ck, log_capacity=EVENT_CHUNK)
@@ -169,7 +171,7 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
         ke_sum = 0.5 * sc.mass * float((v * v).sum())
         k0 = 0
         writer.sync()
-        _write_checkpoint(ck_path, eng, 0, writer, ke_sum)
+        _write_checkpoint(ck_path, eng, 0, writer, ke_sum, scene_yaml)
 
     bar = _Progress(progress, sc.equilibrate, sc.end, sc.name)
     rec0 = _time.perf_counter()
@@ -187,7 +189,7 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
                 writer.write_partial(eng.log_view())
                 eng.rebuild()
                 writer.sync()
-                _write_checkpoint(ck_path, eng, k, writer, ke_sum)
+                _write_checkpoint(ck_path, eng, k, writer, ke_sum, scene_yaml)
             bar(eng)
     except BaseException:
         bar.close()

@@ -50,6 +50,11 @@ _COMPRESSION = dict(compression="lzf", shuffle=True)
 #: (1.5x and 4x) at little cost. A vector dataset of the log is thus 5 % larger.
 _EVENT_COMPRESSION = {name: ({} if name in _VECTOR_FIELDS else _COMPRESSION)
                       for name in EVENT_FIELDS}
+#: the compressed fields use small chunks: a checkpoint writes the events logged
+#: since the last one, and HDF5 rewrites (decompresses, recompresses) the partial
+#: chunk they end in. Unfiltered chunks are written in place.
+_EVENT_CHUNKS = {name: (_EVENT_CHUNK if name in _VECTOR_FIELDS else 1 << 13)
+                 for name in EVENT_FIELDS}
 UNITS_NOTE = ("reduced units: length = particle diameter, mass = particle mass, energy = "
               "k_B T_ref; 'Angstrom'/'ps' unit labels are placeholders so that MDAnalysis "
               "reads the numbers unchanged")
@@ -102,6 +107,7 @@ class RunWriter:
         #: events handed over in whole buffers (they start on chunk boundaries);
         #: a resumed run's partial last chunk is in ``resume_tail`` for the engine
         self.events_received = 0
+        self._written = 0  # events in the file (or queued for it)
         self.resume_tail: dict[str, np.ndarray] | None = None
         if resume_counts is None:
             self._create()
@@ -149,7 +155,7 @@ class RunWriter:
             shape = (0, d) if name in _VECTOR_FIELDS else (0,)
             dtype = np.int32 if name in ("i", "j") else np.float64
             ds = ev.create_dataset(name, shape=shape, maxshape=(None,) + shape[1:],
-                                   chunks=(_EVENT_CHUNK,) + shape[1:], dtype=dtype,
+                                   chunks=(_EVENT_CHUNKS[name],) + shape[1:], dtype=dtype,
                                    **_EVENT_COMPRESSION[name])
             ds.attrs["long_name"], ds.attrs["units"] = _EVENT_ATTRS[name]
         f.flush()
@@ -205,10 +211,14 @@ class RunWriter:
             for e0 in range(0, n_al, _EVENT_CHUNK * 16):
                 e1 = min(n_al, e0 + _EVENT_CHUNK * 16)
                 self._write_events(e0, {name: ev[name][e0:e1] for name in EVENT_FIELDS})
-            # the partial last chunk goes back to the engine's log buffer, which is
-            # written whole when it fills (so every buffer starts on a chunk boundary)
+            # the partial last chunk is copied too (a resumed run killed before its
+            # first checkpoint must still match that checkpoint) and goes back to the
+            # engine's log buffer, handed over whole when full
             self.resume_tail = {name: ev[name][n_al:n_events] for name in EVENT_FIELDS}
+            if n_events > n_al:
+                self._write_events(n_al, self.resume_tail)
             self.events_received = n_al
+            self._written = n_events
             self.n_events = n_events
         self.f.close()
         os.replace(self.path, final)
@@ -257,19 +267,17 @@ class RunWriter:
                 ds = grp[name]
                 ds.resize(k0 + nt, axis=0)
                 ds[k0:k0 + nt] = data
-                ds.flush()
         se = f["granpost/snapshot_events"]
         se.resize(k0 + nt, axis=0)
         se[k0:k0 + nt] = counts
-        se.flush()
 
     def add_events(self, buf: dict[str, np.ndarray], recycle=None):
         """Queue a filled event buffer; ``recycle(buf)`` is called once it is written.
 
         Buffers hold one chunk (the engine's log capacity) and follow each other,
-        so each is written as whole, aligned chunks: no copy, no recompression. A
-        shorter buffer ends the log (a checkpoint writes its partial buffer with
-        :meth:`write_partial` instead).
+        so each lands on whole, aligned chunks: no copy, no staging. Events of the
+        buffer already written by :meth:`write_partial` are not written again. A
+        shorter buffer ends the log.
         """
         n = len(buf["time"])
         if n == 0:
@@ -280,29 +288,38 @@ class RunWriter:
                                f"{_EVENT_CHUNK}: only the last buffer of a log may be short")
         self.events_received += n
         self.n_events = max(self.n_events, self.events_received)
-        self._submit(self._write_events, e0, buf, recycle)
+        self._submit_events(e0, buf, recycle)
 
     def write_partial(self, buf: dict[str, np.ndarray]):
-        """Write the engine's partly filled buffer (a checkpoint or the end of a run).
+        """Write the engine's partly filled buffer (at a checkpoint or the end of a run).
 
-        The events stay in the engine's buffer, which goes on filling and is written
-        whole by :meth:`add_events` when full; :meth:`sync` must follow before the
-        buffer is reused.
+        Only the events logged since the last call are written. The events stay in
+        the engine's buffer, which goes on filling and is handed to
+        :meth:`add_events` when full; :meth:`sync` must follow before the engine
+        appends again.
         """
-        n = len(buf["time"])
-        self.n_events = self.events_received + n
-        if n:
-            self._submit(self._write_events, self.events_received, buf, None)
+        self.n_events = self.events_received + len(buf["time"])
+        self._submit_events(self.events_received, buf, None)
 
-    def _write_events(self, e0, buf, recycle=None):
-        ev = self.f["granpost/events"]
+    def _submit_events(self, e0, buf, recycle):
         n = len(buf["time"])
+        skip = min(n, max(0, self._written - e0))  # written by an earlier partial call
+        self._written = max(self._written, e0 + n)
+        if skip == n:
+            if recycle is not None:
+                recycle(buf)
+            return
+        part = buf if skip == 0 else {k: v[skip:] for k, v in buf.items()}
+        self._submit(self._write_events, e0 + skip, part, buf, recycle)
+
+    def _write_events(self, e0, part, buf=None, recycle=None):
+        ev = self.f["granpost/events"]
+        n = len(part["time"])
         for name in EVENT_FIELDS:
             ds = ev[name]
             if ds.shape[0] < e0 + n:
                 ds.resize(e0 + n, axis=0)
-            ds[e0:e0 + n] = buf[name]
-            ds.flush()
+            ds[e0:e0 + n] = part[name]
         if recycle is not None:
             recycle(buf)
 
