@@ -178,3 +178,42 @@ def test_killed_run_is_readable_and_resumes_identically(tmp_path):
         np.testing.assert_array_equal(fa["particles/trajectory/position/value"][:],
                                       fb["particles/trajectory/position/value"][:])
     assert a.n_collisions == b.n_collisions
+
+
+def test_event_log_written_incrementally_and_resumable_twice(tmp_path):
+    """The writer takes whole chunk buffers and partial ones at checkpoints (only the new
+    events are written). A resumed file holds all of its checkpoint's events at once, so a
+    run killed again before its next checkpoint can be resumed from the same checkpoint."""
+    from granpost.io import _EVENT_CHUNK, EVENT_FIELDS, RunWriter
+
+    sc = periodic_scene(2, 10, 0.3)
+    rng = np.random.default_rng(0)
+    total = _EVENT_CHUNK + 5000
+
+    def events(a, b):
+        return {"time": np.arange(a, b, dtype=float), "i": np.arange(a, b) % 10,
+                "j": (np.arange(a, b) + 1) % 10,
+                **{k: rng.normal(size=(b - a, 2)) for k in EVENT_FIELDS[3:]}}
+
+    log = events(0, total)
+    path = tmp_path / "w.h5md"
+    w = RunWriter(path, sc)
+    w.add_snapshot(0.0, np.zeros((10, 2)), np.zeros((10, 2)), 0)
+    first = {k: v[:_EVENT_CHUNK] for k, v in log.items()}
+    for upto in (1000, 30000, _EVENT_CHUNK - 1):  # checkpoints inside the first chunk
+        w.write_partial({k: v[:upto] for k, v in first.items()})
+        w.sync()
+    w.add_events(first)  # the full buffer: only its last event is new
+    w.write_partial({k: v[_EVENT_CHUNK:] for k, v in log.items()})
+    w.sync()
+    counts = (w.n_frames, w.n_events)
+    w.close()
+    assert counts == (1, total)
+    for _ in range(2):  # resume, and resume again without writing anything
+        w = RunWriter(path, sc, resume_counts=counts)
+        assert len(w.resume_tail["time"]) == total - _EVENT_CHUNK
+        w.close()
+        with h5py.File(path) as f:
+            for k in EVENT_FIELDS:
+                stored = f["granpost/events"][k][:]
+                np.testing.assert_array_equal(stored, log[k].astype(stored.dtype))
