@@ -4,14 +4,15 @@ Fully periodic elastic systems, N = 4000: 2D at phi = 0.3, 0.5, 0.6 and 3D at
 phi = 0.3, 0.5. Compile time and equilibration are kept out of the timing (a
 warm-up run compiles the kernels and equilibrates from the lattice).
 
-Three rates per case, measured in the same run:
+Three rates per case, measured in the same run, each the best of --repeat runs
+(the machines are shared and noise only ever slows a run down):
 * "engine": the event loop alone (no snapshots, no log), the number to compare
   with the C reference;
 * "sim, no log" and "sim, log": granpost.simulate writing the H5MD file (10
   snapshots, checkpoints) without and with the event log; "log cost" is
   1 - log/no log, the cost of the log itself.
 
-    .venv/bin/python benchmarks/generator.py [--collisions 4e6] [--out benchmarks/results/generator.json]
+    .venv/bin/python benchmarks/generator.py [--collisions 3e6] [--repeat 3] [--out benchmarks/results/generator.json]
 
 Reference (PERFORMANCE.md, fastest C code on these machines, one core):
 2D 0.97 / 1.52 / 1.75 x 10^6, 3D 0.70 / 1.33 x 10^6 collisions per second.
@@ -28,7 +29,7 @@ import time
 from pathlib import Path
 
 
-from granpost import Scene, simulate
+from granpost import Scene, load_scene, simulate
 from granpost.engine import Engine
 from granpost.initial import initial_state
 
@@ -67,10 +68,32 @@ def simulate_rate(d, n, phi, span, log):
     return s.collisions_per_second
 
 
+#: embedded scenes timed through simulate (snapshots every 0.1, log on): what a
+#: user of the thesis's systems sees, writer included
+SCENES = {"thermal-walls-300": 60.0, "thermal-walls-4800": 20.0, "periodic-elastic-3d": 60.0}
+
+
+def scene_rates():
+    rows = []
+    for name, end in SCENES.items():
+        with tempfile.TemporaryDirectory() as tmp:
+            s = simulate(name, Path(tmp) / "s.h5md", progress=False,
+                         updates={"time.equilibrate": 10.0, "time.end": end})
+        engine_share = s.engine_time / s.wall_time if s.wall_time > 0 else math.nan
+        rows.append(dict(scene=name, particles=load_scene(name).count, collisions=s.n_collisions,
+                         snapshots=s.n_snapshots, collisions_per_second=s.collisions_per_second,
+                         engine_share=engine_share))
+        print(f"{name}: {s.collisions_per_second:.3e}/s", flush=True)
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=4000)
-    ap.add_argument("--collisions", type=float, default=4e6)
+    ap.add_argument("--collisions", type=float, default=3e6)
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="best of this many runs per rate (the machines are shared: noise "
+                         "only slows a run down)")
     ap.add_argument("--out", default="benchmarks/results/generator.json")
     args = ap.parse_args()
     rows = []
@@ -78,16 +101,21 @@ def main():
         rate, eng = collision_rate(d, args.n, phi)
         span = args.collisions / rate
         # the engine alone, from the equilibrated state: no snapshots, no log
-        t0 = eng.time
-        c0 = eng.n_collisions
-        w0 = time.perf_counter()
-        eng.run_until(t0 + span, log_on=False)
-        engine = (eng.n_collisions - c0) / (time.perf_counter() - w0)
+        engine = 0.0
+        for _ in range(args.repeat):
+            t0 = eng.time
+            c0 = eng.n_collisions
+            w0 = time.perf_counter()
+            eng.run_until(t0 + span, log_on=False)
+            engine = max(engine, (eng.n_collisions - c0) / (time.perf_counter() - w0))
         # the full simulate() path (snapshots, checkpoints, H5MD file) without and with
-        # the event log: their ratio is the cost of the log itself
-        off = simulate_rate(d, args.n, phi, span, False)
-        on = simulate_rate(d, args.n, phi, span, True)
+        # the event log, alternated: their ratio is the cost of the log itself
+        off = on = 0.0
+        for _ in range(args.repeat):
+            off = max(off, simulate_rate(d, args.n, phi, span, False))
+            on = max(on, simulate_rate(d, args.n, phi, span, True))
         rows.append(dict(dimension=d, phi=phi, n=args.n, collisions=int(eng.n_collisions - c0),
+                         repeats=args.repeat,
                          engine=engine, simulate_log_off=off, simulate_log_on=on,
                          log_cost=1 - on / off, reference=ref,
                          engine_over_reference=engine / ref))
@@ -100,10 +128,17 @@ def main():
         print(f"{r['dimension']}D phi={r['phi']:<5}{r['engine']:>11.3e}{r['reference']:>11.2e}"
               f"{r['engine_over_reference']:>9.2f}{r['simulate_log_off']:>13.3e}"
               f"{r['simulate_log_on']:>11.3e}{100 * r['log_cost']:>9.1f}%")
+    scenes = scene_rates()
+    print()
+    print(f"{'embedded scene':<22}{'N':>6}{'snapshots':>11}{'collisions /s':>15}{'engine share':>14}")
+    for r in scenes:
+        print(f"{r['scene']:<22}{r['particles']:>6}{r['snapshots']:>11}"
+              f"{r['collisions_per_second']:>15.3e}{100 * r['engine_share']:>13.0f}%")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(dict(machine=platform.processor() or platform.machine(),
-                                   python=platform.python_version(), rows=rows), indent=2))
+                                   python=platform.python_version(), rows=rows,
+                                   scenes=scenes), indent=2))
     print(f"\nwritten {out}")
 
 

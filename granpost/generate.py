@@ -32,6 +32,9 @@ class Summary:
     n_rebuilds: int
     n_tc_elastic: int
     wall_time: float
+    #: seconds spent in the event loop over the recorded window (the rest of the
+    #: recording is snapshots, checkpoints and waiting for the writer)
+    engine_time: float
     #: pair collisions per second of the recorded window (written to the log)
     collisions_per_second: float
     temperature: float
@@ -51,6 +54,7 @@ class Summary:
             ("events logged", f"{self.n_events_logged:,}"),
             ("snapshots", f"{self.n_snapshots:,}"),
             ("wall time", f"{self.wall_time:.2f} s"),
+            ("of which in the event loop", f"{self.engine_time:.2f} s"),
             ("collisions / s", f"{self.collisions_per_second:.3e}"),
             ("packing fraction", f"{self.packing_fraction:.4f}"),
             ("mean kinetic temperature", f"{self.temperature:.5g}"),
@@ -175,12 +179,21 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
 
     bar = _Progress(progress, sc.equilibrate, sc.end, sc.name)
     rec0 = _time.perf_counter()
+    engine_time = 0.0
+
+    def hand_over(buf):  # a full log buffer to the writer; not event-loop time
+        nonlocal engine_time
+        h0 = _time.perf_counter()
+        writer.add_events(buf, eng.recycle_log)
+        engine_time -= _time.perf_counter() - h0
+
     log_on = sc.log_events
     try:
         for k in range(k0 + 1, n_snap):
             t_k = sc.snapshot_time(k)
-            eng.run_until(t_k, log_on=log_on, progress=bar,
-                          on_log=lambda buf: writer.add_events(buf, eng.recycle_log))
+            e0 = _time.perf_counter()
+            eng.run_until(t_k, log_on=log_on, progress=bar, on_log=hand_over)
+            engine_time += _time.perf_counter() - e0
             eng.tnow[0] = t_k
             p, v = eng.state_at(t_k)
             writer.add_snapshot(t_k, p, v, writer.events_received + int(eng.log_count[0]))
@@ -211,7 +224,7 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
         scene=sc.name, path=str(out), n_collisions=eng.n_collisions,
         n_wall_events=eng.n_wall_events, n_events_logged=writer.n_events,
         n_snapshots=writer.n_frames, n_rebuilds=int(eng.stats[ed.S_SHELL]),
-        n_tc_elastic=int(eng.stats[ed.S_TC]), wall_time=wall_time,
+        n_tc_elastic=int(eng.stats[ed.S_TC]), wall_time=wall_time, engine_time=engine_time,
         collisions_per_second=eng.n_collisions / recording if recording > 0 else math.nan,
         temperature=temperature, pressure_virial=pressure,
         compressibility=pressure / p_kin if p_kin > 0 else math.nan,

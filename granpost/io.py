@@ -42,7 +42,7 @@ __all__ = ["RunWriter", "Run", "open_run", "EVENT_FIELDS", "RunFileError"]
 EVENT_FIELDS = ("time", "i", "j", "position_i", "position_j", "velocity_i_before",
                 "velocity_i_after", "velocity_j_before", "velocity_j_after")
 _VECTOR_FIELDS = EVENT_FIELDS[3:]
-_EVENT_CHUNK = 1 << 16
+_EVENT_CHUNK = 1 << 14  # events per log buffer and per chunk of the vectors (see below)
 _COMPRESSION = dict(compression="lzf", shuffle=True)
 #: event positions and velocities are stored without a filter: lzf + shuffle
 #: shrinks them by only 3-7 % and writes them at about 130 MB/s, slower than the
@@ -52,7 +52,9 @@ _EVENT_COMPRESSION = {name: ({} if name in _VECTOR_FIELDS else _COMPRESSION)
                       for name in EVENT_FIELDS}
 #: the compressed fields use small chunks: a checkpoint writes the events logged
 #: since the last one, and HDF5 rewrites (decompresses, recompresses) the partial
-#: chunk they end in. Unfiltered chunks are written in place.
+#: chunk they end in. Unfiltered chunks are written in place. A log buffer of
+#: 2^14 events (2-3 MB) stays in cache while the writer takes it and the engine
+#: reuses it: the log cost 4-7 % with it and 12-26 % with 2^16 (2D, phi = 0.6).
 _EVENT_CHUNKS = {name: (_EVENT_CHUNK if name in _VECTOR_FIELDS else 1 << 13)
                  for name in EVENT_FIELDS}
 UNITS_NOTE = ("reduced units: length = particle diameter, mass = particle mass, energy = "
