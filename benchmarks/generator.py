@@ -13,6 +13,7 @@ Three rates per case, measured in the same run, each the best of --repeat runs
   1 - log/no log, the cost of the log itself.
 
     .venv/bin/python benchmarks/generator.py [--collisions 3e6] [--repeat 3] [--out benchmarks/results/generator.json]
+    .venv/bin/python benchmarks/generator.py --scaling 4000,32000,256000   # engine rate against N
 
 Reference (PERFORMANCE.md, fastest C code on these machines, one core):
 2D 0.97 / 1.52 / 1.75 x 10^6, 3D 0.70 / 1.33 x 10^6 collisions per second.
@@ -87,6 +88,23 @@ def scene_rates():
     return rows
 
 
+def scaling(sizes, collisions, repeat):
+    """Engine rate against N at phi = 0.5 (cache locality)."""
+    rows = []
+    for d in (2, 3):
+        for n in sizes:
+            rate, eng = collision_rate(d, n, 0.5)
+            span = collisions / rate
+            best = 0.0
+            for _ in range(repeat):
+                t0, c0, w0 = eng.time, eng.n_collisions, time.perf_counter()
+                eng.run_until(t0 + span, log_on=False)
+                best = max(best, (eng.n_collisions - c0) / (time.perf_counter() - w0))
+            rows.append(dict(dimension=d, phi=0.5, n=n, engine=best))
+            print(f"{d}D phi=0.5 N={n}: engine {best:.3e}/s", flush=True)
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=4000)
@@ -95,7 +113,22 @@ def main():
                     help="best of this many runs per rate (the machines are shared: noise "
                          "only slows a run down)")
     ap.add_argument("--out", default="benchmarks/results/generator.json")
+    ap.add_argument("--scaling", default="",
+                    help="comma-separated N (e.g. 4000,32000,256000): only the engine rate "
+                         "against N at phi = 0.5, to generator-scaling.json")
     args = ap.parse_args()
+    if args.scaling:
+        sizes = [int(x) for x in args.scaling.split(",")]
+        res = scaling(sizes, args.collisions / 2, args.repeat)
+        print(f"\n{'case':<10}{'N':>9}{'engine /s':>12}")
+        for r in res:
+            print(f"{r['dimension']}D 0.5{r['n']:>11}{r['engine']:>12.3e}")
+        out = Path(args.out).with_name("generator-scaling.json")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(dict(machine=platform.processor() or platform.machine(),
+                                       rows=res), indent=2))
+        print(f"\nwritten {out}")
+        return
     rows = []
     for (d, phi), ref in REFERENCE.items():
         rate, eng = collision_rate(d, args.n, phi)
