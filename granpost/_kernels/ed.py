@@ -947,7 +947,9 @@ def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, co
             predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
                     wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
             queue_update(queue, ev_time, i)
-        elif typ == EV_SHELL:
+        else:
+            # EV_SHELL (EV_NONE, no event at all, lies at infinity: queue_top never
+            # returns it, and t > t_stop above)
             _advance(pos, vel, tp, i, t, g, d)
             stats[S_SHELL] += 1
             if not _rebuild_one(i, pos, rad, cpos, box, periodic, ncell, clen, cfirst,
@@ -957,10 +959,6 @@ def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, co
             predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
                     wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
             queue_update(queue, ev_time, i)
-        else:
-            # a particle with no event at all (at rest, nothing in reach)
-            tnow[0] = t_stop
-            return ST_REACHED
 
 
 @jit_kernel
