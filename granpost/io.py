@@ -121,7 +121,7 @@ class RunWriter:
     def _create(self):
         sc, d, n = self.scene, self.scene.dimension, self.scene.count
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        f = h5py.File(self.path, "w", libver="latest")
+        f = h5py.File(self.path, "w", libver="latest", rdcc_nbytes=0)
         h = f.create_group("h5md")
         h.attrs["version"] = np.array([1, 1])
         h.create_group("author").attrs["name"] = "granpost"
@@ -162,6 +162,7 @@ class RunWriter:
             ds.attrs["long_name"], ds.attrs["units"] = _EVENT_ATTRS[name]
         f.flush()
         self.f = f
+        self._open = {}
         self.n_frames = 0
         self.n_events = 0
 
@@ -171,9 +172,22 @@ class RunWriter:
         t = group.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64,
                                  chunks=(1024,))
         t.attrs["unit"] = "ps"
-        chunks = (1,) + shape if len(shape) > 1 else (256,) + shape
+        if len(shape) > 1:
+            # snapshots per chunk: each chunk costs HDF5 ~0.1 ms to index and filter,
+            # so small systems group frames; at most ~256 KB per chunk so that a
+            # reader's 1 MB chunk cache holds it while it reads frame by frame
+            per = max(1, min(64, (1 << 18) // (8 * int(np.prod(shape)))))
+            chunks = (per,) + shape
+            # unfiltered: lzf compresses snapshots 1.5x on 2D runs (their z padding)
+            # and 1.05x in 3D, at 135-210 MB/s in the writer thread, which then
+            # falls behind the engine of a dense system; unfiltered writes run at
+            # 1.6 GB/s (the event log is most of a run file anyway)
+            filters = {}
+        else:
+            chunks = (256,) + shape
+            filters = _COMPRESSION
         v = group.create_dataset("value", shape=(0,) + shape, maxshape=(None,) + shape,
-                                 dtype=np.float64, chunks=chunks, **_COMPRESSION)
+                                 dtype=np.float64, chunks=chunks, **filters)
         if unit is not None:
             v.attrs["unit"] = unit
 
@@ -225,7 +239,8 @@ class RunWriter:
         self.f.close()
         os.replace(self.path, final)
         self.path = final
-        self.f = h5py.File(self.path, "r+", libver="latest")
+        self.f = h5py.File(self.path, "r+", libver="latest", rdcc_nbytes=0)
+        self._open = {}
 
     # -- appending (queued to the worker thread)
     def add_snapshot(self, t: float, pos: np.ndarray, vel: np.ndarray, n_events: int, buffer: int = 64):
@@ -260,16 +275,15 @@ class RunWriter:
             pos[k, :, :d] = p
             vel[k, :, :d] = v
         ke = 0.5 * m * (vel * vel).sum(axis=(1, 2))
-        traj = f["particles/trajectory"]
-        series = [(traj["box/edges"], np.broadcast_to(self._edges3, (nt, 3))),
-                  (traj["position"], pos), (traj["velocity"], vel),
-                  (f["observables/kinetic_energy"], ke)]
+        series = [("particles/trajectory/box/edges", np.broadcast_to(self._edges3, (nt, 3))),
+                  ("particles/trajectory/position", pos), ("particles/trajectory/velocity", vel),
+                  ("observables/kinetic_energy", ke)]
         for grp, value in series:
             for name, data in (("step", steps), ("time", times), ("value", value)):
-                ds = grp[name]
+                ds = self._dataset(f"{grp}/{name}")
                 ds.resize(k0 + nt, axis=0)
                 ds[k0:k0 + nt] = data
-        se = f["granpost/snapshot_events"]
+        se = self._dataset("granpost/snapshot_events")
         se.resize(k0 + nt, axis=0)
         se[k0:k0 + nt] = counts
 
@@ -314,11 +328,18 @@ class RunWriter:
         part = buf if skip == 0 else {k: v[skip:] for k, v in buf.items()}
         self._submit(self._write_events, e0 + skip, part, buf, recycle)
 
+    def _dataset(self, name: str):
+        """An open dataset of the file being written (looking a dataset up by path
+        costs about 0.1 ms in h5py, more than writing a batch of frames to it)."""
+        ds = self._open.get(name)
+        if ds is None:
+            ds = self._open[name] = self.f[name]
+        return ds
+
     def _write_events(self, e0, part, buf=None, recycle=None):
-        ev = self.f["granpost/events"]
         n = len(part["time"])
         for name in EVENT_FIELDS:
-            ds = ev[name]
+            ds = self._dataset(f"granpost/events/{name}")
             if ds.shape[0] < e0 + n:
                 ds.resize(e0 + n, axis=0)
             ds[e0:e0 + n] = part[name]
