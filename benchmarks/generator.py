@@ -71,7 +71,7 @@ def simulate_rate(d, n, phi, span, log):
 
 #: embedded scenes timed through simulate (snapshots every 0.1, log on): what a
 #: user of the thesis's systems sees, writer included
-SCENES = {"thermal-walls-300": 60.0, "thermal-walls-4800": 20.0, "periodic-elastic-3d": 60.0}
+SCENES = {"thermal-walls-300": 510.0, "thermal-walls-4800": 110.0, "periodic-elastic-3d": 210.0}
 
 
 def scene_rates():
