@@ -308,13 +308,13 @@ def _queue_contents(queue, n):
 
 @given(n=st.integers(1, 30), per_bucket=st.sampled_from([0.3, 8.0, 200.0]),
        ops=st.lists(st.tuples(st.integers(0, 10**6),
-                              st.sampled_from(["near", "edge", "far", "inf", "now"]),
+                              st.sampled_from(["near", "edge", "far", "huge", "inf", "now"]),
                               st.floats(0.0, 1.0)), min_size=1, max_size=200))
 def test_event_calendar_pops_in_time_order(n, per_bucket, ops):
     """The calendar's top is always an earliest event (the obvious reference: the
     minimum of all keys), through ties, events about one list span ahead (at the
-    edge of the bucket lists and the overflow), far beyond it, at infinity, and jumps
-    over empty buckets."""
+    edge of the bucket lists and the overflow), far beyond it, beyond the range of
+    bucket numbers (still finite), at infinity, and jumps over empty buckets."""
     key = np.random.default_rng(n).exponential(1.0, n)
     queue = ed.queue_arrays(n)
     ed.queue_build(queue, key, 0.0, per_bucket)
@@ -324,7 +324,8 @@ def test_event_calendar_pops_in_time_order(n, per_bucket, ops):
 
     def later(kind, u):
         return {"near": now + 2.0 * u, "edge": now + span * (0.9 + 0.2 * u),
-                "far": now + 1e3 * span * (1.0 + u), "inf": math.inf, "now": now}[kind]
+                "far": now + 1e3 * span * (1.0 + u), "huge": now + 1e30 * span * (1.0 + u),
+                "inf": math.inf, "now": now}[kind]
 
     for who, kind, u in ops:
         _queue_contents(queue, n)
@@ -337,7 +338,7 @@ def test_event_calendar_pops_in_time_order(n, per_bucket, ops):
             key[top] = later(kind, u)  # the event happened: its particle is rescheduled
             ed.queue_update(queue, key, top)
         j = who % n  # and a partner or neighbour with it
-        key[j] = later(["near", "edge", "far", "now", "inf"][who % 5], u)
+        key[j] = later(["near", "edge", "far", "now", "inf", "huge"][who % 6], u)
         ed.queue_update(queue, key, j)
 
 

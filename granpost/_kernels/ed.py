@@ -124,8 +124,14 @@ _Q_FAR = 1 << 62  # bucket of events at infinity (never leave the overflow)
 @jit_inline
 def _bucket(t, qflt):
     x = (t - qflt[0]) / qflt[1]
-    if x < 4.0e18:  # false for inf and nan
+    if x < 0.0:
+        return -1
+    if x < 4.0e18:
         return int(math.floor(x))
+    if t < INF:
+        # finite but beyond the range of buckets (a system that cooled by many orders
+        # of magnitude since the width was set): the last bucket, sorted by the tree
+        return _Q_FAR - 1
     return _Q_FAR
 
 
