@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from ._kernels import ed
+from .io import _EVENT_CHUNK as EVENT_CHUNK  # a log buffer is one chunk of the run file
 from .scene import FACES, Scene
 
 __all__ = ["Engine", "CollapseError", "EngineError", "WALL_ID"]
@@ -68,7 +69,7 @@ class Engine:
     """
 
     def __init__(self, scene: Scene, pos: np.ndarray, vel: np.ndarray, t: float = 0.0,
-                 log_capacity: int = 1 << 16, state: dict | None = None):
+                 log_capacity: int = EVENT_CHUNK, state: dict | None = None):
         self.scene = scene
         n, d = scene.count, scene.dimension
         self.n, self.d = n, d
@@ -285,7 +286,7 @@ class Engine:
         return {k: getattr(self, k).copy() for k in _STATE_ARRAYS}
 
     @classmethod
-    def from_checkpoint(cls, scene: Scene, ck: dict, log_capacity: int = 1 << 16) -> Engine:
+    def from_checkpoint(cls, scene: Scene, ck: dict, log_capacity: int = EVENT_CHUNK) -> Engine:
         t = float(np.asarray(ck["tnow"])[0])
         return cls(scene, ck["pos"], ck["vel"], t=t, log_capacity=log_capacity, state=ck)
 

@@ -10,9 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from ._kernels import ed
-from .engine import Engine
+from .engine import EVENT_CHUNK, Engine
 from .initial import initial_state
-from .io import _EVENT_CHUNK as EVENT_CHUNK
 from .io import RunFileError, RunWriter, atomic_save_npz
 from .scene import Scene, load_scene
 
