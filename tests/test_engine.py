@@ -166,7 +166,7 @@ def thermal_box(tangential, n=40, d=2):
 def test_thermal_wall_flux_maxwellian(tangential):
     sc = thermal_box(tangential)
     pos, vel = initial_state(sc)
-    eng = Engine(sc, pos, vel)
+    eng = Engine(sc, pos, vel, log_capacity=1 << 18)  # the whole log in one buffer
     eng.run_until(600.0, log_on=True, on_log=None)
     log = eng.take_log()
     walls = log["j"] < 0
