@@ -16,19 +16,17 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import platform
 import tempfile
 import time
 import tracemalloc
 from pathlib import Path
 
-import numba
 import numpy as np
 
 import granpost
 from granpost import Scene, coarse_grain, coarse_grain_to_netcdf
+from _report import write_json  # noqa: E402  (benchmarks/ is on sys.path)
 
 
 def timed(f):
@@ -98,12 +96,7 @@ def main():
                         chunk=4, peak_mib=peak / 2**20, t_s=t_big))
         print(f"\n{args.big} discs, {r.n_snapshots} snapshots, {r.n_events} events, 200x200 cells, chunk 4: "
               f"peak {peak / 2**20:.0f} MiB, {t_big:.1f} s")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    meta = dict(machine=platform.node(), python=platform.python_version(), numba=numba.__version__,
-                threads=numba.get_num_threads())
-    out.write_text(json.dumps(dict(meta=meta, thermal_walls=res, cost_vs_error=rows, memory=mem), indent=1))
-    print(f"\nwrote {out}")
+    write_json(args.out, thermal_walls=res, cost_vs_error=rows, memory=mem)
 
 
 if __name__ == "__main__":

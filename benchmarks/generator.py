@@ -22,9 +22,7 @@ Reference (PERFORMANCE.md, fastest C code on these machines, one core):
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import platform
 import tempfile
 import time
 from pathlib import Path
@@ -33,6 +31,7 @@ from pathlib import Path
 from granpost import Scene, load_scene, simulate
 from granpost.engine import Engine
 from granpost.initial import initial_state
+from _report import write_json  # noqa: E402  (benchmarks/ is on sys.path)
 
 REFERENCE = {(2, 0.3): 0.97e6, (2, 0.5): 1.52e6, (2, 0.6): 1.75e6, (3, 0.3): 0.70e6,
              (3, 0.5): 1.33e6}
@@ -123,11 +122,7 @@ def main():
         print(f"\n{'case':<10}{'N':>9}{'engine /s':>12}")
         for r in res:
             print(f"{r['dimension']}D 0.5{r['n']:>11}{r['engine']:>12.3e}")
-        out = Path(args.out).with_name("generator-scaling.json")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(dict(machine=platform.processor() or platform.machine(),
-                                       rows=res), indent=2))
-        print(f"\nwritten {out}")
+        write_json(Path(args.out).with_name("generator-scaling.json"), rows=res)
         return
     rows = []
     for (d, phi), ref in REFERENCE.items():
@@ -167,12 +162,7 @@ def main():
     for r in scenes:
         print(f"{r['scene']:<22}{r['particles']:>6}{r['snapshots']:>11}"
               f"{r['collisions_per_second']:>15.3e}{100 * r['engine_share']:>13.0f}%")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(dict(machine=platform.processor() or platform.machine(),
-                                   python=platform.python_version(), rows=rows,
-                                   scenes=scenes), indent=2))
-    print(f"\nwritten {out}")
+    write_json(args.out, rows=rows, scenes=scenes)
 
 
 if __name__ == "__main__":

@@ -16,17 +16,14 @@ binning for cells of one diameter or more.
 from __future__ import annotations
 
 import argparse
-import json
-import math
-import platform
 import statistics
 import time
-from pathlib import Path
 
 import numba
 import numpy as np
 
 from granpost import geometry as G
+from _report import write_json  # noqa: E402  (benchmarks/ is on sys.path)
 
 CASES = [(2, (19, 19)), (2, (200, 200)), (3, (19, 19, 1)), (3, (50, 50, 50))]
 
@@ -72,12 +69,8 @@ def main():
         print(f"{r['dimension']}D {r['cells']:>11} {r['cell_over_diameter']:7.2f} {r['pairs']:8d} "
               f"{r['pairs_per_s_volume']:10.3g} {r['pairs_per_s_all']:10.3g} {1e3 * r['t_histogramdd_s']:8.2f} "
               f"{r['ratio_volume']:8.2f} {r['ratio_all']:8.2f}")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    meta = dict(machine=platform.node(), python=platform.python_version(), numba=numba.__version__,
-                threads=numba.get_num_threads(), numpy=np.__version__, repeat=args.repeat)
-    out.write_text(json.dumps(dict(meta=meta, rows=rows), indent=1))
-    print(f"\nwrote {out}  (numba threads: {meta['threads']}; histogramdd is single-threaded)")
+    write_json(args.out, meta=dict(repeat=args.repeat), rows=rows)
+    print(f"(numba threads: {numba.get_num_threads()}; histogramdd is single-threaded)")
 
 
 if __name__ == "__main__":

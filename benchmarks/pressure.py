@@ -15,15 +15,11 @@
 from __future__ import annotations
 
 import argparse
-import json
-import math
-import platform
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-import numba
 import numpy as np
 
 import granpost
@@ -32,6 +28,7 @@ from granpost import stress as st
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from conftest import periodic_scene  # noqa: E402
+from _report import write_json  # noqa: E402  (benchmarks/ is on sys.path)
 
 
 def timed(f):
@@ -92,12 +89,7 @@ def main():
         row = dict(dimension=d, phi=phi, reference=ref, **{k: float(e[f"eos_{k}"].mean()) for k in ("thesis", "ik", "ik_volume")})
         eos.append(row)
         print(f"{d}D {phi:4.2f} {ref:12.3f} {row['thesis']:8.3f} {row['ik']:8.3f} {row['ik_volume']:8.3f}")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    meta = dict(machine=platform.node(), python=platform.python_version(), numba=numba.__version__,
-                threads=numba.get_num_threads())
-    out.write_text(json.dumps(dict(meta=meta, cost=cost, autocorrelation=ac, eos=eos), indent=1))
-    print(f"\nwrote {out}")
+    write_json(args.out, cost=cost, autocorrelation=ac, eos=eos)
 
 
 if __name__ == "__main__":

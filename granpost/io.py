@@ -109,7 +109,6 @@ class RunWriter:
         #: events handed over in whole buffers (they start on chunk boundaries);
         #: a resumed run's partial last chunk is in ``resume_tail`` for the engine
         self.events_received = 0
-        self._written = 0  # events in the file (or queued for it)
         self.resume_tail: dict[str, np.ndarray] | None = None
         if resume_counts is None:
             self._create()
@@ -164,7 +163,7 @@ class RunWriter:
         self.f = f
         self._open = {}
         self.n_frames = 0
-        self.n_events = 0
+        self.n_events = 0  # events in the file or queued for it
 
     @staticmethod
     def _time_series(group, shape, unit):
@@ -234,7 +233,6 @@ class RunWriter:
             if n_events > n_al:
                 self._write_events(n_al, self.resume_tail)
             self.events_received = n_al
-            self._written = n_events
             self.n_events = n_events
         self.f.close()
         os.replace(self.path, final)
@@ -263,7 +261,7 @@ class RunWriter:
         self._submit(self._write_frames, k0, frames)
 
     def _write_frames(self, k0, frames):
-        f, d, m = self.f, self.d, self.scene.mass
+        d, m = self.d, self.scene.mass
         nt = len(frames)
         n = frames[0][1].shape[0]
         times = np.array([fr[0] for fr in frames])
@@ -303,7 +301,6 @@ class RunWriter:
             raise RuntimeError(f"event buffer starts at event {e0}, inside a chunk of "
                                f"{_EVENT_CHUNK}: only the last buffer of a log may be short")
         self.events_received += n
-        self.n_events = max(self.n_events, self.events_received)
         self._submit_events(e0, buf, recycle)
 
     def write_partial(self, buf: dict[str, np.ndarray]):
@@ -314,13 +311,13 @@ class RunWriter:
         :meth:`add_events` when full; :meth:`sync` must follow before the engine
         appends again.
         """
-        self.n_events = self.events_received + len(buf["time"])
         self._submit_events(self.events_received, buf, None)
 
     def _submit_events(self, e0, buf, recycle):
+        """Queue the events of ``buf`` (starting at event ``e0``) not yet in the file."""
         n = len(buf["time"])
-        skip = min(n, max(0, self._written - e0))  # written by an earlier partial call
-        self._written = max(self._written, e0 + n)
+        skip = min(n, max(0, self.n_events - e0))  # written by an earlier partial call
+        self.n_events = max(self.n_events, e0 + n)
         if skip == n:
             if recycle is not None:
                 recycle(buf)

@@ -1,5 +1,9 @@
+import json
 import math
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 from hypothesis import settings
@@ -10,6 +14,21 @@ settings.register_profile("thorough", max_examples=3000, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 from granpost.scene import Scene
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def compiled_and_interpreted(code):
+    """Run ``code`` (which prints JSON) with numba and as plain Python
+    (NUMBA_DISABLE_JIT=1); returns the two decoded outputs."""
+    env = dict(os.environ)
+    outs = []
+    for flag in ("0", "1"):
+        env["NUMBA_DISABLE_JIT"] = flag
+        res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                             text=True, check=True, cwd=ROOT)
+        outs.append(json.loads(res.stdout))
+    return outs
 
 
 def periodic_scene(d, n, phi, *, end=10.0, dt=1.0, seed=1, log=True, **extra):

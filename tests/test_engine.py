@@ -1,11 +1,6 @@
 """The event-driven engine against analytic collisions and a brute-force reference."""
 
-import json
 import math
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numba
 import numpy as np
@@ -20,9 +15,7 @@ from granpost._kernels import ed
 from granpost.engine import CollapseError, Engine
 from granpost.initial import initial_state
 from tests import naive
-from tests.conftest import periodic_scene
-
-ROOT = Path(__file__).resolve().parents[1]
+from tests.conftest import compiled_and_interpreted, periodic_scene
 
 
 def two_body(d, alpha, v1, v2, r1, r2, box=10.0):
@@ -376,14 +369,7 @@ def test_pure_python_engine_matches_compiled():
         "print(json.dumps([L['i'].tolist(), L['j'].tolist(), L['time'].tolist(),"
         " L['velocity_i_after'].tolist()]))"
     )
-    env = dict(os.environ)
-    outs = []
-    for flag in ("0", "1"):
-        env["NUMBA_DISABLE_JIT"] = flag
-        res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                             text=True, check=True, cwd=ROOT)
-        outs.append(json.loads(res.stdout))
-    (ia, ja, ta, va), (ib, jb, tb, vb) = outs
+    (ia, ja, ta, va), (ib, jb, tb, vb) = compiled_and_interpreted(code)
     assert len(ia) > 50 and min(ja) < 0  # pairs and walls
     assert ia == ib and ja == jb
     # compiled and interpreted arithmetic are both plain IEEE (no fastmath): equal to

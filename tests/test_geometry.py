@@ -13,11 +13,7 @@ Tolerances:
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -26,6 +22,7 @@ from hypothesis import strategies as st
 
 import naive
 from granpost import geometry as G
+from tests.conftest import compiled_and_interpreted
 
 ROUND = 1e-12
 QUAD = 1e-10
@@ -378,13 +375,7 @@ def test_pure_python_matches_compiled():
         "s=G.grid_segments(rng.uniform(0,3,(4,3)),rng.uniform(-1,1,(4,3)),g3);"
         "print(json.dumps([a.volume.tolist(),a.moment.tolist(),b.volume.tolist(),b.normal.tolist(),s.fraction.tolist()]))"
     )
-    env = dict(os.environ)
-    outs = []
-    for flag in ("0", "1"):
-        env["NUMBA_DISABLE_JIT"] = flag
-        res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-        outs.append(json.loads(res.stdout))
-    for x, y in zip(*outs):
+    for x, y in zip(*compiled_and_interpreted(code)):
         np.testing.assert_allclose(np.array(x), np.array(y), rtol=0, atol=1e-14)
 
 

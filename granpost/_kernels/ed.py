@@ -99,6 +99,38 @@ def rng_normal(s):
 
 
 # --------------------------------------------------------------------------
+# doubly linked lists in flat arrays: heads first[c], links nxt[i] / prv[i], and
+# where[i] the list i is in (-1: none). The cell grid of the neighbour lists and the
+# calendar's buckets both use them.
+# --------------------------------------------------------------------------
+@jit_inline
+def _list_push(first, nxt, prv, where, i, c):
+    """Put i at the head of list c."""
+    where[i] = c
+    h = first[c]
+    nxt[i] = h
+    prv[i] = -1
+    if h >= 0:
+        prv[h] = i
+    first[c] = i
+
+
+@jit_inline
+def _list_remove(first, nxt, prv, where, i):
+    """Take i out of its list."""
+    c = where[i]
+    p = prv[i]
+    n = nxt[i]
+    if p >= 0:
+        nxt[p] = n
+    else:
+        first[c] = n
+    if n >= 0:
+        prv[n] = p
+    where[i] = -1
+
+
+# --------------------------------------------------------------------------
 # event calendar (Paul 2007): a small binary heap (the "tree") holds the events of
 # the current time bucket and earlier; later buckets are unsorted doubly linked
 # lists, and events beyond the last bucket wait in an overflow list. Inserting,
@@ -181,46 +213,28 @@ def _tree_fix(heap, hpos, key, k, n):
 
 
 @jit_inline
-def _link(qnext, qprev, qhead, qbin, i, slot):
-    h = qhead[slot]
-    qnext[i] = h
-    qprev[i] = -1
-    if h >= 0:
-        qprev[h] = i
-    qhead[slot] = i
-    qbin[i] = slot
+def _tree_push(heap, hpos, qbin, qint, key, i):
+    k = qint[Q_SIZE]
+    qint[Q_SIZE] = k + 1
+    heap[k] = i
+    hpos[i] = k
+    qbin[i] = Q_TREE
+    _tree_up(heap, hpos, key, k)
 
 
 @jit_inline
-def _unlink(qnext, qprev, qhead, i, slot):
-    p = qprev[i]
-    nx = qnext[i]
-    if p >= 0:
-        qnext[p] = nx
-    else:
-        qhead[slot] = nx
-    if nx >= 0:
-        qprev[nx] = p
-
-
-@jit_inline
-def _q_insert(queue, key, i):
+def _q_insert(queue, key, i, ab):
+    """Schedule i, whose event falls in bucket ``ab``."""
     heap, hpos, qbin, qnext, qprev, qhead, qint, qflt = queue
     nb = qhead.shape[0] - 1
-    ab = _bucket(key[i], qflt)
     cur = qint[Q_CUR]
     if ab <= cur:
-        k = qint[Q_SIZE]
-        qint[Q_SIZE] = k + 1
-        heap[k] = i
-        hpos[i] = k
-        qbin[i] = Q_TREE
-        _tree_up(heap, hpos, key, k)
+        _tree_push(heap, hpos, qbin, qint, key, i)
     elif ab < cur + nb:
-        _link(qnext, qprev, qhead, qbin, i, ab & (nb - 1))
+        _list_push(qhead, qnext, qprev, qbin, i, ab & (nb - 1))
         qint[Q_LISTED] += 1
     else:
-        _link(qnext, qprev, qhead, qbin, i, nb)
+        _list_push(qhead, qnext, qprev, qbin, i, nb)
 
 
 @jit_inline
@@ -229,9 +243,10 @@ def queue_update(queue, key, i):
     heap, hpos, qbin, qnext, qprev, qhead, qint, qflt = queue
     nb = qhead.shape[0] - 1
     where = qbin[i]
+    ab = _bucket(key[i], qflt)
     if where == Q_TREE:
         n = qint[Q_SIZE]
-        if _bucket(key[i], qflt) <= qint[Q_CUR]:
+        if ab <= qint[Q_CUR]:
             _tree_fix(heap, hpos, key, hpos[i], n)
             return
         k = hpos[i]
@@ -243,10 +258,10 @@ def queue_update(queue, key, i):
             hpos[last] = k
             _tree_fix(heap, hpos, key, k, n)
     else:
-        _unlink(qnext, qprev, qhead, i, where)
+        _list_remove(qhead, qnext, qprev, qbin, i)
         if where < nb:
             qint[Q_LISTED] -= 1
-    _q_insert(queue, key, i)
+    _q_insert(queue, key, i, ab)
 
 
 @jit_inline
@@ -277,8 +292,8 @@ def queue_top(queue, key):
                 nx = qnext[i]
                 ab = _bucket(key[i], qflt)
                 if ab < cur + nb:
-                    _unlink(qnext, qprev, qhead, i, nb)
-                    _link(qnext, qprev, qhead, qbin, i, ab & (nb - 1))
+                    _list_remove(qhead, qnext, qprev, qbin, i)
+                    _list_push(qhead, qnext, qprev, qbin, i, ab & (nb - 1))
                     qint[Q_LISTED] += 1
                 i = nx
             qint[Q_SCAN] = cur + nb
@@ -288,12 +303,7 @@ def queue_top(queue, key):
         qhead[slot] = -1
         while i >= 0:
             nx = qnext[i]
-            k = qint[Q_SIZE]
-            qint[Q_SIZE] = k + 1
-            heap[k] = i
-            hpos[i] = k
-            qbin[i] = Q_TREE
-            _tree_up(heap, hpos, key, k)
+            _tree_push(heap, hpos, qbin, qint, key, i)
             qint[Q_LISTED] -= 1
             i = nx
     return heap[0]
@@ -321,7 +331,7 @@ def queue_build(queue, key, t, per_bucket):
     qint[Q_SCAN] = nb
     qint[Q_LISTED] = 0
     for i in range(n):
-        _q_insert(queue, key, i)
+        _q_insert(queue, key, i, _bucket(key[i], qflt))
 
 
 #: events per calendar bucket on average (measured: 3 is within noise of the best
@@ -381,31 +391,6 @@ def _cell_index(cpos, i, box, ncell, clen):
         idx += c * stride
         stride *= ncell[k]
     return idx
-
-
-@jit_inline
-def _cell_insert(cfirst, cnext, cprev, cof, i, c):
-    cof[i] = c
-    h = cfirst[c]
-    cnext[i] = h
-    cprev[i] = -1
-    if h >= 0:
-        cprev[h] = i
-    cfirst[c] = i
-
-
-@jit_inline
-def _cell_remove(cfirst, cnext, cprev, cof, i):
-    c = cof[i]
-    p = cprev[i]
-    n = cnext[i]
-    if p >= 0:
-        cnext[p] = n
-    else:
-        cfirst[c] = n
-    if n >= 0:
-        cprev[n] = p
-    cof[i] = -1
 
 
 @jit_inline
@@ -732,8 +717,8 @@ def _rebuild_one(i, pos, rad, cpos, box, periodic, ncell, clen, cfirst, cnext, c
     _wrap(pos, i, box, periodic)
     for k in range(d):
         cpos[i, k] = pos[i, k]
-    _cell_remove(cfirst, cnext, cprev, cof, i)
-    _cell_insert(cfirst, cnext, cprev, cof, i, _cell_index(cpos, i, box, ncell, clen))
+    _list_remove(cfirst, cnext, cprev, cof, i)
+    _list_push(cfirst, cnext, cprev, cof, i, _cell_index(cpos, i, box, ncell, clen))
     return _scan_cells(i, cpos, rad, box, periodic, ncell, clen, cfirst, cnext, nbr, nnbr,
                        shell, rmax, False)
 
@@ -756,7 +741,7 @@ def rebuild_all(t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, w
             cpos[i, k] = pos[i, k]
     cfirst[:] = -1
     for i in range(n):
-        _cell_insert(cfirst, cnext, cprev, cof, i, _cell_index(cpos, i, box, ncell, clen))
+        _list_push(cfirst, cnext, cprev, cof, i, _cell_index(cpos, i, box, ncell, clen))
     nnbr[:] = 0
     rmax = _largest(rad)
     for i in range(n):
