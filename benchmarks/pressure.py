@@ -24,7 +24,7 @@ import numpy as np
 
 import granpost
 from granpost import coarse_grain
-from granpost import stress as st
+from granpost import transport as st
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from conftest import periodic_scene  # noqa: E402

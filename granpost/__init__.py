@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
+from ._version import __version__
 
 from .scene import Scene, SceneError, embedded_scenes, load_scene  # noqa: E402
 from .io import open_run  # noqa: E402
 from .generate import simulate  # noqa: E402
 from . import geometry  # noqa: E402
-from .coarse import CoarseGrainError, coarse_grain, coarse_grain_to_netcdf, combine, error_measures  # noqa: E402
+from .coarse import CoarseGrain, CoarseGrainError, coarse_grain, coarse_grain_to_netcdf, combine, error_measures  # noqa: E402
+from . import transport  # noqa: E402
 
 __all__ = ["Scene", "SceneError", "embedded_scenes", "load_scene", "simulate", "open_run",
-           "geometry", "coarse_grain", "coarse_grain_to_netcdf", "combine", "error_measures",
+           "geometry", "transport", "CoarseGrain", "coarse_grain", "coarse_grain_to_netcdf", "combine", "error_measures",
            "CoarseGrainError", "__version__"]

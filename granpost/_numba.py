@@ -13,13 +13,28 @@ Every kernel is compiled through :func:`jit`; no kernel passes flags of its own.
   component of zero means "never reaches that wall") instead of raising.
 
 Set ``NUMBA_DISABLE_JIT=1`` to run every kernel as plain Python (coverage).
+
+Threads on shared machines
+--------------------------
+The ``prange`` kernels run on numba's OpenMP threading layer.  By default OpenMP
+threads spin-wait between parallel regions; on a machine whose cores are busy with
+other work (a cluster node shared by several jobs) every kernel call then waits for a
+descheduled spinning thread, about 20 ms a call.  granpost therefore sets
+``OMP_WAIT_POLICY=PASSIVE`` (idle threads sleep) before numba loads OpenMP, unless the
+user has set it; ``benchmarks/coarse_grain.py`` measures it with a second process
+loading the machine.  :func:`set_threads` limits the threads a call uses (the
+workflow's ``threads``, ``granpost coarse-grain --threads``).
 """
 
 from __future__ import annotations
 
 import os
 
-import numba
+# read by the OpenMP runtime when numba first loads it: must precede the first parallel call
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+os.environ.setdefault("KMP_BLOCKTIME", "0")  # the same for Intel's OpenMP runtime
+
+import numba  # noqa: E402
 
 FASTMATH = False
 CACHE = True
@@ -58,8 +73,34 @@ def jit_kernel(func):
 
 
 def jit_parallel(func):
-    """Compile a kernel whose outer loop is a ``numba.prange`` over blocks."""
+    """Compile a kernel whose outer loop is a ``numba.prange`` over blocks.
+
+    numba's on-disk cache is keyed by the function's qualified name and signature, not
+    by its flags, so a serial build (``GRANPOST_NUMBA_PARALLEL=0``) gets a name of its
+    own: otherwise a cached parallel build would be loaded in its place.
+    """
+    if not PARALLEL:
+        func.__qualname__ = func.__qualname__ + "__serial"
     return jit(func, parallel=PARALLEL)
+
+
+def set_threads(n: int | None) -> int:
+    """Use at most ``n`` threads in the parallel kernels (None: all numba allows).
+
+    Parameters
+    ----------
+    n : int or None
+        Threads wanted; capped at ``NUMBA_NUM_THREADS`` (the cores, unless set).
+
+    Returns
+    -------
+    int
+        The threads the kernels will use.
+    """
+    top = numba.config.NUMBA_NUM_THREADS
+    k = top if n is None else max(1, min(int(n), top))
+    numba.set_num_threads(k)
+    return k
 
 
 def jit(func=None, **overrides):

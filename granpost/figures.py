@@ -21,7 +21,7 @@ import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
 from . import geometry as G  # noqa: E402
-from .stress import henderson  # noqa: E402
+from .transport import henderson  # noqa: E402
 
 #: inputs: "main" = thermal-walls-300 on the thesis grid; "elastic", "equal", "q010";
 #: "large" = thermal-walls-4800; "few" = few-discs-12; "grids" = main on 3..18 cells;

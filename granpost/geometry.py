@@ -49,10 +49,12 @@ __all__ = [
     "grid_overlaps",
     "grid_segments",
     "iter_grid_overlaps",
+    "min_image",
     "overlap_volume",
     "particle_volume",
     "segment_fraction",
     "surface_normal_integral",
+    "wrap",
 ]
 
 
@@ -144,6 +146,46 @@ def segment_fraction(a, b, lo, hi) -> float:
     return float(_k.segment_box_fraction(a, r, lo, hi))
 
 
+def wrap(positions, box, periodic) -> np.ndarray:
+    """Positions wrapped into ``[0, box)`` along the periodic axes (a copy).
+
+    Parameters
+    ----------
+    positions : numpy.ndarray, shape (n, d)
+    box : sequence of float, length d
+    periodic : sequence of bool, length d
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, d)
+    """
+    out = np.array(positions, dtype=np.float64)
+    for ax, per in enumerate(periodic):
+        if per:
+            out[:, ax] = np.mod(out[:, ax], box[ax])
+    return out
+
+
+def min_image(separations, box, periodic) -> np.ndarray:
+    """Minimum-image separations along the periodic axes (a copy).
+
+    Parameters
+    ----------
+    separations : numpy.ndarray, shape (n, d)
+    box : sequence of float, length d
+    periodic : sequence of bool, length d
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, d)
+    """
+    dx = np.array(separations, dtype=np.float64)
+    for ax, per in enumerate(periodic):
+        if per:
+            dx[:, ax] -= box[ax] * np.round(dx[:, ax] / box[ax])
+    return dx
+
+
 # ----------------------------------------------------------------------- grid
 @dataclass(frozen=True)
 class Grid:
@@ -213,6 +255,23 @@ class Grid:
         idx = np.array([int(i) for i in self.unravel(int(flat))])
         lo = np.asarray(self.lo) + idx * self.spacing
         return lo, lo + self.spacing
+
+    def cell_index(self, positions) -> np.ndarray:
+        """Per-axis index of the cell holding each point, shape ``(n, d)``.
+
+        Periodic axes wrap (a point at ``hi`` is in the first cell); on the other axes a
+        point outside the grid is given the nearest cell.
+        """
+        pos = np.asarray(positions, dtype=np.float64)
+        idx = np.floor((pos - np.asarray(self.lo)) / self.spacing).astype(np.int64)
+        for ax in range(self.dimension):
+            n = self.shape[ax]
+            idx[:, ax] = np.mod(idx[:, ax], n) if self.periodic[ax] else np.clip(idx[:, ax], 0, n - 1)
+        return idx
+
+    def cell_of(self, positions) -> np.ndarray:
+        """Flat index of the cell holding each point (see :meth:`cell_index`), shape ``(n,)``."""
+        return np.ravel_multi_index(tuple(self.cell_index(positions).T), self.shape)
 
     def _arrays(self):
         return (
@@ -318,6 +377,12 @@ def grid_overlaps(centers, radii, grid: Grid, what=("volume", "normal", "moment"
     come back as arrays with no columns.
     """
     pos, rad = _particles(centers, radii, grid)
+    return _overlaps(pos, rad, grid, 0, _columns(what, grid.dimension))
+
+
+def _grid_overlaps(pos: np.ndarray, rad: np.ndarray, grid: Grid, what) -> CellOverlaps:
+    """:func:`grid_overlaps` on arrays already validated by the caller (contiguous float64
+    ``(n, d)`` positions, ``(n,)`` positive radii narrower than every periodic axis)."""
     return _overlaps(pos, rad, grid, 0, _columns(what, grid.dimension))
 
 

@@ -34,7 +34,7 @@ import yaml
 from xarray.backends import BackendArray
 from xarray.core import indexing
 
-from . import __version__
+from ._version import __version__
 from .scene import FACES, Scene
 
 __all__ = ["RunWriter", "Run", "open_run", "EVENT_FIELDS", "RunFileError"]

@@ -11,7 +11,9 @@ import granpost
 import naive
 from conftest import periodic_scene
 from granpost import Scene, coarse_grain
-from granpost import stress as st
+from granpost import transport as st
+from granpost.coarse import stress as cst
+from granpost.coarse.eventlog import Collisions, EventRows
 
 CELLS = lambda ds: [d for d in ds.dims if d.startswith("cell_")]  # noqa: E731
 
@@ -168,7 +170,7 @@ def test_stresses_against_naive_references():
     rij = e / np.linalg.norm(e, axis=1)[:, None]
     dpi = rng.normal(size=(6, 2))
     grid = granpost.geometry.Grid((0.0, 0.0), (6.0, 4.0), (6, 4), (False, False))
-    coll = dict(i=np.zeros(6, int), j=np.zeros(6, int), ri=ri, rj=ri - rij, rij=rij, dpi=dpi, dpi_el=dpi)
+    coll = Collisions(i=np.zeros(6, int), j=np.zeros(6, int), ri=ri, rj=ri - rij, rij=rij, dpi=dpi, dpi_el=dpi)
 
     class Src:
         dimension = 2
@@ -179,14 +181,15 @@ def test_stresses_against_naive_references():
         density = np.full(1, 1 / (math.pi * R * R))
         mass = np.ones(1)
 
-    out = st.collisional(coll, {"particle": np.empty(0, int)}, None, Src, grid, None, {"ik"})
+    out = cst.collisional(coll, None, None, Src, grid, None, {"ik"})
     ref = naive.ik_stress_cells(ri, rij, dpi, edges)
     # the sampled fractions are off by at most 2/n = 1e-4 per crossing
     np.testing.assert_allclose(out["ik"].reshape(ref.shape), ref, atol=4e-4 * np.abs(dpi).max())
     # thesis definition: first moments by quadrature
     ov = granpost.geometry.grid_overlaps(ri, R, grid, what="moment")
-    rows = dict(particle=np.zeros(6, int), wall=np.zeros(6, int), va=dpi, vb=np.zeros((6, 2)), dv_el=dpi)
-    th = st.collisional(coll, rows, ov, Src, grid, None, {"thesis"})["thesis"]
+    rows = EventRows(time=np.zeros(6), particle=np.zeros(6, int), position=ri, wall=np.zeros(6, int), va=dpi,
+                     vb=np.zeros((6, 2)), dv_el=dpi)
+    th = cst.collisional(coll, rows, ov, Src, grid, None, {"thesis"})["thesis"]
     ref = naive.thesis_stress_cells(ri, dpi, 1 / (math.pi * R * R), R, edges)
     np.testing.assert_allclose(th.reshape(ref.shape), ref, atol=1e-9)
 

@@ -1,0 +1,370 @@
+"""The coarse-graining as an analysis object: :class:`CoarseGrain`, and the functions over it.
+
+:class:`CoarseGrain` has the shape of MDAnalysis's ``AnalysisBase``: parameters in
+``__init__`` (the trajectory, the cells and the :class:`~granpost.coarse.plan.Plan`),
+``run(start, stop, step, frames, progress)`` over the snapshots with
+``_prepare`` / ``_single_frame`` / ``_conclude``, and the result in :attr:`CoarseGrain.results`
+(an ``xarray.Dataset``).  Time chunks join by the aggregation that the variable
+registry declares for each variable (:func:`granpost.combine`), so a chunked run, a
+whole run and chunks run in parallel agree by construction.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from ..geometry import Grid
+from .balance import event_overlaps, interval_balance
+from .dataset import AXES, chunk_dataset, final_dataset, grid_coords
+from .derived import derived
+from .errors import CoarseGrainError
+from .eventlog import EventReader, chain, check_event_count, pair_collisions, participants
+from .fields import Frame, frame_variables, snapshot_fields
+from .netcdf import write_chunks
+from .plan import Plan, resolve_plan
+from .source import Source, open_source
+from .stress import interval_stress
+from .temperature import TemperatureSums
+
+__all__ = ["CoarseGrain", "coarse_grain", "coarse_grain_to_netcdf", "make_grid"]
+
+
+def make_grid(src: Source, cells) -> Grid:
+    """The grid of ``cells`` covering the source's box, validated once."""
+    d = src.dimension
+    try:
+        raw = list(cells)
+    except TypeError:
+        raise CoarseGrainError(f"cells: expected {d} whole numbers, got {cells!r}") from None
+    counts = []
+    for c in raw:
+        try:
+            v = float(c)
+        except (TypeError, ValueError):
+            raise CoarseGrainError(f"cells: expected {d} whole numbers, got {cells!r}") from None
+        if not np.isfinite(v) or v != int(v):
+            raise CoarseGrainError(f"cells: expected whole numbers of cells, got {c!r}")
+        counts.append(int(v))
+    if len(counts) != d:
+        raise CoarseGrainError(f"cells: the run is {d}-D, so give {d} counts "
+                               f"(cell_{', cell_'.join(AXES[:d])}), got {len(counts)}: {tuple(counts)}")
+    for ax, c in enumerate(counts):
+        if c < 1:
+            raise CoarseGrainError(f"cells: axis {AXES[ax]} needs at least one cell, got {c}")
+    for ax in range(d):
+        if src.periodic[ax] and np.any(2 * src.radius > src.box[ax]):
+            raise CoarseGrainError(f"diameter: a grain is wider than the periodic axis {AXES[ax]} of the box "
+                                   f"({src.box[ax]}); it would overlap its own image")
+    return Grid.from_box(tuple(src.box), tuple(counts), src.periodic)
+
+
+class CoarseGrain:
+    """Coarse-grain a trajectory on a regular grid of cells.
+
+    Parameters
+    ----------
+    source : path, granpost.io.Run, MDAnalysis.Universe or Source
+        A granpost run (snapshots and event log), or any trajectory with positions and
+        velocities (for a Universe pass ``dimension``, ``diameter`` and, where the
+        trajectory lacks them, ``box``, ``periodic``, ``mass``, ``gravity``).
+    cells : sequence of int
+        Cells per axis, covering the box.
+    plan : Plan, str or sequence of str
+        A resolved :class:`~granpost.coarse.plan.Plan`, or the quantities to compute
+        (resolved with ``estimator`` and ``kernel``): ``"fields"``, ``"balance"``,
+        ``"temperature"``, ``"pressure"``, ``"heat_flux"``, ``"viscosity"``.
+    estimator : {"exact", "euler", "both"}
+        Time integrals of the balance: along the event log (exact) or the thesis's Euler rule.
+    kernel : {"volume", "point", "both"}
+        Heaviside (the thesis's), Dirac, or both (point twins suffixed ``_point``).
+    **source_options
+        ``dimension``, ``box``, ``periodic``, ``diameter``, ``mass``, ``gravity`` for a Universe.
+
+    Attributes
+    ----------
+    source : Source
+    grid : granpost.geometry.Grid
+    plan : Plan
+    results : xarray.Dataset
+        After :meth:`run` (reading it before raises).
+
+    Examples
+    --------
+    >>> cg = CoarseGrain("run.h5md", (19, 19), "fields,balance").run(stop=101)  # doctest: +SKIP
+    >>> cg.results.mass_residual.max()  # doctest: +SKIP
+    """
+
+    def __init__(self, source, cells: Sequence[int], plan: Plan | str | Iterable[str] = ("fields",), *,
+                 estimator: str = "exact", kernel: str = "volume", **source_options):
+        self.source = open_source(source, **source_options)
+        self.grid = make_grid(self.source, cells)
+        self.plan = plan if isinstance(plan, Plan) else resolve_plan(plan, estimator, kernel, self.source)
+        self._results: xr.Dataset | None = None
+
+    @property
+    def results(self) -> xr.Dataset:
+        """The coarse-grained Dataset (after :meth:`run`)."""
+        if self._results is None:
+            raise CoarseGrainError("results: call run() first")
+        return self._results
+
+    # ---------------------------------------------------------------- frames
+    def _frames(self, start, stop, step, frames) -> Sequence[int]:
+        n = len(self.source.times)
+        if frames is not None:
+            if start is not None or stop is not None or step is not None:
+                raise CoarseGrainError("frames: give either frames or start/stop/step, not both")
+            sel = [int(k) for k in frames]
+            if any(k < 0 or k >= n for k in sel):
+                raise CoarseGrainError(f"frames: indices must lie in 0..{n - 1}")
+            if any(b <= a for a, b in zip(sel, sel[1:])):
+                raise CoarseGrainError("frames: indices must increase")
+        else:
+            if step is not None and step < 1:
+                raise CoarseGrainError(f"snapshots: the step must be a positive whole number, got {step}")
+            sel = range(n)[slice(start, stop, step)]
+        if len(sel) == 0:
+            raise CoarseGrainError(f"snapshots: selects no snapshot of the {n} in the run")
+        if self.plan.needs_intervals and len(sel) < 2:
+            q = next(q for q in ("balance", "pressure", "heat_flux", "viscosity") if q in self.plan.quantities)
+            raise CoarseGrainError(f"snapshots: {q!r} needs at least two snapshots (one interval)")
+        return sel
+
+    # ------------------------------------------------------- the frame loop
+    def _prepare(self) -> None:
+        src, plan = self.source, self.plan
+        self._reader = None
+        if plan.reads_events:
+            check_event_count(src.run)
+            self._reader = EventReader(src.run, src.n, src.dimension)
+        nc, d = self.grid.n_cells, src.dimension
+        self._sums = {sfx: TemperatureSums.zeros(nc, d) for sfx in plan.suffixes} if plan.temperature else {}
+        self._ke_sum, self._ke_count = 0.0, 0
+        self._prev: Frame | None = None
+        self._prev_k = -1
+
+    def _single_frame(self, k: int, first: bool):
+        """Fields of snapshot ``k`` and, with an event log, the terms of the interval it closes."""
+        src, plan, grid = self.source, self.plan, self.grid
+        t = float(src.times[k])
+        pos, vel = src.frame(k)
+        fr = snapshot_fields(plan, src, grid, t, pos, vel)
+        self._ke_sum += 0.5 * float(np.sum(src.mass[:, None] * vel * vel))
+        self._ke_count += 1
+        # a chunk that starts after snapshot 0 shares its first snapshot with the
+        # previous chunk, which already counted it in the time averages
+        if not (first and k > 0):
+            for sfx, acc in self._sums.items():
+                acc.add(fr.kernel(sfx))
+        terms = None
+        if self._reader is not None and self._prev is not None:
+            terms = self._interval(self._prev, fr, self._reader.interval(self._prev_k, k))
+        self._prev = fr if self._reader is not None else None
+        self._prev_k = k
+        return fr, terms
+
+    def _interval(self, A: Frame, B: Frame, ev: dict) -> dict[str, np.ndarray]:
+        src, plan, grid = self.source, self.plan, self.grid
+        coll = pair_collisions(ev, src.dimension, src.box, src.periodic, src.mass) if plan.collisional else None
+        rows = participants(ev, src.dimension, coll, src.mass)
+        flights = chain(A, B, rows, src) if (plan.exact or plan.eta_box) else None
+        out = {}
+        if plan.balance:
+            out.update(interval_balance(plan, src, grid, A, B, rows, event_overlaps(src, grid, rows), flights))
+        if plan.pressure or plan.heat_flux:
+            out.update(interval_stress(plan, src, grid, A, B, coll, rows, flights))
+        return out
+
+    def _conclude(self, frames) -> xr.Dataset:
+        kt = 2.0 * self._ke_sum / max(self._ke_count, 1) / (self.source.dimension * self.source.n)
+        return final_dataset(self.plan, self.source, self.grid, self._sums, frames, kt)
+
+    def iter_chunks(self, frames: Sequence[int], chunk: int, progress: bool = False) -> Iterator[xr.Dataset]:
+        """Datasets of ``chunk`` consecutive snapshots of ``frames`` and the intervals they close.
+
+        After the last one, :meth:`_conclude` gives the time means and attributes.
+        """
+        self._prepare()
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=len(frames), desc=f"coarse-grain {self.source.name}", unit="snapshot", disable=None)
+        cv = self.grid.cell_volume
+        fields: dict[str, list] = {}
+        terms: dict[str, list] = {}
+        times, ivals = [], []
+        n_interval = 0
+        with_intervals = self._reader is not None
+
+        def flush():
+            return chunk_dataset(self.grid, fields, terms, times, ivals, n_interval, with_intervals)
+
+        try:
+            for i, k in enumerate(frames):
+                fr, iv = self._single_frame(k, first=i == 0)
+                times.append(fr.t)
+                for key, val in frame_variables(fr, self.plan, cv).items():
+                    fields.setdefault(key, []).append(val)
+                if iv is not None:
+                    for key, val in iv.items():
+                        terms.setdefault(key, []).append(val)
+                    ivals.append((float(self.source.times[frames[i - 1]]), fr.t))
+                if bar is not None:
+                    bar.update(1)
+                if len(times) >= chunk:
+                    yield flush()
+                    n_interval += len(ivals)
+                    fields, terms, times, ivals = {}, {}, [], []
+            if times or ivals:
+                yield flush()
+        finally:
+            if bar is not None:
+                bar.close()
+
+    def run(self, start: int | None = None, stop: int | None = None, step: int | None = None,
+            frames: Sequence[int] | None = None, progress: bool = True) -> CoarseGrain:
+        """Coarse-grain the selected snapshots; the result is in :attr:`results`.
+
+        Parameters
+        ----------
+        start, stop, step : int, optional
+            Snapshot indices, as a slice: a time chunk of a long run, or with a step,
+            every k-th snapshot (intervals then join the chosen snapshots and collect
+            every event between them: the error-versus-Δt series).  Let chunks overlap
+            by one snapshot (``stop=101``, then ``start=100``) and join them with
+            :func:`granpost.combine`.
+        frames : sequence of int, optional
+            Increasing snapshot indices, instead of ``start``/``stop``/``step``.
+        progress : bool
+            A progress bar (silent when not on a terminal).
+
+        Returns
+        -------
+        CoarseGrain
+            ``self``.
+        """
+        sel = self._frames(start, stop, step, frames)
+        parts = list(self.iter_chunks(sel, chunk=1 << 62, progress=progress))
+        final = self._conclude(sel)
+        ds = xr.merge(parts + [final], combine_attrs="override") if parts else final
+        ds.attrs = dict(final.attrs)
+        self._results = derived(ds)
+        return self
+
+    def to_netcdf(self, out: str | Path, start=None, stop=None, step=None, frames=None, *, chunk: int = 256,
+                  progress: bool = True) -> Path:
+        """Coarse-grain and write ``out`` in time chunks of ``chunk`` snapshots (bounded memory).
+
+        Parameters as :meth:`run`; the file is written under a temporary name and renamed
+        when complete, so an interrupted call leaves no partial netCDF behind.
+        """
+        sel = self._frames(start, stop, step, frames)
+        chunks = self.iter_chunks(sel, chunk=max(int(chunk), 2), progress=progress)
+        return write_chunks(out, chunks, grid_coords(self.grid),
+                            lambda: (self._conclude(sel), lambda ds: derived(ds, only_new=True)))
+
+
+def _selection(snapshots):
+    if snapshots is None:
+        return None, None, None
+    if not isinstance(snapshots, slice):
+        raise CoarseGrainError(f"snapshots: expected a slice, got {type(snapshots).__name__}")
+    return snapshots.start, snapshots.stop, snapshots.step
+
+
+def coarse_grain(run, cells: Sequence[int], quantities: Iterable[str] | str = ("fields",), estimator: str = "exact",
+                 kernel: str = "volume", *, snapshots: slice | None = None, progress: bool = False,
+                 dimension: int | None = None, box: Sequence[float] | None = None,
+                 periodic: Sequence[bool] | None = None, diameter=None, mass=None,
+                 gravity: float = 0.0) -> xr.Dataset:
+    """Coarse-grain a run on a regular grid of ``cells`` (the whole result in memory).
+
+    Parameters
+    ----------
+    run : path, granpost.io.Run or MDAnalysis.Universe
+        A granpost run (snapshots and event log), or any trajectory with positions and
+        velocities (``fields``, ``temperature`` and the kinetic parts of ``pressure``
+        and ``heat_flux``).
+    cells : sequence of int
+        Cells per axis, ``(nx, ny[, nz])``, covering the box.
+    quantities : str or sequence of str
+        Any of ``"fields"``, ``"balance"``, ``"temperature"``, ``"pressure"``,
+        ``"heat_flux"``, ``"viscosity"`` (a list or a comma-separated string); what
+        they need is added (``attrs["quantities_added"]``).
+    estimator : {"exact", "euler", "both"}
+        ``exact``: free-flight integration along the event log; ``euler``: the thesis's;
+        ``both``: the Euler flux and gravity terms then end in ``_euler``.
+    kernel : {"volume", "point", "both"}
+        Heaviside (the thesis's), Dirac, or both (point twins suffixed ``_point``).
+        Balance terms and stresses use the volume kernel.
+    snapshots : slice, optional
+        Snapshot indices (see :meth:`CoarseGrain.run`).
+    progress : bool
+        Show a progress bar (silent when not on a terminal).
+    dimension : int, optional
+        Universe only: 2 or 3 (default 3).
+    box : sequence of float, optional
+        Universe only: box lengths, where the trajectory has none.
+    periodic : sequence of bool, optional
+        Universe only: periodic axes (default all).
+    diameter : float or array, optional
+        Universe only: grain diameters, where the trajectory has no radii.
+    mass : float or array, optional
+        Universe only: grain masses (default the trajectory's, else 1).
+    gravity : float
+        Universe only: gravitational acceleration along ``-z``.
+
+    Returns
+    -------
+    xarray.Dataset
+        Dims ``time``, ``interval`` (with ``interval_start``/``interval_end``),
+        ``cell_x``, ``cell_y`` [, ``cell_z``], ``component``; see docs/fields.md.
+        For runs too long for memory use :func:`coarse_grain_to_netcdf`.
+
+    Raises
+    ------
+    CoarseGrainError
+        Naming the argument that is wrong; :class:`EventLogError` for a log that does
+        not match the snapshots.
+    """
+    opts = dict(dimension=dimension, box=box, periodic=periodic, diameter=diameter, mass=mass, gravity=gravity)
+    cg = CoarseGrain(run, cells, quantities, estimator=estimator, kernel=kernel, **opts)
+    start, stop, step = _selection(snapshots)
+    return cg.run(start, stop, step, progress=progress).results
+
+
+def coarse_grain_to_netcdf(run, out: str | Path, cells: Sequence[int], quantities: Iterable[str] | str = ("fields",),
+                           estimator: str = "exact", kernel: str = "volume", *, chunk: int = 256,
+                           snapshots: slice | None = None, progress: bool = False, dimension: int | None = None,
+                           box: Sequence[float] | None = None, periodic: Sequence[bool] | None = None,
+                           diameter=None, mass=None, gravity: float = 0.0) -> Path:
+    """Coarse-grain and write ``out`` (netCDF4, compressed) in time chunks: bounded memory.
+
+    The file is written under a temporary name and renamed when complete, so an
+    interrupted call leaves no partial netCDF behind.
+
+    Parameters
+    ----------
+    run, cells, quantities, estimator, kernel, snapshots, progress
+        As :func:`coarse_grain`.
+    out : str or pathlib.Path
+        The netCDF file.
+    chunk : int
+        Snapshots held in memory at a time.
+    dimension, box, periodic, diameter, mass, gravity
+        As :func:`coarse_grain` (a Universe only).
+
+    Returns
+    -------
+    pathlib.Path
+        ``out``.
+    """
+    opts = dict(dimension=dimension, box=box, periodic=periodic, diameter=diameter, mass=mass, gravity=gravity)
+    cg = CoarseGrain(run, cells, quantities, estimator=estimator, kernel=kernel, **opts)
+    start, stop, step = _selection(snapshots)
+    return cg.to_netcdf(out, start, stop, step, chunk=chunk, progress=progress)

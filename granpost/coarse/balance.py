@@ -1,0 +1,197 @@
+"""Exact per-cell balance terms of mass, momentum and energy over one interval
+(docs/fields.md, "Estimators"; thesis 2.12, 2.17, 2.25, 3.1, 6.15, 6.21, 6.26).
+
+On every interval ``[t_n, t_{n+1}]`` between snapshots and per cell:
+
+* ``*_change``: the change of the cell total (``ΔM``, ``ΔP``, ``ΔK``);
+* ``*_collision`` and ``*_wall``: every pair collision / wall event of the interval,
+  ``Σ_k Σ_a δ_a Δx_a I_c(r_a(t_k))``;
+* ``*_flux``: the advection through the cell walls, ``∫ Σ δ_i x_i (v_i · H_c) dt``;
+* ``*_gravity``: the work/impulse of gravity on the cell's content.
+
+Two estimators of the time integrals: ``euler`` (the thesis's: ``Δt`` times the
+integrand at ``t_n``) and ``exact``: between events every grain flies freely and
+``v · H_c = dI_c/dt``, so each flux is a sum over free-flight segments of exact
+differences of ``I_c`` and ``change − Σ terms`` is round-off.  Under gravity the flights
+are parabolas; integrating by parts, ``∫ v dI = [v I] + g ẑ ∫ I dt``, and ``∫ I dt``
+(which the gravity term also needs) is a 3-point Gauss–Legendre sum on each segment —
+it appears with opposite signs in the flux and gravity terms, so the residual stays
+round-off while their split carries the quadrature error.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import CellOverlaps, Grid, _grid_overlaps, wrap
+from .eventlog import EventRows, Flights
+from .fields import Frame, cell_sum
+from .plan import Plan
+from .source import Source
+
+__all__ = ["interval_balance", "event_overlaps"]
+
+#: Gauss–Legendre points of ``∫ I_c dt`` along a parabolic flight
+GRAVITY_NODES = 3
+
+
+def _ez(d):
+    e = np.zeros(d)
+    e[-1] = 1.0
+    return e
+
+
+def event_overlaps(src: Source, grid: Grid, rows: EventRows, what="volume") -> CellOverlaps | None:
+    """Cell overlaps of every event row's grain at its contact position (None without events)."""
+    if not rows.size:
+        return None
+    return _grid_overlaps(rows.position, src.radius[rows.particle], grid, what)
+
+
+def interval_balance(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, rows: EventRows,
+                     ov: CellOverlaps | None, flights: Flights | None) -> dict[str, np.ndarray]:
+    """Balance terms of the interval from ``A`` to ``B`` (registry names, flat cells).
+
+    ``ov``: :func:`event_overlaps` of ``rows``; ``flights``: :func:`~granpost.coarse.eventlog.chain`
+    (needed by the exact estimator).
+    """
+    d, nc, g = src.dimension, grid.n_cells, src.gravity
+    dt = B.t - A.t
+    out: dict[str, np.ndarray] = {}
+    fa, fb = A.volume, B.volume
+    out["mass_change"] = fb.mass - fa.mass
+    out["momentum_change"] = fb.momentum - fa.momentum
+    out["energy_change"] = fb.kinetic_energy - fa.kinetic_energy
+
+    zero_v = np.zeros((nc, d))
+    C_P, C_K, F_P, F_K = zero_v.copy(), np.zeros(nc), zero_v.copy(), np.zeros(nc)
+    if ov is not None:
+        k = ov.particle
+        a = rows.particle[k]
+        w = src.density[a] * ov.volume
+        dv = rows.va[k] - rows.vb[k]
+        dk = 0.5 * (np.einsum("ka,ka->k", rows.va[k], rows.va[k]) - np.einsum("ka,ka->k", rows.vb[k], rows.vb[k]))
+        pair = rows.wall[k] == 0
+        for mask, P_, K_ in ((pair, C_P, C_K), (~pair, F_P, F_K)):
+            if np.any(mask):
+                for ax in range(d):
+                    P_[:, ax] += cell_sum(ov.cell[mask], (w * dv[:, ax])[mask], nc)
+                K_ += cell_sum(ov.cell[mask], (w * dk)[mask], nc)
+    out["momentum_collision"], out["energy_collision"] = C_P, C_K
+    if src.walls:
+        out["momentum_wall"], out["energy_wall"] = F_P, F_K
+
+    if plan.exact:
+        _exact(src, grid, A, B, rows, ov, flights, out)
+    if plan.euler:
+        suffix = "_euler" if plan.estimator == "both" else ""
+        out["mass_flux" + suffix] = dt * fa.flux_mass
+        out["momentum_flux" + suffix] = dt * fa.flux_momentum
+        out["energy_flux" + suffix] = dt * fa.flux_energy
+        if g:
+            gp = zero_v.copy()
+            gp[:, d - 1] = -g * dt * fa.mass
+            out["momentum_gravity" + suffix] = gp
+            out["energy_gravity" + suffix] = -g * dt * fa.vz_mass
+        _residuals(out, suffix)
+    if plan.exact:
+        _residuals(out, "")
+    return out
+
+
+def _residuals(out, suffix):
+    """``change − Σ terms`` of each balance, for the estimator named by ``suffix``."""
+    names = ("mass", "momentum", "energy")
+    if "potential_energy_change" in out and not suffix:
+        names += ("potential_energy",)
+    for name in names:
+        r = out[f"{name}_change"] - out[f"{name}_flux{suffix}"]
+        if name == "potential_energy":
+            r = r - out["potential_energy_gravity"]
+        elif name != "mass":
+            r = r - out[f"{name}_collision"]
+            if f"{name}_wall" in out:
+                r = r - out[f"{name}_wall"]
+            if f"{name}_gravity{suffix}" in out:
+                r = r - out[f"{name}_gravity{suffix}"]
+        out[f"{name}_residual{suffix}"] = r
+
+
+def _exact(src: Source, grid: Grid, A: Frame, B: Frame, rows: EventRows, ov, fl: Flights, out):
+    """Flux terms as sums over free-flight segments of exact differences of I."""
+    d, nc, g = src.dimension, grid.n_cells, src.gravity
+    delta = src.density
+    flux_P = np.zeros((nc, d))
+    flux_K = np.zeros(nc)
+    flux_M = np.zeros(nc)
+    if ov is not None:
+        k = ov.particle
+        a = rows.particle[k]
+        w = delta[a] * ov.volume
+        # a segment's ΔI contributes v_seg (I_end − I_start): at an event row the
+        # segment ending there brings +v_in I, the one starting there −v_out I
+        v_in = fl.prev_v[k] - (g * (rows.time[k] - fl.prev_t[k]))[:, None] * _ez(d) if g else fl.prev_v[k]
+        v_out = rows.va[k]
+        ke_in = 0.5 * np.einsum("ka,ka->k", v_in, v_in)
+        ke_out = 0.5 * np.einsum("ka,ka->k", v_out, v_out)
+        for ax in range(d):
+            flux_P[:, ax] += cell_sum(ov.cell, w * (v_in[:, ax] - v_out[:, ax]), nc)
+        flux_K += cell_sum(ov.cell, w * (ke_in - ke_out), nc)
+    # the ends of the interval: −v(t_n) I(t_n) for the first segment, +v_end I(t_{n+1})
+    # for the last (v_end from the log's last velocity, carried to t_{n+1})
+    oa, ob = A.overlaps, B.overlaps
+    wa = delta[oa.particle] * oa.volume
+    wb = delta[ob.particle] * ob.volume
+    v_end = fl.last_v - (g * (B.t - fl.last_t))[:, None] * _ez(d) if g else fl.last_v
+    va_, vb_ = A.vel[oa.particle], v_end[ob.particle]
+    flux_M += cell_sum(ob.cell, wb, nc) - cell_sum(oa.cell, wa, nc)
+    for ax in range(d):
+        flux_P[:, ax] += cell_sum(ob.cell, wb * vb_[:, ax], nc) - cell_sum(oa.cell, wa * va_[:, ax], nc)
+    flux_K += (cell_sum(ob.cell, wb * 0.5 * np.einsum("ka,ka->k", vb_, vb_), nc)
+               - cell_sum(oa.cell, wa * 0.5 * np.einsum("ka,ka->k", va_, va_), nc))
+    if g:
+        # ∫ v dI = [v I] + g ẑ ∫ I dt and ∫ (v²/2) dI = [(v²/2) I] + g ∫ v_z I dt
+        Q, Qz = _gravity_quadrature(src, grid, A, B, rows, fl)
+        flux_P[:, d - 1] += g * Q
+        flux_K += g * Qz
+        gp = np.zeros((nc, d))
+        gp[:, d - 1] = -g * Q
+        out["momentum_gravity"] = gp
+        out["energy_gravity"] = -g * Qz
+        # potential energy U_c = g Σ δ (z I + K_z) depends on positions only, which are
+        # continuous: the segment sum of [U] telescopes to ΔU, and the exchange with
+        # the kinetic energy is +g ∫ Σ δ v_z I dt
+        dU = B.volume.potential_energy - A.volume.potential_energy
+        out["potential_energy_change"] = dU
+        out["potential_energy_gravity"] = g * Qz
+        out["potential_energy_flux"] = dU - g * Qz
+    out["mass_flux"], out["momentum_flux"], out["energy_flux"] = flux_M, flux_P, flux_K
+
+
+def _gravity_quadrature(src: Source, grid: Grid, A: Frame, B: Frame, rows: EventRows, fl: Flights):
+    """``Σ_i δ_i ∫ I_c dt`` and ``Σ_i δ_i ∫ v_z I_c dt`` over every parabolic segment."""
+    d, nc, g, n = src.dimension, grid.n_cells, src.gravity, src.n
+    # segments: (start time, start position, start velocity, end time, particle); the
+    # event rows' incoming flights, then the last flight of each particle, to t_{n+1}
+    t0 = np.concatenate([fl.prev_t, fl.last_t])
+    r0 = np.concatenate([fl.prev_r, fl.last_r])
+    v0 = np.concatenate([fl.prev_v, fl.last_v])
+    t1 = np.concatenate([rows.time, np.full(n, B.t)])
+    p = np.concatenate([rows.particle, np.arange(n)])
+    nodes, weights = np.polynomial.legendre.leggauss(GRAVITY_NODES)
+    Q = np.zeros(nc)
+    Qz = np.zeros(nc)
+    h = t1 - t0
+    for x, wq in zip(nodes, weights):
+        s = 0.5 * (x + 1.0) * h
+        r = r0 + v0 * s[:, None]
+        r[:, d - 1] -= 0.5 * g * s * s
+        vz = v0[:, d - 1] - g * s
+        ov = _grid_overlaps(wrap(r, src.box, src.periodic), src.radius[p], grid, "volume")
+        k = ov.particle
+        ww = 0.5 * wq * h[k] * src.density[p[k]] * ov.volume
+        Q += cell_sum(ov.cell, ww, nc)
+        Qz += cell_sum(ov.cell, ww * vz[k], nc)
+    return Q, Qz
+
+

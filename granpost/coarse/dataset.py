@@ -1,0 +1,211 @@
+"""From per-frame and per-interval arrays to xarray Datasets, and back together.
+
+* :func:`chunk_dataset` builds the Dataset of a run of consecutive snapshots and the
+  intervals they close, with the registry's dims and attributes;
+* :func:`final_dataset` the time means (temperatures), the grid coordinates and the
+  provenance attributes;
+* :func:`combine` joins time chunks by each variable's declared aggregation
+  (:attr:`granpost.coarse.registry.Variable.aggregate`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import xarray as xr
+
+from .._version import __version__
+from ..geometry import Grid
+from . import registry
+from .errors import CoarseGrainError
+from .plan import Plan
+from .source import Source
+from .temperature import TemperatureSums, temperature_variables, temperatures
+
+__all__ = ["chunk_dataset", "final_dataset", "grid_coords", "combine", "AXES"]
+
+AXES = "xyz"
+_COMP_DIMS = {0: (), 1: ("component",), 2: ("component", "component2")}
+
+
+def cell_dims(d: int) -> tuple[str, ...]:
+    """The cell dimensions of a ``d``-dimensional grid: ``("cell_x", "cell_y"[, "cell_z"])``."""
+    return tuple(f"cell_{AXES[a]}" for a in range(d))
+
+
+def grid_coords(grid: Grid) -> dict:
+    """Cell centres, cell bounds and the component coordinates of ``grid``."""
+    d = grid.dimension
+    coords = {}
+    length = registry.unit_string(0, 1, 0)
+    for ax in range(d):
+        name = f"cell_{AXES[ax]}"
+        e = grid.edges(ax)
+        coords[name] = (name, 0.5 * (e[1:] + e[:-1]),
+                        {"units": length, "long_name": f"cell centre, {AXES[ax]}", "axis": AXES[ax].upper(),
+                         "bounds": f"{name}_bounds"})
+        coords[f"{name}_bounds"] = ((name, "bound"), np.stack([e[:-1], e[1:]], -1),
+                                    {"units": length, "long_name": f"cell bounds, {AXES[ax]}"})
+    coords["component"] = ("component", list(AXES[:d]), {"long_name": "vector component"})
+    coords["component2"] = ("component2", list(AXES[:d]), {"long_name": "second tensor index"})
+    return coords
+
+
+def _variable(name: str, arr: np.ndarray, lead: str, n: int, grid: Grid):
+    """``(dims, values, attrs)`` of a registry variable from its flat-cell array."""
+    d = grid.dimension
+    var, _, _ = registry.lookup(name)
+    attrs = registry.attrs(name, d)
+    cdims = cell_dims(d)
+    if var.dims in ("system", "box"):
+        return (lead,) + _COMP_DIMS[var.rank], arr, attrs
+    if var.dims == "wall":
+        ax = AXES.index(name[len("pressure_wall_")])
+        return (lead,) + tuple(c for a, c in enumerate(cdims) if a != ax), arr, attrs
+    tail = arr.shape[2:] if lead else arr.shape[1:]
+    shape = ((n,) if lead else ()) + grid.shape + tail
+    return ((lead,) if lead else ()) + cdims + _COMP_DIMS[len(tail)], arr.reshape(shape), attrs
+
+
+def chunk_dataset(grid: Grid, field_series: dict, interval_series: dict, times, intervals, first_interval: int,
+                  with_intervals: bool) -> xr.Dataset:
+    """The Dataset of consecutive snapshots (``time``) and the intervals they close (``interval``)."""
+    times = np.asarray(times)
+    coords = {"time": ("time", times, {"units": "time", "long_name": "snapshot time", "axis": "T"})}
+    data = {key: _variable(key, np.stack(seq), "time", len(times), grid) for key, seq in field_series.items()}
+    if with_intervals:
+        iv = np.asarray(intervals, float).reshape(-1, 2)
+        coords["interval"] = ("interval", np.arange(first_interval, first_interval + len(iv)),
+                              {"long_name": "interval between snapshots"})
+        coords["interval_start"] = ("interval", iv[:, 0], {"units": "time", "long_name": "interval start"})
+        coords["interval_end"] = ("interval", iv[:, 1], {"units": "time", "long_name": "interval end"})
+        for key, seq in interval_series.items():
+            data[key] = _variable(key, np.stack(seq), "interval", len(iv), grid)
+    return xr.Dataset(data, coords=coords)
+
+
+def final_dataset(plan: Plan, src: Source, grid: Grid, sums: dict[str, TemperatureSums], frames: range,
+                  kinetic_temperature: float) -> xr.Dataset:
+    """Temperatures (time averages), grid coordinates and provenance attributes."""
+    d = src.dimension
+    mean_mass = float(src.mass.mean())
+    data = {}
+    for sfx, acc in sums.items():
+        for name, arr in temperature_variables(acc, mean_mass, d).items():
+            dims, values, attrs = _variable(name + sfx, arr, "", 0, grid)
+            if name == "number_time_mean":
+                attrs["snapshots"] = int(acc.count)
+            data[name + sfx] = (dims, values, attrs)
+    ds = xr.Dataset(data, coords=grid_coords(grid))
+    ds.attrs.update({
+        "Conventions": "CF-1.10",
+        "title": f"granpost coarse-grained fields of {src.name}",
+        "source": f"granpost {__version__}",
+        "history": f"granpost {__version__} coarse_grain(cells={list(grid.shape)}, "
+                   f"quantities={list(plan.quantities)}, estimator={plan.estimator!r}, kernel={plan.kernel!r})",
+        "granpost_version": __version__,
+        "scene": src.scene_yaml or src.name,
+        "scene_name": src.name,
+        "quantities": ",".join(plan.quantities),
+        "quantities_added": "; ".join(f"{q}: {why}" for q, why in plan.added) if plan.added else "nothing",
+        "estimator": plan.estimator if plan.balance else "none",
+        "kernel": plan.kernel,
+        "balance_kernel": "volume",
+        "cells": list(grid.shape),
+        "cell_size": grid.spacing.tolist(),
+        "box": src.box.tolist(),
+        "periodic": [int(p) for p in src.periodic],
+        "dimension": d,
+        "snapshots": f"{frames[0]}:{frames[-1] + 1}",
+        "mean_grain_mass": mean_mass,
+        "grain_volume": float(src.volume.mean()),
+        "grain_diameter": float(2 * src.radius.mean()),
+        "box_volume": float(np.prod(src.box)),
+        "particles": src.n,
+        "kinetic_temperature": kinetic_temperature,
+        "skipped": "; ".join(plan.skipped) if plan.skipped else "nothing",
+        "units": "reduced: diameter D = 1, grain mass m = 1, k_B T_ref = 1",
+    })
+    return ds
+
+
+def _aggregation(name: str) -> str:
+    try:
+        return registry.lookup(name)[0].aggregate
+    except KeyError:
+        return "static"
+
+
+def combine(parts: Sequence[xr.Dataset]) -> xr.Dataset:
+    """Join the time chunks of one run (``coarse_grain(..., snapshots=slice(a, b))``).
+
+    Chunks share their boundary snapshot (``slice(0, 101)``, ``slice(100, 201)``), so
+    that every interval is in one chunk.  Each variable joins by its declared
+    aggregation (:mod:`granpost.coarse.registry`): fields are concatenated along
+    ``time`` (one copy of each shared snapshot), interval terms along ``interval``
+    (renumbered), the temperatures recomputed from their summed accumulators, the
+    mean numbers averaged weighted by snapshots, and the derived variables recomputed
+    from the joined dataset.
+
+    Parameters
+    ----------
+    parts : sequence of xarray.Dataset
+        The chunks, in any order.
+
+    Returns
+    -------
+    xarray.Dataset
+        The whole run, equal to coarse-graining it in one call.
+    """
+    from .derived import derived
+
+    if not parts:
+        raise CoarseGrainError("parts: nothing to combine")
+    parts = sorted(parts, key=lambda p: float(p.time[0]) if "time" in p.dims else 0.0)
+    first = parts[0]
+    by = {}
+    for v in first.data_vars:
+        by.setdefault(_aggregation(v), []).append(v)
+    out = []
+    seen = -math.inf
+    for p in parts:
+        f = p[[v for v in by.get("time", []) if v in p]]
+        if "time" in f.dims:
+            out.append(f.isel(time=f.time.values > seen))
+            seen = float(f.time.values[-1])
+    ds = xr.concat(out, "time", data_vars="all", coords="minimal", compat="override") if out else xr.Dataset()
+    bal = [p[[v for v in by.get("interval", []) if v in p]] for p in parts if "interval" in p.dims]
+    if bal:
+        b = xr.concat(bal, "interval", coords="minimal", compat="override")
+        b = b.assign_coords(interval=np.arange(b.sizes["interval"]))
+        ds = xr.merge([ds, b])
+    d = int(first.attrs.get("dimension", first.sizes.get("component", 2)))
+    m = float(first.attrs.get("mean_grain_mass", 1.0))
+    for tn in [v for v in by.get("recompute", []) if v.startswith("temperature_samples")]:
+        sfx = tn[len("temperature_samples"):]
+        n = sum(p[tn] for p in parts)
+        ke = sum(p["kinetic_temperature_sum" + sfx] for p in parts)
+        t1 = sum(p["t1_sum" + sfx] for p in parts)
+        v = sum(p["velocity_time_mean" + sfx] * p[tn] for p in parts) / n.where(n > 0, 1)
+        v = v.transpose(*ke.dims)
+        for name, arr in temperatures(n.values, ke.values, t1.values, v.values, m, d).items():
+            if name + sfx in first:
+                ds[name + sfx] = xr.DataArray(arr, dims=n.dims, attrs=first[name + sfx].attrs)
+        for name, val in ((tn, n), ("kinetic_temperature_sum" + sfx, ke), ("t1_sum" + sfx, t1),
+                          ("velocity_time_mean" + sfx, v)):
+            ds[name] = val.assign_attrs(first[name].attrs)
+    for name in by.get("weighted_mean", []):
+        cnt = [int(p[name].attrs.get("snapshots", 0)) for p in parts]
+        ds[name] = sum(p[name] * c for p, c in zip(parts, cnt)) / max(sum(cnt), 1)
+        ds[name].attrs = dict(first[name].attrs, snapshots=sum(cnt))
+    # grid coordinates (cell bounds, components) that the per-variable subsets dropped
+    keep = {c: first.coords[c] for c in first.coords
+            if c not in ds.coords and not ({"time", "interval"} & set(first.coords[c].dims))}
+    ds = ds.assign_coords(keep)
+    ds.attrs = dict(first.attrs)
+    ds.attrs["snapshots"] = ",".join(p.attrs.get("snapshots", "?") for p in parts)
+    w = [p.sizes.get("time", 0) for p in parts]
+    ds.attrs["kinetic_temperature"] = float(np.average([p.attrs["kinetic_temperature"] for p in parts], weights=w))
+    return derived(ds)

@@ -1,0 +1,208 @@
+"""Quantities derived from a coarse-grained Dataset: scalar pressures, the equation-of-state
+comparison, the heat flux about the mean flow and the viscosities (docs/pressure.md;
+thesis 3.13, 3.15, 3.23–3.28, 4.19–4.21), and the thesis's error measures (4.7–4.9).
+
+They are computed from the Dataset alone, so they are the same after
+:func:`granpost.combine` as for a whole run.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import xarray as xr
+
+from .. import transport
+from . import registry
+from .errors import CoarseGrainError
+
+__all__ = ["derived", "error_measures"]
+
+AXES = "xyz"
+
+
+def _diag(t, d):
+    return sum(t.isel(component=a, component2=a) for a in range(d))
+
+
+def _gradient(u, axis_dim, h, periodic):
+    """Centred differences of ``u`` along a cell dimension (periodic: wrapped; else one-sided at the ends)."""
+    if periodic:
+        return (u.roll({axis_dim: -1}, roll_coords=False) - u.roll({axis_dim: 1}, roll_coords=False)) / (2 * h)
+    ax = u.get_axis_num(axis_dim)
+    if u.sizes[axis_dim] < 2:
+        return xr.zeros_like(u)
+    return u.copy(data=np.gradient(u.values, h, axis=ax))
+
+
+def _pressures(ds, d, Ac, Vg, out, meta):
+    n = None
+    if "number_time_mean" in ds:
+        n = ds["number_time_mean"] / Ac
+        phi = n * Vg
+        ref = transport.henderson(phi) if d == 2 else transport.carnahan_starling(phi)
+        out["eos_reference"] = ref.assign_attrs(meta("eos_reference", eos="Henderson H(phi)" if d == 2
+                                                     else "Carnahan-Starling"))
+    out["p_kinetic"] = (_diag(ds["pressure_kinetic_mean"], d) / d).assign_attrs(meta("p_kinetic"))
+    # the kinetic stress about the time-mean flow U of each cell, the one a pressure gauge
+    # (and the equation of state) sees: <Σ δ (v - U)(v - U) I>/A_c
+    if "momentum_flux_kinetic" in ds and "velocity_time_mean" in ds:
+        U = ds["velocity_time_mean"]
+        U2 = U.rename(component="component2")
+        g = ds["momentum_density_mean"]
+        g2 = g.rename(component="component2")
+        kin = ds["momentum_flux_kinetic"] - U * g2 - g * U2 + ds["mass_density_mean"] * U * U2
+        out["pressure_kinetic_flow"] = kin.transpose(*ds["momentum_flux_kinetic"].dims).assign_attrs(
+            meta("pressure_kinetic_flow"))
+    else:
+        kin = ds["pressure_kinetic_mean"]
+    for name in ("thesis", "ik", "ik_volume"):
+        key = f"pressure_collisional_{name}"
+        if key not in ds:
+            continue
+        tot = kin + ds[key]
+        out[f"pressure_total_{name}"] = tot.assign_attrs(meta(f"pressure_total_{name}"))
+        out[f"p_{name}"] = (_diag(tot, d) / d).assign_attrs(meta(f"p_{name}"))
+        if n is not None and "T2" in ds:
+            # p/(n T) = 1 + p_col/(n T): the kinetic part of the equation of state is n T2,
+            # the kinetic pressure about the time-mean flow (the thesis's P_kin, 3.16, is
+            # taken about the instantaneous cell mean and is n T1 on average)
+            pc = _diag(ds[key], d).mean("interval") / d
+            out[f"eos_{name}"] = (1.0 + pc / (n * ds["T2"])).assign_attrs(meta(f"eos_{name}"))
+
+
+def _heat_flux(ds, out, meta):
+    # the kinetic heat flux about the cell's time-mean velocity U:
+    # Σ δ (|v-U|²/2)(v-U) I = E3 - K U - S·U + (U·P) U + (U²/2) P - (U²/2) M U
+    U = ds["velocity_time_mean"]
+    S = ds["momentum_flux_kinetic"]
+    SU = (S * U.rename(component="component2")).sum("component2")
+    P = ds["momentum_density_mean"]
+    UP = (U * P).sum("component")
+    U2 = (U * U).sum("component")
+    K = ds["kinetic_energy_density_mean"]
+    M = ds["mass_density_mean"]
+    qk = ds["energy_flux_kinetic"] - K * U - SU + UP * U + 0.5 * U2 * P - 0.5 * U2 * M * U
+    out["heat_flux_kinetic_flow"] = qk.transpose(*ds["energy_flux_kinetic"].dims).assign_attrs(
+        meta("heat_flux_kinetic_flow"))
+    if "heat_flux_collisional" in ds:
+        out["heat_flux_total"] = (out["heat_flux_kinetic_flow"] + ds["heat_flux_collisional"]).assign_attrs(
+            meta("heat_flux_total"))
+
+
+def _viscosities(ds, d, h, periodic, Ac, m, D, out, meta):
+    cdims = [f"cell_{AXES[a]}" for a in range(d)]
+    u = ds["velocity_time_mean"]
+    grad = {}
+    for a in range(2):
+        for b in range(2):
+            grad[a, b] = _gradient(u.isel(component=a), cdims[b], h[b], periodic[b])  # d u_a / d x_b
+    T = ds["T2"]
+    dt = float((ds["interval_end"] - ds["interval_start"]).mean()) if "interval_end" in ds else 1.0
+    for name in ("thesis", "ik"):
+        key = f"pressure_total_{name}"
+        tot = out.get(key, ds.get(key))
+        if tot is None:
+            continue
+        Pm = tot.mean("interval")
+        pxx, pyy = Pm.isel(component=0, component2=0), Pm.isel(component=1, component2=1)
+        pxy = Pm.isel(component=0, component2=1) + Pm.isel(component=1, component2=0)
+        out[f"eta_d1_{name}"] = ((pxx - pyy) / (2 * (grad[1, 1] - grad[0, 0]))).assign_attrs(meta(f"eta_d1_{name}"))
+        out[f"eta_d2_{name}"] = (-pxy / (2 * (grad[0, 1] + grad[1, 0]))).assign_attrs(meta(f"eta_d2_{name}"))
+        series = 0.5 * (tot.isel(component=0, component2=1) + tot.isel(component=1, component2=0))
+        x = series.transpose("interval", *cdims).values
+        for est, fn, half in (("unbiased", transport.autocorr_thesis_unbiased, False),
+                              ("biased", transport.autocorr_thesis_biased, False),
+                              ("covariance", transport.autocov_fft, True)):
+            gk = transport.green_kubo(fn(x), dt, kappa=0.5, half_first=half)
+            eta = Ac / T.transpose(*cdims).values * gk
+            out[f"eta_gk_{est}_{name}"] = xr.DataArray(eta, dims=cdims, attrs=meta(f"eta_gk_{est}_{name}"))
+    if d == 2:
+        out["eta_theory"] = (1.0 / (2.0 * D) * np.sqrt(m * T / math.pi)).assign_attrs(meta("eta_theory"))
+    if "box_stress_integral" in ds and all(periodic):
+        A = ds["box_stress_integral"].values
+        Tk = float(ds.attrs["kinetic_temperature"])
+        n_part = int(ds.attrs["particles"])
+        n_coll = float(ds["box_collisions"].sum())
+        tau = n_part * dt * A.shape[0] / max(2.0 * n_coll, 1.0)  # mean free time
+        window = (5.0 * tau, 20.0 * tau)
+        eta, lags, eta_t = transport.einstein_helfand(A, dt, float(ds.attrs["box_volume"]), Tk, window=window)
+        out["eta_box"] = xr.DataArray(eta, attrs=dict(meta("eta_box"), mean_free_time=tau, lag_window=list(window)))
+        out["helfand_msd"] = xr.DataArray(eta_t, dims=("lag",), coords={"lag": ("lag", lags, {
+            "units": "time", "long_name": "lag"})}, attrs=meta("helfand_msd"))
+
+
+def derived(ds: xr.Dataset, only_new: bool = False) -> xr.Dataset:
+    """Totals, scalar pressures, the equation-of-state comparison and the viscosities.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A coarse-grained Dataset (also after :func:`granpost.combine`).
+    only_new : bool
+        Return only the derived variables.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``ds`` with the derived variables (recomputed where ``ds`` had them), or those alone.
+    """
+    q = ds.attrs.get("quantities", "").split(",")
+    d = int(ds.attrs.get("dimension", 2))
+    h = [float(x) for x in np.atleast_1d(ds.attrs.get("cell_size", [1.0] * d))]
+    Ac = float(np.prod(h))
+    periodic = [bool(p) for p in np.atleast_1d(ds.attrs.get("periodic", [0] * d))]
+    m = float(ds.attrs.get("mean_grain_mass", 1.0))
+    Vg = float(ds.attrs.get("grain_volume", math.pi / 4))
+    D = float(ds.attrs.get("grain_diameter", 1.0))
+
+    def meta(name, **fill):
+        return registry.attrs(name, d, **fill)
+
+    out = {}
+    if "pressure_kinetic_mean" in ds:
+        _pressures(ds, d, Ac, Vg, out, meta)
+    if "energy_flux_kinetic" in ds and "velocity_time_mean" in ds:
+        _heat_flux(ds, out, meta)
+    if "viscosity" in q and "velocity_time_mean" in ds:
+        _viscosities(ds, d, h, periodic, Ac, m, D, out, meta)
+    new = xr.Dataset(out)
+    if only_new:
+        return new
+    # recomputed from the (possibly combined) inputs: the new values replace old ones
+    stale = [v for v in list(new.data_vars) + list(new.coords) if v in ds.variables and v not in ds.dims]
+    return xr.merge([ds.drop_vars(stale), new], combine_attrs="override")
+
+
+def error_measures(a: xr.DataArray, b: xr.DataArray, dim: str = "interval") -> xr.Dataset:
+    """The thesis's error measures between two series (4.7–4.9), per cell and averaged.
+
+    Parameters
+    ----------
+    a, b : xarray.DataArray
+        The two series, both with the dimension ``dim``.
+    dim : str
+        The dimension the means run over.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``Er = mean|A − B|``, ``Er2 = mean(|A| − |B|)`` (its sign says which side is
+        smaller), ``ECM = sqrt(mean((A − B)²))``; the ``*_mean`` variables average them
+        over every other dimension (the cells).
+    """
+    if dim not in a.dims or dim not in b.dims:
+        raise CoarseGrainError(f"dim: both series need the dimension {dim!r} (they have {a.dims} and {b.dims})")
+    er = np.abs(a - b).mean(dim)
+    er2 = (np.abs(a) - np.abs(b)).mean(dim)
+    ecm = np.sqrt(((a - b) ** 2).mean(dim))
+    units = a.attrs.get("units", "")
+    ds = xr.Dataset({"Er": er, "Er2": er2, "ECM": ecm})
+    for k in list(ds.data_vars):
+        ds[f"{k}_mean"] = ds[k].mean()
+    for k, long in (("Er", "mean absolute difference (4.7)"), ("Er2", "mean difference of magnitudes (4.8)"),
+                    ("ECM", "root mean square difference (4.9)")):
+        ds[k].attrs.update(units=units, long_name=long)
+        ds[f"{k}_mean"].attrs.update(units=units, long_name=long + ", averaged over cells")
+    return ds

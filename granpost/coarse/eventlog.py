@@ -1,0 +1,309 @@
+"""The event log as the coarse-graining reads it: intervals of events, their participants,
+and the checks that the log chains with the snapshots (docs/fields.md, "Estimators").
+
+* :class:`EventReader` reads the events between two snapshots in buffered chunks and
+  checks their order and particle indices;
+* :func:`pair_collisions` gives the pair collisions of an interval (:class:`Collisions`);
+* :func:`participants` gives one row per particle taking part in an event
+  (:class:`EventRows`), sorted by particle and time;
+* :func:`chain` gives each row's incoming flight and each particle's last flight
+  (:class:`Flights`), and checks that the log and the snapshots agree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..geometry import min_image
+from ..io import EVENT_FIELDS, Run, h5open
+from .errors import EventLogError
+
+if TYPE_CHECKING:
+    from .fields import Frame
+    from .source import Source
+
+__all__ = ["EventReader", "Collisions", "EventRows", "Flights", "pair_collisions", "participants", "chain",
+           "check_event_count"]
+
+# Tolerances of the event-log consistency checks: the log and the snapshots come
+# from the same double-precision flights, so they agree to round-off (1e-12 or so
+# after a long flight); a genuinely inconsistent log is off by O(1).
+_VEL_TOL = 1e-7
+_POS_TOL = 1e-6
+
+
+def check_event_count(run: Run) -> None:
+    """Refuse a complete run whose file holds fewer or more events than it reports."""
+    if run.complete and "n_collisions" in run.attrs:
+        expected = int(run.attrs["n_collisions"]) + int(run.attrs.get("n_wall_events", 0))
+        if expected != run.n_events:
+            raise EventLogError(f"event log: the run reports {expected} events but the file holds "
+                                f"{run.n_events} (truncated log)")
+
+
+class EventReader:
+    """The events between two snapshots, read from the log in buffered chunks.
+
+    The run file records, for every snapshot, how many events were logged before
+    it (``/granpost/snapshot_events``), so the events of an interval are an exact
+    index range even when an event falls at exactly a snapshot time.
+
+    Parameters
+    ----------
+    run : granpost.io.Run
+        The run file.
+    n : int
+        Number of particles (to check the indices).
+    d : int
+        Dimension (to check the wall numbers).
+    chunk : int
+        Events read at a time.
+    """
+
+    def __init__(self, run: Run, n: int, d: int, chunk: int = 1 << 18):
+        self.path, self.total, self.n, self.d, self.chunk = run.path, run.n_events, n, d, chunk
+        with h5open(run.path) as f:
+            if "granpost/snapshot_events" not in f:
+                raise EventLogError(f"event log: {run.path} has no /granpost/snapshot_events (written by an "
+                                    "older granpost); simulate it again to coarse-grain its balance terms")
+            self.counts = f["granpost/snapshot_events"][: run.n_snapshots].astype(np.int64)
+        if np.any(np.diff(self.counts) < 0):
+            raise EventLogError("event log: the per-snapshot event counts decrease (corrupt file)")
+        self.buf: dict[str, np.ndarray] | None = None
+        self.b0 = self.b1 = 0
+
+    def _load(self, e0: int, e1: int) -> None:
+        lo = max(e0 - 1, 0)  # one event before, to check the order across reads
+        stop = min(self.total, max(e1, e0 + self.chunk))
+        with h5open(self.path) as f:
+            ev = f["granpost/events"]
+            b = {k: ev[k][lo:stop] for k in EVENT_FIELDS}
+        t = b["time"]
+        back = np.diff(t) < 0
+        if np.any(back):
+            raise EventLogError(f"event log: events are out of time order at event {lo + int(np.argmax(back)) + 1}")
+        bad = (b["i"] < 0) | (b["i"] >= self.n) | (b["j"] >= self.n) | (b["j"] < -2 * self.d)
+        if np.any(bad):
+            k = int(np.argmax(bad))
+            raise EventLogError(f"event log: event {lo + k} names particle(s) i={b['i'][k]}, j={b['j'][k]} "
+                                f"outside 0..{self.n - 1} (or a wall the box does not have)")
+        self.buf = {k: v[e0 - lo:] for k, v in b.items()}
+        self.b0, self.b1 = e0, stop
+
+    def interval(self, k0: int, k1: int) -> dict[str, np.ndarray]:
+        """Events between snapshots ``k0`` and ``k1``: the log's columns (``granpost.io.EVENT_FIELDS``)."""
+        e0, e1 = int(self.counts[k0]), int(self.counts[k1])
+        if e1 > self.total:
+            raise EventLogError(f"event log: snapshot {k1} follows {e1} events but the log holds {self.total} "
+                                "(truncated log)")
+        if self.buf is None or e0 < self.b0 or e1 > self.b1:
+            self._load(e0, e1)
+        return {k: v[e0 - self.b0 : e1 - self.b0] for k, v in self.buf.items()}
+
+
+@dataclass
+class Collisions:
+    """The pair collisions of an interval, in log order (``n`` collisions, ``(n, d)`` vectors).
+
+    ``i``, ``j``: particles; ``ri``, ``rj``: positions at contact; ``rij``: minimum-image
+    ``r_i - r_j``; ``dpi``: momentum change of ``i``; ``dpi_el``: what an elastic collision
+    would have given (B.5, B.12); ``vib``, ``via``, ``vjb``, ``vja``: velocities before/after.
+    """
+
+    i: np.ndarray
+    j: np.ndarray
+    ri: np.ndarray
+    rj: np.ndarray
+    rij: np.ndarray
+    dpi: np.ndarray
+    dpi_el: np.ndarray
+    vib: np.ndarray | None = None
+    via: np.ndarray | None = None
+    vjb: np.ndarray | None = None
+    vja: np.ndarray | None = None
+
+    @property
+    def n(self) -> int:
+        """Number of collisions."""
+        return int(self.i.shape[0])
+
+
+def pair_collisions(ev: dict, d: int, box, periodic, mass) -> Collisions:
+    """The pair collisions of an interval's events (``ev`` from :meth:`EventReader.interval`)."""
+    pair = ev["j"] >= 0
+    i = ev["i"][pair].astype(np.int64)
+    j = ev["j"][pair].astype(np.int64)
+    ri = ev["position_i"][pair].reshape(-1, d)
+    rj = ev["position_j"][pair].reshape(-1, d)
+    rij = min_image(ri - rj, box, periodic)
+    dpi = mass[i][:, None] * (ev["velocity_i_after"][pair] - ev["velocity_i_before"][pair]).reshape(-1, d)
+    # the elastic part of the same collision (B.5, B.12): Δv_i = ((v_j - v_i)·e) e, e = r_ij/|r_ij|
+    # pointing from j to i (equal masses; for unequal masses the reduced mass)
+    e = -rij / np.linalg.norm(rij, axis=1)[:, None]  # from i to j
+    g = np.einsum("ka,ka->k", (ev["velocity_j_before"][pair] - ev["velocity_i_before"][pair]).reshape(-1, d), e)
+    mu = mass[i] * mass[j] / (mass[i] + mass[j])
+    dpi_el = (2.0 * mu * g)[:, None] * e
+    return Collisions(i=i, j=j, ri=ri, rj=rj, rij=rij, dpi=dpi, dpi_el=dpi_el,
+                      vib=ev["velocity_i_before"][pair].reshape(-1, d), via=ev["velocity_i_after"][pair].reshape(-1, d),
+                      vjb=ev["velocity_j_before"][pair].reshape(-1, d), vja=ev["velocity_j_after"][pair].reshape(-1, d))
+
+
+@dataclass
+class EventRows:
+    """One row per particle taking part in an event, sorted by (particle, time).
+
+    ``time``; ``particle``; ``position`` at contact ``(m, d)``; velocities ``vb`` before and
+    ``va`` after; ``wall``: 0 for a pair collision, else the wall's face number + 1;
+    ``dv_el``: the velocity change an elastic collision would have given (0 for walls).
+    """
+
+    time: np.ndarray
+    particle: np.ndarray
+    position: np.ndarray
+    vb: np.ndarray
+    va: np.ndarray
+    wall: np.ndarray
+    dv_el: np.ndarray
+
+    @property
+    def size(self) -> int:
+        """Number of rows."""
+        return int(self.particle.size)
+
+    @property
+    def dv(self) -> np.ndarray:
+        """Velocity change of each row, ``va - vb``."""
+        return self.va - self.vb
+
+    @property
+    def dke(self) -> np.ndarray:
+        """Change of ``v²/2`` of each row."""
+        return 0.5 * (np.einsum("ka,ka->k", self.va, self.va) - np.einsum("ka,ka->k", self.vb, self.vb))
+
+
+def participants(ev: dict, d: int, coll: Collisions | None = None, mass=None) -> EventRows:
+    """The :class:`EventRows` of an interval's events.
+
+    With the pair collisions ``coll``, also ``dv_el``: the velocity change an elastic
+    collision would have given the grain (``2μ ((v_j - v_i)·e) e / m``; zero for wall events).
+    """
+    t, i, j = ev["time"], ev["i"].astype(np.int64), ev["j"].astype(np.int64)
+    pair = j >= 0
+    dvi_el = np.zeros((t.size, d))
+    dvj_el = np.zeros((int(pair.sum()), d))
+    if coll is not None and np.any(pair):
+        dvi_el[pair] = coll.dpi_el / mass[coll.i][:, None]
+        dvj_el = -coll.dpi_el / mass[coll.j][:, None]
+    time = np.concatenate([t, t[pair]])
+    particle = np.concatenate([i, j[pair]])
+    position = np.concatenate([ev["position_i"], ev["position_j"][pair]]).reshape(-1, d)
+    vb = np.concatenate([ev["velocity_i_before"], ev["velocity_j_before"][pair]]).reshape(-1, d)
+    va = np.concatenate([ev["velocity_i_after"], ev["velocity_j_after"][pair]]).reshape(-1, d)
+    wall = np.concatenate([np.where(pair, 0, -j), np.zeros(int(pair.sum()), np.int64)])
+    dv_el = np.concatenate([dvi_el, dvj_el]).reshape(-1, d)
+    # ties in time (a grain in two collisions at one instant) keep the log's order
+    seq = np.concatenate([np.arange(t.size), np.nonzero(pair)[0]])
+    order = np.lexsort((seq, time, particle))
+    return EventRows(time=time[order], particle=particle[order], position=position[order], vb=vb[order],
+                     va=va[order], wall=wall[order], dv_el=dv_el[order])
+
+
+@dataclass
+class Flights:
+    """The free flights of an interval.
+
+    ``prev_t``, ``prev_r``, ``prev_v`` (per event row): the start of the flight that
+    ends at the row's event (the previous event of that particle, or the snapshot);
+    ``last_t``, ``last_r``, ``last_v`` (per particle): the start of its last flight,
+    which ends at the next snapshot.
+    """
+
+    prev_t: np.ndarray
+    prev_r: np.ndarray
+    prev_v: np.ndarray
+    last_t: np.ndarray
+    last_r: np.ndarray
+    last_v: np.ndarray
+
+
+def _last(A: Frame, rows: EventRows, n: int):
+    """Start of each particle's last flight in the interval: (time, position, velocity)."""
+    p = rows.particle
+    lt = np.full(n, A.t)
+    lr = A.pos.copy()
+    lv = A.vel.copy()
+    if p.size:
+        last = np.ones(p.size, bool)
+        last[:-1] = p[:-1] != p[1:]
+        q = p[last]
+        lt[q] = rows.time[last]
+        lr[q] = rows.position[last]
+        lv[q] = rows.va[last]
+    return lt, lr, lv
+
+
+def _check(diff, tol, rows: EventRows, what):
+    err = np.abs(diff).max(axis=1)
+    scale = 1.0 + np.abs(rows.va).max(axis=1)
+    bad = err > tol * scale
+    if np.any(bad):
+        k = int(np.argmax(bad))
+        raise EventLogError(f"event log does not match the snapshots: particle {rows.particle[k]} at "
+                            f"t={rows.time[k]:.12g}: {what} (off by {err[k]:.3g})")
+
+
+def chain(A: Frame, B: Frame, rows: EventRows, src: Source) -> Flights:
+    """The :class:`Flights` of the interval from ``A`` to ``B``.
+
+    Checks that the log chains with the snapshots: each event's velocity before
+    equals the flight it ends, each position at contact lies on that flight, and
+    the flights end at the next snapshot.
+
+    Raises
+    ------
+    EventLogError
+        Naming the first particle and time where the log and the snapshots disagree.
+    """
+    d, n, g = src.dimension, src.n, src.gravity
+    p = rows.particle
+    first = np.ones(p.size, bool)
+    first[1:] = p[1:] != p[:-1]
+    prev_v = np.empty_like(rows.va)
+    prev_t = np.empty(p.size)
+    prev_r = np.empty_like(rows.position)
+    prev_v[first] = A.vel[p[first]]
+    prev_t[first] = A.t
+    prev_r[first] = A.pos[p[first]]
+    nf = ~first
+    prev_v[nf] = rows.va[np.nonzero(nf)[0] - 1]
+    prev_t[nf] = rows.time[np.nonzero(nf)[0] - 1]
+    prev_r[nf] = rows.position[np.nonzero(nf)[0] - 1]
+    if p.size:
+        s = rows.time - prev_t
+        v_in = prev_v.copy()
+        expect = prev_r + prev_v * s[:, None]
+        if g:
+            v_in[:, d - 1] -= g * s
+            expect[:, d - 1] -= 0.5 * g * s * s
+        _check(rows.vb - v_in, _VEL_TOL, rows, "velocity before the event differs from the flight that ends there")
+        _check(min_image(rows.position - expect, src.box, src.periodic), _POS_TOL, rows,
+               "position at contact is not on the particle's flight")
+    lt, lr, lv = _last(A, rows, n)
+    s = B.t - lt
+    v_end = lv.copy()
+    expect = lr + lv * s[:, None]
+    if g:
+        v_end[:, d - 1] -= g * s
+        expect[:, d - 1] -= 0.5 * g * s * s
+    dv = np.abs(B.vel - v_end).max(axis=1)
+    dr = np.abs(min_image(B.pos - expect, src.box, src.periodic)).max(axis=1)
+    if np.any(dv > _VEL_TOL * (1 + np.abs(B.vel).max())) or np.any(dr > _POS_TOL):
+        bad = int(np.argmax(np.maximum(dv, dr)))
+        raise EventLogError(
+            f"event log does not match the snapshots: particle {bad} reaches t={B.t:g} with velocity "
+            f"{v_end[bad].tolist()} at {expect[bad].tolist()}, but the snapshot has {B.vel[bad].tolist()} at "
+            f"{B.pos[bad].tolist()} (events missing or truncated?)")
+    return Flights(prev_t=prev_t, prev_r=prev_r, prev_v=prev_v, last_t=lt, last_r=lr, last_v=lv)

@@ -1,0 +1,242 @@
+"""Per-cell pressure tensors, heat flux and the box's integrated stress over one interval
+(docs/pressure.md; thesis 3.5–3.18, 6.34–6.41, chapter 8, appendix B).
+
+Every tensor is cell-integrated here (``Σ ... I_c`` or ``Σ ... ℓ_c``);
+:func:`interval_stress` divides by the cell's area/volume and the interval.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import CellOverlaps, Grid, _grid_overlaps, grid_segments, wrap
+from ..scene import FACES
+from .eventlog import Collisions, EventRows, Flights
+from .fields import Frame, VolumeFields, cell_sum, cell_sums, cell_tensor
+from .plan import Plan
+from .source import Source
+
+__all__ = ["collisional", "wall_pressure", "flight_stress", "interval_stress", "IK_VOLUME_NODES"]
+
+#: Gauss–Legendre nodes of the volume-kernel line-of-centres weight ∫_0^1 I_c(r_j + s r_ij)/V ds
+IK_VOLUME_NODES = 6
+
+
+def collisional(coll: Collisions, rows: EventRows | None, row_ov_moment: CellOverlaps | None, src: Source,
+                grid: Grid, fields_at_start: VolumeFields | None, want, nodes: int = IK_VOLUME_NODES) -> dict:
+    """Cell-integrated collisional stresses (and heat flux) of one interval's collisions.
+
+    Parameters
+    ----------
+    coll : Collisions
+        The interval's pair collisions.
+    rows : EventRows or None
+        Their participants (the thesis definition needs them).
+    row_ov_moment : CellOverlaps or None
+        Cell overlaps of the rows with the first moments ``K_c`` (thesis definition).
+    src : Source
+    grid : Grid
+    fields_at_start : VolumeFields or None
+        Fields at the interval's start (the heat flux's local mean velocity).
+    want : set of str
+        Any of ``"thesis"``, ``"ik"``, ``"ik_volume"``, ``"heat"``.
+    nodes : int
+        Gauss–Legendre nodes of the volume-kernel line-of-centres weight.
+
+    Returns
+    -------
+    dict
+        ``{name: (nc, d, d)}`` sums over collisions, not yet divided by ``A_c Δt``:
+        ``thesis`` (3.10: ``-Σ_a (δ_a/d) Δv_a ⊗ K_c(r_a)``), ``ik`` (``Δp_i ⊗ r_ij ℓ_c``),
+        ``ik_volume`` (``Δp_i ⊗ r_ij ∫_0^1 I_c(r_j + s r_ij)/V ds``), each with its elastic part
+        (``*_elastic``); with ``heat`` also ``heat_ik`` (nc, d).
+    """
+    d = src.dimension
+    nc = grid.n_cells
+    out = {}
+    if "thesis" in want:
+        P = np.zeros((nc, d, d))
+        Pe = np.zeros((nc, d, d))
+        if row_ov_moment is not None and len(row_ov_moment):
+            ov = row_ov_moment
+            k = ov.particle
+            pair = rows.wall[k] == 0
+            a = rows.particle[k][pair]
+            cell = ov.cell[pair]
+            K = ov.moment[pair]
+            dv = (rows.va - rows.vb)[k][pair]
+            dv_el = rows.dv_el[k][pair]
+            w = -src.density[a] / d
+            P += cell_tensor(cell, dv, K, w, nc)
+            Pe += cell_tensor(cell, dv_el, K, w, nc)
+        out["thesis"], out["thesis_elastic"] = P, Pe
+    if coll.n == 0:
+        for name in ("ik", "ik_volume"):
+            if name in want:
+                out[name] = np.zeros((nc, d, d))
+                out[name + "_elastic"] = np.zeros((nc, d, d))
+        if "heat" in want:
+            out["heat_ik"] = np.zeros((nc, d))
+        return out
+    if "ik" in want or "heat" in want:
+        seg = grid_segments(coll.rj, coll.rij, grid)
+        k = seg.segment
+        if "ik" in want:
+            out["ik"] = cell_tensor(seg.cell, coll.dpi[k], coll.rij[k], seg.fraction, nc)
+            out["ik_elastic"] = cell_tensor(seg.cell, coll.dpi_el[k], coll.rij[k], seg.fraction, nc)
+        if "heat" in want:
+            # energy carried from j to i, in the frame of the local mean velocity U at the
+            # contact point: tau = (ΔE'_i - ΔE'_j)/2, ΔE'_a = Δp_a · ((v_a + v_a')/2 - U)
+            # (docs/pressure.md)
+            U = _local_velocity(coll, src, grid, fields_at_start)
+            ci = 0.5 * (coll.vib + coll.via) - U
+            cj = 0.5 * (coll.vjb + coll.vja) - U
+            tau = 0.5 * (np.einsum("ka,ka->k", coll.dpi, ci) + np.einsum("ka,ka->k", coll.dpi, cj))
+            out["heat_ik"] = cell_sums(seg.cell, seg.fraction * tau[k], coll.rij[k], nc)
+    if "ik_volume" in want:
+        P = np.zeros((nc, d, d))
+        Pe = np.zeros((nc, d, d))
+        s, w = np.polynomial.legendre.leggauss(nodes)
+        s = 0.5 * (s + 1.0)
+        w = 0.5 * w
+        R = src.radius[coll.i]
+        V = src.volume[coll.i]
+        for sq, wq in zip(s, w):
+            pts = wrap(coll.rj + sq * coll.rij, src.box, src.periodic)
+            ov = _grid_overlaps(pts, np.ascontiguousarray(R), grid, "volume")
+            k = ov.particle
+            ww = wq * ov.volume / V[k]
+            P += cell_tensor(ov.cell, coll.dpi[k], coll.rij[k], ww, nc)
+            Pe += cell_tensor(ov.cell, coll.dpi_el[k], coll.rij[k], ww, nc)
+        out["ik_volume"], out["ik_volume_elastic"] = P, Pe
+    return out
+
+
+def _local_velocity(coll: Collisions, src: Source, grid: Grid, fields: VolumeFields):
+    """Cell mean velocity at ``t_n`` of the cell holding each contact point."""
+    frac = src.radius[coll.j] / (src.radius[coll.i] + src.radius[coll.j])
+    c = coll.rj + frac[:, None] * coll.rij
+    N = fields.number
+    V = fields.number_velocity / np.where(N > 0, N, 1.0)[:, None]
+    return V[grid.cell_of(c)]
+
+
+def wall_pressure(rows: EventRows, src: Source, grid: Grid, dt: float) -> dict[str, np.ndarray]:
+    """Momentum delivered to each wall per unit time and length/area, resolved along the wall (8.9).
+
+    Returns ``{face: array over the cells along the wall}``: ``Σ m Δv_n`` of the wall events
+    whose contact point lies over each cell, divided by ``Δt`` and the cell's extent along the wall.
+    """
+    d = src.dimension
+    out = {}
+    for f in range(2 * d):
+        face = FACES[f]
+        ax = f // 2
+        if src.periodic[ax]:
+            continue
+        tang = [a for a in range(d) if a != ax]
+        shape = tuple(grid.shape[a] for a in tang)
+        sel = rows.wall == f + 1
+        arr = np.zeros(shape)
+        if np.any(sel):
+            side = 1.0 if f % 2 == 0 else -1.0  # the low wall pushes +n, the high wall -n
+            dpn = side * src.mass[rows.particle[sel]] * (rows.va[sel, ax] - rows.vb[sel, ax])
+            idx = grid.cell_index(rows.position[sel])[:, tang]
+            flat = np.ravel_multi_index(tuple(idx.T), shape)
+            arr = np.bincount(flat, weights=dpn, minlength=int(np.prod(shape))).reshape(shape)
+        area = float(np.prod([grid.spacing[a] for a in tang]))
+        out[face] = arr / (area * dt)
+    return out
+
+
+def flight_stress(B: Frame, rows: EventRows, fl: Flights, mass, g: float, d: int) -> np.ndarray:
+    """``∫ Σ m v_α v_β dt`` over every free flight of the interval (exact; parabolas under gravity)."""
+    t0 = np.concatenate([fl.prev_t, fl.last_t])
+    t1 = np.concatenate([rows.time, np.full(fl.last_t.shape[0], B.t)])
+    v0 = np.concatenate([fl.prev_v, fl.last_v])
+    m = np.concatenate([mass[rows.particle], mass])
+    h = t1 - t0
+    S = np.einsum("k,ka,kb->ab", m * h, v0, v0)
+    if g:
+        z = d - 1
+        cross = np.einsum("k,ka->a", m * h * h, v0)  # ∫ v_a (-g s) ds summed: -g h²/2 v_a
+        S[:, z] -= 0.5 * g * cross
+        S[z, :] -= 0.5 * g * cross
+        S[z, z] += g * g * float(np.sum(m * h**3)) / 3.0
+    return S
+
+
+def _collision_split(src: Source, nc: int, d: int, rows: EventRows, ov: CellOverlaps | None):
+    """The elastic/inelastic split of the collision terms of the balances (B.9/B.10, B.14/B.15):
+    what an elastic collision would have given each grain, against what it got."""
+    mP = np.zeros((nc, d))
+    mK = np.zeros(nc)
+    if ov is None or not len(ov):
+        return mP, mP.copy(), mK, mK.copy()
+    k = ov.particle
+    pair = rows.wall[k] == 0
+    a = rows.particle[k][pair]
+    w = src.density[a] * ov.volume[pair]
+    dv_el = rows.dv_el[k][pair]
+    vb = rows.vb[k][pair]
+    ke_el = 0.5 * (np.einsum("ka,ka->k", vb + dv_el, vb + dv_el) - np.einsum("ka,ka->k", vb, vb))
+    for ax in range(d):
+        mP[:, ax] = cell_sum(ov.cell[pair], w * dv_el[:, ax], nc)
+    mK = cell_sum(ov.cell[pair], w * ke_el, nc)
+    dv = (rows.va - rows.vb)[k][pair]
+    va = rows.va[k][pair]
+    dk = 0.5 * (np.einsum("ka,ka->k", va, va) - np.einsum("ka,ka->k", vb, vb))
+    mP_all = np.stack([cell_sum(ov.cell[pair], w * dv[:, ax], nc) for ax in range(d)], -1)
+    mK_all = cell_sum(ov.cell[pair], w * dk, nc)
+    return mP, mP_all, mK, mK_all
+
+
+def interval_stress(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, coll: Collisions | None,
+                    rows: EventRows | None, flights: Flights | None) -> dict[str, np.ndarray]:
+    """Pressure tensors, heat flux and the box's integrated stress of one interval (registry names)."""
+    d, nc = src.dimension, grid.n_cells
+    dt = B.t - A.t
+    Ac = grid.cell_volume
+    fa, fb = A.volume, B.volume
+    out = {}
+    if plan.collisional:
+        want = set()
+        ov = None
+        if plan.pressure:
+            want |= {"thesis", "ik", "ik_volume"}
+            if rows.size:
+                ov = _grid_overlaps(rows.position, src.radius[rows.particle], grid, "moment")
+        if plan.heat_flux:
+            want.add("heat")
+        col = collisional(coll, rows, ov, src, grid, fa, want)
+        if plan.pressure:
+            for name in ("thesis", "ik", "ik_volume"):
+                out[f"pressure_collisional_{name}"] = col[name] / (Ac * dt)
+                out[f"pressure_collisional_{name}_elastic"] = col[name + "_elastic"] / (Ac * dt)
+                out[f"pressure_collisional_{name}_inelastic"] = (col[name] - col[name + "_elastic"]) / (Ac * dt)
+            mP, mP_all, mK, mK_all = _collision_split(src, nc, d, rows, ov)
+            out["momentum_collision_elastic"] = mP
+            out["momentum_collision_inelastic"] = mP_all - mP
+            out["energy_collision_elastic"] = mK
+            out["energy_collision_inelastic"] = mK_all - mK
+            if src.walls:
+                for face, arr in wall_pressure(rows, src, grid, dt).items():
+                    out[f"pressure_wall_{face}"] = arr
+        if plan.heat_flux:
+            out["heat_flux_collisional"] = col["heat_ik"] / (Ac * dt)
+        if plan.eta_box:
+            S = flight_stress(B, rows, flights, src.mass, src.gravity, d)
+            S += np.einsum("ka,kb->ab", coll.dpi, coll.rij)
+            out["box_stress_integral"] = S
+            out["box_collisions"] = np.array(float(coll.n))
+    if plan.pressure:
+        out["pressure_kinetic_mean"] = 0.5 * (fa.pressure_kinetic + fb.pressure_kinetic) / Ac
+    if plan.pressure or plan.heat_flux:
+        out["momentum_flux_kinetic"] = 0.5 * (fa.lab_momentum_flux + fb.lab_momentum_flux) / Ac
+        out["mass_density_mean"] = 0.5 * (fa.mass + fb.mass) / Ac
+        out["momentum_density_mean"] = 0.5 * (fa.momentum + fb.momentum) / Ac
+    if plan.heat_flux:
+        out["heat_flux_kinetic_mean"] = 0.5 * (fa.heat_flux_kinetic + fb.heat_flux_kinetic) / Ac
+        out["energy_flux_kinetic"] = 0.5 * (fa.lab_energy_flux + fb.lab_energy_flux) / Ac
+        out["kinetic_energy_density_mean"] = 0.5 * (fa.kinetic_energy + fb.kinetic_energy) / Ac
+    return out

@@ -1,0 +1,108 @@
+"""Granular temperatures per cell, as time averages over snapshots (docs/fields.md, "Temperatures";
+thesis 2.29–2.39, 6.27–6.33).
+
+The averages are kept as sums (:class:`TemperatureSums`), so time chunks join by adding
+them; :func:`temperatures` is the one formula that turns sums into ``T1``, ``T2`` (and
+their in-plane and vertical parts in 3D), used for a whole run and after
+:func:`granpost.combine` alike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .fields import CellFields
+
+__all__ = ["TemperatureSums", "temperatures"]
+
+
+@dataclass
+class TemperatureSums:
+    """Per-cell sums over snapshots for one kernel (flat cells).
+
+    ``samples``: snapshots with the cell non-empty; ``t1``: ``Σ_t Σ δ (v_a - V_a)² I / N``
+    per component; ``ke``: ``Σ_t 2K_a / N``; ``velocity``: ``Σ_t V_c``; ``number``:
+    ``Σ_t N_c``; ``count``: snapshots added.
+    """
+
+    samples: np.ndarray
+    t1: np.ndarray
+    ke: np.ndarray
+    velocity: np.ndarray
+    number: np.ndarray
+    count: int = 0
+
+    @classmethod
+    def zeros(cls, nc: int, d: int) -> TemperatureSums:
+        """Empty sums for ``nc`` cells in ``d`` dimensions."""
+        return cls(samples=np.zeros(nc), t1=np.zeros((nc, d)), ke=np.zeros((nc, d)), velocity=np.zeros((nc, d)),
+                   number=np.zeros(nc))
+
+    def add(self, f: CellFields) -> None:
+        """Add one snapshot's fields (an empty cell adds nothing)."""
+        N = f.number
+        ok = N > 0
+        Nk = np.where(ok, N, 1.0)
+        M = f.mass
+        P = f.momentum
+        K2 = 2.0 * f.ke_components  # Σ δ v_a² I per component
+        V = f.number_velocity / Nk[:, None]
+        # Σ δ (v_a - V_a)² I = 2K_a - 2 V_a P_a + V_a² M, per grain
+        c2 = (K2 - 2 * V * P + V * V * M[:, None]) / Nk[:, None]
+        self.samples += ok
+        self.number += N
+        self.count += 1
+        self.t1 += np.where(ok[:, None], c2, 0.0)
+        self.ke += np.where(ok[:, None], K2 / Nk[:, None], 0.0)
+        self.velocity += np.where(ok[:, None], V, 0.0)
+
+
+def temperatures(samples, ke_sum, t1_sum, velocity_mean, mean_mass: float, d: int) -> dict[str, np.ndarray]:
+    """``T1``, ``T2`` (and ``*_xy``, ``*_z`` in 3D) from the sums over snapshots.
+
+    ``T1 = ⟨Σ δ C² I / (d N)⟩`` and ``T2 = ⟨Σ δ v² I / (d N)⟩ − (m/d) |⟨V_c⟩|²``, the
+    averages over the ``samples`` snapshots at which the cell holds anything; a cell
+    empty at every instant is NaN.
+
+    Parameters
+    ----------
+    samples : array, shape (...)
+        Non-empty snapshots per cell.
+    ke_sum, t1_sum : array, shape (..., d)
+        Sums over snapshots of ``2K_a/N`` and of the ``T1`` numerator.
+    velocity_mean : array, shape (..., d)
+        Time mean of the cell velocity.
+    mean_mass : float
+        Mean grain mass.
+    d : int
+        Dimension.
+
+    Returns
+    -------
+    dict of numpy.ndarray
+        ``T1``, ``T2`` and, in 3D, ``T1_xy``, ``T1_z``, ``T2_xy``, ``T2_z``, shape (...).
+    """
+    samples = np.asarray(samples)
+    empty = samples == 0
+    n = np.where(empty, 1.0, samples)[..., None]
+    t1 = np.asarray(t1_sum) / n
+    t2c = np.asarray(ke_sum) / n - mean_mass * velocity_mean * velocity_mean
+    out = {"T1": t1.sum(-1) / d, "T2": t2c.sum(-1) / d}
+    if d == 3:
+        out.update(T1_xy=t1[..., :2].sum(-1) / 2, T1_z=t1[..., 2], T2_xy=t2c[..., :2].sum(-1) / 2, T2_z=t2c[..., 2])
+    return {k: np.where(empty, np.nan, v) for k, v in out.items()}
+
+
+def temperature_variables(acc: TemperatureSums, mean_mass: float, d: int) -> dict[str, np.ndarray]:
+    """Every per-cell temperature variable of one kernel (registry names, without suffix, flat cells)."""
+    n = np.where(acc.samples > 0, acc.samples, 1.0)
+    v = acc.velocity / n[:, None]
+    out = temperatures(acc.samples, acc.ke, acc.t1, v, mean_mass, d)
+    out["number_time_mean"] = acc.number / max(acc.count, 1)
+    out["temperature_samples"] = acc.samples.astype(np.int64)
+    out["velocity_time_mean"] = v
+    out["kinetic_temperature_sum"] = acc.ke
+    out["t1_sum"] = acc.t1
+    return out

@@ -1,0 +1,201 @@
+"""Transport coefficients from time series: autocorrelations, Green–Kubo, Einstein–Helfand,
+and the hard-disc/hard-sphere equations of state (docs/pressure.md, "Viscosity").
+
+These functions work on plain arrays (time along ``axis``) and know nothing of cells or
+runs; :func:`granpost.coarse.derived` applies them to the coarse-grained stresses.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["autocov_fft", "autocorr_thesis_unbiased", "autocorr_thesis_biased", "green_kubo",
+           "einstein_helfand", "henderson", "carnahan_starling"]
+
+
+def _lagged_sums(y):
+    """``S(τ) = Σ_{v < N-τ} y_v y_{v+τ}`` along axis 0, by zero-padded FFT."""
+    n = y.shape[0]
+    m = 1 << int(math.ceil(math.log2(2 * n)))
+    f = np.fft.rfft(y, n=m, axis=0)
+    return np.fft.irfft(f * np.conj(f), n=m, axis=0)[:n]
+
+
+def _per_pair(s, n, ndim):
+    """Divide each lag's sum by its number of pairs, ``N - τ``."""
+    return s / (n - np.arange(n)).reshape((n,) + (1,) * (ndim - 1))
+
+
+def autocov_fft(x, axis: int = 0) -> np.ndarray:
+    """Mean-subtracted autocovariance by FFT.
+
+    Parameters
+    ----------
+    x : array_like
+        Series, time along ``axis`` (any other axes are independent series).
+    axis : int
+        The time axis.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``C(τ) = (1/(N-τ)) Σ_v (x_v - x̄)(x_{v+τ} - x̄)``, same shape as ``x``.
+    """
+    x = np.moveaxis(np.asarray(x, float), axis, 0)
+    c = _per_pair(_lagged_sums(x - x.mean(axis=0)), x.shape[0], x.ndim)
+    return np.moveaxis(c, 0, axis)
+
+
+def autocorr_thesis_unbiased(x, axis: int = 0) -> np.ndarray:
+    """The thesis's "unbiased" correlation (3.27), no mean subtracted, by FFT.
+
+    Parameters
+    ----------
+    x : array_like
+        Series, time along ``axis``.
+    axis : int
+        The time axis.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``C(τ) = (1/(N-τ)) Σ_v P(v) P(v+τ)``, same shape as ``x``.
+    """
+    x = np.moveaxis(np.asarray(x, float), axis, 0)
+    c = _per_pair(_lagged_sums(x), x.shape[0], x.ndim)
+    return np.moveaxis(c, 0, axis)
+
+
+def autocorr_thesis_biased(x, axis: int = 0) -> np.ndarray:
+    """The thesis's "biased" normalised correlation (3.28).
+
+    Parameters
+    ----------
+    x : array_like
+        Series, time along ``axis``.
+    axis : int
+        The time axis.
+
+    Returns
+    -------
+    numpy.ndarray
+        Mean-subtracted lagged sums divided by ``N`` and by the variance (a correlation
+        coefficient, 1 at lag 0), same shape as ``x``.
+    """
+    x = np.moveaxis(np.asarray(x, float), axis, 0)
+    c = _lagged_sums(x - x.mean(axis=0)) / x.shape[0]
+    var = c[0]
+    c = c / np.where(var > 0, var, 1.0)
+    return np.moveaxis(c, 0, axis)
+
+
+def green_kubo(c, dt: float, kappa: float = 0.5, half_first: bool = False) -> np.ndarray:
+    """Green–Kubo time integral of a correlation (thesis 3.25–3.26).
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        Correlation, lag along axis 0.
+    dt : float
+        Lag spacing (time).
+    kappa : float
+        Fraction of the series' length integrated over (the thesis's κ).
+    half_first : bool
+        Weight 1/2 at lag 0 (the trapezoidal rule).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``Σ_{τ=0}^{κ N} C(τ) Δt``, the lag axis removed.
+    """
+    n = c.shape[0]
+    m = int(kappa * n)
+    s = c[: m + 1].sum(axis=0)
+    if half_first:
+        s = s - 0.5 * c[0]
+    return s * dt
+
+
+def einstein_helfand(A, dt: float, volume: float, T: float, window) -> tuple[float, np.ndarray, np.ndarray]:
+    """Shear viscosity of the whole box from the exactly integrated stress (docs/pressure.md).
+
+    With ``G(t) = Σ_{n < t/dt} A_n`` (each symmetrised off-diagonal component),
+    ``η = (1/(2 V T)) d⟨[G(t0 + t) - G(t0)]²⟩/dt``: the mean square displacement is
+    averaged over every time origin and the independent off-diagonal components, and
+    its slope is fitted over the lags in ``window`` (the derivative, not MSD/t, so
+    that the short-time offset does not bias it).
+
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (n, d, d)
+        ``∫`` over interval ``n`` of the box's total stress times its volume
+        (``Σ m v_α v_β dt + Σ_coll Δp_α r_β``).
+    dt : float
+        Interval length.
+    volume : float
+        Box area (2D) or volume (3D).
+    T : float
+        Temperature (``k_B T``).
+    window : (float, float)
+        Lags, in time units, over which the slope is fitted.
+
+    Returns
+    -------
+    eta : float
+    lags : numpy.ndarray
+        Lag times.
+    msd : numpy.ndarray
+        ``⟨ΔG²⟩ / (2 V T)`` at each lag.
+    """
+    n, d, _ = A.shape
+    pairs = [(0, 1)] if d == 2 else [(0, 1), (0, 2), (1, 2)]
+    series = np.stack([0.5 * (A[:, a, b] + A[:, b, a]) for a, b in pairs], -1)
+    G = np.concatenate([np.zeros((1, len(pairs))), np.cumsum(series, axis=0)])
+    hi_lag = max(2, min(n // 2, int(math.ceil(window[1] / dt))))
+    lags = np.arange(1, hi_lag + 1)
+    msd = np.empty(lags.size)
+    for k, lag in enumerate(lags):
+        dG = G[lag:] - G[:-lag]
+        msd[k] = np.mean(dG * dG)
+    scaled = msd / (2.0 * volume * T)
+    t = lags * dt
+    sel = (t >= window[0]) & (t <= window[1])
+    if sel.sum() < 2:
+        sel = np.zeros(t.size, bool)
+        sel[-2:] = True
+    slope = np.polyfit(t[sel], scaled[sel], 1)[0]
+    return float(slope), t, scaled
+
+
+def henderson(phi):
+    """Henderson's hard-disc equation of state ``p/(nT) = (1 + φ²/8)/(1 - φ)²``.
+
+    Parameters
+    ----------
+    phi : float or array_like
+        Packing fraction.
+
+    Returns
+    -------
+    float or array_like
+        The compressibility factor, like ``phi``.
+    """
+    return (1 + phi**2 / 8) / (1 - phi) ** 2
+
+
+def carnahan_starling(phi):
+    """Carnahan–Starling hard-sphere equation of state ``(1 + φ + φ² - φ³)/(1 - φ)³``.
+
+    Parameters
+    ----------
+    phi : float or array_like
+        Packing fraction.
+
+    Returns
+    -------
+    float or array_like
+        The compressibility factor, like ``phi``.
+    """
+    return (1 + phi + phi**2 - phi**3) / (1 - phi) ** 3
