@@ -21,10 +21,12 @@ demo: $(STAMP)  ## the workflow's default target: every thesis figure, then the 
 	@echo "figures (PNG + the data behind each, netCDF): results/figures/"
 	@echo "report with every figure and its caption:      results/report.html"
 
-test: $(STAMP)  ## the test suite (without the tests marked slow)
+test: $(STAMP)  ## lint, then the test suite (without the tests marked slow)
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
 
-test-all: $(STAMP)  ## every test, slow ones included
+test-all: $(STAMP)  ## lint, then every test, slow ones included
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q -m ''
 
 bench: $(STAMP)  ## benchmarks (tables printed, JSON under benchmarks/results/)

@@ -6,7 +6,11 @@
    with the exact and the Euler estimator (goal: exact <= 2x Euler).
 2. Cost versus error over the snapshot interval dt (every k-th snapshot): run time and the
    mean absolute momentum-balance residual (thesis 4.7, Er) of each estimator.
-3. Peak memory of ``coarse_grain_to_netcdf`` for 10^5 discs (phi = 0.3, periodic) with 11 and
+3. Threads on a shared machine: the fields and exact balance of the same run in a fresh
+   process, with the machine idle and with a second process spinning on one core, under
+   OpenMP's spinning wait (``OMP_WAIT_POLICY=ACTIVE``), granpost's default (``PASSIVE``:
+   idle threads sleep) and one thread.
+4. Peak memory of ``coarse_grain_to_netcdf`` for 10^5 discs (phi = 0.3, periodic) with 11 and
    21 snapshots: bounded by the chunk, independent of the run's length (tracemalloc peak of
    the numpy/Python allocations).
 
@@ -17,6 +21,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import subprocess
+import sys
 import tempfile
 import time
 import tracemalloc
@@ -33,6 +40,51 @@ def timed(f):
     t0 = time.perf_counter()
     out = f()
     return time.perf_counter() - t0, out
+
+
+_TIMED = """
+import sys, time
+import granpost
+run = granpost.open_run(sys.argv[1])
+granpost.coarse_grain(run, (19, 19), "fields,balance", snapshots=slice(0, 3))  # compile / load the cache
+best = 1e300
+for _ in range(3):
+    t0 = time.perf_counter()
+    granpost.coarse_grain(run, (19, 19), "fields,balance")
+    best = min(best, time.perf_counter() - t0)
+print(best)
+"""
+
+
+def thread_rows(run_path):
+    """Fields + exact balance in a fresh process per setting, idle and with one core loaded."""
+    settings = [("OpenMP spinning (ACTIVE)", {"OMP_WAIT_POLICY": "ACTIVE"}),
+                ("granpost default (PASSIVE)", {}),
+                ("one thread", {"NUMBA_NUM_THREADS": "1"})]
+    rows = []
+    for load in (False, True):
+        busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if load else None
+        try:
+            for name, env in settings:
+                e = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "NUMBA_NUM_THREADS")}
+                e.update(env)
+                out = subprocess.run([sys.executable, "-c", _TIMED, str(run_path)], env=e, check=True,
+                                     capture_output=True, text=True)
+                rows.append(dict(setting=name, loaded=load, t_s=float(out.stdout.split()[-1])))
+        finally:
+            if busy is not None:
+                busy.kill()
+                busy.wait()
+    print("\nthreads: fields + exact balance, best of 3, a fresh process per row; 'loaded': a second "
+          "process spins on one core")
+    head = f"{'setting':<28} {'idle s':>8} {'loaded s':>9} {'loaded/idle':>12}"
+    print(head)
+    print("-" * len(head))
+    for name, _ in settings:
+        t_idle = next(r["t_s"] for r in rows if r["setting"] == name and not r["loaded"])
+        t_load = next(r["t_s"] for r in rows if r["setting"] == name and r["loaded"])
+        print(f"{name:<28} {t_idle:8.2f} {t_load:9.2f} {t_load / t_idle:12.2f}")
+    return rows
 
 
 def main():
@@ -62,8 +114,8 @@ def main():
 
     rows = []
     for k in (1, 2, 4, 8, 16):
-        te, de = timed(lambda: coarse_grain(run, (19, 19), "balance", estimator="euler", snapshots=slice(0, None, k)))
-        tx, dx = timed(lambda: coarse_grain(run, (19, 19), "balance", estimator="exact", snapshots=slice(0, None, k)))
+        te, de = timed(lambda k=k: coarse_grain(run, (19, 19), "balance", estimator="euler", snapshots=slice(0, None, k)))
+        tx, dx = timed(lambda k=k: coarse_grain(run, (19, 19), "balance", estimator="exact", snapshots=slice(0, None, k)))
         rows.append(dict(dt=0.1 * k, intervals=int(de.sizes["interval"]), t_euler_s=te, t_exact_s=tx,
                          Er_euler=float(np.abs(de.momentum_residual).mean()),
                          Er_exact=float(np.abs(dx.momentum_residual).mean()),
@@ -77,6 +129,8 @@ def main():
         print(f"{r['dt']:5.1f} {r['intervals']:9d} {r['t_euler_s']:8.2f} {r['t_exact_s']:8.2f} "
               f"{r['Er_euler']:10.3g} {r['Er_exact']:10.3g}")
 
+    threads = thread_rows(run_path)
+
     mem = []
     L = math.sqrt(args.big * math.pi / 4 / 0.3)
     for end in (0.5, 1.0):
@@ -87,7 +141,7 @@ def main():
         big = tmp / f"big{end}.h5md"
         granpost.simulate(Scene.from_dict(doc), big, progress=False)
         tracemalloc.start()
-        t_big, _ = timed(lambda: coarse_grain_to_netcdf(big, tmp / "big.nc", (200, 200), "fields,balance,temperature",
+        t_big, _ = timed(lambda big=big: coarse_grain_to_netcdf(big, tmp / "big.nc", (200, 200), "fields,balance,temperature",
                                                         chunk=4))
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
@@ -96,7 +150,7 @@ def main():
                         chunk=4, peak_mib=peak / 2**20, t_s=t_big))
         print(f"\n{args.big} discs, {r.n_snapshots} snapshots, {r.n_events} events, 200x200 cells, chunk 4: "
               f"peak {peak / 2**20:.0f} MiB, {t_big:.1f} s")
-    write_json(args.out, thermal_walls=res, cost_vs_error=rows, memory=mem)
+    write_json(args.out, thermal_walls=res, cost_vs_error=rows, threads=threads, memory=mem)
 
 
 if __name__ == "__main__":

@@ -53,9 +53,10 @@ def main():
         pos = rng.uniform(0, L, (args.n, d))
         grid = G.Grid.from_box((L,) * d, cells, (True,) * d)
         pairs = len(G.grid_overlaps(pos, 0.5, grid, what="volume"))
-        t_vol = median_time(lambda: G.grid_overlaps(pos, 0.5, grid, what="volume"), args.repeat)
-        t_all = median_time(lambda: G.grid_overlaps(pos, 0.5, grid), args.repeat)
-        t_hist = median_time(lambda: np.histogramdd(pos, bins=cells, range=[(0, L)] * d), args.repeat)
+        t_vol = median_time(lambda pos=pos, grid=grid: G.grid_overlaps(pos, 0.5, grid, what="volume"), args.repeat)
+        t_all = median_time(lambda pos=pos, grid=grid: G.grid_overlaps(pos, 0.5, grid), args.repeat)
+        t_hist = median_time(lambda pos=pos, cells=cells, L=L, d=d: np.histogramdd(pos, bins=cells, range=[(0, L)] * d),
+                             args.repeat)
         rows.append(dict(
             dimension=d, cells="x".join(map(str, cells)), cell_over_diameter=float(min(L / np.array(cells))),
             particles=args.n, pairs=pairs, t_volume_s=t_vol, t_all_s=t_all, t_histogramdd_s=t_hist,

@@ -72,8 +72,8 @@ def main():
     for n in (1000, 4000, 16000):
         x = rng.normal(size=(n, 361))
         m = n // 2 + 1
-        tf, cf = timed(lambda: st.autocov_fft(x)[:m])
-        td, cd = timed(lambda: direct_autocov(x, m))
+        tf, cf = timed(lambda x=x, m=m: st.autocov_fft(x)[:m])
+        td, cd = timed(lambda x=x, m=m: direct_autocov(x, m))
         assert np.allclose(cf, cd, atol=1e-10)
         ac.append(dict(intervals=n, fft_ms=1e3 * tf, direct_ms=1e3 * td, ratio=td / tf))
         print(f"{n:9d} {1e3 * tf:8.1f} {1e3 * td:10.1f} {td / tf:7.1f}")

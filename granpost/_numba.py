@@ -28,6 +28,7 @@ workflow's ``threads``, ``granpost coarse-grain --threads``).
 
 from __future__ import annotations
 
+import contextlib
 import os
 
 # read by the OpenMP runtime when numba first loads it: must precede the first parallel call
@@ -120,3 +121,17 @@ def jit(func=None, **overrides):
     if func is None:
         return lambda f: numba.njit(**options)(f)
     return numba.njit(**options)(func)
+
+
+@contextlib.contextmanager
+def threads(n: int | None):
+    """Run the enclosed kernels on at most ``n`` threads (None: leave the setting alone)."""
+    if n is None:
+        yield
+        return
+    before = numba.get_num_threads()
+    set_threads(n)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)

@@ -6,9 +6,10 @@ import argparse
 import sys
 
 from ._version import __version__
+from .coarse.plan import QUANTITIES
 
 
-def _cmd_scenes(args) -> int:
+def _cmd_scenes(_args) -> int:
     from .scene import Scene, embedded_scenes
 
     for name, path in embedded_scenes().items():
@@ -61,7 +62,7 @@ def _cmd_coarse_grain(args) -> int:
     out = args.out or f"results/coarse_grain/{__import__('pathlib').Path(args.run).stem}.nc"
     path = coarse_grain_to_netcdf(args.run, out, args.cells, args.quantities, estimator=args.estimator,
                                   kernel=args.kernel, snapshots=_slice(args.snapshots), chunk=args.chunk,
-                                  progress=not args.quiet)
+                                  progress=not args.quiet, threads=args.threads)
     print(f"wrote {path}")
     return 0
 
@@ -94,13 +95,14 @@ def main(argv=None) -> int:
     p.add_argument("--cells", type=int, nargs="+", required=True, metavar="N",
                    help="cells per axis, e.g. --cells 19 19")
     p.add_argument("--quantities", default="fields",
-                   help="comma-separated: fields, balance, temperature (default fields)")
+                   help="comma-separated, any of: " + ", ".join(QUANTITIES) + " (default fields)")
     p.add_argument("--estimator", default="exact", choices=["exact", "euler", "both"],
                    help="time integrals of the balance terms (default exact)")
     p.add_argument("--kernel", default="volume", choices=["volume", "point", "both"],
                    help="how a grain is spread over cells (default volume)")
     p.add_argument("--snapshots", help="START:STOP[:STEP] of the snapshots (a time chunk, or every k-th)")
     p.add_argument("--chunk", type=int, default=256, help="snapshots held in memory at a time")
+    p.add_argument("--threads", type=int, help="threads of the parallel kernels (default: the cores)")
     p.add_argument("--out", help="netCDF file to write (default results/coarse_grain/RUN.nc)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_coarse_grain)

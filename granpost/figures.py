@@ -180,7 +180,7 @@ def _profile(ax, da, label, **kw):
 
 
 # ------------------------------------------------------------------- kinds
-def _exact_crossing(spec, inputs):
+def _exact_crossing(spec, _inputs):
     R, V = 0.5, 1.0
     t = np.linspace(-1.2, 1.2, 241)
     if spec["split"] == 2:
@@ -203,7 +203,7 @@ def _exact_crossing(spec, inputs):
     return fig, data
 
 
-def _exact_single(spec, inputs):
+def _exact_single(_spec, _inputs):
     R = V = 1.0
     delta = 1.0
     t = np.linspace(0.0, 2.0, 201)
@@ -223,7 +223,7 @@ def _exact_single(spec, inputs):
     return fig, xr.Dataset({"f_rho": ("t", f), "g_rho": ("t", g), "closed_form": ("t", f_exact)}, coords={"t": t})
 
 
-def _exact_two_disc(spec, inputs):
+def _exact_two_disc(_spec, _inputs):
     R = V = delta = 1.0
     alpha = 0.7
     dt = np.linspace(0.0, 1.0, 101)
@@ -272,7 +272,7 @@ def _snapshot(spec, inputs):
                             "velocity": (("particle", "component"), vel)}, attrs={"time": float(s.time[k])})
 
 
-def _com(spec, inputs):
+def _com(_spec, inputs):
     ds = _open(inputs, "main")
     fig, axs = plt.subplots(1, 2, figsize=(9, 3.5), sharey=True)
     for ax, v, title in ((axs[0], "center_of_mass_point", "(a) point particles (4.5)"),
@@ -451,7 +451,7 @@ def _temperature_profile(spec, inputs):
                             for k, v in data.items()})
 
 
-def _temperature_map(spec, inputs):
+def _temperature_map(_spec, inputs):
     ds = _open(inputs, "large")
     fig, ax = plt.subplots(figsize=(5, 4.5))
     m = ax.pcolormesh(np.r_[ds.cell_x_bounds[:, 0], ds.cell_x_bounds[-1, 1]],
@@ -461,7 +461,7 @@ def _temperature_map(spec, inputs):
     return fig, ds[["T2"]]
 
 
-def _pressure_grids(spec, inputs):
+def _pressure_grids(_spec, inputs):
     paths = inputs["grids"] if isinstance(inputs["grids"], (list, tuple)) else [inputs["grids"]]
     fig, axs = plt.subplots(1, 2, figsize=(9, 3.5), sharey=True)
     data = {}

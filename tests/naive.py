@@ -62,10 +62,10 @@ def wall_time(x, v, lo, hi, g=0.0):
     return min(cands) if cands else math.inf
 
 
-def brute_force_events(pos, vel, box, periodic, sigma, n_events, walls=None):
+def brute_force_events(pos, vel, box, periodic, sigma, n_events):
     """Elastic event-driven dynamics by checking every pair at every step.
 
-    ``walls`` lists the non-periodic axes (hard elastic walls). Returns a list of
+    The non-periodic axes have hard elastic walls at 0 and ``box``. Returns a list of
     (time, i, j) with j = -(2 axis + side + 1) for walls.
     """
     pos = np.array(pos, float)
@@ -82,16 +82,11 @@ def brute_force_events(pos, vel, box, periodic, sigma, n_events, walls=None):
                 if s < best[0]:
                     best = (s, i, j)
             for k in range(d):
-                if periodic[k]:
+                if periodic[k] or vel[i, k] == 0:
                     continue
-                if vel[i, k] < 0:
-                    s = (R - pos[i, k]) / vel[i, k]
-                    if s < best[0]:
-                        best = (s, i, -(2 * k + 1))
-                elif vel[i, k] > 0:
-                    s = (box[k] - R - pos[i, k]) / vel[i, k]
-                    if s < best[0]:
-                        best = (s, i, -(2 * k + 2))
+                s = wall_time(pos[i, k], vel[i, k], R, box[k] - R)
+                if s < best[0]:
+                    best = (s, i, -(2 * k + 1) if vel[i, k] < 0 else -(2 * k + 2))
         s, i, j = best
         pos += vel * s
         t += s
@@ -247,7 +242,7 @@ def sphere_box_normal(center, R, lo, hi):
             if r2 < R * R:
                 pts += [-math.sqrt(R * R - r2), math.sqrt(R * R - r2)]
     pts += _kinks(cy, R, (lo[1], hi[1])) + _kinks(cz, R, (lo[2], hi[2]))
-    return np.array([_quad(lambda x: ring(x, q), x0, x1, pts) for q in range(3)])
+    return np.array([_quad(lambda x, q=q: ring(x, q), x0, x1, pts) for q in range(3)])
 
 
 def segment_fraction(a, b, lo, hi, n=1_000_000):

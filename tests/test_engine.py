@@ -256,6 +256,7 @@ def test_gravity_pairs_meet_at_contact(tmp_path):
         assert dist.min() > 1.0 - 1e-9
 
 
+@pytest.mark.slow  # about 150 s: recompiles the event loop to inspect its LLVM
 @pytest.mark.skipif(numba.config.DISABLE_JIT, reason="inspects compiled code")
 def test_event_loop_does_no_reference_counting():
     """The event loop is compiled without numba's runtime (granpost/_numba.py): with

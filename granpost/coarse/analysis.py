@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from .._numba import threads as _threads
 from ..geometry import Grid
 from .balance import event_overlaps, interval_balance
 from .dataset import AXES, chunk_dataset, final_dataset, grid_coords
@@ -227,7 +228,7 @@ class CoarseGrain:
                 bar.close()
 
     def run(self, start: int | None = None, stop: int | None = None, step: int | None = None,
-            frames: Sequence[int] | None = None, progress: bool = True) -> CoarseGrain:
+            frames: Sequence[int] | None = None, progress: bool = True, threads: int | None = None) -> CoarseGrain:
         """Coarse-grain the selected snapshots; the result is in :attr:`results`.
 
         Parameters
@@ -242,6 +243,8 @@ class CoarseGrain:
             Increasing snapshot indices, instead of ``start``/``stop``/``step``.
         progress : bool
             A progress bar (silent when not on a terminal).
+        threads : int, optional
+            Threads of the parallel kernels (default: numba's setting, the cores).
 
         Returns
         -------
@@ -249,7 +252,8 @@ class CoarseGrain:
             ``self``.
         """
         sel = self._frames(start, stop, step, frames)
-        parts = list(self.iter_chunks(sel, chunk=1 << 62, progress=progress))
+        with _threads(threads):
+            parts = list(self.iter_chunks(sel, chunk=1 << 62, progress=progress))
         final = self._conclude(sel)
         ds = xr.merge(parts + [final], combine_attrs="override") if parts else final
         ds.attrs = dict(final.attrs)
@@ -257,7 +261,7 @@ class CoarseGrain:
         return self
 
     def to_netcdf(self, out: str | Path, start=None, stop=None, step=None, frames=None, *, chunk: int = 256,
-                  progress: bool = True) -> Path:
+                  progress: bool = True, threads: int | None = None) -> Path:
         """Coarse-grain and write ``out`` in time chunks of ``chunk`` snapshots (bounded memory).
 
         Parameters as :meth:`run`; the file is written under a temporary name and renamed
@@ -265,8 +269,9 @@ class CoarseGrain:
         """
         sel = self._frames(start, stop, step, frames)
         chunks = self.iter_chunks(sel, chunk=max(int(chunk), 2), progress=progress)
-        return write_chunks(out, chunks, grid_coords(self.grid),
-                            lambda: (self._conclude(sel), lambda ds: derived(ds, only_new=True)))
+        with _threads(threads):
+            return write_chunks(out, chunks, grid_coords(self.grid),
+                                lambda: (self._conclude(sel), lambda ds: derived(ds, only_new=True)))
 
 
 def _selection(snapshots):
@@ -279,7 +284,7 @@ def _selection(snapshots):
 
 def coarse_grain(run, cells: Sequence[int], quantities: Iterable[str] | str = ("fields",), estimator: str = "exact",
                  kernel: str = "volume", *, snapshots: slice | None = None, progress: bool = False,
-                 dimension: int | None = None, box: Sequence[float] | None = None,
+                 threads: int | None = None, dimension: int | None = None, box: Sequence[float] | None = None,
                  periodic: Sequence[bool] | None = None, diameter=None, mass=None,
                  gravity: float = 0.0) -> xr.Dataset:
     """Coarse-grain a run on a regular grid of ``cells`` (the whole result in memory).
@@ -306,6 +311,8 @@ def coarse_grain(run, cells: Sequence[int], quantities: Iterable[str] | str = ("
         Snapshot indices (see :meth:`CoarseGrain.run`).
     progress : bool
         Show a progress bar (silent when not on a terminal).
+    threads : int, optional
+        Threads of the parallel kernels (default: numba's setting, the cores).
     dimension : int, optional
         Universe only: 2 or 3 (default 3).
     box : sequence of float, optional
@@ -335,12 +342,13 @@ def coarse_grain(run, cells: Sequence[int], quantities: Iterable[str] | str = ("
     opts = dict(dimension=dimension, box=box, periodic=periodic, diameter=diameter, mass=mass, gravity=gravity)
     cg = CoarseGrain(run, cells, quantities, estimator=estimator, kernel=kernel, **opts)
     start, stop, step = _selection(snapshots)
-    return cg.run(start, stop, step, progress=progress).results
+    return cg.run(start, stop, step, progress=progress, threads=threads).results
 
 
 def coarse_grain_to_netcdf(run, out: str | Path, cells: Sequence[int], quantities: Iterable[str] | str = ("fields",),
                            estimator: str = "exact", kernel: str = "volume", *, chunk: int = 256,
-                           snapshots: slice | None = None, progress: bool = False, dimension: int | None = None,
+                           snapshots: slice | None = None, progress: bool = False, threads: int | None = None,
+                           dimension: int | None = None,
                            box: Sequence[float] | None = None, periodic: Sequence[bool] | None = None,
                            diameter=None, mass=None, gravity: float = 0.0) -> Path:
     """Coarse-grain and write ``out`` (netCDF4, compressed) in time chunks: bounded memory.
@@ -350,7 +358,7 @@ def coarse_grain_to_netcdf(run, out: str | Path, cells: Sequence[int], quantitie
 
     Parameters
     ----------
-    run, cells, quantities, estimator, kernel, snapshots, progress
+    run, cells, quantities, estimator, kernel, snapshots, progress, threads
         As :func:`coarse_grain`.
     out : str or pathlib.Path
         The netCDF file.
@@ -367,4 +375,4 @@ def coarse_grain_to_netcdf(run, out: str | Path, cells: Sequence[int], quantitie
     opts = dict(dimension=dimension, box=box, periodic=periodic, diameter=diameter, mass=mass, gravity=gravity)
     cg = CoarseGrain(run, cells, quantities, estimator=estimator, kernel=kernel, **opts)
     start, stop, step = _selection(snapshots)
-    return cg.to_netcdf(out, start, stop, step, chunk=chunk, progress=progress)
+    return cg.to_netcdf(out, start, stop, step, chunk=chunk, progress=progress, threads=threads)

@@ -151,7 +151,7 @@ def _exact(src: Source, grid: Grid, A: Frame, B: Frame, rows: EventRows, ov, fl:
                - cell_sum(oa.cell, wa * 0.5 * np.einsum("ka,ka->k", va_, va_), nc))
     if g:
         # ∫ v dI = [v I] + g ẑ ∫ I dt and ∫ (v²/2) dI = [(v²/2) I] + g ∫ v_z I dt
-        Q, Qz = _gravity_quadrature(src, grid, A, B, rows, fl)
+        Q, Qz = _gravity_quadrature(src, grid, B, rows, fl)
         flux_P[:, d - 1] += g * Q
         flux_K += g * Qz
         gp = np.zeros((nc, d))
@@ -168,7 +168,7 @@ def _exact(src: Source, grid: Grid, A: Frame, B: Frame, rows: EventRows, ov, fl:
     out["mass_flux"], out["momentum_flux"], out["energy_flux"] = flux_M, flux_P, flux_K
 
 
-def _gravity_quadrature(src: Source, grid: Grid, A: Frame, B: Frame, rows: EventRows, fl: Flights):
+def _gravity_quadrature(src: Source, grid: Grid, B: Frame, rows: EventRows, fl: Flights):
     """``Σ_i δ_i ∫ I_c dt`` and ``Σ_i δ_i ∫ v_z I_c dt`` over every parabolic segment."""
     d, nc, g, n = src.dimension, grid.n_cells, src.gravity, src.n
     # segments: (start time, start position, start velocity, end time, particle); the

@@ -142,7 +142,7 @@ def _cap(dist, R, d):
     return math.pi * R**3 * (1 - u) ** 2 * (2 + u) / 3.0
 
 
-def kinetic_stress(ov: CellOverlaps, vel, delta, volume, nc, d):
+def kinetic_stress(ov: CellOverlaps, vel, delta, volume, nc):
     """Cell-integrated kinetic stress ``Σ δ C_α C_β I`` and heat flux ``Σ δ (C²/2) C I`` (3.15, 3.16).
 
     ``C_i = v_i - V_c`` with ``V_c`` the number-weighted cell mean (2.35) at this instant.
@@ -187,7 +187,7 @@ def _volume_fields(plan: Plan, src: Source, grid: Grid, pos, vel):
         if g:
             f.vz_mass = cell_sum(ov.cell, w * v[:, d - 1], nc)
     if plan.pressure or plan.heat_flux:
-        f.pressure_kinetic, f.heat_flux_kinetic = kinetic_stress(ov, vel, delta, src.volume, nc, d)
+        f.pressure_kinetic, f.heat_flux_kinetic = kinetic_stress(ov, vel, delta, src.volume, nc)
         f.lab_momentum_flux = cell_tensor(ov.cell, v, v, w, nc)
         if plan.heat_flux:
             e = 0.5 * np.einsum("ka,ka->k", v, v)

@@ -18,5 +18,6 @@ with open(sm.log[0], "w") as log, contextlib.redirect_stderr(log):
     else:
         snapshots = None
     coarse_grain_to_netcdf(run, sm.output[0], sm.params.cells, sm.params.quantities, estimator="both",
-                           kernel="both", snapshots=snapshots, progress=True)
+                           kernel="both", snapshots=snapshots, progress=True,
+                           threads=sm.threads)
     print(f"wrote {sm.output[0]}", file=log)
