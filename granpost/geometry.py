@@ -1,4 +1,4 @@
-"""Exact cell geometry of discs and spheres (PHYSICS.md §2).
+"""Exact cell geometry of discs and spheres (docs/physics.md §2, docs/geometry.md).
 
 Four integrals of a particle of radius ``R`` centred at ``r_i`` against an
 axis-aligned measurement cell ``c = [lo, hi]``:

@@ -13,7 +13,7 @@ Layout (``docs/file-format.md`` has the full description)::
         events/     time (E,), i, j (E,) [j < 0: wall -(face + 1)], position_i/j (E, d),
                     velocity_{i,j}_{before,after} (E, d)   [NaN for the wall's j entries]
 
-Units are the reduced units of PHYSICS.md (diameter = mass = k_B T_ref = 1). The
+Units are the reduced units of docs/physics.md (diameter = mass = k_B T_ref = 1). The
 ``unit`` attributes say ``Angstrom`` and ``ps`` only so that MDAnalysis, which needs
 a unit it knows, reads the numbers unchanged; ``/granpost`` attrs ``units`` says so.
 

@@ -27,7 +27,7 @@ def neighbour_pairs(cpos, box, periodic, reach):
 
 
 def collide(vi, vj, ri, rj, mi, mj, alpha):
-    """Post-collision velocities of smooth inelastic spheres (PHYSICS.md section 9)."""
+    """Post-collision velocities of smooth inelastic spheres (docs/physics.md §9)."""
     e = (rj - ri) / np.linalg.norm(rj - ri)
     g = np.dot(vj - vi, e)
     mu = mi * mj / (mi + mj)
@@ -100,7 +100,7 @@ def brute_force_events(pos, vel, box, periodic, sigma, n_events):
 
 
 def henderson(phi):
-    """Henderson's hard-disc equation of state p/(nT) (PHYSICS.md section 7)."""
+    """Henderson's hard-disc equation of state p/(nT) (docs/physics.md §7)."""
     return (1 + phi**2 / 8) / (1 - phi) ** 2
 
 
@@ -110,7 +110,7 @@ def carnahan_starling(phi):
 
 
 # --------------------------------------------------------------------------
-# Cell geometry (PHYSICS.md section 2): quadrature of the obvious integrands.
+# Cell geometry (docs/physics.md §2): quadrature of the obvious integrands.
 # --------------------------------------------------------------------------
 _QUAD = dict(epsabs=1e-14, epsrel=1e-13, limit=500)
 
@@ -253,7 +253,7 @@ def segment_fraction(a, b, lo, hi, n=1_000_000):
 
 
 # --------------------------------------------------------------------------
-# Pressure and viscosity references (PHYSICS.md sections 5-6)
+# Pressure and viscosity references (docs/physics.md §5-§6)
 # --------------------------------------------------------------------------
 def ik_stress_cells(ri, rij, dpi, edges, n=20_000):
     """Cell-integrated line-of-centres stress sum_k dp_i (x) r_ij l_c by sampling each segment.

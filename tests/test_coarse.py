@@ -1,4 +1,4 @@
-"""Coarse-grained fields, balance terms and temperatures (PHYSICS.md sections 1-4)."""
+"""Coarse-grained fields, balance terms and temperatures (docs/physics.md §1-§4)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Cell geometry kernels (PHYSICS.md section 2) against closed forms, references and identities.
+"""Cell geometry kernels (docs/physics.md §2) against closed forms, references and identities.
 
 Tolerances:
 * closed forms and identities: 1e-12 relative to the particle's V (or R^{d-1}, R^{d+1}

@@ -1,4 +1,4 @@
-"""Pressure tensors, heat flux and viscosity per cell (PHYSICS.md sections 5-7)."""
+"""Pressure tensors, heat flux and viscosity per cell (docs/physics.md §5-§7)."""
 
 from __future__ import annotations
 

@@ -263,7 +263,14 @@ def attrs(name: str, d: int, **fill) -> dict[str, str]:
     """``{"units", "long_name"}`` of a written variable in ``d`` dimensions."""
     var, parts, tag = lookup(name)
     parts.update(fill)
-    return {"units": units(var, d), "long_name": var.long_name.format(**parts) + tag}
+    return {"units": units(var, d), "long_name": var.long_name.format_map(_Fill(parts)) + tag}
+
+
+class _Fill(dict):
+    """Fill-ins of a long name; a missing one stays a ``{placeholder}``."""
+
+    def __missing__(self, key):
+        return "{" + key + "}"
 
 
 def markdown_table() -> str:

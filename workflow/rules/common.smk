@@ -1,11 +1,15 @@
+from pathlib import Path
+
 from snakemake.utils import validate
 
-from granpost.figures import SPECS as FIGURE_SPECS
+from granpost.figures.specs import SPECS as FIGURE_SPECS, write_captions
 
 
 validate(config, schema="../schemas/config.schema.yaml")
 
 FIGURES = sorted(FIGURE_SPECS, key=lambda n: tuple(int(x) for x in n.split("_")[1:]))
+# the report's captions come from granpost.figures.specs, the one place they are written
+CAPTIONS = write_captions(Path(workflow.basedir) / "results" / "report" / "captions")
 CHUNKS = int(config.get("chunks", 1))
 
 

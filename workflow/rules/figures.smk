@@ -9,7 +9,7 @@ for _name in FIGURES:
         output:
             png=report(
                 f"results/figures/{_name}.png",
-                caption=f"../report/{_name}.rst",
+                caption=str(CAPTIONS[_name].resolve()),
                 category=f"chapter {_name.split('_')[1]}",
             ),
             data=f"results/figures/{_name}.nc",

@@ -1,4 +1,4 @@
-"""The thesis's figures (chapters 2, 4, 5), drawn from coarse-grained datasets.
+"""Drawing the thesis's figures (chapters 2, 4, 5) from coarse-grained datasets.
 
 Each figure is a :data:`SPECS` entry: a drawing *kind*, the inputs it needs (keys of
 the workflow's coarse-grained files), the variable(s) and the thesis's caption.
@@ -13,125 +13,23 @@ import os
 import tempfile
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import xarray as xr
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import xarray as xr  # noqa: E402
+from .. import geometry as G
+from ..transport import henderson
+from .specs import SPECS
 
-from . import geometry as G  # noqa: E402
-from .transport import henderson  # noqa: E402
+__all__ = ["draw"]
 
-#: inputs: "main" = thermal-walls-300 on the thesis grid; "elastic", "equal", "q010";
-#: "large" = thermal-walls-4800; "few" = few-discs-12; "grids" = main on 3..18 cells;
-#: "dt" = main coarse-grained every k-th snapshot; "run_main"/"run_few" = run files
-SPECS: dict[str, dict] = {
-    "fig_2_4": dict(kind="exact_crossing", inputs=[], split=2,
-                    caption="Portion of a disc while it passes from one cell to another (split between two cells only)."),
-    "fig_2_6": dict(kind="exact_crossing", inputs=[], split=4,
-                    caption="Portion of a disc while it passes from one cell to another (split among four cells)."),
-    "fig_2_9": dict(kind="exact_single", inputs=[],
-                    caption="Change of the density as a disc passes between cells without collisions: "
-                            "f_rho = d(delta I)/dt and g_rho = delta v.H coincide (R = V = delta = 1)."),
-    "fig_2_11": dict(kind="exact_two_disc", inputs=[],
-                     caption="Evolution of the momentum in a cell through a collision of discs in different cells "
-                             "(R = V = delta = 1, alpha = 0.7): f_p = g_p for every interval length."),
-    "fig_4_1": dict(kind="snapshot", inputs=["run_main"], grid="main",
-                    caption="A 2D system of 300 discs in a semi-periodic box; dotted lines: the measurement cells; "
-                            "circles: the discs' outlines, dots: their centres."),
-    "fig_4_2": dict(kind="com", inputs=["main"],
-                    caption="Centre of mass at different times, point particles (4.5) against discs with a mass "
-                            "density (4.6): the point one jumps when a disc crosses the periodic wall."),
-    "fig_4_3": dict(kind="cell_series", inputs=["main"], var="mass",
-                    caption="Mass in a cell over time, (a) a cell at mid height y = Ly/2, (b) a cell near the top wall."),
-    "fig_4_4": dict(kind="profile_stats", inputs=["main"], var="mass",
-                    caption="Statistics of the mass per cell: (a) time mean, (b) standard deviation; bars span the "
-                            "minimum and maximum over the cells at one height."),
-    "fig_4_5": dict(kind="cell_series", inputs=["main"], var="momentum", component="x",
-                    caption="x momentum in a cell over time: (a) central cell, (b) upper cell."),
-    "fig_4_6": dict(kind="profile_stats", inputs=["main"], var="momentum", component="x",
-                    caption="Statistics of the x momentum per cell: (a) time mean, (b) standard deviation."),
-    "fig_4_7": dict(kind="cell_series", inputs=["main"], var="momentum", component="y",
-                    caption="y momentum in a cell over time: (a) central cell, (b) upper cell."),
-    "fig_4_8": dict(kind="profile_stats", inputs=["main"], var="momentum", component="y",
-                    caption="Statistics of the y momentum per cell: (a) time mean, (b) standard deviation."),
-    "fig_4_9": dict(kind="quiver", inputs=["main"], var=["momentum", "velocity"],
-                    caption="Time-mean fields per cell: (a) momentum, (b) velocity."),
-    "fig_4_10": dict(kind="cell_series", inputs=["main"], var="kinetic_energy",
-                     caption="Kinetic energy in a cell over time: (a) central cell, (b) upper cell."),
-    "fig_4_11": dict(kind="profile_stats", inputs=["main"], var="kinetic_energy",
-                     caption="Statistics of the energy per cell: (a) time mean, (b) standard deviation."),
-    "fig_4_12": dict(kind="balance_error_series", inputs=["main"], balance="mass",
-                     caption="Error of the mass balance at different times in a cell at mid height: Euler "
-                             "estimator (the thesis's) and the exact free-flight estimator (round-off)."),
-    "fig_4_13": dict(kind="error_dt", inputs=["dt"], balance="mass",
-                     caption="Errors of the mass balance against the interval dt, averaged over every cell: Er, "
-                             "|Er2| and ECM of the Euler estimator (the thesis's; its list of figures calls this "
-                             "one 'mass balance term by term', its text describes Er ~ dt) and Er of the exact one."),
-    "fig_4_14": dict(kind="balance_terms", inputs=["main"], balance="momentum", component="x", row="mid",
-                     caption="x-momentum balance term by term, cell at mid height."),
-    "fig_4_15": dict(kind="balance_terms", inputs=["main"], balance="momentum", component="y", row="mid",
-                     caption="y-momentum balance term by term, cell at mid height."),
-    "fig_4_16": dict(kind="balance_terms", inputs=["main"], balance="momentum", component="y", row="bottom",
-                     caption="y-momentum balance term by term, cell next to the bottom thermal wall."),
-    "fig_4_17": dict(kind="error_dt", inputs=["dt"], balance="momentum",
-                     caption="Error of the momentum balance, averaged over every cell, against the interval dt: "
-                             "Euler (the thesis's, ~dt) and exact (round-off)."),
-    "fig_4_18": dict(kind="balance_terms", inputs=["main"], balance="energy", row="mid",
-                     caption="Terms of the energy balance in a cell at mid height."),
-    "fig_4_19": dict(kind="balance_terms", inputs=["main"], balance="energy", row="bottom",
-                     caption="Terms of the energy balance in a cell next to the bottom wall."),
-    "fig_4_20": dict(kind="error_dt", inputs=["dt"], balance="energy",
-                     caption="Error of the energy balance against dt, averaged over every cell."),
-    "fig_4_21": dict(kind="temperature_profile", inputs=["elastic", "equal_elastic"],
-                     caption="Granular temperature for two systems with elastic collisions, q = 0; bottom and top "
-                             "walls at T1 and T2; dotted: the linear profile between the wall temperatures."),
-    "fig_4_22": dict(kind="temperature_map", inputs=["large"],
-                     caption="Time-mean temperature T2 per cell, 80 x 80 diameters, 4800 discs, q = 0."),
-    "fig_4_23": dict(kind="temperature_profile", inputs=["main", "q010"],
-                     caption="Temperature T2 per cell in systems of the same size with different inelasticities."),
-    "fig_4_24": dict(kind="quiver", inputs=["main"], var=["T2", "heat_flux_total"],
-                     caption="Heat flux: (a) local temperature, for reference; (b) the heat flux per cell (kinetic "
-                             "about the mean flow + line-of-centres collisional; the thesis drew the kinetic part 3.15 only)."),
-    "fig_4_25": dict(kind="pressure_grids", inputs=["grids"],
-                     caption="Time-mean P_xx per cell for different cell sizes (3 x 3 to 18 x 18) in one simulation, "
-                             "kinetic + collisional with the thesis's definition (3.13) and with the line-of-centres "
-                             "stress (granpost)."),
-    "fig_4_26": dict(kind="pressure_components", inputs=["main"],
-                     caption="Time-mean P_kin and P_col per cell, components xx, xy, yx, yy; P_col with the thesis's "
-                             "definition and with the line-of-centres stress (granpost)."),
-    "fig_4_27": dict(kind="eos", inputs=["main"],
-                     caption="Numerical pressure against theory: (a) scalar pressure against n T2, (b) p/(n T2) against "
-                             "Henderson's H(phi). The thesis's collisional pressure misses it; the line-of-centres "
-                             "stress (granpost) recovers it."),
-    "fig_4_28": dict(kind="eta_profile", inputs=["main"], var=["eta_d1", "eta_d2"],
-                     caption="eta_D1 and eta_D2 from the time-mean total pressure tensor."),
-    "fig_4_29": dict(kind="eta_profile", inputs=["main"], var=["eta_gk_biased"],
-                     caption="eta_GK with the thesis's biased estimator (3.28), thesis and line-of-centres stress."),
-    "fig_4_30": dict(kind="eta_profile", inputs=["main"], var=["eta_gk_unbiased", "eta_gk_covariance"],
-                     caption="eta_GK with the thesis's unbiased estimator (3.27) and, beside it, the mean-subtracted "
-                             "covariance (granpost), thesis and line-of-centres stress."),
-    "fig_4_31": dict(kind="eta_profile", inputs=["main"], var=["eta_gk_covariance", "eta_theory"],
-                     caption="Estimate of eta against the dilute theory with the local temperature (4.21)."),
-    "fig_5_1": dict(kind="snapshot", inputs=["run_few"], grid="few", arrows=True,
-                    caption="The few-disc system at one instant; arrows: velocities; dotted lines: the cells."),
-    "fig_5_2": dict(kind="maps", inputs=["few"], var=["mass", "kinetic_energy", "momentum:x", "momentum:y"],
-                    caption="Time-mean fields per cell: (a) mass, (b) energy, (c) x momentum, (d) y momentum."),
-    "fig_5_3": dict(kind="quiver", inputs=["few"], var=["velocity"],
-                    caption="Velocity field per measurement cell."),
-    "fig_5_4": dict(kind="balance_panels", inputs=["few"],
-                    caption="Balances term by term in the central cell: (a) mass, (b) energy, (c) x momentum, "
-                            "(d) y momentum."),
-    "fig_5_5": dict(kind="maps", inputs=["few"], var=["T1", "T2"],
-                    caption="Granular temperature per cell."),
-    "fig_5_6": dict(kind="pressure_components", inputs=["few"],
-                    caption="Time-mean P_col and P_kin per cell, components xx, xy, yx, yy."),
-    "fig_5_7": dict(kind="eos", inputs=["few"],
-                    caption="Scalar pressure per cell: (a) p against n T, (b) p/(nT) against H."),
-    "fig_5_8": dict(kind="eta_profile", inputs=["few"], var=["eta_gk_unbiased", "eta_gk_covariance", "eta_theory"],
-                    caption="eta_GK with the unbiased estimator (3.27), the covariance estimator and the theory."),
-}
+
+def _subplots(*args, figsize=None, constrained_layout=None, layout=None, **kw):
+    """A figure and its axes, without pyplot (no backend is chosen at import or draw)."""
+    fig = Figure(figsize=figsize, constrained_layout=constrained_layout, layout=layout)
+    return fig, fig.subplots(*args, **kw)
+
 
 
 def _save(fig, png: Path, data: xr.Dataset, caption: str) -> None:
@@ -142,7 +40,6 @@ def _save(fig, png: Path, data: xr.Dataset, caption: str) -> None:
     fd, tmp = tempfile.mkstemp(suffix=".png", dir=png.parent)
     os.close(fd)
     fig.savefig(tmp, dpi=110)
-    plt.close(fig)
     os.replace(tmp, png)
     nc = png.with_suffix(".nc")
     data.attrs["caption"] = caption
@@ -192,7 +89,7 @@ def _exact_crossing(spec, _inputs):
         path = lambda s: [V * s / math.sqrt(2) + 0.1, V * s / math.sqrt(2)]  # noqa: E731
     vol = {k: np.array([G.overlap_volume(path(s), R, lo, hi) for s in t]) / (math.pi * R * R)
            for k, (lo, hi) in cells.items()}
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = _subplots(figsize=(6, 4))
     for k, v in vol.items():
         ax.plot(t, v, label=k)
     ax.plot(t, sum(vol.values()), "k:", label="sum")
@@ -213,7 +110,7 @@ def _exact_single(_spec, _inputs):
     g = delta * V * H
     f = np.gradient(delta * I, t)
     f_exact = 2 * delta * V * np.sqrt(np.clip(V * t * (2 * R - V * t), 0, None))
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = _subplots(figsize=(6, 4))
     ax.plot(t, g, label="g_rho = delta v.H (exact H)")
     ax.plot(t, f, "--", label="f_rho = d(delta I)/dt (finite difference)")
     ax.plot(t, f_exact, ":", label="2 delta V sqrt(Vt(2R - Vt))")
@@ -237,7 +134,7 @@ def _exact_two_disc(_spec, _inputs):
         H = np.array([G.surface_normal_integral([V * u, 0.0], R, [0, -5], [R, 5])[0] for u in s])
         g_p.append(coll + delta * V * V * np.trapezoid(H, s) if T > 0 else coll)
     g_p = np.array(g_p)
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = _subplots(figsize=(6, 4))
     ax.plot(-dt, f_p, label="f_p (change of momentum, closed form)")
     ax.plot(-dt, g_p, "--", label="g_p (collision + flux, geometry kernels)")
     ax.set_xlabel("t - t' = -dt")
@@ -256,9 +153,9 @@ def _snapshot(spec, inputs):
     vel = s.velocity[k].values
     sc = run.scene
     cells = spec.get("cells", (19, 19))
-    fig, ax = plt.subplots(figsize=(5, 5))
+    fig, ax = _subplots(figsize=(5, 5))
     for p in pos:
-        ax.add_patch(plt.Circle(p, sc.diameter / 2, fill=False, lw=0.6))
+        ax.add_patch(Circle(p, sc.diameter / 2, fill=False, lw=0.6))
     ax.plot(pos[:, 0], pos[:, 1], "k.", ms=2)
     if spec.get("arrows"):
         ax.quiver(pos[:, 0], pos[:, 1], vel[:, 0], vel[:, 1], color="C3", angles="xy")
@@ -274,7 +171,7 @@ def _snapshot(spec, inputs):
 
 def _com(_spec, inputs):
     ds = _open(inputs, "main")
-    fig, axs = plt.subplots(1, 2, figsize=(9, 3.5), sharey=True)
+    fig, axs = _subplots(1, 2, figsize=(9, 3.5), sharey=True)
     for ax, v, title in ((axs[0], "center_of_mass_point", "(a) point particles (4.5)"),
                          (axs[1], "center_of_mass", "(b) discs with a mass density (4.6)")):
         ax.plot(ds.time, ds[v].sel(component="x"), lw=0.7)
@@ -293,7 +190,7 @@ def _cells_of_interest(ds):
 def _cell_series(spec, inputs):
     ds = _open(inputs, "main")
     where = _cells_of_interest(ds)
-    fig, axs = plt.subplots(1, 2, figsize=(9, 3.5))
+    fig, axs = _subplots(1, 2, figsize=(9, 3.5))
     data = {}
     for ax, (name, tag) in zip(axs, (("central", "(a)"), ("upper", "(b)"))):
         for sfx, label in (("", "discs (volume kernel)"), ("_point", "point particles")):
@@ -309,7 +206,7 @@ def _cell_series(spec, inputs):
 
 def _profile_stats(spec, inputs):
     ds = _open(inputs, "main")
-    fig, axs = plt.subplots(1, 2, figsize=(9, 3.5))
+    fig, axs = _subplots(1, 2, figsize=(9, 3.5))
     data = {}
     for sfx, label in (("", "discs"), ("_point", "points")):
         da = _sel_var(ds, spec["var"] + sfx, spec.get("component"))
@@ -328,7 +225,7 @@ def _profile_stats(spec, inputs):
 def _quiver(spec, inputs):
     ds = _open(inputs, spec["inputs"][0])
     vs = spec["var"]
-    fig, axs = plt.subplots(1, len(vs), figsize=(4.5 * len(vs), 4), squeeze=False)
+    fig, axs = _subplots(1, len(vs), figsize=(4.5 * len(vs), 4), squeeze=False)
     X, Y = np.meshgrid(ds.cell_x, ds.cell_y, indexing="ij")
     data = {}
     for ax, v in zip(axs[0], vs):
@@ -356,7 +253,7 @@ def _balance_terms(spec, inputs):
     comp = spec.get("component")
     terms = [v for v in ds.data_vars if v.startswith(b + "_") and ds[v].dims[0] == "interval"
              and not v.endswith(("_residual", "_residual_euler", "_elastic", "_inelastic")) and v != f"{b}_change"]
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = _subplots(figsize=(8, 4))
     data = {}
     t = ds.interval_start.values
     ch = _sel_var(ds, f"{b}_change", comp).isel(**cell)
@@ -376,7 +273,7 @@ def _balance_error_series(spec, inputs):
     ds = _open(inputs, "main")
     cell = _cells_of_interest(ds)["mid"]
     b = spec["balance"]
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = _subplots(figsize=(8, 4))
     t = ds.interval_start.values
     e = ds[f"{b}_residual_euler"].isel(**cell)
     x = ds[f"{b}_residual"].isel(**cell)
@@ -404,7 +301,7 @@ def _error_dt(spec, inputs):
         ds.close()
     rows.sort()
     dt, eu, ecm, er2, ex = (np.array(c) for c in zip(*rows))
-    fig, ax = plt.subplots(figsize=(5, 4))
+    fig, ax = _subplots(figsize=(5, 4))
     ax.loglog(dt, eu, "o-", label="Er, Euler (thesis)")
     ax.loglog(dt, np.abs(er2), "^-", label="|Er2|, Euler")
     ax.loglog(dt, ecm, "v-", label="ECM, Euler")
@@ -419,7 +316,7 @@ def _error_dt(spec, inputs):
 
 
 def _wall_line(ds):
-    """The linear temperature profile between two thermal walls (the elastic gas's, PHYSICS.md §4)."""
+    """The linear temperature profile between two thermal walls (the elastic gas's, docs/physics.md §4)."""
     import yaml
 
     try:
@@ -434,7 +331,7 @@ def _wall_line(ds):
 
 
 def _temperature_profile(spec, inputs):
-    fig, axs = plt.subplots(1, len(spec["inputs"]), figsize=(4.5 * len(spec["inputs"]), 3.5), squeeze=False)
+    fig, axs = _subplots(1, len(spec["inputs"]), figsize=(4.5 * len(spec["inputs"]), 3.5), squeeze=False)
     data = {}
     for ax, key in zip(axs[0], spec["inputs"]):
         ds = _open(inputs, key)
@@ -453,7 +350,7 @@ def _temperature_profile(spec, inputs):
 
 def _temperature_map(_spec, inputs):
     ds = _open(inputs, "large")
-    fig, ax = plt.subplots(figsize=(5, 4.5))
+    fig, ax = _subplots(figsize=(5, 4.5))
     m = ax.pcolormesh(np.r_[ds.cell_x_bounds[:, 0], ds.cell_x_bounds[-1, 1]],
                       np.r_[ds.cell_y_bounds[:, 0], ds.cell_y_bounds[-1, 1]], ds.T2.values.T)
     fig.colorbar(m, ax=ax, label="T2")
@@ -463,7 +360,7 @@ def _temperature_map(_spec, inputs):
 
 def _pressure_grids(_spec, inputs):
     paths = inputs["grids"] if isinstance(inputs["grids"], (list, tuple)) else [inputs["grids"]]
-    fig, axs = plt.subplots(1, 2, figsize=(9, 3.5), sharey=True)
+    fig, axs = _subplots(1, 2, figsize=(9, 3.5), sharey=True)
     data = {}
     for p in paths:
         ds = xr.open_dataset(p)
@@ -485,7 +382,7 @@ def _pressure_grids(_spec, inputs):
 
 def _pressure_components(spec, inputs):
     ds = _open(inputs, spec["inputs"][0])
-    fig, axs = plt.subplots(2, 2, figsize=(9, 7))
+    fig, axs = _subplots(2, 2, figsize=(9, 7))
     data = {}
     for ax, (a, b) in zip(axs.ravel(), (("x", "x"), ("x", "y"), ("y", "x"), ("y", "y"))):
         for v, label in (("pressure_kinetic_flow", "kinetic"), ("pressure_collisional_thesis", "collisional, thesis"),
@@ -504,7 +401,7 @@ def _eos(spec, inputs):
     Ac = float(np.prod(ds.attrs["cell_size"]))
     n = ds.number_time_mean / Ac
     nT = n * ds.T2
-    fig, axs = plt.subplots(1, 2, figsize=(9, 3.8))
+    fig, axs = _subplots(1, 2, figsize=(9, 3.8))
     data = {"nT2": nT, "eos_reference": ds.eos_reference}
     for name, label in (("thesis", "thesis"), ("ik", "line of centres (granpost)")):
         p = ds[f"p_{name}"].mean("interval")
@@ -526,7 +423,7 @@ def _eos(spec, inputs):
 
 def _eta_profile(spec, inputs):
     ds = _open(inputs, spec["inputs"][0])
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = _subplots(figsize=(7, 4))
     data = {}
     for v in spec["var"]:
         names = [v] if v in ds else [f"{v}_{d}" for d in ("thesis", "ik") if f"{v}_{d}" in ds]
@@ -542,7 +439,7 @@ def _eta_profile(spec, inputs):
 def _maps(spec, inputs):
     ds = _open(inputs, spec["inputs"][0])
     vs = spec["var"]
-    fig, axs = plt.subplots(1, len(vs), figsize=(3.6 * len(vs), 3.4), squeeze=False)
+    fig, axs = _subplots(1, len(vs), figsize=(3.6 * len(vs), 3.4), squeeze=False)
     data = {}
     for ax, v in zip(axs[0], vs):
         da = _sel_var(ds, v)
@@ -560,7 +457,7 @@ def _maps(spec, inputs):
 def _balance_panels(spec, inputs):
     ds = _open(inputs, spec["inputs"][0])
     cell = _cells_of_interest(ds)["mid"]
-    fig, axs = plt.subplots(2, 2, figsize=(10, 7))
+    fig, axs = _subplots(2, 2, figsize=(10, 7))
     data = {}
     t = ds.interval_start.values
     for ax, (b, comp, tag) in zip(axs.ravel(), (("mass", None, "(a) mass"), ("energy", None, "(b) energy"),

@@ -1,0 +1,247 @@
+"""Event prediction: delayed states, pair contact times, wall and shell crossing times."""
+
+from __future__ import annotations
+
+import math
+
+
+from .._numba import jit_inline
+from .codes import EV_NONE, EV_PAIR, EV_SHELL, EV_WALL, INF, WALL_PERIODIC
+
+# --------------------------------------------------------------------------
+@jit_inline
+def _min_image(dx, length, periodic):
+    # positions stay within a shell of the box, so |dx| < 1.5 L and one shift suffices
+    if periodic:
+        if dx > 0.5 * length:
+            dx -= length
+        elif dx < -0.5 * length:
+            dx += length
+    return dx
+
+
+@jit_inline
+def _advance(pos, vel, tp, i, t, g, d):
+    """Move particle ``i`` to time ``t`` (parabola along the last axis)."""
+    dt = t - tp[i]
+    if dt != 0.0:
+        for k in range(d):
+            pos[i, k] += vel[i, k] * dt
+        if g != 0.0:
+            pos[i, d - 1] -= 0.5 * g * dt * dt
+            vel[i, d - 1] -= g * dt
+        tp[i] = t
+
+
+@jit_inline
+def _cell_index(cpos, i, box, ncell, clen):
+    d = len(box)
+    idx = 0
+    stride = 1
+    for k in range(d):
+        c = int(math.floor(cpos[i, k] / clen[k]))
+        if c < 0:
+            c = 0
+        elif c >= ncell[k]:
+            c = ncell[k] - 1
+        idx += c * stride
+        stride *= ncell[k]
+    return idx
+
+
+@jit_inline
+def _nbr_remove(nbr, nnbr, j, i):
+    """Remove ``i`` from the list of ``j`` (order does not matter)."""
+    n = nnbr[j]
+    for k in range(n):
+        if nbr[j, k] == i:
+            nbr[j, k] = nbr[j, n - 1]
+            nnbr[j] = n - 1
+            return
+
+
+# --------------------------------------------------------------------------
+# event prediction
+# --------------------------------------------------------------------------
+@jit_inline
+def _state_at(pos, vel, tp, i, t, g, d):
+    """Position and velocity of particle i at time t, as 3-tuples (zero beyond d)."""
+    dt = t - tp[i]
+    x0 = pos[i, 0] + vel[i, 0] * dt
+    x1 = pos[i, 1] + vel[i, 1] * dt
+    v0 = vel[i, 0]
+    v1 = vel[i, 1]
+    x2 = 0.0
+    v2 = 0.0
+    if d == 3:
+        x2 = pos[i, 2] + vel[i, 2] * dt
+        v2 = vel[i, 2]
+    if g != 0.0:
+        if d == 3:
+            x2 -= 0.5 * g * dt * dt
+            v2 -= g * dt
+        else:
+            x1 -= 0.5 * g * dt * dt
+            v1 -= g * dt
+    return (x0, x1, x2), (v0, v1, v2)
+
+
+@jit_inline
+def _pair_time(xi, vi, ri, pos, vel, tp, rad, box, periodic, j, t, g, horizon):
+    """Absolute time of the next contact of a particle at ``xi``, ``vi`` (its state
+    at t, radius ``ri``) with particle j, or inf; also inf when the contact cannot
+    come before ``horizon``.
+
+    Under gravity both states are taken at t, so the relative motion is a straight
+    line (gravity acts on both alike).
+    """
+    d = len(box)
+    xj, vj = _state_at(pos, vel, tp, j, t, g, d)
+    b = 0.0
+    dr2 = 0.0
+    for k in range(d):
+        dx = _min_image(xj[k] - xi[k], box[k], periodic[k])
+        b += dx * (vj[k] - vi[k])
+        dr2 += dx * dx
+    sig = ri + rad[j]
+    c = dr2 - sig * sig
+    if c <= 0.0:
+        # in contact (or overlapping by round-off): collide now if approaching
+        return t if b < 0.0 else INF
+    # the contact time c / (-b + sqrt(b^2 - dv2 c)) is at least c / (-2b) when b < 0.
+    # One test drops receding pairs (b >= 0: the right side is <= 0 < c) and those
+    # whose contact cannot come before the horizon, without a square root or
+    # division, and with one branch instead of two (receding is a coin toss, and
+    # mispredicted). The margin 1e-10 covers the rounding of both sides, so no
+    # event changes; b = 0 with an infinite horizon gives nan (false) and falls
+    # through to disc < 0.
+    if c > -2.0 * b * (horizon - t) * (1.0 + 1e-10):
+        return INF
+    dv2 = 0.0  # only for the few pairs left
+    for k in range(d):
+        dv2 += (vj[k] - vi[k]) * (vj[k] - vi[k])
+    disc = b * b - dv2 * c
+    if disc <= 0.0:
+        return INF
+    return t + c / (-b + math.sqrt(disc))
+
+
+@jit_inline
+def _wall_time(pos, vel, tp, rad, box, wkind, i, g):
+    """Earliest wall contact of particle i: (absolute time, face)."""
+    d = len(box)
+    best = INF
+    face = -1
+    for k in range(d):
+        if wkind[2 * k] == WALL_PERIODIC:
+            continue
+        x = pos[i, k]
+        v = vel[i, k]
+        lo = rad[i]
+        hi = box[k] - rad[i]
+        if k == d - 1 and g != 0.0:
+            # floor: x + v s - g s^2/2 = lo, the later (positive) root
+            c = x - lo
+            if c < 0.0:
+                c = 0.0
+            sq = math.sqrt(v * v + 2.0 * g * c)
+            if v >= 0.0:
+                s = (v + sq) / g
+            else:
+                s = 2.0 * c / (sq - v)
+            if s < best:
+                best = s
+                face = 2 * k
+            # ceiling: reached only if the apex is above it
+            if v > 0.0:
+                c2 = hi - x
+                if c2 <= 0.0:
+                    s2 = 0.0
+                    if s2 < best:
+                        best = s2
+                        face = 2 * k + 1
+                else:
+                    disc = v * v - 2.0 * g * c2
+                    if disc >= 0.0:
+                        s2 = 2.0 * c2 / (v + math.sqrt(disc))
+                        if s2 < best:
+                            best = s2
+                            face = 2 * k + 1
+        else:
+            if v < 0.0:
+                s = (lo - x) / v
+                if s < 0.0:
+                    s = 0.0
+                if s < best:
+                    best = s
+                    face = 2 * k
+            elif v > 0.0:
+                s = (hi - x) / v
+                if s < 0.0:
+                    s = 0.0
+                if s < best:
+                    best = s
+                    face = 2 * k + 1
+    return tp[i] + best, face
+
+
+@jit_inline
+def _shell_time(pos, vel, tp, cpos, i, shell, g, d):
+    """Time by which particle i may leave its shell (exact without gravity)."""
+    b = 0.0
+    v2 = 0.0
+    c = 0.0
+    for k in range(d):
+        dx = pos[i, k] - cpos[i, k]
+        b += dx * vel[i, k]
+        v2 += vel[i, k] * vel[i, k]
+        c += dx * dx
+    if g == 0.0:
+        if v2 == 0.0:
+            return INF
+        c -= shell * shell
+        if c >= 0.0:
+            return tp[i]
+        disc = b * b - v2 * c
+        if b <= 0.0:
+            s = (-b + math.sqrt(disc)) / v2
+        else:
+            s = -c / (b + math.sqrt(disc))
+        return tp[i] + s
+    # |dx + v s - g s^2/2 e| <= |dx| + |v| s + g s^2/2: conservative bound
+    room = shell - math.sqrt(c)
+    if room <= 0.0:
+        return tp[i]
+    vn = math.sqrt(v2)
+    return tp[i] + 2.0 * room / (vn + math.sqrt(v2 + 2.0 * g * room))
+
+
+@jit_inline
+def predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind,
+            ev_time, ev_type, ev_partner, ev_pcount, shell, g):
+    """Schedule particle i's earliest event (prediction made at time t)."""
+    best, face = _wall_time(pos, vel, tp, rad, box, wkind, i, g)
+    typ = EV_WALL if face >= 0 else EV_NONE
+    partner = face
+    pcount = 0
+    ts = _shell_time(pos, vel, tp, cpos, i, shell, g, len(box))
+    if ts < best:
+        best = ts
+        typ = EV_SHELL
+        partner = -1
+    xi, vi = _state_at(pos, vel, tp, i, t, g, len(box))
+    ri = rad[i]
+    for k in range(nnbr[i]):
+        j = nbr[i, k]
+        tc = _pair_time(xi, vi, ri, pos, vel, tp, rad, box, periodic, j, t, g, best)
+        if tc < best:
+            best = tc
+            typ = EV_PAIR
+            partner = j
+            pcount = counter[j]
+    if best < t:
+        best = t
+    ev_time[i] = best
+    ev_type[i] = typ
+    ev_partner[i] = partner
+    ev_pcount[i] = pcount

@@ -1,0 +1,152 @@
+"""The thesis's figures as data: one :data:`SPECS` entry per figure, with its caption.
+
+This module imports no plotting library: the workflow reads the figure names and
+captions from here (the report's captions are written from :data:`SPECS` by
+:func:`write_captions`), and :mod:`granpost.figures.draw` draws them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["SPECS", "caption_text", "write_captions", "figure_number"]
+
+#: inputs: "main" = thermal-walls-300 on the thesis grid; "elastic", "equal", "q010";
+#: "large" = thermal-walls-4800; "few" = few-discs-12; "grids" = main on 3..18 cells;
+#: "dt" = main coarse-grained every k-th snapshot; "run_main"/"run_few" = run files
+SPECS: dict[str, dict] = {
+    "fig_2_4": dict(kind="exact_crossing", inputs=[], split=2,
+                    caption="Portion of a disc while it passes from one cell to another (split between two cells only)."),
+    "fig_2_6": dict(kind="exact_crossing", inputs=[], split=4,
+                    caption="Portion of a disc while it passes from one cell to another (split among four cells)."),
+    "fig_2_9": dict(kind="exact_single", inputs=[],
+                    caption="Change of the density as a disc passes between cells without collisions: "
+                            "f_rho = d(delta I)/dt and g_rho = delta v.H coincide (R = V = delta = 1)."),
+    "fig_2_11": dict(kind="exact_two_disc", inputs=[],
+                     caption="Evolution of the momentum in a cell through a collision of discs in different cells "
+                             "(R = V = delta = 1, alpha = 0.7): f_p = g_p for every interval length."),
+    "fig_4_1": dict(kind="snapshot", inputs=["run_main"], grid="main",
+                    caption="A 2D system of 300 discs in a semi-periodic box; dotted lines: the measurement cells; "
+                            "circles: the discs' outlines, dots: their centres."),
+    "fig_4_2": dict(kind="com", inputs=["main"],
+                    caption="Centre of mass at different times, point particles (4.5) against discs with a mass "
+                            "density (4.6): the point one jumps when a disc crosses the periodic wall."),
+    "fig_4_3": dict(kind="cell_series", inputs=["main"], var="mass",
+                    caption="Mass in a cell over time, (a) a cell at mid height y = Ly/2, (b) a cell near the top wall."),
+    "fig_4_4": dict(kind="profile_stats", inputs=["main"], var="mass",
+                    caption="Statistics of the mass per cell: (a) time mean, (b) standard deviation; bars span the "
+                            "minimum and maximum over the cells at one height."),
+    "fig_4_5": dict(kind="cell_series", inputs=["main"], var="momentum", component="x",
+                    caption="x momentum in a cell over time: (a) central cell, (b) upper cell."),
+    "fig_4_6": dict(kind="profile_stats", inputs=["main"], var="momentum", component="x",
+                    caption="Statistics of the x momentum per cell: (a) time mean, (b) standard deviation."),
+    "fig_4_7": dict(kind="cell_series", inputs=["main"], var="momentum", component="y",
+                    caption="y momentum in a cell over time: (a) central cell, (b) upper cell."),
+    "fig_4_8": dict(kind="profile_stats", inputs=["main"], var="momentum", component="y",
+                    caption="Statistics of the y momentum per cell: (a) time mean, (b) standard deviation."),
+    "fig_4_9": dict(kind="quiver", inputs=["main"], var=["momentum", "velocity"],
+                    caption="Time-mean fields per cell: (a) momentum, (b) velocity."),
+    "fig_4_10": dict(kind="cell_series", inputs=["main"], var="kinetic_energy",
+                     caption="Kinetic energy in a cell over time: (a) central cell, (b) upper cell."),
+    "fig_4_11": dict(kind="profile_stats", inputs=["main"], var="kinetic_energy",
+                     caption="Statistics of the energy per cell: (a) time mean, (b) standard deviation."),
+    "fig_4_12": dict(kind="balance_error_series", inputs=["main"], balance="mass",
+                     caption="Error of the mass balance at different times in a cell at mid height: Euler "
+                             "estimator (the thesis's) and the exact free-flight estimator (round-off)."),
+    "fig_4_13": dict(kind="error_dt", inputs=["dt"], balance="mass",
+                     caption="Errors of the mass balance against the interval dt, averaged over every cell: Er, "
+                             "|Er2| and ECM of the Euler estimator (the thesis's; its list of figures calls this "
+                             "one 'mass balance term by term', its text describes Er ~ dt) and Er of the exact one."),
+    "fig_4_14": dict(kind="balance_terms", inputs=["main"], balance="momentum", component="x", row="mid",
+                     caption="x-momentum balance term by term, cell at mid height."),
+    "fig_4_15": dict(kind="balance_terms", inputs=["main"], balance="momentum", component="y", row="mid",
+                     caption="y-momentum balance term by term, cell at mid height."),
+    "fig_4_16": dict(kind="balance_terms", inputs=["main"], balance="momentum", component="y", row="bottom",
+                     caption="y-momentum balance term by term, cell next to the bottom thermal wall."),
+    "fig_4_17": dict(kind="error_dt", inputs=["dt"], balance="momentum",
+                     caption="Error of the momentum balance, averaged over every cell, against the interval dt: "
+                             "Euler (the thesis's, ~dt) and exact (round-off)."),
+    "fig_4_18": dict(kind="balance_terms", inputs=["main"], balance="energy", row="mid",
+                     caption="Terms of the energy balance in a cell at mid height."),
+    "fig_4_19": dict(kind="balance_terms", inputs=["main"], balance="energy", row="bottom",
+                     caption="Terms of the energy balance in a cell next to the bottom wall."),
+    "fig_4_20": dict(kind="error_dt", inputs=["dt"], balance="energy",
+                     caption="Error of the energy balance against dt, averaged over every cell."),
+    "fig_4_21": dict(kind="temperature_profile", inputs=["elastic", "equal_elastic"],
+                     caption="Granular temperature for two systems with elastic collisions, q = 0; bottom and top "
+                             "walls at T1 and T2; dotted: the linear profile between the wall temperatures."),
+    "fig_4_22": dict(kind="temperature_map", inputs=["large"],
+                     caption="Time-mean temperature T2 per cell, 80 x 80 diameters, 4800 discs, q = 0."),
+    "fig_4_23": dict(kind="temperature_profile", inputs=["main", "q010"],
+                     caption="Temperature T2 per cell in systems of the same size with different inelasticities."),
+    "fig_4_24": dict(kind="quiver", inputs=["main"], var=["T2", "heat_flux_total"],
+                     caption="Heat flux: (a) local temperature, for reference; (b) the heat flux per cell (kinetic "
+                             "about the mean flow + line-of-centres collisional; the thesis drew the kinetic part 3.15 only)."),
+    "fig_4_25": dict(kind="pressure_grids", inputs=["grids"],
+                     caption="Time-mean P_xx per cell for different cell sizes (3 x 3 to 18 x 18) in one simulation, "
+                             "kinetic + collisional with the thesis's definition (3.13) and with the line-of-centres "
+                             "stress (granpost)."),
+    "fig_4_26": dict(kind="pressure_components", inputs=["main"],
+                     caption="Time-mean P_kin and P_col per cell, components xx, xy, yx, yy; P_col with the thesis's "
+                             "definition and with the line-of-centres stress (granpost)."),
+    "fig_4_27": dict(kind="eos", inputs=["main"],
+                     caption="Numerical pressure against theory: (a) scalar pressure against n T2, (b) p/(n T2) against "
+                             "Henderson's H(phi). The thesis's collisional pressure misses it; the line-of-centres "
+                             "stress (granpost) recovers it."),
+    "fig_4_28": dict(kind="eta_profile", inputs=["main"], var=["eta_d1", "eta_d2"],
+                     caption="eta_D1 and eta_D2 from the time-mean total pressure tensor."),
+    "fig_4_29": dict(kind="eta_profile", inputs=["main"], var=["eta_gk_biased"],
+                     caption="eta_GK with the thesis's biased estimator (3.28), thesis and line-of-centres stress."),
+    "fig_4_30": dict(kind="eta_profile", inputs=["main"], var=["eta_gk_unbiased", "eta_gk_covariance"],
+                     caption="eta_GK with the thesis's unbiased estimator (3.27) and, beside it, the mean-subtracted "
+                             "covariance (granpost), thesis and line-of-centres stress."),
+    "fig_4_31": dict(kind="eta_profile", inputs=["main"], var=["eta_gk_covariance", "eta_theory"],
+                     caption="Estimate of eta against the dilute theory with the local temperature (4.21)."),
+    "fig_5_1": dict(kind="snapshot", inputs=["run_few"], grid="few", arrows=True,
+                    caption="The few-disc system at one instant; arrows: velocities; dotted lines: the cells."),
+    "fig_5_2": dict(kind="maps", inputs=["few"], var=["mass", "kinetic_energy", "momentum:x", "momentum:y"],
+                    caption="Time-mean fields per cell: (a) mass, (b) energy, (c) x momentum, (d) y momentum."),
+    "fig_5_3": dict(kind="quiver", inputs=["few"], var=["velocity"],
+                    caption="Velocity field per measurement cell."),
+    "fig_5_4": dict(kind="balance_panels", inputs=["few"],
+                    caption="Balances term by term in the central cell: (a) mass, (b) energy, (c) x momentum, "
+                            "(d) y momentum."),
+    "fig_5_5": dict(kind="maps", inputs=["few"], var=["T1", "T2"],
+                    caption="Granular temperature per cell."),
+    "fig_5_6": dict(kind="pressure_components", inputs=["few"],
+                    caption="Time-mean P_col and P_kin per cell, components xx, xy, yx, yy."),
+    "fig_5_7": dict(kind="eos", inputs=["few"],
+                    caption="Scalar pressure per cell: (a) p against n T, (b) p/(nT) against H."),
+    "fig_5_8": dict(kind="eta_profile", inputs=["few"], var=["eta_gk_unbiased", "eta_gk_covariance", "eta_theory"],
+                    caption="eta_GK with the unbiased estimator (3.27), the covariance estimator and the theory."),
+}
+
+
+def figure_number(name: str) -> str:
+    """``"fig_4_27"`` -> ``"4.27"``."""
+    return ".".join(name.split("_")[1:])
+
+
+def caption_text(name: str) -> str:
+    """The report caption of figure ``name`` (reStructuredText)."""
+    return f"Figure {figure_number(name)} of the thesis. {SPECS[name]['caption']}\n"
+
+
+def write_captions(directory: str | Path) -> dict[str, Path]:
+    """Write each figure's caption to ``directory/NAME.rst`` (only where it changed).
+
+    Returns
+    -------
+    dict
+        Figure name -> caption file.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    out = {}
+    for name in SPECS:
+        path = directory / f"{name}.rst"
+        text = caption_text(name)
+        if not path.exists() or path.read_text() != text:
+            path.write_text(text)
+        out[name] = path
+    return out
