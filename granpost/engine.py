@@ -203,14 +203,52 @@ class Engine:
     def rebuild(self) -> None:
         """Synchronise all particles to the current time, rebuild lists, predict all."""
         t = self.time
-        ok = ed.rebuild_all(
-            t, self.pos, self.vel, self.tp, self.rad, self.cpos, self.counter, self.nbr,
-            self.nnbr, self._box, self._periodic, self.wkind, self.ncell, self.clen,
-            self.cfirst, self.cnext, self.cprev, self.cof, self.ev_time, self.ev_type,
-            self.ev_partner, self.ev_pcount, self.queue, self.shell,
-            self.scene.gravity)
+        ok = ed.rebuild_all(t, self._box, self._periodic, self._state(), self._cells(), self._events(),
+                            self.wkind, self.shell, self.scene.gravity)
         if not ok:
             self._overflow()
+
+    # the kernels' argument tuples (granpost._kernels.ed.run_events)
+    def _state(self):
+        return (self.tnow, self.pos, self.vel, self.tp, self.rad, self.mass, self.last, self.counter)
+
+    def _cells(self):
+        return (self.cpos, self.nbr, self.nnbr, self.ncell, self.clen, self.cfirst, self.cnext, self.cprev,
+                self.cof)
+
+    def _events(self):
+        return (self.ev_time, self.ev_type, self.ev_partner, self.ev_pcount, self.queue)
+
+    # what the run driver (granpost.generate) sets and reads
+    def set_time(self, t: float) -> None:
+        """Set the engine's clock (the time of the last event) to ``t`` (no event may lie before it)."""
+        self.tnow[0] = float(t)
+
+    def reset_counters(self) -> None:
+        """Zero the event counters, the collisional virial and the wall impulses (after equilibration)."""
+        self.stats[:] = 0
+        self.virial[:] = 0.0
+        self.wall_impulse[:] = 0.0
+
+    @property
+    def n_events(self) -> int:
+        """Events processed since the counters were last reset."""
+        return int(self.stats[ed.S_EVENTS])
+
+    @property
+    def n_rebuilds(self) -> int:
+        """Neighbour-list rebuilds since the counters were last reset."""
+        return int(self.stats[ed.S_SHELL])
+
+    @property
+    def n_tc_elastic(self) -> int:
+        """Collisions made elastic by the TC model since the counters were last reset."""
+        return int(self.stats[ed.S_TC])
+
+    @property
+    def n_logged(self) -> int:
+        """Events waiting in the log buffer."""
+        return int(self.log_count[0])
 
     def _overflow(self):
         raise EngineError(
@@ -220,17 +258,12 @@ class Engine:
 
     def advance(self, t_stop: float, max_events: int, log_on: bool) -> int:
         """Process events up to ``t_stop``; returns the kernel status (``ed.ST_*``)."""
-        st = ed.run_events(
-            float(t_stop), int(max_events), self.tnow, self.pos, self.vel, self.tp,
-            self.rad, self.mass, self.last, self.cpos, self.counter, self.nbr, self.nnbr,
-            self._box, self._periodic, self.wkind, self.wtemp, self.walpha, self.wdiffuse,
-            self.ncell, self.clen, self.cfirst, self.cnext, self.cprev, self.cof,
-            self.ev_time, self.ev_type, self.ev_partner, self.ev_pcount, self.queue,
-            self.rng, self.fpar, self.stats, self.virial, self.wall_impulse, self.work,
-            bool(log_on), self.log_count, self.log["time"], self.log["i"], self.log["j"],
-            self.log["position_i"], self.log["position_j"], self.log["velocity_i_before"],
-            self.log["velocity_i_after"], self.log["velocity_j_before"],
-            self.log["velocity_j_after"])
+        L = self.log
+        log = (self.log_count, L["time"], L["i"], L["j"], L["position_i"], L["position_j"],
+               L["velocity_i_before"], L["velocity_i_after"], L["velocity_j_before"], L["velocity_j_after"])
+        st = ed.run_events(float(t_stop), int(max_events), bool(log_on), self._box, self._periodic, self._state(),
+                           self._cells(), self._events(), (self.wkind, self.wtemp, self.walpha, self.wdiffuse),
+                           (self.rng, self.fpar, self.stats, self.virial, self.wall_impulse, self.work), log)
         if st == ed.ST_NBR_OVERFLOW:
             self._overflow()
         if st == ed.ST_REACHED:

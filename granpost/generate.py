@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ._kernels import ed
 from .engine import EVENT_CHUNK, Engine
 from .initial import initial_state
 from .io import RunFileError, RunWriter, atomic_save_npz
@@ -90,9 +89,9 @@ class _Progress:
             return
         self.last = now
         if self.ev0 is None:
-            self.ev0 = int(eng.stats[ed.S_EVENTS])
+            self.ev0 = eng.n_events
         self.bar.n = round(eng.time - self.t0, 9)
-        rate = (int(eng.stats[ed.S_EVENTS]) - self.ev0) / max(now - self.wall0, 1e-9)
+        rate = (eng.n_events - self.ev0) / max(now - self.wall0, 1e-9)
         self.bar.set_postfix_str(f"{rate:.3g} events/s", refresh=False)
         self.bar.refresh()
 
@@ -162,12 +161,10 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
                 eng.run_until(sc.equilibrate, log_on=False, progress=bar)
             finally:
                 bar.close()
-        eng.tnow[0] = sc.equilibrate
+        eng.set_time(sc.equilibrate)
         eng.rebuild()
         # the summary and the log cover the recorded window only
-        eng.stats[:] = 0
-        eng.virial[:] = 0.0
-        eng.wall_impulse[:] = 0.0
+        eng.reset_counters()
         writer = RunWriter(out, sc)
         p, v = eng.state_at(sc.equilibrate)
         writer.add_snapshot(sc.equilibrate, p, v, 0)
@@ -193,9 +190,9 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
             e0 = _time.perf_counter()
             eng.run_until(t_k, log_on=log_on, progress=bar, on_log=hand_over)
             engine_time += _time.perf_counter() - e0
-            eng.tnow[0] = t_k
+            eng.set_time(t_k)
             p, v = eng.state_at(t_k)
-            writer.add_snapshot(t_k, p, v, writer.events_received + int(eng.log_count[0]))
+            writer.add_snapshot(t_k, p, v, writer.events_received + eng.n_logged)
             ke_sum += 0.5 * sc.mass * float((v * v).sum())
             if k % ck_stride == 0 or k == n_snap - 1:
                 writer.write_partial(eng.log_view())
@@ -222,8 +219,8 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
     summary = Summary(
         scene=sc.name, path=str(out), n_collisions=eng.n_collisions,
         n_wall_events=eng.n_wall_events, n_events_logged=writer.n_events,
-        n_snapshots=writer.n_frames, n_rebuilds=int(eng.stats[ed.S_SHELL]),
-        n_tc_elastic=int(eng.stats[ed.S_TC]), wall_time=wall_time, engine_time=engine_time,
+        n_snapshots=writer.n_frames, n_rebuilds=eng.n_rebuilds,
+        n_tc_elastic=eng.n_tc_elastic, wall_time=wall_time, engine_time=engine_time,
         collisions_per_second=eng.n_collisions / recording if recording > 0 else math.nan,
         temperature=temperature, pressure_virial=pressure,
         compressibility=pressure / p_kin if p_kin > 0 else math.nan,

@@ -45,3 +45,15 @@ def periodic_scene(d, n, phi, *, end=10.0, dt=1.0, seed=1, log=True, **extra):
 @pytest.fixture
 def make_periodic():
     return periodic_scene
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    """100 discs between thermal walls, 2 time units after 5 of equilibration: (path, summary)."""
+    import granpost
+
+    out = tmp_path_factory.mktemp("run") / "tw.h5md"
+    summary = granpost.simulate("thermal-walls-300", out, progress=False,
+                                updates={"time.equilibrate": 5.0, "time.end": 7.0,
+                                         "particles.count": 100})
+    return out, summary

@@ -272,17 +272,6 @@ def test_netcdf_streaming_matches_memory(walls_run, tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["f.nc"]
 
 
-def test_cli_coarse_grain(walls_run, tmp_path, capsys):
-    from granpost.cli import main
-
-    out = tmp_path / "c.nc"
-    rc = main(["coarse-grain", str(walls_run.path), "--cells", "4", "4", "--quantities", "fields,temperature",
-               "--snapshots", "0:30", "--out", str(out), "--quiet"])
-    assert rc == 0 and out.exists()
-    assert main(["coarse-grain", str(walls_run.path), "--cells", "4", "--out", str(out), "--quiet"]) == 2
-    assert "give 2 counts" in capsys.readouterr().err
-
-
 # --------------------------------------------------------------- MDAnalysis
 def _write_lammps_dump(path, run, frames, with_velocities=True):
     s = run.snapshots

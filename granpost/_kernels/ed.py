@@ -132,18 +132,31 @@ def _log(lc, ltime, li, lj, lri, lrj, lvib, lvia, lvjb, lvja, t, i, j, pos, vel,
 # the event loop
 # --------------------------------------------------------------------------
 @jit_kernel
-def run_events(t_stop, max_events, tnow, pos, vel, tp, rad, mass, last, cpos, counter,
-               nbr, nnbr, box, periodic, wkind, wtemp, walpha, wdiffuse, ncell, clen,
-               cfirst, cnext, cprev, cof, ev_time, ev_type, ev_partner, ev_pcount,
-               queue, rng, fpar, stats, virial, wall_impulse, work, log_on, lc, ltime, li,
-               lj, lri, lrj, lvib, lvia, lvjb, lvja):
+def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, walls, run, log):
     """Process events in time order up to ``t_stop`` (exclusive of later events).
 
-    ``fpar = [alpha, tc, g, shell]``; ``tnow`` is a length-1 array holding the
-    time of the last processed event; ``work`` is (3, 3) scratch space (the loop
-    allocates nothing: it is compiled without numba's reference counting).
+    The arrays come in tuples (built by :class:`granpost.engine.Engine`):
+
+    * ``state = (tnow, pos, vel, tp, rad, mass, last, counter)``: ``tnow`` is a length-1
+      array holding the time of the last processed event;
+    * ``cells = (cpos, nbr, nnbr, ncell, clen, cfirst, cnext, cprev, cof)``: neighbour lists
+      and the cell grid of the shell centres;
+    * ``events = (ev_time, ev_type, ev_partner, ev_pcount, queue)``: each particle's next
+      event and the calendar;
+    * ``walls = (wkind, wtemp, walpha, wdiffuse)``: per face;
+    * ``run = (rng, fpar, stats, virial, wall_impulse, work)``: ``fpar = [alpha, tc, g, shell]``,
+      ``work`` (3, 3) scratch space (the loop allocates nothing: it is compiled without
+      numba's reference counting);
+    * ``log = (lc, ltime, li, lj, lri, lrj, lvib, lvia, lvjb, lvja)``: the event-log buffer.
+
     Returns a status code ``ST_*``.
     """
+    tnow, pos, vel, tp, rad, mass, last, counter = state
+    cpos, nbr, nnbr, ncell, clen, cfirst, cnext, cprev, cof = cells
+    ev_time, ev_type, ev_partner, ev_pcount, queue = events
+    wkind, wtemp, walpha, wdiffuse = walls
+    rng, fpar, stats, virial, wall_impulse, work = run
+    lc, ltime, li, lj, lri, lrj, lvib, lvia, lvjb, lvja = log
     alpha = fpar[0]
     tc = fpar[1]
     g = fpar[2]

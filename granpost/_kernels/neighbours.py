@@ -143,13 +143,15 @@ def _rebuild_one(i, pos, rad, cpos, box, periodic, ncell, clen, cfirst, cnext, c
 
 
 @jit_kernel
-def rebuild_all(t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind,
-                ncell, clen, cfirst, cnext, cprev, cof, ev_time, ev_type, ev_partner,
-                ev_pcount, queue, shell, g):
+def rebuild_all(t, box, periodic, state, cells, events, wkind, shell, g):
     """Synchronise every particle to time t, rebuild all lists, predict all events.
 
+    ``state``, ``cells``, ``events``: the tuples of :func:`granpost._kernels.ed.run_events`.
     Returns False when a neighbour list overflows.
     """
+    _tnow, pos, vel, tp, rad, _mass, _last, counter = state
+    cpos, nbr, nnbr, ncell, clen, cfirst, cnext, cprev, cof = cells
+    ev_time, ev_type, ev_partner, ev_pcount, queue = events
     n = pos.shape[0]
     d = len(box)
     for i in range(n):
