@@ -7,9 +7,10 @@
 2. Cost versus error over the snapshot interval dt (every k-th snapshot): run time and the
    mean absolute momentum-balance residual (thesis 4.7, Er) of each estimator.
 3. Threads on a shared machine: the fields and exact balance of the same run in a fresh
-   process, with the machine idle and with a second process spinning on one core, under
-   OpenMP's spinning wait (``OMP_WAIT_POLICY=ACTIVE``), granpost's default (``PASSIVE``:
-   idle threads sleep) and one thread.
+   process, with the machine idle and with a second process spinning on one core: every
+   kernel parallel with OpenMP's spinning wait (``OMP_WAIT_POLICY=ACTIVE``) and with
+   sleeping workers (``PASSIVE``), granpost's default (sleeping workers, and the serial
+   build below ``PARALLEL_MIN_ITEMS`` items, granpost/_numba.py) and one thread.
 4. Peak memory of ``coarse_grain_to_netcdf`` for 10^5 discs (phi = 0.3, periodic) with 11 and
    21 snapshots: bounded by the chunk, independent of the run's length (tracemalloc peak of
    the numpy/Python allocations).
@@ -58,15 +59,17 @@ print(best)
 
 def thread_rows(run_path):
     """Fields + exact balance in a fresh process per setting, idle and with one core loaded."""
-    settings = [("OpenMP spinning (ACTIVE)", {"OMP_WAIT_POLICY": "ACTIVE"}),
-                ("granpost default (PASSIVE)", {}),
+    settings = [("spinning workers, all parallel", {"OMP_WAIT_POLICY": "ACTIVE", "GRANPOST_PARALLEL_MIN_ITEMS": "1"}),
+                ("sleeping workers, all parallel", {"GRANPOST_PARALLEL_MIN_ITEMS": "1"}),
+                ("granpost default", {}),
                 ("one thread", {"NUMBA_NUM_THREADS": "1"})]
     rows = []
     for load in (False, True):
         busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if load else None
         try:
             for name, env in settings:
-                e = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "NUMBA_NUM_THREADS")}
+                e = {k: v for k, v in os.environ.items()
+                     if k not in ("OMP_WAIT_POLICY", "NUMBA_NUM_THREADS", "GRANPOST_PARALLEL_MIN_ITEMS")}
                 e.update(env)
                 out = subprocess.run([sys.executable, "-c", _TIMED, str(run_path)], env=e, check=True,
                                      capture_output=True, text=True)
@@ -77,13 +80,13 @@ def thread_rows(run_path):
                 busy.wait()
     print("\nthreads: fields + exact balance, best of 3, a fresh process per row; 'loaded': a second "
           "process spins on one core")
-    head = f"{'setting':<28} {'idle s':>8} {'loaded s':>9} {'loaded/idle':>12}"
+    head = f"{'setting':<32} {'idle s':>8} {'loaded s':>9} {'loaded/idle':>12}"
     print(head)
     print("-" * len(head))
     for name, _ in settings:
         t_idle = next(r["t_s"] for r in rows if r["setting"] == name and not r["loaded"])
         t_load = next(r["t_s"] for r in rows if r["setting"] == name and r["loaded"])
-        print(f"{name:<28} {t_idle:8.2f} {t_load:9.2f} {t_load / t_idle:12.2f}")
+        print(f"{name:<32} {t_idle:8.2f} {t_load:9.2f} {t_load / t_idle:12.2f}")
     return rows
 
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import types
 
 # read by the OpenMP runtime when numba first loads it: must precede the first parallel call
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
@@ -73,16 +74,41 @@ def jit_kernel(func):
     return jit(func, **NRT_FREE)
 
 
-def jit_parallel(func):
-    """Compile a kernel whose outer loop is a ``numba.prange`` over blocks.
+#: below this many items (particles, segments) a parallel kernel runs its serial build:
+#: waking the worker threads costs more than the work (300 discs on a 19 x 19 grid:
+#: serial 0.22 s, two threads 0.22 s idle / 0.26 s with sleeping workers / 0.43 s on a
+#: loaded machine with spinning ones; benchmarks/coarse_grain.py)
+PARALLEL_MIN_ITEMS = int(os.environ.get("GRANPOST_PARALLEL_MIN_ITEMS", "5000"))
 
-    numba's on-disk cache is keyed by the function's qualified name and signature, not
-    by its flags, so a serial build (``GRANPOST_NUMBA_PARALLEL=0``) gets a name of its
-    own: otherwise a cached parallel build would be loaded in its place.
+
+class ParallelKernel:
+    """A ``prange`` kernel compiled twice, parallel and serial; a call picks one by size.
+
+    ``kernel(n, *args)`` runs the serial build when ``n < PARALLEL_MIN_ITEMS`` (or when
+    ``GRANPOST_NUMBA_PARALLEL=0``), the parallel one otherwise.  numba's on-disk cache is
+    keyed by the function's qualified name and signature, not by its flags, so the serial
+    build is compiled from a copy of the function under a name of its own: otherwise a
+    cached parallel build would be loaded in its place.
     """
-    if not PARALLEL:
-        func.__qualname__ = func.__qualname__ + "__serial"
-    return jit(func, parallel=PARALLEL)
+
+    def __init__(self, func):
+        copy = types.FunctionType(func.__code__, func.__globals__, func.__name__, func.__defaults__,
+                                  func.__closure__)
+        copy.__qualname__ = func.__qualname__ + "__serial"
+        copy.__module__ = func.__module__
+        self.serial = jit(copy, parallel=False)
+        self.parallel = jit(func, parallel=True) if PARALLEL else self.serial
+        self.__doc__ = func.__doc__
+        self.__name__ = func.__name__
+
+    def __call__(self, n_items: int, *args):
+        kernel = self.parallel if n_items >= PARALLEL_MIN_ITEMS else self.serial
+        return kernel(*args)
+
+
+def jit_parallel(func) -> ParallelKernel:
+    """Compile a kernel whose outer loop is a ``numba.prange`` over blocks (see :class:`ParallelKernel`)."""
+    return ParallelKernel(func)
 
 
 def set_threads(n: int | None) -> int:

@@ -185,7 +185,7 @@ class Engine:
         return out
 
     def recycle_log(self, buf: dict[str, np.ndarray]) -> None:
-        """Give back a buffer from :meth:`take_log` once it is written (any thread).
+        """Give back a buffer ``buf`` from :meth:`take_log` once it is written (any thread).
 
         Reusing buffers spares a fresh allocation, and its page faults, per buffer.
         """
@@ -194,7 +194,7 @@ class Engine:
             self._log_pool.append(full)
 
     def preload_log(self, buf: dict[str, np.ndarray]) -> None:
-        """Put already logged events (a resumed run's partial chunk) in the buffer."""
+        """Put already logged events ``buf`` (a resumed run's partial chunk) in the buffer."""
         n = len(buf["time"])
         for k, v in self.log.items():
             v[:n] = buf[k]
@@ -257,7 +257,10 @@ class Engine:
             "(lower particles.count) or reduce engine.shell")
 
     def advance(self, t_stop: float, max_events: int, log_on: bool) -> int:
-        """Process events up to ``t_stop``; returns the kernel status (``ed.ST_*``)."""
+        """Process events up to ``t_stop``, at most ``max_events``, logging them if ``log_on``.
+
+        Returns the kernel status (``ed.ST_*``).
+        """
         L = self.log
         log = (self.log_count, L["time"], L["i"], L["j"], L["position_i"], L["position_j"],
                L["velocity_i_before"], L["velocity_i_after"], L["velocity_j_before"], L["velocity_j_after"])
@@ -272,11 +275,26 @@ class Engine:
 
     def run_until(self, t_stop: float, *, log_on: bool, on_log=None, progress=None,
                   batch: int | None = None) -> None:
-        """Advance to ``t_stop`` with the runaway guard; ``on_log(dict)`` receives full buffers.
+        """Advance to ``t_stop`` with the runaway guard.
 
-        Raises :class:`CollapseError` when more than
-        ``collapse.max_events_per_particle_per_time`` events per particle and unit
-        time are processed.
+        Parameters
+        ----------
+        t_stop : float
+            Time to reach.
+        log_on : bool
+            Whether events are logged.
+        on_log : callable, optional
+            ``on_log(dict)`` receives each full log buffer.
+        progress : callable, optional
+            ``progress(engine)`` after each batch.
+        batch : int, optional
+            Events per kernel call (default ``max(10^5, 200 N)``).
+
+        Raises
+        ------
+        CollapseError
+            When more than ``collapse.max_events_per_particle_per_time`` events per
+            particle and unit time are processed.
         """
         max_rate = self.scene.max_event_rate
         if batch is None:
@@ -324,5 +342,6 @@ class Engine:
         return cls(scene, ck["pos"], ck["vel"], t=t, log_capacity=log_capacity, state=ck)
 
     def kinetic_energy(self) -> float:
+        """The total kinetic energy now."""
         _, v = self.state_at(self.time)
         return 0.5 * float((self.mass[:, None] * v * v).sum())

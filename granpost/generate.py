@@ -19,7 +19,22 @@ __all__ = ["simulate", "Summary", "checkpoint_path"]
 
 @dataclass
 class Summary:
-    """What a run did (over the recorded window, after the equilibration)."""
+    """What a run did (over the recorded window, after the equilibration).
+
+    Attributes
+    ----------
+    scene, path : str
+        The scene's name and the run file.
+    n_collisions, n_wall_events, n_events_logged, n_snapshots, n_rebuilds, n_tc_elastic : int
+        Counts over the recorded window.
+    wall_time, engine_time : float
+        Seconds in all and in the event loop.
+    collisions_per_second : float
+    temperature, pressure_virial, compressibility, packing_fraction : float
+        The run's mean kinetic temperature, virial pressure, ``p/(nT)`` and ``φ``.
+    resumed : bool
+        Whether the run continued from a checkpoint.
+    """
 
     scene: str
     path: str
@@ -42,6 +57,7 @@ class Summary:
     resumed: bool
 
     def as_dict(self) -> dict:
+        """The summary as a plain dict."""
         return asdict(self)
 
     def __str__(self) -> str:
@@ -64,6 +80,7 @@ class Summary:
 
 
 def checkpoint_path(out: str | Path) -> Path:
+    """The checkpoint file of the run file ``out`` (``OUT.ckpt``)."""
     out = Path(out)
     return out.with_name(out.name + ".ckpt")
 

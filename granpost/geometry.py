@@ -97,7 +97,20 @@ def _box(lo, hi, dim: int, names=("lo", "hi")) -> tuple[np.ndarray, np.ndarray]:
 
 # ------------------------------------------------------------- scalar kernels
 def particle_volume(radius: float, dimension: int) -> float:
-    """Area (2D) or volume (3D) of a particle of the given radius."""
+    """Area (2D) or volume (3D) of a particle of the given radius.
+
+    Parameters
+    ----------
+    radius : float
+        Positive radius.
+    dimension : int
+        2 or 3.
+
+    Returns
+    -------
+    float
+        ``π R²`` or ``4/3 π R³``.
+    """
     r = _radius(radius)
     if dimension == 2:
         return math.pi * r * r
@@ -107,7 +120,26 @@ def particle_volume(radius: float, dimension: int) -> float:
 
 
 def cell_integrals(center, radius, lo, hi) -> tuple[float, np.ndarray, np.ndarray]:
-    """``(I, H, K)`` of one particle against the box ``[lo, hi]`` in one pass."""
+    """``(I, H, K)`` of one particle against the box ``[lo, hi]`` in one pass (docs/geometry.md).
+
+    Parameters
+    ----------
+    center : array_like, shape (d,)
+        Particle centre (d = 2 or 3).
+    radius : float
+        Particle radius, positive.
+    lo, hi : array_like, shape (d,)
+        Corners of the box (cell), ``lo < hi`` on every axis.
+
+    Returns
+    -------
+    volume : float
+        ``I_c``, the part of the particle inside the box (thesis 2.4, 6.6).
+    normal : numpy.ndarray, shape (d,)
+        ``H_c``, the outward normal over its surface inside the box (2.11, 2.13).
+    moment : numpy.ndarray, shape (d,)
+        ``K_c``, the first moment of the part inside (3.8, 3.9).
+    """
     c = _vector(center, "center")
     r = _radius(radius)
     lo, hi = _box(lo, hi, c.shape[0])
@@ -118,17 +150,61 @@ def cell_integrals(center, radius, lo, hi) -> tuple[float, np.ndarray, np.ndarra
 
 
 def overlap_volume(center, radius, lo, hi) -> float:
-    """Area (2D) or volume (3D) of the disc/sphere inside the box ``[lo, hi]``."""
+    """Area (2D) or volume (3D) of the disc/sphere inside the box ``[lo, hi]`` (``I_c``, thesis 2.4, 6.6).
+
+    Parameters
+    ----------
+    center : array_like, shape (d,)
+        Particle centre (d = 2 or 3).
+    radius : float
+        Particle radius, positive.
+    lo, hi : array_like, shape (d,)
+        Corners of the box (cell), ``lo < hi`` on every axis.
+
+    Returns
+    -------
+    float
+    """
     return cell_integrals(center, radius, lo, hi)[0]
 
 
 def surface_normal_integral(center, radius, lo, hi) -> np.ndarray:
-    """``H``: the outward normal integrated over the particle's surface inside the box."""
+    """``H_c``: the outward normal integrated over the particle's surface inside the box (2.11).
+
+    ``H_c = ∇_center I_c``, so the overlap changes at the rate ``v · H_c``.
+
+    Parameters
+    ----------
+    center : array_like, shape (d,)
+        Particle centre (d = 2 or 3).
+    radius : float
+        Particle radius, positive.
+    lo, hi : array_like, shape (d,)
+        Corners of the box (cell), ``lo < hi`` on every axis.
+
+    Returns
+    -------
+    numpy.ndarray, shape (d,)
+    """
     return cell_integrals(center, radius, lo, hi)[1]
 
 
 def first_moment(center, radius, lo, hi) -> np.ndarray:
-    """``K = ∫_box (r - center) Θ(R - |r - center|) dr``."""
+    """``K_c = ∫_box (r - center) Θ(R - |r - center|) dr``, the first moment of the part inside (3.8).
+
+    Parameters
+    ----------
+    center : array_like, shape (d,)
+        Particle centre (d = 2 or 3).
+    radius : float
+        Particle radius, positive.
+    lo, hi : array_like, shape (d,)
+        Corners of the box (cell), ``lo < hi`` on every axis.
+
+    Returns
+    -------
+    numpy.ndarray, shape (d,)
+    """
     return cell_integrals(center, radius, lo, hi)[2]
 
 
@@ -136,6 +212,18 @@ def segment_fraction(a, b, lo, hi) -> float:
     """Fraction of the segment ``a → b`` inside the closed box ``[lo, hi]``.
 
     A segment of zero length counts as fully inside (1.0) or outside (0.0).
+
+    Parameters
+    ----------
+    a, b : array_like, shape (d,)
+        The segment's ends.
+    lo, hi : array_like, shape (d,)
+        Corners of the box.
+
+    Returns
+    -------
+    float
+        In ``[0, 1]``.
     """
     a = _vector(a, "a")
     b = _vector(b, "b", a.shape[0])
@@ -195,6 +283,15 @@ class Grid:
     On a ``periodic`` axis the grid must cover one period of the box: a particle
     across the boundary contributes to the cells on both sides.  On the other axes
     the parts of a particle outside ``[lo, hi]`` are not counted.
+
+    Parameters
+    ----------
+    lo, hi : tuple of float
+        Corners of the gridded region (``lo < hi``).
+    shape : tuple of int
+        Cells per axis (2 or 3 axes).
+    periodic : tuple of bool
+        Periodic axes.
     """
 
     lo: tuple[float, ...]
@@ -242,25 +339,37 @@ class Grid:
         return float(np.prod(self.spacing))
 
     def edges(self, axis: int) -> np.ndarray:
+        """Cell edges along ``axis``, shape ``(shape[axis] + 1,)``."""
         return np.linspace(self.lo[axis], self.hi[axis], self.shape[axis] + 1)
 
     def centres(self, axis: int) -> np.ndarray:
+        """Cell centres along ``axis``, shape ``(shape[axis],)``."""
         e = self.edges(axis)
         return 0.5 * (e[1:] + e[:-1])
 
     def unravel(self, flat) -> tuple[np.ndarray, ...]:
+        """Per-axis cell indices of the ``flat`` cell numbers."""
         return np.unravel_index(np.asarray(flat), self.shape)
 
     def cell_box(self, flat: int) -> tuple[np.ndarray, np.ndarray]:
+        """Corners ``(lo, hi)`` of the cell with flat number ``flat``."""
         idx = np.array([int(i) for i in self.unravel(int(flat))])
         lo = np.asarray(self.lo) + idx * self.spacing
         return lo, lo + self.spacing
 
     def cell_index(self, positions) -> np.ndarray:
-        """Per-axis index of the cell holding each point, shape ``(n, d)``.
+        """Per-axis index of the cell holding each point.
 
         Periodic axes wrap (a point at ``hi`` is in the first cell); on the other axes a
         point outside the grid is given the nearest cell.
+
+        Parameters
+        ----------
+        positions : array_like, shape (n, d)
+
+        Returns
+        -------
+        numpy.ndarray of int64, shape (n, d)
         """
         pos = np.asarray(positions, dtype=np.float64)
         idx = np.floor((pos - np.asarray(self.lo)) / self.spacing).astype(np.int64)
@@ -270,7 +379,16 @@ class Grid:
         return idx
 
     def cell_of(self, positions) -> np.ndarray:
-        """Flat index of the cell holding each point (see :meth:`cell_index`), shape ``(n,)``."""
+        """Flat index of the cell holding each point (see :meth:`cell_index`).
+
+        Parameters
+        ----------
+        positions : array_like, shape (n, d)
+
+        Returns
+        -------
+        numpy.ndarray of int64, shape (n,)
+        """
         return np.ravel_multi_index(tuple(self.cell_index(positions).T), self.shape)
 
     def _arrays(self):
@@ -286,9 +404,17 @@ class Grid:
 class CellOverlaps:
     """Sparse (particle, cell) pairs with their exact cell integrals.
 
-    ``volume[k] = I``, ``normal[k] = H`` (shape ``(n, d)``), ``moment[k] = K`` for
-    particle ``particle[k]`` and flat cell index ``cell[k]``.  Rows are grouped by
-    particle, in increasing particle order.
+    Rows are grouped by particle, in increasing particle order.
+
+    Attributes
+    ----------
+    grid : Grid
+    particle, cell : numpy.ndarray of int64, shape (m,)
+        The particle and flat cell index of each row.
+    volume : numpy.ndarray, shape (m,)
+        ``I_c``.
+    normal, moment : numpy.ndarray, shape (m, d) or (m, 0)
+        ``H_c`` and ``K_c`` (no columns when not asked for).
     """
 
     grid: Grid
@@ -302,7 +428,20 @@ class CellOverlaps:
         return int(self.cell.shape[0])
 
     def cell_sum(self, weights=None, what: str = "volume") -> np.ndarray:
-        """``Σ_i w_i X_{c,i}`` on the grid; ``X`` is ``volume``, ``normal`` or ``moment``."""
+        """``Σ_i w_i X_{c,i}`` on the grid.
+
+        Parameters
+        ----------
+        weights : array_like, shape (n_particles,), optional
+            Per-particle weights ``w_i`` (default 1).
+        what : {"volume", "normal", "moment"}
+            The integral ``X`` summed.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape ``grid.shape`` (volume) or ``grid.shape + (d,)``.
+        """
         x = getattr(self, what)
         w = np.ones(len(self)) if weights is None else np.asarray(weights, dtype=np.float64)[self.particle]
         n = self.grid.n_cells
@@ -315,7 +454,14 @@ class CellOverlaps:
 
 @dataclass
 class SegmentFractions:
-    """Sparse (segment, cell) pairs: ``fraction[k]`` of segment ``segment[k]`` lies in ``cell[k]``."""
+    """Sparse (segment, cell) pairs: ``fraction[k]`` of segment ``segment[k]`` lies in ``cell[k]``.
+
+    Attributes
+    ----------
+    grid : Grid
+    segment, cell : numpy.ndarray of int64, shape (m,)
+    fraction : numpy.ndarray, shape (m,)
+    """
 
     grid: Grid
     segment: np.ndarray
@@ -369,12 +515,29 @@ def _columns(what, d: int) -> int:
 def grid_overlaps(centers, radii, grid: Grid, what=("volume", "normal", "moment")) -> CellOverlaps:
     """Every (particle, cell) pair where the particle touches the cell, with I, H, K.
 
-    ``centers``: ``(n, d)``; ``radii``: a number or ``(n,)``.  Positions on a
-    periodic axis may lie anywhere (they are wrapped).  Pairs that only touch
-    (zero overlap) are left out; one cut within round-off of tangency may come
-    with a volume of order 1e-16 V, of either sign.  ``what`` names the integrals wanted
-    (``"volume"``, ``"normal"``, ``"moment"``); the others are not computed and
-    come back as arrays with no columns.
+    Pairs that only touch (zero overlap) are left out; one cut within round-off of
+    tangency may come with a volume of order 1e-16 V, of either sign.
+
+    Parameters
+    ----------
+    centers : array_like, shape (n, d)
+        Particle centres; on a periodic axis they may lie anywhere (they are wrapped).
+    radii : float or array_like, shape (n,)
+        Positive radii, narrower than every periodic axis.
+    grid : Grid
+    what : str or sequence of str
+        The integrals wanted, ``"volume"``, ``"normal"``, ``"moment"``; the others are
+        not computed and come back as arrays with no columns.
+
+    Returns
+    -------
+    CellOverlaps
+        Rows grouped by particle, in increasing particle order.
+
+    Raises
+    ------
+    ValueError
+        Naming the argument with a bad shape, a non-finite entry or a bad radius.
     """
     pos, rad = _particles(centers, radii, grid)
     return _overlaps(pos, rad, grid, 0, _columns(what, grid.dimension))
@@ -389,7 +552,20 @@ def _grid_overlaps(pos: np.ndarray, rad: np.ndarray, grid: Grid, what) -> CellOv
 def iter_grid_overlaps(
     centers, radii, grid: Grid, chunk: int = 65536, what=("volume", "normal", "moment")
 ) -> Iterator[CellOverlaps]:
-    """:func:`grid_overlaps` in chunks of ``chunk`` particles (global particle indices)."""
+    """:func:`grid_overlaps` in chunks of ``chunk`` particles (bounded memory).
+
+    Parameters
+    ----------
+    centers, radii, grid, what
+        As :func:`grid_overlaps`.
+    chunk : int
+        Particles per chunk.
+
+    Yields
+    ------
+    CellOverlaps
+        One per chunk, with global particle indices.
+    """
     pos, rad = _particles(centers, radii, grid)
     if chunk < 1:
         raise ValueError(f"chunk: must be at least 1, got {chunk}")
@@ -411,7 +587,7 @@ def _overlaps(pos, rad, grid: Grid, first: int, nq: int) -> CellOverlaps:
     n = pos.shape[0]
     counts = np.empty(n, np.int64)
     if n:
-        _k.count_cells(pos, rad, lo, h, shape, per, counts)
+        _k.count_cells(n, pos, rad, lo, h, shape, per, counts)
     offsets = _offsets(counts)
     total = int(offsets[-1])
     cell = np.empty(total, np.int64)
@@ -420,7 +596,7 @@ def _overlaps(pos, rad, grid: Grid, first: int, nq: int) -> CellOverlaps:
         # cells per axis: at most floor(2R/h) + 2, plus one at each end where the
         # kernel widens the span against rounding (_span)
         max_span = int(np.max(np.floor(2 * rad.max() / h))) + 4
-        _k.fill_cells(pos, rad, lo, h, shape, per, offsets, max_span, cell, val)
+        _k.fill_cells(n, pos, rad, lo, h, shape, per, offsets, max_span, cell, val)
     particle = np.repeat(np.arange(first, first + n, dtype=np.int64), counts)
     # a cell touched within round-off of tangency; H alone may be nonzero there
     # (a slice 1e-16 inside the surface is 1e-8 wide) and must stay for Σ H = 0
@@ -437,9 +613,20 @@ def _overlaps(pos, rad, grid: Grid, first: int, nq: int) -> CellOverlaps:
 def grid_segments(starts, vectors, grid: Grid) -> SegmentFractions:
     """Fraction of each segment ``starts[k] → starts[k] + vectors[k]`` in each cell it crosses.
 
-    Give the vector as the minimum image on periodic axes; the walk wraps there.
     Pieces outside a non-periodic grid are dropped (their fractions are missing
     from the sum).  A zero-length segment gets fraction 1 in the cell holding it.
+
+    Parameters
+    ----------
+    starts : array_like, shape (n, d)
+        Segment starts.
+    vectors : array_like, shape (n, d)
+        Segment vectors, the minimum image on periodic axes (the walk wraps there).
+    grid : Grid
+
+    Returns
+    -------
+    SegmentFractions
     """
     a = np.ascontiguousarray(np.asarray(starts, dtype=np.float64))
     r = np.ascontiguousarray(np.asarray(vectors, dtype=np.float64))
@@ -455,12 +642,12 @@ def grid_segments(starts, vectors, grid: Grid) -> SegmentFractions:
     n = a.shape[0]
     counts = np.empty(n, np.int64)
     if n:
-        _k.count_segment_cells(a, r, lo, h, shape, per, counts)
+        _k.count_segment_cells(n, a, r, lo, h, shape, per, counts)
     offsets = _offsets(counts)
     cell = np.empty(int(offsets[-1]), np.int64)
     frac = np.empty(int(offsets[-1]))
     if n:
-        _k.fill_segment_cells(a, r, lo, h, shape, per, offsets, cell, frac)
+        _k.fill_segment_cells(n, a, r, lo, h, shape, per, offsets, cell, frac)
     seg = np.repeat(np.arange(n, dtype=np.int64), counts)
     keep = cell >= 0
     return SegmentFractions(grid, seg[keep], cell[keep], frac[keep])

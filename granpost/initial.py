@@ -40,7 +40,7 @@ def _min_distance(a, periodic, cells):
 
 
 def lattice_positions(scene: Scene, rng: np.random.Generator) -> np.ndarray:
-    """Place ``scene.count`` particles on the roomiest centred (2D) / fcc (3D) lattice.
+    """Place the ``scene``'s ``count`` particles on the roomiest centred (2D) / fcc (3D) lattice (``rng`` shuffles it).
 
     Unit-cell counts per axis are searched for the largest nearest-neighbour
     distance; surplus sites are left empty at random. Raises :class:`SceneError`
@@ -95,7 +95,7 @@ def lattice_positions(scene: Scene, rng: np.random.Generator) -> np.ndarray:
 
 
 def random_positions(scene: Scene, rng: np.random.Generator, max_tries: int = 2000) -> np.ndarray:
-    """Random sequential insertion (dilute systems); raises if it cannot finish."""
+    """Random sequential insertion from ``rng`` (dilute ``scene``), at most ``max_tries`` per particle."""
     d, n, box, per = scene.dimension, scene.count, np.array(scene.box), scene.periodic
     R, sigma = scene.radius, scene.diameter
     lo = np.array([0.0 if p else R for p in per])
@@ -140,7 +140,7 @@ def random_positions(scene: Scene, rng: np.random.Generator, max_tries: int = 20
 
 
 def thermal_velocities(scene: Scene, rng: np.random.Generator) -> np.ndarray:
-    """Maxwellian velocities at ``initial.temperature`` with zero total momentum.
+    """Maxwellian velocities from ``rng`` at the ``scene``'s ``initial.temperature``, zero total momentum.
 
     Rescaled so that sum m v^2 / (d N) equals the temperature exactly.
     """
@@ -179,7 +179,7 @@ def check_explicit(scene: Scene, pos: np.ndarray) -> None:
 
 
 def initial_state(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
-    """Positions and velocities at t = 0 for the scene's ``initial`` block."""
+    """Positions and velocities at t = 0 for the ``scene``'s ``initial`` block."""
     rng = np.random.default_rng(scene.initial["seed"])
     kind = scene.initial["kind"]
     if kind == "explicit":

@@ -97,6 +97,15 @@ class RunWriter:
 
     All HDF5 calls go through one worker thread, so the event loop (numba,
     GIL released) keeps running while chunks are compressed and written.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The run file.
+    scene : Scene
+        The scene being run.
+    resume_counts : (int, int), optional
+        Snapshots and events of a checkpoint to continue from (``--resume``).
     """
 
     def __init__(self, path: str | Path, scene: Scene, *, resume_counts: tuple[int, int] | None = None):
@@ -242,7 +251,9 @@ class RunWriter:
 
     # -- appending (queued to the worker thread)
     def add_snapshot(self, t: float, pos: np.ndarray, vel: np.ndarray, n_events: int, buffer: int = 64):
-        """Queue a snapshot; ``n_events`` is the number of events logged before it.
+        """Queue a snapshot (``t``, ``pos``, ``vel``); ``n_events`` is the number of events logged before it.
+
+        Snapshots are written ``buffer`` at a time.
 
         That count ties the log to the snapshots exactly: the events between
         snapshots ``k`` and ``k + 1`` are ``snapshot_events[k]:snapshot_events[k+1]``
@@ -286,7 +297,7 @@ class RunWriter:
         se[k0:k0 + nt] = counts
 
     def add_events(self, buf: dict[str, np.ndarray], recycle=None):
-        """Queue a filled event buffer; ``recycle(buf)`` is called once it is written.
+        """Queue a filled event buffer ``buf``; ``recycle`` (``recycle(buf)``) is called once it is written.
 
         Buffers hold one chunk (the engine's log capacity) and follow each other,
         so each lands on whole, aligned chunks: no copy, no staging. Events of the
@@ -304,7 +315,7 @@ class RunWriter:
         self._submit_events(e0, buf, recycle)
 
     def write_partial(self, buf: dict[str, np.ndarray]):
-        """Write the engine's partly filled buffer (at a checkpoint or the end of a run).
+        """Write the engine's partly filled buffer ``buf`` (at a checkpoint or the end of a run).
 
         Only the events logged since the last call are written. The events stay in
         the engine's buffer, which goes on filling and is handed to
@@ -359,7 +370,7 @@ class RunWriter:
         self._pool.submit(self.f.flush).result()
 
     def finish(self, summary: dict):
-        """Mark the run complete and store its summary."""
+        """Mark the run complete and store its ``summary``."""
         self.sync()
         self._pool.shutdown()
         self.f.close()
@@ -370,6 +381,7 @@ class RunWriter:
             g.attrs["complete"] = True
 
     def close(self):
+        """Finish pending writes and close the file (the run stays incomplete unless :meth:`finish` ran)."""
         try:
             self.sync()
         finally:
@@ -414,7 +426,7 @@ def _lazy(path, name, dims, trim=None, attrs=None, length=None):
 
 
 class Run:
-    """A run file opened for reading (see :func:`open_run`)."""
+    """A run file at ``path`` opened for reading (see :func:`open_run`)."""
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
@@ -526,7 +538,17 @@ class Run:
 
 
 def open_run(path: str | Path) -> Run:
-    """Open a run file written by :func:`granpost.simulate`."""
+    """Open the run file at ``path`` (written by :func:`granpost.simulate`).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+
+    Returns
+    -------
+    Run
+        Snapshots (``run.snapshots``), events (``run.events``), the scene and the summary.
+    """
     return Run(path)
 
 

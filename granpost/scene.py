@@ -141,7 +141,41 @@ class Wall:
 
 @dataclass(frozen=True)
 class Scene:
-    """A validated scene. Build it with :meth:`from_dict` or :meth:`from_yaml`."""
+    """A validated scene. Build it with :meth:`from_dict` or :meth:`from_yaml` (docs/scenes.md).
+
+    Attributes
+    ----------
+    name : str
+    dimension : int
+        2 or 3.
+    box : tuple of float
+        Box lengths; the box is ``[0, box]``.
+    periodic : tuple of bool
+        Periodic axes (the others have walls).
+    count : int
+        Number of particles.
+    diameter, mass : float
+        Of every particle.
+    restitution : float
+        Pair restitution ``α``.
+    walls : dict
+        Face name -> wall (kind, temperature, restitution, tangential rule).
+    gravity : float
+        Acceleration along ``-z`` (the last axis).
+    initial : dict
+        The initial state (kind, temperature, seed).
+    equilibrate, end, snapshot_every, checkpoint_every : float
+        Times of the run.
+    log_events : bool
+        Whether the event log is written.
+    tc, max_event_rate : float
+        The TC collapse model's ``t_c`` and the runaway guard.
+    shell : float or None
+        The neighbour-list shell (None: chosen by the engine).
+    description : str
+    raw : dict
+        The mapping it was built from.
+    """
 
     name: str
     dimension: int
@@ -202,10 +236,11 @@ class Scene:
         return copy.deepcopy(self.raw)
 
     def to_yaml(self) -> str:
+        """The scene as YAML (what the run file stores)."""
         return yaml.safe_dump(self.to_dict(), sort_keys=False)
 
     def with_updates(self, updates: dict[str, Any]) -> Scene:
-        """A new scene with dotted-path updates applied, e.g. ``{"time.end": 200}``."""
+        """A new scene with the dotted-path ``updates`` applied, e.g. ``{"time.end": 200}``."""
         d = self.to_dict()
         for key, value in updates.items():
             _set_dotted(d, key, value)
@@ -460,7 +495,7 @@ def embedded_scenes() -> dict[str, Path]:
 
 
 def load_scene(name_or_path: str | Path | Scene | dict) -> Scene:
-    """A scene from an embedded name, a YAML path, a mapping or a Scene."""
+    """A scene from ``name_or_path``: an embedded name, a YAML path, a mapping or a Scene."""
     if isinstance(name_or_path, Scene):
         return name_or_path
     if isinstance(name_or_path, dict):

@@ -35,7 +35,7 @@ __all__ = ["CoarseGrain", "coarse_grain", "coarse_grain_to_netcdf", "make_grid"]
 
 
 def make_grid(src: Source, cells) -> Grid:
-    """The grid of ``cells`` covering the source's box, validated once."""
+    """The grid of ``cells`` covering the box of ``src`` (a :class:`Source`), validated once."""
     d = src.dimension
     try:
         raw = list(cells)
@@ -185,7 +185,8 @@ class CoarseGrain:
         return final_dataset(self.plan, self.source, self.grid, self._sums, frames, kt)
 
     def iter_chunks(self, frames: Sequence[int], chunk: int, progress: bool = False) -> Iterator[xr.Dataset]:
-        """Datasets of ``chunk`` consecutive snapshots of ``frames`` and the intervals they close.
+        """Datasets of ``chunk`` consecutive snapshots of ``frames`` and the intervals they close
+        (a bar if ``progress``).
 
         After the last one, :meth:`_conclude` gives the time means and attributes.
         """
@@ -264,8 +265,21 @@ class CoarseGrain:
                   progress: bool = True, threads: int | None = None) -> Path:
         """Coarse-grain and write ``out`` in time chunks of ``chunk`` snapshots (bounded memory).
 
-        Parameters as :meth:`run`; the file is written under a temporary name and renamed
-        when complete, so an interrupted call leaves no partial netCDF behind.
+        The file is written under a temporary name and renamed when complete, so an
+        interrupted call leaves no partial netCDF behind.
+
+        Parameters
+        ----------
+        out : str or pathlib.Path
+            The netCDF file.
+        start, stop, step, frames, progress, threads
+            As :meth:`run`.
+        chunk : int
+            Snapshots held in memory at a time.
+
+        Returns
+        -------
+        pathlib.Path
         """
         sel = self._frames(start, stop, step, frames)
         chunks = self.iter_chunks(sel, chunk=max(int(chunk), 2), progress=progress)

@@ -12,7 +12,23 @@ __all__ = ["SPECS", "caption_text", "draw", "write_captions"]
 
 
 def draw(name, inputs, png, **overrides):
-    """Draw figure ``name`` (see :func:`granpost.figures.draw.draw`)."""
+    """Draw figure ``name`` from ``inputs`` into ``png`` (see :func:`granpost.figures.draw.draw`).
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`SPECS`, e.g. ``"fig_4_27"``.
+    inputs : dict
+        The spec's input keys -> coarse-grained files (or lists of files).
+    png : str or pathlib.Path
+        The PNG to write; the data behind it goes beside it as ``.nc``.
+    **overrides
+        Spec entries to replace.
+
+    Returns
+    -------
+    pathlib.Path
+    """
     from .draw import draw as _draw
 
     return _draw(name, inputs, png, **overrides)

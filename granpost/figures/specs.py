@@ -123,7 +123,7 @@ SPECS: dict[str, dict] = {
 
 
 def figure_number(name: str) -> str:
-    """``"fig_4_27"`` -> ``"4.27"``."""
+    """The thesis's number of the figure ``name``: ``"fig_4_27"`` -> ``"4.27"``."""
     return ".".join(name.split("_")[1:])
 
 
@@ -133,7 +133,7 @@ def caption_text(name: str) -> str:
 
 
 def write_captions(directory: str | Path) -> dict[str, Path]:
-    """Write each figure's caption to ``directory/NAME.rst`` (only where it changed).
+    """Write each figure's caption to ``directory``/NAME.rst (only where it changed).
 
     Returns
     -------
