@@ -52,7 +52,7 @@ def test_public_api_is_documented():
     assert not problems, "\n".join(f"{k}: {v}" for k, v in sorted(problems.items()))
 
 
-@pytest.mark.parametrize("path", ["granpost/coarse/fields.py", "granpost/coarse/analysis.py", "granpost/geometry.py"])
+@pytest.mark.parametrize("path", ["granpost/coarse/fields.py", "granpost/coarse/analysis.py", "granpost/geometry/grid.py"])
 def test_no_reference_to_documents_outside_the_repository(path):
     from pathlib import Path
 

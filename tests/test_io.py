@@ -1,4 +1,4 @@
-"""Run files (granpost/io.py): contents, the reader, MDAnalysis."""
+"""Run files (granpost/io/): contents, the reader, MDAnalysis."""
 
 import numpy as np
 import pytest

@@ -144,7 +144,7 @@ def _exact_two_disc(_spec, _inputs):
 
 
 def _snapshot(spec, inputs):
-    from .io import open_run
+    from ..io import open_run
 
     run = open_run(inputs[spec["inputs"][0]])
     s = run.snapshots

@@ -1,0 +1,72 @@
+"""What the run file's writer and reader share: names, chunking, attributes, opening."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ..scene import FACES
+
+
+EVENT_FIELDS = ("time", "i", "j", "position_i", "position_j", "velocity_i_before",
+                "velocity_i_after", "velocity_j_before", "velocity_j_after")
+_VECTOR_FIELDS = EVENT_FIELDS[3:]
+_EVENT_CHUNK = 1 << 14  # events per log buffer and per chunk of the vectors (see below)
+_COMPRESSION = dict(compression="lzf", shuffle=True)
+#: event positions and velocities are stored without a filter: lzf + shuffle
+#: shrinks them by only 3-7 % and writes them at about 130 MB/s, slower than the
+#: engine logs them (benchmarks/generator.py); time, i and j still compress
+#: (1.5x and 4x) at little cost. A vector dataset of the log is thus 5 % larger.
+_EVENT_COMPRESSION = {name: ({} if name in _VECTOR_FIELDS else _COMPRESSION)
+                      for name in EVENT_FIELDS}
+#: the compressed fields use small chunks: a checkpoint writes the events logged
+#: since the last one, and HDF5 rewrites (decompresses, recompresses) the partial
+#: chunk they end in. Unfiltered chunks are written in place. A log buffer of
+#: 2^14 events (2-3 MB) stays in cache while the writer takes it and the engine
+#: reuses it: the log cost 4-7 % with it and 12-26 % with 2^16 (2D, phi = 0.6).
+_EVENT_CHUNKS = {name: (_EVENT_CHUNK if name in _VECTOR_FIELDS else 1 << 13)
+                 for name in EVENT_FIELDS}
+UNITS_NOTE = ("reduced units: length = particle diameter, mass = particle mass, energy = "
+              "k_B T_ref; 'Angstrom'/'ps' unit labels are placeholders so that MDAnalysis "
+              "reads the numbers unchanged")
+
+_EVENT_ATTRS = {
+    "time": ("time of the event", "1"),
+    "i": ("index of the first particle", "1"),
+    "j": ("index of the second particle; a wall -(face+1), faces "
+          + ", ".join(f"{f}={-(n + 1)}" for n, f in enumerate(FACES)), "1"),
+    "position_i": ("position of particle i at contact (wrapped into the box)", "diameter"),
+    "position_j": ("position of particle j at contact (wrapped; NaN for walls)", "diameter"),
+    "velocity_i_before": ("velocity of particle i before the event", "diameter/time"),
+    "velocity_i_after": ("velocity of particle i after the event", "diameter/time"),
+    "velocity_j_before": ("velocity of particle j before the event (NaN for walls)",
+                          "diameter/time"),
+    "velocity_j_after": ("velocity of particle j after the event (NaN for walls)",
+                         "diameter/time"),
+}
+
+
+class RunFileError(ValueError):
+    """A run file that is missing, malformed, or does not match its checkpoint."""
+
+
+def h5open(path) -> h5py.File:
+    """Open a run file for reading, also one whose writer was killed (SWMR read)."""
+    try:
+        return h5py.File(path, "r")
+    except OSError:
+        return h5py.File(path, "r", swmr=True)
+
+
+def atomic_save_npz(path: str | Path, **arrays) -> None:
+    """Write an ``.npz`` via a temporary file and rename (never a half-written file)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
