@@ -325,3 +325,44 @@ def enskog_viscosity_3d(phi, T=1.0, m=1.0, sigma=1.0):
     chi = (1 - phi / 2) / (1 - phi) ** 3
     b = 4 * phi
     return eta0 * (1 / chi + 0.8 * b + 0.7614 * b * b * chi)
+
+
+# --------------------------------------------------------------------------
+# Coarse-grained fields and fluxes (docs/physics.md §2-§3), by brute force
+# --------------------------------------------------------------------------
+def cell_fields(pos, vel, R, mass, edges):
+    """M_c, P_c, K_c, N_c of discs on the grid ``edges`` (one array of edges per axis),
+    each cell integral by quadrature (disc_box), every cell against every disc."""
+    d = pos.shape[1]
+    shape = tuple(len(e) - 1 for e in edges)
+    V = math.pi * R * R
+    delta = mass / V
+    M = np.zeros(shape)
+    P = np.zeros(shape + (d,))
+    K = np.zeros(shape)
+    N = np.zeros(shape)
+    for c in np.ndindex(*shape):
+        lo = [edges[a][c[a]] for a in range(d)]
+        hi = [edges[a][c[a] + 1] for a in range(d)]
+        for i in range(pos.shape[0]):
+            I = disc_box(pos[i], R, lo, hi)[0]
+            M[c] += delta * I
+            P[c] += delta * vel[i] * I
+            K[c] += delta * 0.5 * float(vel[i] @ vel[i]) * I
+            N[c] += I / V
+    return M, P, K, N
+
+
+def flight_momentum_flux(r0, v, t, R, mass, lo, hi, steps=20_000):
+    """∫_0^t δ v (v · H_c(r0 + v s)) ds for one disc in free flight, by the midpoint rule,
+    with H_c from the closed forms of granpost.geometry (tested against disc_box_normal)."""
+    from granpost import geometry
+
+    delta = mass / (math.pi * R * R)
+    h = t / steps
+    total = np.zeros(len(r0))
+    for k in range(steps):
+        r = np.asarray(r0) + np.asarray(v) * (k + 0.5) * h
+        H = geometry.surface_normal_integral(r, R, lo, hi)
+        total += delta * np.asarray(v) * float(np.dot(v, H)) * h
+    return total

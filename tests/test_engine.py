@@ -377,3 +377,33 @@ def test_pure_python_engine_matches_compiled():
     # round-off accumulated over the run
     np.testing.assert_allclose(ta, tb, rtol=1e-12)
     np.testing.assert_allclose(va, vb, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("d, g", [(2, 0.0), (3, 0.0), (2, 1.5), (3, 0.7)])
+def test_wall_contact_times_against_naive(d, g):
+    """The kernel's wall-contact time (closed forms, stable quadratic) against naive.wall_time
+    (np.roots of the flight), for random states inside a box with walls on every axis but x."""
+    from granpost._kernels import predict
+
+    rng = np.random.default_rng(11 + d)
+    n = 400
+    box = (7.0, 5.0, 6.0)[:d]
+    R = 0.5
+    pos = np.column_stack([rng.uniform(R, L - R, n) for L in box])
+    vel = rng.normal(size=(n, d))
+    tp = rng.uniform(0.0, 3.0, n)
+    rad = np.full(n, R)
+    wkind = np.array([ed.WALL_PERIODIC, ed.WALL_PERIODIC] + [ed.WALL_HARD] * (2 * d - 2), np.int64)
+    for i in range(n):
+        t, face = predict._wall_time(pos, vel, tp, rad, box, wkind, i, g)
+        best, best_face = math.inf, -1
+        for k in range(1, d):
+            gk = g if k == d - 1 else 0.0
+            s = naive.wall_time(pos[i, k], vel[i, k], R, box[k] - R, gk)
+            if s < best:
+                # which wall: where the flight is at contact
+                x = pos[i, k] + vel[i, k] * s - 0.5 * gk * s * s
+                best, best_face = s, 2 * k + (1 if abs(x - (box[k] - R)) < abs(x - R) else 0)
+        # both solve the same quadratic, in different ways: round-off of the roots only
+        assert t - tp[i] == pytest.approx(best, rel=1e-9, abs=1e-12), i
+        assert face == best_face, i

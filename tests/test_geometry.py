@@ -13,7 +13,11 @@ Tolerances:
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -421,3 +425,26 @@ def test_bad_grid_input():
         G.grid_overlaps([[0, 0]], 0.5, grid, what="mass")
     with pytest.raises(ValueError, match="vectors: shape"):
         G.grid_segments([[0, 0]], [[0, 0], [1, 1]], grid)
+
+
+@pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1", reason="inspects compiled kernels")
+def test_parallel_switch_and_serial_builds_cache_apart():
+    """GRANPOST_NUMBA_PARALLEL=0 gives serial kernels even when a parallel build is cached (the
+    serial build has a name of its own, so the cache cannot hand back the parallel one); small
+    calls run the serial build, and both give the same pairs."""
+    code = ("import json, numpy as np; from granpost._kernels import geometry as k; from granpost import geometry as G;"
+            "p = np.random.default_rng(1).uniform(0, 20, (6000, 2));"
+            "g = G.Grid.from_box((20.0, 20.0), (19, 19), (True, False));"
+            "a = G.grid_overlaps(p, 0.5, g); b = G.grid_overlaps(p[:50], 0.5, g);"
+            "print(json.dumps([k.count_cells.parallel.targetoptions.get('parallel', False),"
+            " k.count_cells.serial.py_func.__qualname__, len(a), float(a.volume.sum()), len(b)]))")
+    outs = []
+    for flag in ("1", "0"):
+        env = dict(os.environ, GRANPOST_NUMBA_PARALLEL=flag)
+        res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+        outs.append(json.loads(res.stdout))
+    (par_on, name_on, n_on, v_on, small_on), (par_off, name_off, n_off, v_off, small_off) = outs
+    assert par_on is True
+    assert par_off is False
+    assert name_on == name_off == "count_cells__serial"
+    assert (n_on, v_on, small_on) == (n_off, v_off, small_off)

@@ -45,7 +45,9 @@ def test_schema_rejects_bad_values_by_name(path, value, match):
         del node[path[-1]]
     else:
         node[path[-1]] = value
-    with pytest.raises(Exception, match=match):
+    from snakemake_interface_common.exceptions import WorkflowError
+
+    with pytest.raises(WorkflowError, match=match):
         _validate(cfg)
 
 

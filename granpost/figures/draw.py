@@ -333,14 +333,15 @@ def _wall_line(ds):
 def _temperature_profile(spec, inputs):
     fig, axs = _subplots(1, len(spec["inputs"]), figsize=(4.5 * len(spec["inputs"]), 3.5), squeeze=False)
     data = {}
-    for ax, key in zip(axs[0], spec["inputs"]):
+    titles = spec.get("titles", spec["inputs"])
+    for ax, key, title in zip(axs[0], spec["inputs"], titles):
         ds = _open(inputs, key)
         _profile(ax, ds.T1, "T1")
         _profile(ax, ds.T2, "T2")
         line = _wall_line(ds)
         if line is not None:
             ax.plot(*line, "k:", label="linear profile between the walls")
-        ax.set_title(key, fontsize=8)
+        ax.set_title(title, fontsize=8)
         ax.set_xlabel("y")
         data[f"T1_{key}"], data[f"T2_{key}"] = ds.T1, ds.T2
         ax.legend(fontsize=7)
@@ -384,13 +385,13 @@ def _pressure_components(spec, inputs):
     ds = _open(inputs, spec["inputs"][0])
     fig, axs = _subplots(2, 2, figsize=(9, 7))
     data = {}
-    for ax, (a, b) in zip(axs.ravel(), (("x", "x"), ("x", "y"), ("y", "x"), ("y", "y"))):
+    for ax, tag, (a, b) in zip(axs.ravel(), "abcd", (("x", "x"), ("x", "y"), ("y", "x"), ("y", "y"))):
         for v, label in (("pressure_kinetic_flow", "kinetic"), ("pressure_collisional_thesis", "collisional, thesis"),
                          ("pressure_collisional_ik", "collisional, line of centres")):
             da = ds[v].sel(component=a, component2=b).mean("interval").drop_vars(["component", "component2"])
             _profile(ax, da, label)
             data[f"{v}_{a}{b}"] = da
-        ax.set_title(f"{a}{b}", fontsize=8)
+        ax.set_title(f"({tag}) {a}{b}", fontsize=8)
         ax.set_xlabel("y")
     axs[0, 0].legend(fontsize=6)
     return fig, xr.Dataset(data)

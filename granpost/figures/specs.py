@@ -29,8 +29,8 @@ SPECS: dict[str, dict] = {
                     caption="A 2D system of 300 discs in a semi-periodic box; dotted lines: the measurement cells; "
                             "circles: the discs' outlines, dots: their centres."),
     "fig_4_2": dict(kind="com", inputs=["main"],
-                    caption="Centre of mass at different times, point particles (4.5) against discs with a mass "
-                            "density (4.6): the point one jumps when a disc crosses the periodic wall."),
+                    caption="Centre of mass at different times: (a) point particles (4.5), (b) discs with a mass "
+                            "density (4.6); the point one jumps when a disc crosses the periodic wall."),
     "fig_4_3": dict(kind="cell_series", inputs=["main"], var="mass",
                     caption="Mass in a cell over time, (a) a cell at mid height y = Ly/2, (b) a cell near the top wall."),
     "fig_4_4": dict(kind="profile_stats", inputs=["main"], var="mass",
@@ -72,9 +72,11 @@ SPECS: dict[str, dict] = {
                      caption="Terms of the energy balance in a cell next to the bottom wall."),
     "fig_4_20": dict(kind="error_dt", inputs=["dt"], balance="energy",
                      caption="Error of the energy balance against dt, averaged over every cell."),
-    "fig_4_21": dict(kind="temperature_profile", inputs=["elastic", "equal_elastic"],
+    "fig_4_21": dict(kind="temperature_profile", inputs=["equal_elastic", "elastic"],
+                     titles=["(a) walls T1 = T2 = 1", "(b) walls T1 = 1, T2 = 5"],
                      caption="Granular temperature for two systems with elastic collisions, q = 0; bottom and top "
-                             "walls at T1 and T2; dotted: the linear profile between the wall temperatures."),
+                             "walls at T1 and T2: (a) T1 = T2 = 1, (b) T1 = 1, T2 = 5; dotted: the linear profile "
+                             "between the wall temperatures."),
     "fig_4_22": dict(kind="temperature_map", inputs=["large"],
                      caption="Time-mean temperature T2 per cell, 80 x 80 diameters, 4800 discs, q = 0."),
     "fig_4_23": dict(kind="temperature_profile", inputs=["main", "q010"],
@@ -87,8 +89,8 @@ SPECS: dict[str, dict] = {
                              "kinetic + collisional with the thesis's definition (3.13) and with the line-of-centres "
                              "stress (granpost)."),
     "fig_4_26": dict(kind="pressure_components", inputs=["main"],
-                     caption="Time-mean P_kin and P_col per cell, components xx, xy, yx, yy; P_col with the thesis's "
-                             "definition and with the line-of-centres stress (granpost)."),
+                     caption="Time-mean P_kin and P_col per cell, components (a) xx, (b) xy, (c) yx, (d) yy; P_col "
+                             "with the thesis's definition and with the line-of-centres stress (granpost)."),
     "fig_4_27": dict(kind="eos", inputs=["main"],
                      caption="Numerical pressure against theory: (a) scalar pressure against n T2, (b) p/(n T2) against "
                              "Henderson's H(phi). The thesis's collisional pressure misses it; the line-of-centres "
@@ -114,7 +116,7 @@ SPECS: dict[str, dict] = {
     "fig_5_5": dict(kind="maps", inputs=["few"], var=["T1", "T2"],
                     caption="Granular temperature per cell."),
     "fig_5_6": dict(kind="pressure_components", inputs=["few"],
-                    caption="Time-mean P_col and P_kin per cell, components xx, xy, yx, yy."),
+                    caption="Time-mean P_col and P_kin per cell, components (a) xx, (b) xy, (c) yx, (d) yy."),
     "fig_5_7": dict(kind="eos", inputs=["few"],
                     caption="Scalar pressure per cell: (a) p against n T, (b) p/(nT) against H."),
     "fig_5_8": dict(kind="eta_profile", inputs=["few"], var=["eta_gk_unbiased", "eta_gk_covariance", "eta_theory"],

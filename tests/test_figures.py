@@ -1,0 +1,75 @@
+"""The thesis's figures (granpost/figures): specs against the thesis's list, drawing without pyplot."""
+
+from __future__ import annotations
+
+import csv
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import xarray as xr
+
+from granpost.figures import SPECS, caption_text, draw, write_captions
+from granpost.figures.specs import figure_number
+
+ROOT = Path(__file__).resolve().parents[1]
+with open(ROOT / "tests/data/thesis_figures.tsv", newline="") as fh:
+    THESIS = {row["number"]: row["caption"] for row in csv.DictReader(fh, delimiter="\t")}
+
+#: figures whose panels still differ from the thesis's (each is an item of the issue `figures`)
+PANELS_DIFFER = {"4.17": "x and y momentum errors in one panel; the thesis has (a) x, (b) y"}
+
+
+def _tags(text):
+    return sorted(set(re.findall(r"\(([a-f])\)", text)))
+
+
+def test_every_figure_is_one_of_the_thesis():
+    assert len(THESIS) == 94
+    missing = [name for name in SPECS if figure_number(name) not in THESIS]
+    assert not missing
+
+
+@pytest.mark.parametrize("name", sorted(SPECS))
+def test_panel_tags_are_the_thesis(name):
+    number = figure_number(name)
+    thesis, ours = _tags(THESIS[number]), _tags(SPECS[name]["caption"])
+    if number in PANELS_DIFFER:
+        assert thesis != ours, f"{number} now matches the thesis: drop it from PANELS_DIFFER"
+    else:
+        assert thesis == ours, (number, thesis, ours)
+
+
+def test_specs_import_no_plotting_library():
+    code = ("import sys, granpost.figures, granpost.figures.specs; "
+            "sys.exit(1 if 'matplotlib' in sys.modules else 0)")
+    assert subprocess.run([sys.executable, "-c", code], cwd=ROOT).returncode == 0
+
+
+def test_captions_written_from_the_specs(tmp_path):
+    paths = write_captions(tmp_path)
+    assert set(paths) == set(SPECS)
+    assert paths["fig_4_27"].read_text() == caption_text("fig_4_27")
+    assert paths["fig_4_27"].read_text().startswith("Figure 4.27 of the thesis. ")
+    mtime = paths["fig_4_27"].stat().st_mtime_ns
+    write_captions(tmp_path)  # unchanged captions are not rewritten (no spurious reruns)
+    assert paths["fig_4_27"].stat().st_mtime_ns == mtime
+
+
+@pytest.mark.parametrize("name", [n for n, s in SPECS.items() if not s["inputs"]])
+def test_analytic_figures_draw(name, tmp_path):
+    png = draw(name, {}, tmp_path / f"{name}.png")
+    assert png.stat().st_size > 5000
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with xr.open_dataset(png.with_suffix(".nc")) as data:
+        assert data.attrs["caption"] == SPECS[name]["caption"]
+        assert int(data.attrs["panels"]) >= 1
+
+
+def test_unknown_figure_and_missing_inputs(tmp_path):
+    with pytest.raises(ValueError, match="no figure 'fig_9_9'"):
+        draw("fig_9_9", {}, tmp_path / "x.png")
+    with pytest.raises(ValueError, match="fig_4_27 needs main"):
+        draw("fig_4_27", {}, tmp_path / "x.png")
