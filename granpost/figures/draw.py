@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
 from .. import geometry as G
+from ..coarse.derived import error_measures
 from ..transport import henderson
 from .specs import SPECS
 
@@ -293,11 +294,11 @@ def _error_dt(spec, inputs):
         ds = xr.open_dataset(p)
         dt = float((ds.interval_end - ds.interval_start).mean())
         ch = ds[f"{b}_change"]
-        re = ds[f"{b}_residual_euler"]
-        # A = change (left side), B = sum of the terms = change - residual (4.7-4.9)
-        er2 = float((np.abs(ch) - np.abs(ch - re)).mean())
-        rows.append((dt, float(np.abs(re).mean()), float(np.sqrt((re**2).mean())), er2,
-                     float(np.abs(ds[f"{b}_residual"]).mean())))
+        # A = change (left side), B = sum of the terms = change - residual (4.7-4.9), per cell,
+        # then averaged over the cells
+        eul = error_measures(ch, ch - ds[f"{b}_residual_euler"])
+        exa = error_measures(ch, ch - ds[f"{b}_residual"])
+        rows.append((dt, float(eul.Er_mean), float(eul.ECM_mean), float(eul.Er2_mean), float(exa.Er_mean)))
         ds.close()
     rows.sort()
     dt, eu, ecm, er2, ex = (np.array(c) for c in zip(*rows))
