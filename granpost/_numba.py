@@ -75,10 +75,10 @@ def jit_kernel(func):
 
 
 #: below this many items (particles, segments) a parallel kernel runs its serial build:
-#: waking the worker threads costs more than the work (300 discs on a 19 x 19 grid:
-#: serial 0.22 s, two threads 0.22 s idle / 0.26 s with sleeping workers / 0.43 s on a
-#: loaded machine with spinning ones; benchmarks/coarse_grain.py)
-PARALLEL_MIN_ITEMS = int(os.environ.get("GRANPOST_PARALLEL_MIN_ITEMS", "5000"))
+#: waking sleeping worker threads costs more than the work. Measured on a 2-core machine,
+#: grid_overlaps at phi = 0.5 with one-diameter cells, serial/parallel time: 300 discs 0.67,
+#: 1000 discs 1.2, 3000 discs 1.7, 10^4 discs 1.9 (so about 1000 is the crossover)
+PARALLEL_MIN_ITEMS = int(os.environ.get("GRANPOST_PARALLEL_MIN_ITEMS", "1000"))
 
 
 class ParallelKernel:
