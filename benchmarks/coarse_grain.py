@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -97,6 +98,13 @@ def main():
     ap.add_argument("--out", default="benchmarks/results/coarse_grain.json")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="granpost-bench-"))
+    try:
+        run_benchmarks(args, tmp)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def run_benchmarks(args, tmp):
     run_path = tmp / "walls.h5md"
     granpost.simulate("thermal-walls-300", run_path, progress=False,
                       updates={"time.equilibrate": 20.0, "time.end": 20.0 + args.time})
@@ -145,7 +153,7 @@ def main():
         granpost.simulate(Scene.from_dict(doc), big, progress=False)
         tracemalloc.start()
         t_big, _ = timed(lambda big=big: coarse_grain_to_netcdf(big, tmp / "big.nc", (200, 200), "fields,balance,temperature",
-                                                        chunk=4))
+                                                        chunk=4, overwrite=True))
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
         r = granpost.open_run(big)

@@ -10,7 +10,8 @@ from .generate import simulate  # noqa: E402
 from . import geometry  # noqa: E402
 from .coarse import CoarseGrain, CoarseGrainError, coarse_grain, coarse_grain_to_netcdf, combine, error_measures  # noqa: E402
 from . import transport  # noqa: E402
+from ._files import OutputError  # noqa: E402
 
 __all__ = ["Scene", "SceneError", "embedded_scenes", "load_scene", "simulate", "open_run",
            "geometry", "transport", "CoarseGrain", "coarse_grain", "coarse_grain_to_netcdf", "combine", "error_measures",
-           "CoarseGrainError", "__version__"]
+           "CoarseGrainError", "OutputError", "__version__"]

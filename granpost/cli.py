@@ -27,7 +27,7 @@ def _cmd_simulate(args) -> int:
     updates = parse_set(args.set or [])
     out = args.out or f"results/simulate/{scene.name}.h5md"
     summary = simulate(scene, out, resume=args.resume, progress=not args.quiet,
-                       updates=updates)
+                       updates=updates, overwrite=args.overwrite)
     print(summary)
     return 0
 
@@ -62,7 +62,7 @@ def _cmd_coarse_grain(args) -> int:
     out = args.out or f"results/coarse_grain/{__import__('pathlib').Path(args.run).stem}.nc"
     path = coarse_grain_to_netcdf(args.run, out, args.cells, args.quantities, estimator=args.estimator,
                                   kernel=args.kernel, snapshots=_slice(args.snapshots), chunk=args.chunk,
-                                  progress=not args.quiet, threads=args.threads)
+                                  progress=not args.quiet, threads=args.threads, overwrite=args.overwrite)
     print(f"wrote {path}")
     return 0
 
@@ -83,6 +83,7 @@ def main(argv=None) -> int:
                    help="override a scene key, e.g. --set time.end=200 (repeatable)")
     p.add_argument("--resume", action="store_true",
                    help="continue a killed run from its checkpoint (OUT.ckpt)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing run file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_simulate)
 
@@ -104,10 +105,12 @@ def main(argv=None) -> int:
     p.add_argument("--chunk", type=int, default=256, help="snapshots held in memory at a time")
     p.add_argument("--threads", type=int, help="threads of the parallel kernels (default: the cores)")
     p.add_argument("--out", help="netCDF file to write (default results/coarse_grain/RUN.nc)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing netCDF file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_coarse_grain)
 
     args = parser.parse_args(argv)
+    from ._files import OutputError
     from .coarse import CoarseGrainError
     from .engine import EngineError
     from .io import RunFileError
@@ -115,7 +118,7 @@ def main(argv=None) -> int:
 
     try:
         return args.func(args)
-    except (SceneError, EngineError, RunFileError, CoarseGrainError) as exc:
+    except (SceneError, EngineError, RunFileError, CoarseGrainError, OutputError) as exc:
         print(f"granpost: error: {exc}", file=sys.stderr)
         return 2
 

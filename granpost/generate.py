@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import time as _time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -11,6 +12,7 @@ import numpy as np
 
 from .engine import EVENT_CHUNK, Engine
 from .initial import initial_state
+from ._files import WriterLock, check_output
 from .io import RunFileError, RunWriter, atomic_save_npz
 from .scene import Scene, load_scene
 
@@ -127,7 +129,7 @@ def _write_checkpoint(path: Path, eng: Engine, k: int, writer: RunWriter, ke_sum
 
 
 def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = True,
-             updates: dict | None = None) -> Summary:
+             updates: dict | None = None, overwrite: bool = False) -> Summary:
     """Simulate a scene and write ``out`` (H5MD snapshots + event log).
 
     Parameters
@@ -142,17 +144,37 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
         those of an uninterrupted run.
     updates : dict
         Dotted-path overrides, e.g. ``{"time.end": 200}``.
+    overwrite : bool
+        Replace an existing ``out`` (by default it is refused before any work, and so is
+        writing over the scene file).
+    progress : bool
+        A progress bar (silent when not on a terminal).
 
     Returns
     -------
     Summary
+
+    Raises
+    ------
+    granpost.OutputError
+        Before any work: ``out`` is the scene file, exists (without ``overwrite`` or a
+        checkpoint to ``resume``), cannot be written, or is being written by another process.
     """
     sc: Scene = load_scene(scene)
     if updates:
         sc = sc.with_updates(updates)
-    scene_yaml = sc.to_yaml()
     out = Path(out)
     ck_path = checkpoint_path(out)
+    scene_file = Path(scene) if isinstance(scene, (str, os.PathLike)) and Path(scene).is_file() else None
+    killed = ck_path.exists()
+    check_output(out, [scene_file, ck_path], overwrite=overwrite or (resume and killed),
+                 hint="or --resume to continue it (a killed run: its checkpoint is there)" if killed else "")
+    with WriterLock(out):
+        return _simulate(sc, out, ck_path, resume=resume, progress=progress)
+
+
+def _simulate(sc: Scene, out: Path, ck_path: Path, *, resume: bool, progress: bool) -> Summary:
+    scene_yaml = sc.to_yaml()
     wall0 = _time.perf_counter()
     n_snap = sc.n_snapshots
     ck_stride = int(round(sc.checkpoint_every / sc.snapshot_every))

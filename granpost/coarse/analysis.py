@@ -11,12 +11,14 @@ whole run and chunks run in parallel agree by construction.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
+from .._files import check_output
 from .._numba import threads as _threads
 from ..geometry import Grid
 from .balance import event_overlaps, interval_balance
@@ -153,7 +155,10 @@ class CoarseGrain:
         src, plan, grid = self.source, self.plan, self.grid
         t = float(src.times[k])
         pos, vel = src.frame(k)
+        self._check_inside(k, pos)
         fr = snapshot_fields(plan, src, grid, t, pos, vel)
+        if fr.volume is not None:
+            self._check_mass(k, fr.volume.mass)
         self._ke_sum += 0.5 * float(np.sum(src.mass[:, None] * vel * vel))
         self._ke_count += 1
         # a chunk that starts after snapshot 0 shares its first snapshot with the
@@ -167,6 +172,42 @@ class CoarseGrain:
         self._prev = fr if self._reader is not None else None
         self._prev_k = k
         return fr, terms
+
+    #: a grain may reach a wall to round-off of the event times (the run file's walls keep
+    #: centres a radius away): beyond that, part of it lies outside the cells
+    _INSIDE_TOL = 1e-9
+    #: Σ_c M_c = Σ m to round-off: the cell integrals telescope (docs/geometry.md)
+    _MASS_TOL = 1e-10
+
+    def _outside(self, message: str) -> None:
+        if self.source.run is not None:
+            raise CoarseGrainError(message + "; the run file may be damaged (granpost check RUN)")
+        if not getattr(self, "_warned", False):
+            warnings.warn(message + "; their outside part is missing from the fields (give the box= that holds "
+                          "them, or make that axis periodic=)", UserWarning, stacklevel=4)
+            self._warned = True
+
+    def _check_inside(self, k: int, pos: np.ndarray) -> None:
+        """Grains reaching beyond a wall lose their outside part: refuse (a run file) or warn (a trajectory)."""
+        src = self.source
+        R = src.radius
+        for ax in range(src.dimension):
+            if src.periodic[ax]:
+                continue
+            beyond = np.maximum(R - pos[:, ax], pos[:, ax] + R - src.box[ax])
+            bad = beyond > self._INSIDE_TOL * R
+            if np.any(bad):
+                worst = int(np.argmax(beyond))
+                self._outside(f"run: snapshot {k}: {int(bad.sum())} grain(s) reach beyond the walls of axis "
+                              f"{AXES[ax]} (worst: grain {worst}, {float(beyond[worst]):.3g} beyond the box "
+                              f"[0, {src.box[ax]:g}])")
+                return
+
+    def _check_mass(self, k: int, cell_mass: np.ndarray) -> None:
+        total = float(self.source.mass.sum())
+        got = float(cell_mass.sum())
+        if abs(got - total) > self._MASS_TOL * total:
+            self._outside(f"run: snapshot {k}: the cells hold a mass of {got:.12g}, the grains {total:.12g}")
 
     def _interval(self, A: Frame, B: Frame, ev: dict) -> dict[str, np.ndarray]:
         src, plan, grid = self.source, self.plan, self.grid
@@ -262,7 +303,7 @@ class CoarseGrain:
         return self
 
     def to_netcdf(self, out: str | Path, start=None, stop=None, step=None, frames=None, *, chunk: int = 256,
-                  progress: bool = True, threads: int | None = None) -> Path:
+                  progress: bool = True, threads: int | None = None, overwrite: bool = False) -> Path:
         """Coarse-grain and write ``out`` in time chunks of ``chunk`` snapshots (bounded memory).
 
         The file is written under a temporary name and renamed when complete, so an
@@ -276,11 +317,21 @@ class CoarseGrain:
             As :meth:`run`.
         chunk : int
             Snapshots held in memory at a time.
+        overwrite : bool
+            Replace an existing ``out`` (never the run itself).
 
         Returns
         -------
         pathlib.Path
+
+        Raises
+        ------
+        granpost.OutputError
+            Before any work, when ``out`` is the run, exists (without ``overwrite``) or
+            cannot be written.
         """
+        run_path = self.source.run.path if self.source.run is not None else None
+        check_output(out, [run_path], overwrite=overwrite)
         sel = self._frames(start, stop, step, frames)
         chunks = self.iter_chunks(sel, chunk=max(int(chunk), 2), progress=progress)
         with _threads(threads):
@@ -362,7 +413,7 @@ def coarse_grain(run, cells: Sequence[int], quantities: Iterable[str] | str = ("
 def coarse_grain_to_netcdf(run, out: str | Path, cells: Sequence[int], quantities: Iterable[str] | str = ("fields",),
                            estimator: str = "exact", kernel: str = "volume", *, chunk: int = 256,
                            snapshots: slice | None = None, progress: bool = False, threads: int | None = None,
-                           dimension: int | None = None,
+                           overwrite: bool = False, dimension: int | None = None,
                            box: Sequence[float] | None = None, periodic: Sequence[bool] | None = None,
                            diameter=None, mass=None, gravity: float = 0.0) -> Path:
     """Coarse-grain and write ``out`` (netCDF4, compressed) in time chunks: bounded memory.
@@ -378,6 +429,9 @@ def coarse_grain_to_netcdf(run, out: str | Path, cells: Sequence[int], quantitie
         The netCDF file.
     chunk : int
         Snapshots held in memory at a time.
+    overwrite : bool
+        Replace an existing ``out`` (never the run itself; by default an existing ``out``
+        is refused before any work).
     dimension, box, periodic, diameter, mass, gravity
         As :func:`coarse_grain` (a Universe only).
 
@@ -389,4 +443,4 @@ def coarse_grain_to_netcdf(run, out: str | Path, cells: Sequence[int], quantitie
     opts = dict(dimension=dimension, box=box, periodic=periodic, diameter=diameter, mass=mass, gravity=gravity)
     cg = CoarseGrain(run, cells, quantities, estimator=estimator, kernel=kernel, **opts)
     start, stop, step = _selection(snapshots)
-    return cg.to_netcdf(out, start, stop, step, chunk=chunk, progress=progress, threads=threads)
+    return cg.to_netcdf(out, start, stop, step, chunk=chunk, progress=progress, threads=threads, overwrite=overwrite)

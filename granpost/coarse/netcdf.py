@@ -9,6 +9,8 @@ from pathlib import Path
 
 import xarray as xr
 
+from .._files import publish
+
 __all__ = ["encoding", "to_netcdf", "write_chunks"]
 
 
@@ -48,7 +50,7 @@ def to_netcdf(ds: xr.Dataset, path: str | Path) -> Path:
     tmp = _temporary(path)
     try:
         ds.to_netcdf(tmp, engine="netcdf4", encoding=encoding(ds))
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -116,7 +118,7 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
         if extra.data_vars:
             extra = extra.drop_vars(_static_coords(extra), errors="ignore")
             extra.to_netcdf(tmp, mode="a", engine="netcdf4", encoding=encoding(extra))
-        os.replace(tmp, out)
+        publish(tmp, out)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
 from .. import geometry as G
+from .._files import publish
 from ..coarse.derived import error_measures
 from ..transport import henderson
 from .specs import SPECS
@@ -41,14 +42,14 @@ def _save(fig, png: Path, data: xr.Dataset, caption: str) -> None:
     fd, tmp = tempfile.mkstemp(suffix=".png", dir=png.parent)
     os.close(fd)
     fig.savefig(tmp, dpi=110)
-    os.replace(tmp, png)
+    publish(tmp, png)
     nc = png.with_suffix(".nc")
     data.attrs["caption"] = caption
     data.attrs["panels"] = panels
     fd, tmp = tempfile.mkstemp(suffix=".nc", dir=png.parent)
     os.close(fd)
     data.to_netcdf(tmp)
-    os.replace(tmp, nc)
+    publish(tmp, nc)
 
 
 def _open(inputs, key):

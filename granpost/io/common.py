@@ -8,6 +8,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from .._files import publish
 from ..scene import FACES
 
 
@@ -69,4 +70,4 @@ def atomic_save_npz(path: str | Path, **arrays) -> None:
         np.savez(fh, **arrays)
         fh.flush()
         os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    publish(tmp, path)

@@ -1,0 +1,146 @@
+"""Faults a user or a machine can cause: each gets a clear error or a bounded, correct run.
+
+So far: outputs never clobbered (an input, an existing file, a killed run, two writers),
+files written with the user's umask, grains outside the walls, bad particle data and grids.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+import granpost
+from granpost import OutputError
+from granpost._files import WriterLock
+from granpost.coarse import CoarseGrainError
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.timeout(300)  # none of these may hang
+
+UPDATES = {"time.equilibrate": 2.0, "time.end": 3.0, "particles.count": 60}
+
+
+@pytest.fixture(scope="module")
+def run_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("faults") / "run.h5md"
+    granpost.simulate("thermal-walls-300", path, progress=False, updates=UPDATES)
+    return path
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "granpost", *map(str, args)], cwd=ROOT, capture_output=True,
+                          text=True)
+
+
+def test_coarse_grain_refuses_to_write_over_its_run(run_file, tmp_path):
+    run = tmp_path / "run.h5md"
+    shutil.copy(run_file, run)
+    before = run.read_bytes()
+    res = _cli("coarse-grain", run, "--cells", 4, 4, "--out", run, "--quiet")
+    assert res.returncode == 2 and "is an input of this command" in res.stderr
+    assert run.read_bytes() == before
+    with pytest.raises(OutputError, match="is an input"):
+        granpost.coarse_grain_to_netcdf(run, run, (4, 4), overwrite=True)
+
+
+def test_existing_outputs_need_overwrite(run_file, tmp_path):
+    out = tmp_path / "f.nc"
+    granpost.coarse_grain_to_netcdf(run_file, out, (4, 4))
+    stamp = out.stat().st_mtime_ns
+    with pytest.raises(OutputError, match="exists; pass --overwrite"):
+        granpost.coarse_grain_to_netcdf(run_file, out, (4, 4))
+    assert out.stat().st_mtime_ns == stamp
+    granpost.coarse_grain_to_netcdf(run_file, out, (5, 5), overwrite=True)
+    import xarray as xr
+
+    with xr.open_dataset(out) as ds:
+        assert ds.sizes["cell_x"] == 5
+    res = _cli("simulate", "thermal-walls-300", "--out", run_file, "--quiet", *sum((["--set", f"{k}={v}"]
+                                                                                     for k, v in UPDATES.items()), []))
+    assert res.returncode == 2 and "exists; pass --overwrite" in res.stderr
+
+
+def test_simulate_refuses_to_write_over_its_scene(tmp_path):
+    scene = tmp_path / "s.yaml"
+    scene.write_text(granpost.load_scene("few-discs-12").to_yaml())
+    text = scene.read_text()
+    with pytest.raises(OutputError, match="is an input"):
+        granpost.simulate(scene, scene, progress=False, overwrite=True)
+    assert scene.read_text() == text
+
+
+def test_killed_run_needs_resume_or_overwrite(run_file, tmp_path):
+    out = tmp_path / "killed.h5md"
+    shutil.copy(run_file, out)
+    out.with_name(out.name + ".ckpt").write_bytes(b"checkpoint")  # what a killed run leaves
+    with pytest.raises(OutputError, match="--resume to continue it"):
+        granpost.simulate("thermal-walls-300", out, progress=False, updates=UPDATES)
+    assert out.read_bytes() == run_file.read_bytes()
+
+
+def test_a_second_writer_fails_at_once_naming_the_first(tmp_path):
+    out = tmp_path / "busy.h5md"
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from granpost._files import WriterLock;"
+                               f"WriterLock({str(out)!r}).acquire(); print('held', flush=True); time.sleep(60)"],
+                              cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(OutputError, match=f"being written by process {holder.pid}"):
+            granpost.simulate("few-discs-12", out, progress=False, updates={"time.end": 101.0})
+        assert not out.exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    # the holder is gone: its lock is stale and is taken over
+    granpost.simulate("few-discs-12", out, progress=False, updates={"time.equilibrate": 1.0, "time.end": 2.0})
+    assert out.exists() and not out.with_name(out.name + ".lock").exists()
+
+
+def test_outputs_have_the_users_permissions(run_file, tmp_path):
+    old = os.umask(0o022)
+    try:
+        nc = granpost.coarse_grain_to_netcdf(run_file, tmp_path / "p.nc", (4, 4))
+        lock = WriterLock(tmp_path / "x").acquire()
+        lock.release()
+    finally:
+        os.umask(old)
+    assert nc.stat().st_mode & 0o777 == 0o644
+
+
+def test_a_grain_beyond_a_wall_is_refused_in_a_run_file(run_file, tmp_path):
+    bad = tmp_path / "flipped.h5md"
+    shutil.copy(run_file, bad)
+    with h5py.File(bad, "r+") as f:
+        f["particles/trajectory/position/value"][3, 7, 1] = -2.0  # y is a wall axis
+    with pytest.raises(CoarseGrainError, match=r"snapshot 3: 1 grain\(s\) reach beyond the walls of axis y"):
+        granpost.coarse_grain(bad, (4, 4), "fields")
+
+
+def test_a_trajectory_with_grains_outside_warns_with_count_and_distance(run_file):
+    u = granpost.open_run(run_file).to_universe()
+    with pytest.warns(UserWarning, match=r"grain\(s\) reach beyond the walls of axis y .* beyond the box \[0, 15\]"):
+        ds = granpost.coarse_grain(u, (4, 4), "fields", dimension=2, box=(20.0, 15.0), periodic=(True, False),
+                                   diameter=1.0)
+    assert float(ds.mass.isel(time=0).sum()) < 60.0  # the outside parts are missing, as the warning said
+
+
+@pytest.mark.parametrize("mass, match", [(-1.0, "mass: must be positive"), (0.0, "mass: must be positive"),
+                                         (np.nan, "mass: must be positive")])
+def test_bad_masses_are_refused(run_file, mass, match):
+    u = granpost.open_run(run_file).to_universe()
+    with pytest.raises(CoarseGrainError, match=match):
+        granpost.coarse_grain(u, (4, 4), "fields", dimension=2, periodic=(True, False), diameter=1.0, mass=mass)
+
+
+@pytest.mark.parametrize("cells, match", [((2.5, 3.7), "whole numbers"), ((4, 0), "at least one cell"),
+                                          ((4, 4, 4), "give 2 counts")])
+def test_bad_grids_are_refused(run_file, cells, match):
+    with pytest.raises(CoarseGrainError, match=match):
+        granpost.coarse_grain(run_file, cells, "fields")
