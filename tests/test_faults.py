@@ -144,3 +144,25 @@ def test_bad_masses_are_refused(run_file, mass, match):
 def test_bad_grids_are_refused(run_file, cells, match):
     with pytest.raises(CoarseGrainError, match=match):
         granpost.coarse_grain(run_file, cells, "fields")
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("cut", [1000, "half"])
+def test_a_truncated_run_file_is_refused_at_once(run_file, tmp_path, cut):
+    bad = tmp_path / "cut.h5md"
+    shutil.copy(run_file, bad)
+    size = bad.stat().st_size
+    os.truncate(bad, size - cut if cut != "half" else size // 2)
+    with pytest.raises(granpost.io.RunFileError, match="is truncated: it has .* bytes, but its HDF5 superblock"):
+        granpost.open_run(bad)
+    with pytest.raises(granpost.io.RunFileError, match="is truncated"):
+        granpost.coarse_grain(bad, (4, 4), "fields")
+    res = _cli("info", bad)
+    assert res.returncode == 2 and "is truncated" in res.stderr
+
+
+def test_a_file_that_is_not_hdf5_is_named(tmp_path):
+    bad = tmp_path / "not.h5md"
+    bad.write_bytes(b"not an HDF5 file at all" * 100)
+    with pytest.raises(granpost.io.RunFileError, match="cannot be opened as an HDF5 run file"):
+        granpost.open_run(bad)

@@ -54,12 +54,65 @@ class RunFileError(ValueError):
     """A run file that is missing, malformed, or does not match its checkpoint."""
 
 
+_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def _stored_eof(path: Path) -> tuple[int, int] | None:
+    """``(base address, end-of-file address)`` of an HDF5 file's version 2/3 superblock, or None.
+
+    The superblock sits at offset 0 or at a power of two from 512 (after a user block):
+    signature (8 bytes), version, size of offsets, size of lengths, flags, then the base,
+    superblock-extension and end-of-file addresses.
+    """
+    with open(path, "rb") as fh:
+        size = os.fstat(fh.fileno()).st_size
+        offset = 0
+        while offset + 16 <= size:
+            fh.seek(offset)
+            head = fh.read(12)
+            if head[:8] == _SIGNATURE:
+                version, n = head[8], head[9]
+                if version < 2 or n not in (4, 8):
+                    return None
+                fields = fh.read(3 * n)
+                if len(fields) < 3 * n:
+                    return None
+                base = int.from_bytes(fields[:n], "little")
+                eof = int.from_bytes(fields[2 * n: 3 * n], "little")
+                return base, eof
+            offset = 512 if offset == 0 else offset * 2
+    return None
+
+
 def h5open(path) -> h5py.File:
-    """Open a run file for reading, also one whose writer was killed (SWMR read)."""
+    """Open a run file for reading, also one whose writer was killed (SWMR read).
+
+    Never hangs on a damaged file: a file shorter than its superblock records (truncated,
+    or copied only in part) is refused at once, and the SWMR fallback is used only for the
+    one error it exists for, a file its killed writer left marked as open for writing.
+
+    Raises
+    ------
+    RunFileError
+        Naming what is wrong with the file.
+    """
+    path = Path(path)
+    try:
+        stored = _stored_eof(path)
+    except OSError as exc:
+        raise RunFileError(f"{path}: cannot be read ({exc.strerror})") from None
+    size = path.stat().st_size
+    if stored is not None and stored[0] + stored[1] > size:
+        raise RunFileError(f"{path} is truncated: it has {size} bytes, but its HDF5 superblock records "
+                           f"{stored[0] + stored[1]} (a copy or a transfer that did not finish?); it cannot be read")
     try:
         return h5py.File(path, "r")
-    except OSError:
-        return h5py.File(path, "r", swmr=True)
+    except OSError as exc:
+        msg = str(exc)
+        if "already open for write" not in msg:
+            raise RunFileError(f"{path} cannot be opened as an HDF5 run file: {msg}") from None
+    # a killed writer's file: the SWMR reader skips the consistency flags it left set
+    return h5py.File(path, "r", swmr=True)
 
 
 def atomic_save_npz(path: str | Path, **arrays) -> None:
