@@ -1,5 +1,5 @@
 # granpost workflow, embedded default configuration.
-# The thesis's systems (PHYSICS.md section 10) with shorter runs than the thesis's
+# The thesis's systems (docs/scenes.md) with shorter runs than the thesis's
 # t = 100...1100 (config/thesis.yaml has those), so that `make demo` draws every figure
 # in a few minutes on 2 cores.  Keys are validated by workflow/schemas/config.schema.yaml.
 

@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 
 from ._version import __version__
 from .coarse.plan import QUANTITIES
+
+
+def _terminate(signum, _frame):
+    raise SystemExit(128 + signum)
 
 
 def _cmd_scenes(_args) -> int:
@@ -68,6 +74,7 @@ def _cmd_coarse_grain(args) -> int:
 
 
 def main(argv=None) -> int:
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit status (2: bad input)."""
     parser = argparse.ArgumentParser(
         prog="granpost", description="Event-driven granular simulations and coarse-grained fields.")
     parser.add_argument("--version", action="version", version=f"granpost {__version__}")
@@ -111,16 +118,23 @@ def main(argv=None) -> int:
 
     args = parser.parse_args(argv)
     from ._files import OutputError
+    from .limits import ResourceError
     from .coarse import CoarseGrainError
     from .engine import EngineError
     from .io import RunFileError
     from .scene import SceneError
 
+    # a SIGTERM (a scheduler's kill, `timeout`) unwinds like Ctrl-C: temporary files are
+    # removed, a run file is closed readable and its lock released
+    previous = signal.signal(signal.SIGTERM, _terminate) if threading.current_thread() is threading.main_thread() else None
     try:
         return args.func(args)
-    except (SceneError, EngineError, RunFileError, CoarseGrainError, OutputError) as exc:
+    except (SceneError, EngineError, RunFileError, CoarseGrainError, OutputError, ResourceError) as exc:
         print(f"granpost: error: {exc}", file=sys.stderr)
         return 2
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from .engine import EVENT_CHUNK, Engine
 from .initial import initial_state
 from ._files import WriterLock, check_output
 from .io import RunFileError, RunWriter, atomic_save_npz
+from .limits import check_run
 from .scene import Scene, load_scene
 
 __all__ = ["simulate", "Summary", "checkpoint_path"]
@@ -159,6 +160,8 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
     granpost.OutputError
         Before any work: ``out`` is the scene file, exists (without ``overwrite`` or a
         checkpoint to ``resume``), cannot be written, or is being written by another process.
+    granpost.limits.ResourceError
+        Before any work: the snapshots would not fit on the disk, or the engine in memory.
     """
     sc: Scene = load_scene(scene)
     if updates:
@@ -169,6 +172,7 @@ def simulate(scene, out: str | Path, *, resume: bool = False, progress: bool = T
     killed = ck_path.exists()
     check_output(out, [scene_file, ck_path], overwrite=overwrite or (resume and killed),
                  hint="or --resume to continue it (a killed run: its checkpoint is there)" if killed else "")
+    check_run(sc, out)
     with WriterLock(out):
         return _simulate(sc, out, ck_path, resume=resume, progress=progress)
 

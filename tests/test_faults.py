@@ -166,3 +166,52 @@ def test_a_file_that_is_not_hdf5_is_named(tmp_path):
     bad.write_bytes(b"not an HDF5 file at all" * 100)
     with pytest.raises(granpost.io.RunFileError, match="cannot be opened as an HDF5 run file"):
         granpost.open_run(bad)
+
+
+# ------------------------------------------------------------ resource limits
+def test_a_run_that_would_fill_the_disk_is_refused_before_it_starts(tmp_path):
+    res = _cli("simulate", "thermal-walls-300", "--out", tmp_path / "r.h5md", "--quiet",
+               "--set", "time.snapshot_every=1e-9")
+    assert res.returncode == 2
+    assert "time.snapshot_every: 1000000000001 snapshots of 300 particles need" in res.stderr
+    assert not list(tmp_path.iterdir())  # nothing written, not even a lock
+
+
+def test_a_run_that_cannot_fit_in_memory_is_refused(tmp_path, monkeypatch):
+    monkeypatch.setenv("GRANPOST_MAX_MEMORY_BYTES", str(10 << 20))  # 10 MiB
+    from granpost.limits import ResourceError
+
+    with pytest.raises(ResourceError, match="particles.count: 300 particles need about"):
+        granpost.simulate("thermal-walls-300", tmp_path / "r.h5md", progress=False)
+
+
+@pytest.mark.parametrize("cells", [(20000, 20000), (1000000, 1000000)])
+def test_grids_that_cannot_be_allocated_are_refused(run_file, tmp_path, cells):
+    from granpost.limits import ResourceError
+
+    with pytest.raises(ResourceError, match=r"cells: .* cells \(.* in all\) need about .* of memory"):
+        granpost.coarse_grain(run_file, cells, "fields")
+    with pytest.raises(ResourceError, match="cells: "):
+        granpost.coarse_grain_to_netcdf(run_file, tmp_path / "g.nc", cells)
+    assert not list(tmp_path.glob("*.tmp")) and not (tmp_path / "g.nc").exists()
+
+
+def test_sigterm_during_coarse_graining_leaves_no_temporary(run_file, tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "slow.nc"
+    proc = subprocess.Popen([sys.executable, "-m", "granpost", "coarse-grain", str(run_file), "--cells", "300", "300",
+                             "--quantities", "fields,balance", "--chunk", "2", "--out", str(out), "--quiet"],
+                            cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not list(tmp_path.glob("*.tmp")) and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert list(tmp_path.glob("*.tmp")), "the coarse-graining should still be writing"
+        proc.send_signal(signal.SIGTERM)
+        rc = proc.wait(timeout=60)
+    finally:
+        proc.kill()
+    assert rc == 128 + signal.SIGTERM
+    assert not list(tmp_path.glob("*.tmp")) and not out.exists()

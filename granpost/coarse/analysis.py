@@ -19,6 +19,7 @@ import numpy as np
 import xarray as xr
 
 from .._files import check_output
+from ..limits import check_grid
 from .._numba import threads as _threads
 from ..geometry import Grid
 from .balance import event_overlaps, interval_balance
@@ -209,6 +210,21 @@ class CoarseGrain:
         if abs(got - total) > self._MASS_TOL * total:
             self._outside(f"run: snapshot {k}: the cells hold a mass of {got:.12g}, the grains {total:.12g}")
 
+    def _floats_per_cell(self) -> int:
+        """Numbers held per cell and snapshot by the plan (an estimate for the memory check)."""
+        plan, d = self.plan, self.source.dimension
+        n = (3 + 2 * d) * max(len(plan.suffixes), 1) if plan.fields else 0
+        if plan.balance:
+            n += (4 + 4 * d) * (2 if plan.estimator == "both" else 1)
+        if plan.pressure:
+            n += 12 * d * d + 4 * d + 6
+        if plan.heat_flux:
+            n += 5 * d
+        return max(n, 1)
+
+    def _check_memory(self, snapshots_held: int) -> None:
+        check_grid(self.grid, float(self.source.radius.max()), self.source.n, snapshots_held, self._floats_per_cell())
+
     def _interval(self, A: Frame, B: Frame, ev: dict) -> dict[str, np.ndarray]:
         src, plan, grid = self.source, self.plan, self.grid
         coll = pair_collisions(ev, src.dimension, src.box, src.periodic, src.mass) if plan.collisional else None
@@ -294,6 +310,7 @@ class CoarseGrain:
             ``self``.
         """
         sel = self._frames(start, stop, step, frames)
+        self._check_memory(len(sel))
         with _threads(threads):
             parts = list(self.iter_chunks(sel, chunk=1 << 62, progress=progress))
         final = self._conclude(sel)
@@ -333,6 +350,7 @@ class CoarseGrain:
         run_path = self.source.run.path if self.source.run is not None else None
         check_output(out, [run_path], overwrite=overwrite)
         sel = self._frames(start, stop, step, frames)
+        self._check_memory(min(len(sel), max(int(chunk), 2)))
         chunks = self.iter_chunks(sel, chunk=max(int(chunk), 2), progress=progress)
         with _threads(threads):
             return write_chunks(out, chunks, grid_coords(self.grid),

@@ -2,10 +2,22 @@ from pathlib import Path
 
 from snakemake.utils import validate
 
+from granpost.config import check_config
 from granpost.figures.specs import SPECS as FIGURE_SPECS, write_captions
 
 
 validate(config, schema="../schemas/config.schema.yaml")
+
+
+def _figure_runs():
+    """(run, figure) for every run a figure reads."""
+    for name, spec in FIGURE_SPECS.items():
+        for key in spec["inputs"]:
+            yield ("main" if key in ("grids", "dt") else key[4:] if key.startswith("run_") else key), name
+
+
+# scenes, `set:` keys, cells against the dimension, run names: at load time (snakemake -n)
+check_config(config, _figure_runs())
 
 FIGURES = sorted(FIGURE_SPECS, key=lambda n: tuple(int(x) for x in n.split("_")[1:]))
 # the report's captions come from granpost.figures.specs, the one place they are written

@@ -1,0 +1,69 @@
+"""Checks of the workflow's configuration, run when Snakemake loads it (so that ``snakemake -n``
+fails with the key's name instead of a job failing later with a traceback).
+
+The schema (``workflow/schemas/config.schema.yaml``) checks types and ranges; this module
+checks what needs granpost: each run's scene and its ``set:`` overrides (through the scene's
+own validation), the cell counts against the scene's dimension, the run names (plain file
+names: they become paths under ``results/``), and that every run a figure reads exists.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable
+
+from .scene import SceneError, load_scene
+
+__all__ = ["ConfigError", "check_config"]
+
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+
+
+class ConfigError(ValueError):
+    """A workflow configuration that cannot run (the message names the key)."""
+
+
+def check_config(config: dict, needed_runs: Iterable[tuple[str, str]] = ()) -> None:
+    """Check the workflow configuration ``config`` (after its schema).
+
+    Parameters
+    ----------
+    config : dict
+        The loaded configuration.
+    needed_runs : iterable of (str, str)
+        ``(run, figure)`` pairs: the runs the requested figures read.
+
+    Raises
+    ------
+    ConfigError
+        Naming the key (``runs.NAME.set``, ``runs.NAME.cells``, ...) and what is wrong.
+    """
+    runs = config.get("runs", {})
+    for name, run in runs.items():
+        if not _SAFE_NAME.match(str(name)) or ".." in str(name):
+            raise ConfigError(f"runs.{name}: a run name becomes a file name under results/; use letters, digits "
+                              f"and _ . - (got {name!r})")
+        try:
+            scene = load_scene(run["scene"])
+        except SceneError as exc:
+            raise ConfigError(f"runs.{name}.scene: {exc}") from None
+        updates = dict(run.get("set", {}))
+        for seed in run.get("seeds", [])[:1]:
+            updates["initial.seed"] = int(seed)
+        try:
+            scene = scene.with_updates(updates) if updates else scene
+        except SceneError as exc:
+            raise ConfigError(f"runs.{name}.set: {exc}") from None
+        cells = run.get("cells", config.get("cells"))
+        key = f"runs.{name}.cells" if "cells" in run else "cells"
+        if cells is not None and len(cells) != scene.dimension:
+            raise ConfigError(f"{key}: run {name!r} is {scene.dimension}-D ({scene.name}), so give "
+                              f"{scene.dimension} cell counts, got {list(cells)}")
+    missing: dict[str, list[str]] = {}
+    for run, figure in needed_runs:
+        if run not in runs:
+            missing.setdefault(run, []).append(figure)
+    if missing:
+        run, figures = next(iter(missing.items()))
+        raise ConfigError(f"runs.{run}: missing; {', '.join(sorted(figures)[:5])}"
+                          + (" and others" if len(figures) > 5 else "") + " read it (add it under runs:)")

@@ -1,0 +1,54 @@
+"""The workflow configuration's checks (granpost/config.py): every error at dry-run time, by key."""
+
+from __future__ import annotations
+
+import copy
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from granpost.config import ConfigError, check_config
+
+ROOT = Path(__file__).resolve().parents[1]
+BASE = yaml.safe_load((ROOT / ".test/config.yaml").read_text())
+NEEDED = [("main", "fig_4_27"), ("few", "fig_5_1"), ("few", "fig_5_2")]
+
+
+def _with(change):
+    cfg = copy.deepcopy(BASE)
+    change(cfg)
+    return cfg
+
+
+def test_the_shipped_configurations_pass():
+    for path in ("config/config.yaml", ".test/config.yaml", "config/thesis.yaml"):
+        cfg = yaml.safe_load((ROOT / path).read_text())
+        check_config(cfg, NEEDED)
+
+
+@pytest.mark.parametrize("change, match", [
+    (lambda c: c["runs"]["main"].update(scene="no-such-scene"), r"runs\.main\.scene: .*no-such-scene"),
+    (lambda c: c["runs"]["main"]["set"].update({"time.edn": 3.0}), r"runs\.main\.set: .*time\.edn"),
+    (lambda c: c["runs"]["main"]["set"].update({"time.end": -1.0}), r"runs\.main\.set: .*time\.end"),
+    (lambda c: c.update(cells=[5, 5, 5]), r"cells: run 'main' is 2-D .* give 2 cell counts, got \[5, 5, 5\]"),
+    (lambda c: c["runs"]["few"].update(cells=[3, 3, 3]), r"runs\.few\.cells: run 'few' is 2-D"),
+    (lambda c: c["runs"].update({"../../escape": {"scene": "few-discs-12"}}), r"runs\.\.\./\.\./escape: a run name"),
+    (lambda c: c["runs"].pop("main"), r"runs\.main: missing; fig_4_27 read it"),
+])
+def test_bad_configurations_name_the_key(change, match):
+    with pytest.raises(ConfigError, match=match):
+        check_config(_with(change), NEEDED)
+
+
+def test_dry_run_fails_with_the_key(tmp_path):
+    cfg = _with(lambda c: c["runs"]["main"]["set"].update({"time.edn": 3.0}))
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    res = subprocess.run([sys.executable, "-m", "snakemake", "-n", "--configfile", str(path)], cwd=ROOT,
+                         capture_output=True, text=True)
+    assert res.returncode != 0
+    out = res.stdout + res.stderr
+    assert "ConfigError" in out and "runs.main.set" in out and "time.edn" in out
