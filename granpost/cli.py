@@ -1,4 +1,4 @@
-"""Command line: ``granpost scenes | simulate | info | coarse-grain``."""
+"""Command line: ``granpost scenes | simulate | info | check | coarse-grain``."""
 
 from __future__ import annotations
 
@@ -50,6 +50,13 @@ def _cmd_info(args) -> int:
     return 0
 
 
+def _cmd_check(args) -> int:
+    from .check import verify_run
+
+    print(verify_run(args.run, progress=not args.quiet))
+    return 0
+
+
 def _slice(text: str | None):
     if not text:
         return None
@@ -97,6 +104,11 @@ def main(argv=None) -> int:
     p = sub.add_parser("info", help="describe a run file")
     p.add_argument("run")
     p.set_defaults(func=_cmd_info)
+
+    p = sub.add_parser("check", help="verify a run file end to end (every chunk, the counts, the event log)")
+    p.add_argument("run")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_check)
 
     p = sub.add_parser("coarse-grain", help="coarse-grain a run into a netCDF file of cell fields")
     p.add_argument("run", help="run file (RUN.h5md)")

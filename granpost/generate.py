@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 import time as _time
+import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -184,7 +185,12 @@ def _simulate(sc: Scene, out: Path, ck_path: Path, *, resume: bool, progress: bo
     ck_stride = int(round(sc.checkpoint_every / sc.snapshot_every))
     resumed = False
     if resume and ck_path.exists():
-        ck = dict(np.load(ck_path, allow_pickle=False))
+        try:
+            ck = dict(np.load(ck_path, allow_pickle=False))
+            str(ck["scene"]), int(ck["snapshot"][0]), int(ck["n_frames"][0]), int(ck["n_events"][0])
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+            raise RunFileError(f"checkpoint {ck_path} is damaged ({exc}); delete it and run with --overwrite to "
+                               "start again") from None
         if str(ck["scene"]) != scene_yaml:
             raise RunFileError(f"checkpoint {ck_path} was written for a different scene; "
                                "run without --resume to start again")

@@ -30,6 +30,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 __all__ = ["Scene", "SceneError", "embedded_scenes", "load_scene", "FACES"]
@@ -96,6 +97,23 @@ def _number(d: dict, key: str, path: str, *, default=None, positive=False,
     if hi is not None and v > hi:
         raise _err(where, f"must be at most {hi}, got {v!r}")
     return v
+
+
+def _plain(obj):
+    """``obj`` with numpy scalars as Python numbers and numpy arrays as lists (recursively)."""
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _plain(obj.tolist())
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return float(obj)
+    return obj
 
 
 def _integer(d: dict, key: str, path: str, *, default=None, minimum=None) -> int:
@@ -268,8 +286,8 @@ class Scene:
 
     @classmethod
     def from_dict(cls, d: dict) -> Scene:
-        """Validate a mapping and build the scene."""
-        d = copy.deepcopy(d)
+        """Validate a mapping ``d`` and build the scene (numpy scalars and arrays count as numbers and lists)."""
+        d = _plain(copy.deepcopy(d))
         _check_keys(
             d, "",
             {"name", "dimension", "box", "particles", "time"},
@@ -279,7 +297,7 @@ class Scene:
         name = d["name"]
         if not isinstance(name, str) or not name:
             raise _err("name", f"must be a non-empty string, got {name!r}")
-        dim = d["dimension"]
+        dim = _integer(d, "dimension", "")
         if dim not in (2, 3) or isinstance(dim, bool):
             raise _err("dimension", f"must be 2 or 3, got {dim!r}")
 

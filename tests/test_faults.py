@@ -215,3 +215,79 @@ def test_sigterm_during_coarse_graining_leaves_no_temporary(run_file, tmp_path):
         proc.kill()
     assert rc == 128 + signal.SIGTERM
     assert not list(tmp_path.glob("*.tmp")) and not out.exists()
+
+
+# ------------------------------------------------------------ damaged files
+def _damaged(run_file, tmp_path, how):
+    bad = tmp_path / f"{how}.h5md"
+    shutil.copy(run_file, bad)
+    if how == "deleted-dataset":
+        with h5py.File(bad, "r+") as f:
+            del f["particles/trajectory/velocity/value"]
+    elif how == "bad-scene":
+        with h5py.File(bad, "r+") as f:
+            f["granpost"].attrs["scene"] = "name: [unclosed"
+    elif how == "flipped-snapshot-bytes":
+        with h5py.File(bad, "r") as f:
+            info = f["particles/trajectory/position/value"].id.get_chunk_info(0)
+        with open(bad, "r+b") as fh:
+            fh.seek(info.byte_offset + 100)
+            byte = fh.read(1)
+            fh.seek(info.byte_offset + 100)
+            fh.write(bytes([byte[0] ^ 0x10]))
+    return bad
+
+
+@pytest.mark.parametrize("how, match", [
+    ("deleted-dataset", "is damaged: .*(doesn't exist|not found|velocity)"),
+    ("bad-scene", "is damaged"),
+    ("flipped-snapshot-bytes", r"is damaged: snapshot 0 cannot be read"),
+])
+def test_damaged_files_name_the_damage(run_file, tmp_path, how, match):
+    bad = _damaged(run_file, tmp_path, how)
+    with pytest.raises(granpost.io.RunFileError, match=match):
+        granpost.coarse_grain(bad, (4, 4), "fields")
+    res = _cli("coarse-grain", bad, "--cells", 4, 4, "--out", tmp_path / "o.nc", "--quiet")
+    assert res.returncode == 2 and "granpost: error:" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_a_damaged_checkpoint_is_named(run_file, tmp_path):
+    out = tmp_path / "k.h5md"
+    shutil.copy(run_file, out)
+    out.with_name(out.name + ".ckpt").write_bytes(b"PK\x03\x04 not really a zip")
+    with pytest.raises(granpost.io.RunFileError, match=r"checkpoint .*k\.h5md\.ckpt is damaged"):
+        granpost.simulate("thermal-walls-300", out, progress=False, resume=True, updates=UPDATES)
+
+
+def test_coarse_graining_an_incomplete_run_says_how_much_it_used(run_file, tmp_path):
+    part = tmp_path / "part.h5md"
+    shutil.copy(run_file, part)
+    with h5py.File(part, "r+") as f:
+        f["granpost"].attrs["complete"] = False
+    with pytest.warns(UserWarning, match=r"is incomplete .* holds 11 of the scene's 11 snapshots"):
+        granpost.coarse_grain(part, (4, 4), "fields")
+
+
+@pytest.mark.parametrize("value", [2.0, np.int64(2)])
+def test_scene_numbers_may_be_floats_with_integer_values_or_numpy_scalars(value):
+    doc = granpost.load_scene("few-discs-12").to_dict()
+    doc["dimension"] = value
+    doc["box"] = np.array(doc["box"])
+    doc["particles"]["count"] = np.int64(doc["particles"]["count"])
+    sc = granpost.Scene.from_dict(doc)
+    assert sc.dimension == 2 and isinstance(sc.count, int) and sc.box == (4.0, 4.0)
+
+
+# ------------------------------------------------------------ granpost check
+def test_check_passes_a_good_run_and_names_the_damage_of_a_bad_one(run_file, tmp_path):
+    res = _cli("check", run_file, "--quiet")
+    assert res.returncode == 0 and "ok, complete" in res.stdout and "chains with the snapshots" in res.stdout
+    bad = _damaged(run_file, tmp_path, "flipped-snapshot-bytes")
+    res = _cli("check", bad, "--quiet")
+    assert res.returncode == 2 and "dataset /particles/trajectory/position/value is damaged" in res.stderr
+    edited = tmp_path / "edited.h5md"
+    shutil.copy(run_file, edited)
+    with h5py.File(edited, "r+") as f:
+        f["granpost/events/velocity_i_after"][5] = f["granpost/events/velocity_i_after"][5] + 1.0
+    res = _cli("check", edited, "--quiet")
+    assert res.returncode == 2 and "event log does not match the snapshots" in res.stderr

@@ -108,6 +108,11 @@ class CoarseGrain:
         self.grid = make_grid(self.source, cells)
         self.plan = plan if isinstance(plan, Plan) else resolve_plan(plan, estimator, kernel, self.source)
         self._results: xr.Dataset | None = None
+        run = self.source.run
+        if run is not None and not run.complete:
+            warnings.warn(f"run: {run.path} is incomplete (its writer stopped): it holds {run.n_snapshots} of the "
+                          f"scene's {run.scene.n_snapshots} snapshots and {run.n_events} events, and only those are "
+                          "coarse-grained (simulate --resume completes it)", UserWarning, stacklevel=3)
 
     @property
     def results(self) -> xr.Dataset:

@@ -78,9 +78,13 @@ class EventReader:
     def _load(self, e0: int, e1: int) -> None:
         lo = max(e0 - 1, 0)  # one event before, to check the order across reads
         stop = min(self.total, max(e1, e0 + self.chunk))
-        with h5open(self.path) as f:
-            ev = f["granpost/events"]
-            b = {k: ev[k][lo:stop] for k in EVENT_FIELDS}
+        try:
+            with h5open(self.path) as f:
+                ev = f["granpost/events"]
+                b = {k: ev[k][lo:stop] for k in EVENT_FIELDS}
+        except (OSError, KeyError) as exc:
+            raise EventLogError(f"event log: events {lo}..{stop - 1} of {self.path} cannot be read ({exc}); the file "
+                                "is damaged") from None
         t = b["time"]
         back = np.diff(t) < 0
         if np.any(back):

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..io import Run, h5open, open_run
+from ..io import Run, RunFileError, h5open, open_run
 from .errors import CoarseGrainError
 
 __all__ = ["Source", "open_source"]
@@ -121,16 +121,24 @@ def from_run(run: Run) -> Source:
     """The :class:`Source` of a granpost run file."""
     sc = run.scene
     d = sc.dimension
-    with h5open(run.path) as f:
-        times = f["particles/trajectory/position/time"][: run.n_snapshots]
-        mass = f["granpost/particles/mass"][...]
-        diameter = f["granpost/particles/diameter"][...]
+    try:
+        with h5open(run.path) as f:
+            times = f["particles/trajectory/position/time"][: run.n_snapshots]
+            mass = f["granpost/particles/mass"][...]
+            diameter = f["granpost/particles/diameter"][...]
+    except (OSError, KeyError) as exc:
+        raise RunFileError(f"run file {run.path} is damaged: the snapshot times or the particles cannot be read "
+                           f"({exc})") from None
     path = run.path
 
     def read_frame(k):
-        with h5open(path) as f:
-            pos = f["particles/trajectory/position/value"][k, :, :d]
-            vel = f["particles/trajectory/velocity/value"][k, :, :d]
+        try:
+            with h5open(path) as f:
+                pos = f["particles/trajectory/position/value"][k, :, :d]
+                vel = f["particles/trajectory/velocity/value"][k, :, :d]
+        except (OSError, KeyError) as exc:
+            raise RunFileError(f"run file {path} is damaged: snapshot {k} cannot be read ({exc}); "
+                               f"snapshots before it read (granpost check {path.name})") from None
         return pos.astype(np.float64), vel.astype(np.float64)
 
     n = int(diameter.shape[0])

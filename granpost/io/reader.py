@@ -10,7 +10,7 @@ import yaml
 from xarray.backends import BackendArray
 from xarray.core import indexing
 
-from ..scene import Scene
+from ..scene import SceneError, Scene
 from .common import EVENT_FIELDS, _EVENT_ATTRS, _VECTOR_FIELDS, RunFileError, h5open
 
 # --------------------------------------------------------------------------
@@ -72,8 +72,15 @@ class Run:
                 if "snapshot_events" in g:
                     self.n_snapshots = min(self.n_snapshots, g["snapshot_events"].shape[0])
                 self.n_events = min(f[f"granpost/events/{n}"].shape[0] for n in EVENT_FIELDS)
-        except OSError as exc:
-            raise RunFileError(f"cannot read run file {self.path}: {exc}") from None
+        except RunFileError:
+            raise
+        except KeyError as exc:
+            raise RunFileError(f"run file {self.path} is damaged: {exc.args[0] if exc.args else exc} "
+                               "(a dataset or attribute is missing)") from None
+        except SceneError as exc:
+            raise RunFileError(f"run file {self.path} is damaged: its scene attribute does not validate ({exc})") from None
+        except (OSError, ValueError, yaml.YAMLError) as exc:
+            raise RunFileError(f"run file {self.path} is damaged: {exc}") from None
         self.complete = bool(self.attrs.get("complete", False))
 
     @property

@@ -114,8 +114,10 @@ class RunWriter:
             # unfiltered: lzf compresses snapshots 1.5x on 2D runs (their z padding)
             # and 1.05x in 3D, at 135-210 MB/s in the writer thread, which then
             # falls behind the engine of a dense system; unfiltered writes run at
-            # 1.6 GB/s (the event log is most of a run file anyway)
-            filters = {}
+            # 1.6 GB/s (the event log is most of a run file anyway). A Fletcher-32
+            # checksum per chunk (no compression work) makes a flipped byte an error
+            # on reading instead of a wrong field
+            filters = {"fletcher32": True}
         else:
             chunks = (256,) + shape
             filters = _COMPRESSION
