@@ -296,7 +296,7 @@ class Engine:
             When more than ``collapse.max_events_per_particle_per_time`` events per
             particle and unit time are processed.
         """
-        max_rate = self.scene.max_event_rate
+        max_rate = self.scene.event_rate_limit
         if batch is None:
             batch = max(100_000, 200 * self.n)
         t_w, e_w = self.time, int(self.stats[ed.S_EVENTS])
@@ -318,10 +318,32 @@ class Engine:
                     raise CollapseError(
                         f"inelastic collapse at t = {self.time:.6g}: {done} events in a "
                         f"simulated time of {dt:.3g} ({rate:.3g} per particle per unit time, "
-                        f"above collapse.max_events_per_particle_per_time = {max_rate:.3g}); "
-                        "set collapse.tc > 0 (the TC model, e.g. 1e-5 to 1e-3 of the mean "
-                        "free time) or raise the restitution")
+                        f"above the guard's {max_rate:.3g}{self._guard_origin()}); " + self._collapse_advice())
                 t_w, e_w = self.time, int(self.stats[ed.S_EVENTS])
+
+    def _guard_origin(self) -> str:
+        sc = self.scene
+        if sc.max_event_rate is not None:
+            return " = collapse.max_events_per_particle_per_time"
+        return (f", {sc.GUARD_FACTOR:g} x the {sc.predicted_event_rate:.3g} the scene predicts; "
+                "collapse.max_events_per_particle_per_time sets it")
+
+    def _collapse_advice(self) -> str:
+        """What helps, by regime: a bed settled on an inelastic floor, or a collapsing gas."""
+        sc = self.scene
+        floor_face = ("y_low", "z_low")[sc.dimension - 2]
+        floor = sc.walls.get(floor_face)
+        if sc.gravity and floor is not None and floor.kind == "hard" and floor.restitution < 1.0:
+            return (f"the grains have settled onto the floor: a grain at rest on an inelastic floor "
+                    f"(walls.{floor_face}.restitution = {floor.restitution:g}) bounces ever faster, and "
+                    f"collapse.tc alone only bounds that at one bounce every t_c; drive the bed instead, with a "
+                    f"thermal floor (walls.{floor_face}.kind: thermal, and a temperature) together with "
+                    f"collapse.tc > 0 (e.g. 1e-4), or make the grains and the walls elastic (restitution: 1)")
+        if sc.tc > 0:
+            return (f"collapse.tc = {sc.tc:g} is in force and the rate is still this high: raise collapse.tc "
+                    "(a collision within t_c of a grain's previous one is elastic) or the restitution")
+        return ("set collapse.tc > 0 (the TC model, e.g. 1e-5 to 1e-3 of the mean free time) or raise the "
+                "restitution")
 
     def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Positions (wrapped) and velocities at time ``t`` (no event may lie before t)."""

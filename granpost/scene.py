@@ -14,7 +14,7 @@ A scene is a small YAML document (see ``docs/scenes.md``)::
     initial: {kind: lattice, temperature: 1.0, seed: 1}
     time: {equilibrate: 100.0, end: 1100.0, snapshot_every: 0.1}
     log_events: true
-    collapse: {tc: 0.0, max_events_per_particle_per_time: 1.0e6}
+    collapse: {tc: 0.0}               # max_events_per_particle_per_time: default from the predicted rate
 
 Every key is checked when the scene is loaded; an error names the key
 (dotted path) and says what is wrong.
@@ -186,8 +186,11 @@ class Scene:
         Times of the run.
     log_events : bool
         Whether the event log is written.
-    tc, max_event_rate : float
-        The TC collapse model's ``t_c`` and the runaway guard.
+    tc : float
+        The TC collapse model's ``t_c``.
+    max_event_rate : float or None
+        The runaway guard's events per particle per unit time (None: :attr:`event_rate_limit`
+        from the rate the scene predicts).
     shell : float or None
         The neighbour-list shell (None: chosen by the engine).
     description : str
@@ -212,7 +215,7 @@ class Scene:
     checkpoint_every: float
     log_events: bool
     tc: float
-    max_event_rate: float
+    max_event_rate: float | None
     shell: float | None
     description: str = ""
     raw: dict = field(default_factory=dict, compare=False, repr=False)
@@ -240,6 +243,43 @@ class Scene:
     @property
     def packing_fraction(self) -> float:
         return self.count * self.particle_volume / self.box_volume
+
+    #: the runaway guard's default: this many times the event rate the scene predicts
+    GUARD_FACTOR = 100.0
+
+    @property
+    def energy_scale(self) -> float:
+        """The largest kinetic energy per grain the scene can give, ``k_B T``: the initial and wall
+        temperatures, and under gravity the fall through the box height (``m g L_z``)."""
+        temps = [self.initial.get("temperature", 1.0)] + [w.temperature for w in self.walls.values()
+                                                         if w.kind == "thermal"]
+        fall = self.mass * self.gravity * self.box[-1] if self.gravity else 0.0
+        return max(max(temps), fall, 1e-12)
+
+    @property
+    def predicted_event_rate(self) -> float:
+        """Events per particle per unit time the scene predicts: Enskog's collision frequency at the
+        mean packing fraction and :attr:`energy_scale` (Henderson's / Carnahan-Starling's contact
+        value), plus the wall events of a dilute gas at that temperature (docs/physics.md §7)."""
+        phi = min(self.packing_fraction, 0.9 if self.dimension == 2 else 0.7)
+        n = self.count / self.box_volume
+        T, m, s = self.energy_scale, self.mass, self.diameter
+        if self.dimension == 2:
+            g = (1 - 7 * phi / 16) / (1 - phi) ** 2
+            pair = 2 * n * s * g * math.sqrt(math.pi * T / m)
+        else:
+            g = (1 - phi / 2) / (1 - phi) ** 3
+            pair = 4 * n * s * s * g * math.sqrt(math.pi * T / m)
+        walls = sum(2 * math.sqrt(T / (2 * math.pi * m)) / L for L, p in zip(self.box, self.periodic) if not p)
+        return pair + walls
+
+    @property
+    def event_rate_limit(self) -> float:
+        """The runaway guard: ``collapse.max_events_per_particle_per_time``, or
+        :attr:`GUARD_FACTOR` times :attr:`predicted_event_rate`."""
+        if self.max_event_rate is not None:
+            return self.max_event_rate
+        return self.GUARD_FACTOR * self.predicted_event_rate
 
     @property
     def n_snapshots(self) -> int:
@@ -396,8 +436,8 @@ class Scene:
         col = _check_keys(d.get("collapse", {}) or {}, "collapse", set(),
                           {"tc", "max_events_per_particle_per_time"})
         tc = _number(col, "tc", "collapse", default=0.0, nonneg=True)
-        max_rate = _number(col, "max_events_per_particle_per_time", "collapse",
-                           default=1.0e6, positive=True)
+        max_rate = (_number(col, "max_events_per_particle_per_time", "collapse", positive=True)
+                    if "max_events_per_particle_per_time" in col else None)
         eng = _check_keys(d.get("engine", {}) or {}, "engine", set(), {"shell"})
         if eng.get("shell", "auto") == "auto":
             shell = None

@@ -291,3 +291,62 @@ def test_check_passes_a_good_run_and_names_the_damage_of_a_bad_one(run_file, tmp
         f["granpost/events/velocity_i_after"][5] = f["granpost/events/velocity_i_after"][5] + 1.0
     res = _cli("check", edited, "--quiet")
     assert res.returncode == 2 and "event log does not match the snapshots" in res.stderr
+
+
+# ------------------------------------------------------------ the settled bed
+def _bed(floor, tc, end):
+    import math
+
+    L = math.sqrt(400 * math.pi / 4 / 0.5)  # 400 discs at phi = 0.5
+    walls = {f: dict(kind="hard", restitution=0.5) for f in ("x_low", "x_high", "y_high")}
+    walls["y_low"] = floor
+    return granpost.Scene.from_dict(dict(
+        name="bed", dimension=2, box=[L, L], periodic=[False, False], gravity=1.0, restitution=0.5,
+        particles=dict(count=400, diameter=1.0), walls=walls, initial=dict(kind="lattice", temperature=1.0, seed=1),
+        time=dict(equilibrate=0.0, end=end, snapshot_every=0.5), collapse=dict(tc=tc)))
+
+
+@pytest.mark.timeout(120)
+def test_a_bed_settling_on_an_inelastic_floor_stops_with_advice_that_helps(tmp_path):
+    """The case that wrote 5.5 GB in 120 s without finishing: now the guard, scaled to the rate the
+    scene predicts, stops it within seconds, and its advice is the remedy the next test runs."""
+    from granpost.engine import CollapseError
+
+    sc = _bed(dict(kind="hard", restitution=0.5), 1e-4, 50.0)
+    out = tmp_path / "bed.h5md"
+    with pytest.raises(CollapseError, match=r"settled onto the floor.*thermal floor.*collapse\.tc > 0"):
+        granpost.simulate(sc, out, progress=False)
+    assert out.stat().st_size < 1 << 30  # bounded: it stopped within a few time units
+
+
+@pytest.mark.timeout(120)
+def test_the_bed_driven_by_a_thermal_floor_runs_with_tc(tmp_path):
+    sc = _bed(dict(kind="thermal", temperature=1.0), 1e-4, 5.0)
+    out = tmp_path / "driven.h5md"
+    summary = granpost.simulate(sc, out, progress=False)
+    run = granpost.open_run(out)
+    assert run.complete and summary.n_tc_elastic > 0
+    pos = run.snapshots.position.isel(time=-1).values[:, :2]
+    r = np.sqrt(((pos[:, None] - pos[None]) ** 2).sum(-1)) + 10 * np.eye(len(pos))
+    assert r.min() > 1.0 - 1e-9  # no overlap
+    assert pos.min() > 0.5 - 1e-9 and pos.max() < sc.box[0] - 0.5 + 1e-9  # inside the walls
+    v = run.snapshots.velocity.values
+    assert np.all(np.isfinite(v)) and 0.0 < summary.temperature < 10 * sc.energy_scale
+
+
+def test_the_guard_scales_with_the_scene_and_can_be_set():
+    sc = _bed(dict(kind="hard", restitution=0.5), 0.0, 1.0)
+    assert sc.event_rate_limit == pytest.approx(100 * sc.predicted_event_rate)
+    dense = granpost.load_scene("thermal-walls-300")
+    # 300 discs at phi = 0.59 between walls at T = 1 and 5 make 6.5 events per disc and unit
+    # time (benchmarks/coarse_grain.py): the prediction bounds it, the guard by far
+    assert 6.5 < dense.predicted_event_rate < 100 and dense.event_rate_limit > 1000
+    fixed = granpost.Scene.from_dict(dict(dense.to_dict(), collapse={"max_events_per_particle_per_time": 50.0}))
+    assert fixed.event_rate_limit == 50.0
+
+
+def test_pressure_of_a_trajectory_without_a_log_says_what_it_skipped(run_file):
+    u = granpost.open_run(run_file).to_universe()
+    ds = granpost.coarse_grain(u, (4, 4), "pressure", dimension=2, periodic=(True, False), diameter=1.0)
+    assert "pressure_kinetic" in ds and "T2" in ds
+    assert "no event log" in ds.attrs["skipped"]
