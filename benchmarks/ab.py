@@ -1,0 +1,113 @@
+"""Same-run comparison of this working tree with another commit: engine rate and coarse-graining time.
+
+A git worktree of REV is made in a scratch folder and imported through PYTHONPATH, so both
+versions run with this tree's .venv; the two are timed alternately (--rounds times) on one
+fixed run file (written once, by this tree), best of 3 inside each process, and the ratio
+after/before is printed per case. The worktree and the run file are removed afterwards.
+
+    .venv/bin/python benchmarks/ab.py b89065d [--rounds 2] [--out benchmarks/results/ab.json]
+
+Cases: the event loop alone for 4000 elastic discs/spheres at phi = 0.5 (periodic), and
+coarse-graining thermal-walls-300 (50 time units, 501 snapshots) on 19 x 19 cells with
+fields, the exact balance and every quantity.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from _report import write_json  # noqa: E402  (benchmarks/ is on sys.path)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_TIMED = r"""
+import json, math, sys, time
+from granpost import Scene, coarse_grain, open_run
+from granpost.engine import Engine
+from granpost.initial import initial_state
+
+def scene(d, n, phi):
+    L = (n * (math.pi / 4 if d == 2 else math.pi / 6) / phi) ** (1 / d)
+    return Scene.from_dict(dict(name="b", dimension=d, box=[L] * d, periodic=[True] * d,
+        particles=dict(count=n, diameter=1.0), restitution=1.0,
+        initial=dict(kind="lattice", temperature=1.0, seed=1),
+        time=dict(equilibrate=0.0, end=1.0, snapshot_every=0.1), log_events=False))
+
+out = {}
+for d in (2, 3):
+    sc = scene(d, 4000, 0.5)
+    p, v = initial_state(sc)
+    e = Engine(sc, p, v)
+    e.run_until(5.0, log_on=False)
+    best = 0.0
+    for _ in range(3):
+        c0, t0 = e.n_collisions, time.perf_counter()
+        e.run_until(e.time + (8.0 if d == 2 else 6.0), log_on=False)
+        best = max(best, (e.n_collisions - c0) / (time.perf_counter() - t0))
+    out[f"engine {d}D (collisions/s)"] = best
+run = open_run(sys.argv[1])
+ALL = "fields,balance,temperature,pressure,heat_flux,viscosity"
+coarse_grain(run, (19, 19), ALL, snapshots=slice(0, 3))  # compile / load the cache
+for name, q in (("fields", "fields"), ("exact balance", "balance"), ("every quantity", ALL)):
+    best = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        coarse_grain(run, (19, 19), q)
+        best = min(best, time.perf_counter() - t0)
+    out[f"coarse-grain {name} (s)"] = best
+print(json.dumps(out))
+"""
+
+
+def _time(pythonpath: str | None, run: Path) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    if pythonpath:
+        env["PYTHONPATH"] = pythonpath
+    res = subprocess.run([sys.executable, "-W", "ignore", "-c", _TIMED, str(run)], env=env, cwd=ROOT,
+                         capture_output=True, text=True, check=True)
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("rev", help="the commit to compare with (before)")
+    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--out", default="benchmarks/results/ab.json")
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="granpost-ab-"))
+    tree = tmp / "before"
+    try:
+        subprocess.run(["git", "worktree", "add", "--detach", "-q", str(tree), args.rev], cwd=ROOT, check=True)
+        import granpost
+
+        run = tmp / "tw.h5md"
+        granpost.simulate("thermal-walls-300", run, progress=False,
+                          updates={"time.equilibrate": 20.0, "time.end": 70.0})
+        rows = {"before": [], "after": []}
+        for _ in range(args.rounds):
+            rows["before"].append(_time(str(tree), run))
+            rows["after"].append(_time(None, run))
+    finally:
+        subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, capture_output=True)
+        shutil.rmtree(tmp, ignore_errors=True)
+    keys = list(rows["after"][0])
+    best = {side: {k: (max if "collisions" in k else min)(r[k] for r in rows[side]) for k in keys} for side in rows}
+    head = f"{'case':<36} {args.rev[:10]:>12} {'this tree':>12} {'after/before':>13}"
+    print(head)
+    print("-" * len(head))
+    for k in keys:
+        b, a = best["before"][k], best["after"][k]
+        print(f"{k:<36} {b:12.4g} {a:12.4g} {a / b:13.3f}")
+    print("(rates: higher is better; times: lower is better)")
+    write_json(args.out, rev=args.rev, rounds=rows, best=best)
+
+
+if __name__ == "__main__":
+    main()
