@@ -196,19 +196,23 @@ def test_grids_that_cannot_be_allocated_are_refused(run_file, tmp_path, cells):
     assert not list(tmp_path.glob("*.tmp")) and not (tmp_path / "g.nc").exists()
 
 
-def test_sigterm_during_coarse_graining_leaves_no_temporary(run_file, tmp_path):
+def test_sigterm_during_coarse_graining_leaves_no_temporary(tmp_path):
     import signal
     import time
 
+    run = tmp_path / "long.h5md"  # 201 snapshots on 200 x 200 cells with every quantity: tens of seconds
+    granpost.simulate("thermal-walls-300", run, progress=False,
+                      updates={"time.equilibrate": 2.0, "time.end": 22.0, "particles.count": 100})
     out = tmp_path / "slow.nc"
-    proc = subprocess.Popen([sys.executable, "-m", "granpost", "coarse-grain", str(run_file), "--cells", "300", "300",
-                             "--quantities", "fields,balance", "--chunk", "2", "--out", str(out), "--quiet"],
-                            cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([sys.executable, "-m", "granpost", "coarse-grain", str(run), "--cells", "200", "200",
+                             "--quantities", "fields,balance,temperature,pressure,heat_flux", "--chunk", "4",
+                             "--out", str(out), "--quiet"], cwd=ROOT, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120
         while not list(tmp_path.glob("*.tmp")) and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert list(tmp_path.glob("*.tmp")), "the coarse-graining should still be writing"
+            time.sleep(0.01)
+        time.sleep(0.5)  # well inside the work
+        assert proc.poll() is None and list(tmp_path.glob("*.tmp")), "the coarse-graining should still be writing"
         proc.send_signal(signal.SIGTERM)
         rc = proc.wait(timeout=60)
     finally:
