@@ -26,6 +26,9 @@ from pathlib import Path
 from _report import write_json  # noqa: E402  (benchmarks/ is on sys.path)
 
 ROOT = Path(__file__).resolve().parents[1]
+#: the environment as the user gave it: importing granpost here sets OMP_WAIT_POLICY, which the
+#: children must not inherit (each version runs with its own defaults)
+_USER_ENV = dict(os.environ)
 
 _TIMED = r"""
 import json, math, sys, time
@@ -67,7 +70,7 @@ print(json.dumps(out))
 
 
 def _time(pythonpath: str | None, run: Path) -> dict:
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env = {k: v for k, v in _USER_ENV.items() if k != "PYTHONPATH"}
     if pythonpath:
         env["PYTHONPATH"] = pythonpath
     res = subprocess.run([sys.executable, "-W", "ignore", "-c", _TIMED, str(run)], env=env, cwd=ROOT,
