@@ -17,7 +17,10 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
-__all__ = ["OutputError", "check_output", "publish", "WriterLock"]
+__all__ = ["OutputError", "check_output", "publish", "WriterLock", "temporary", "remove_pending"]
+
+#: temporaries and locks of this process, removed by :func:`remove_pending` when a signal ends it
+_PENDING: set[Path] = set()
 
 
 class OutputError(ValueError):
@@ -84,11 +87,39 @@ def _umask() -> int:
     return mask
 
 
+def temporary(final: str | os.PathLike, suffix: str = ".tmp") -> Path:
+    """A new temporary file beside ``final`` (registered: :func:`remove_pending` deletes it)."""
+    import tempfile
+
+    final = Path(final)
+    fd, tmp = tempfile.mkstemp(prefix=final.name + ".", suffix=suffix, dir=final.parent)
+    os.close(fd)
+    _PENDING.add(Path(tmp))
+    return Path(tmp)
+
+
+def discard(tmp: str | os.PathLike) -> None:
+    """Delete a temporary that will not be published."""
+    Path(tmp).unlink(missing_ok=True)
+    _PENDING.discard(Path(tmp))
+
+
 def publish(tmp: str | os.PathLike, final: str | os.PathLike) -> Path:
     """Give ``tmp`` a new file's permissions (``0o666`` less the umask) and move it to ``final``."""
     os.chmod(tmp, 0o666 & ~_umask())
     os.replace(tmp, final)
+    _PENDING.discard(Path(tmp))
     return Path(final)
+
+
+def remove_pending() -> None:
+    """Delete this process's temporaries and locks (a signal handler calls it before exiting)."""
+    for path in list(_PENDING):
+        try:
+            path.unlink(missing_ok=True)
+        except OSError:
+            pass
+    _PENDING.clear()
 
 
 def _alive(pid: int) -> bool:
@@ -134,6 +165,7 @@ class WriterLock:
             with os.fdopen(fd, "w") as fh:
                 fh.write(f"{os.getpid()}\n")
             self._held = True
+            _PENDING.add(self.lock)
             return self
         raise OutputError(f"{self.path}: cannot take the lock {self.lock}")
 
@@ -141,6 +173,7 @@ class WriterLock:
         """Drop the lock."""
         if self._held:
             self.lock.unlink(missing_ok=True)
+            _PENDING.discard(self.lock)
             self._held = False
 
     def __enter__(self) -> WriterLock:

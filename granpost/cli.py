@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -12,7 +13,13 @@ from .coarse.plan import QUANTITIES
 
 
 def _terminate(signum, _frame):
-    raise SystemExit(128 + signum)
+    # no unwinding from an arbitrary point (it could leave a library's lock held and hang the
+    # exit): delete this process's temporaries and locks and leave; a run file is as readable
+    # as after a kill, and --resume continues it
+    from ._files import remove_pending
+
+    remove_pending()
+    os._exit(128 + signum)
 
 
 def _cmd_scenes(_args) -> int:
@@ -136,8 +143,7 @@ def main(argv=None) -> int:
     from .io import RunFileError
     from .scene import SceneError
 
-    # a SIGTERM (a scheduler's kill, `timeout`) unwinds like Ctrl-C: temporary files are
-    # removed, a run file is closed readable and its lock released
+    # a SIGTERM (a scheduler's kill, `timeout`): temporary files and locks are removed
     previous = signal.signal(signal.SIGTERM, _terminate) if threading.current_thread() is threading.main_thread() else None
     try:
         return args.func(args)

@@ -15,7 +15,7 @@ from .engine import EVENT_CHUNK, Engine
 from .initial import initial_state
 from ._files import WriterLock, check_output
 from .io import RunFileError, RunWriter, atomic_save_npz
-from .limits import check_run
+from .limits import ResourceError, check_run, file_limit
 from .scene import Scene, load_scene
 
 __all__ = ["simulate", "Summary", "checkpoint_path"]
@@ -233,6 +233,7 @@ def _simulate(sc: Scene, out: Path, ck_path: Path, *, resume: bool, progress: bo
         engine_time -= _time.perf_counter() - h0
 
     log_on = sc.log_events
+    size_limit = file_limit(out)
     try:
         for k in range(k0 + 1, n_snap):
             t_k = sc.snapshot_time(k)
@@ -243,11 +244,18 @@ def _simulate(sc: Scene, out: Path, ck_path: Path, *, resume: bool, progress: bo
             p, v = eng.state_at(t_k)
             writer.add_snapshot(t_k, p, v, writer.events_received + eng.n_logged)
             ke_sum += 0.5 * sc.mass * float((v * v).sum())
-            if k % ck_stride == 0 or k == n_snap - 1:
+            too_big = size_limit is not None and os.path.getsize(writer.path) > size_limit
+            if k % ck_stride == 0 or k == n_snap - 1 or too_big:
                 writer.write_partial(eng.log_view())
                 eng.rebuild()
                 writer.sync()
                 _write_checkpoint(ck_path, eng, k, writer, ke_sum, scene_yaml)
+            if too_big and k < n_snap - 1:
+                raise ResourceError(
+                    f"run file {out} reached {os.path.getsize(writer.path)} bytes at t = {t_k:g}, above the "
+                    f"{size_limit} it may take (the free disk space less a reserve, or GRANPOST_MAX_FILE_BYTES); "
+                    f"it stopped there, readable, with a checkpoint: free space or raise the limit and continue "
+                    f"with --resume, or log less (log_events: false, a larger time.snapshot_every)")
             bar(eng)
     except BaseException:
         bar.close()

@@ -13,7 +13,8 @@ import os
 import shutil
 from pathlib import Path
 
-__all__ = ["ResourceError", "available_memory", "check_run", "check_grid", "snapshot_bytes", "ENGINE_BYTES"]
+__all__ = ["ResourceError", "available_memory", "check_run", "check_grid", "snapshot_bytes", "file_limit",
+           "ENGINE_BYTES"]
 
 #: bytes the engine holds per particle, measured (2D 824, 3D 1234 at N = 4000, log buffers
 #: included), with room to spare; plus a fixed 64 MiB for the log buffers and the writer
@@ -62,6 +63,19 @@ def _size(n: float) -> str:
             return f"{n:.3g} {unit}"
         n /= 1000
     return f"{n:.3g} PB"
+
+
+def file_limit(out) -> int | None:
+    """The size a run file may reach while it is written: ``GRANPOST_MAX_FILE_BYTES``, or the free
+    space of its folder now, less a reserve (1 GiB, or a tenth of the free space if that is less),
+    so that a run never fills the disk; None if unknown."""
+    env = os.environ.get("GRANPOST_MAX_FILE_BYTES")
+    if env:
+        return int(float(env))
+    free = _free_disk(Path(out))
+    if free is None:
+        return None
+    return free - min(1 << 30, free // 10)
 
 
 def snapshot_bytes(scene) -> int:

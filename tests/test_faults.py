@@ -354,3 +354,22 @@ def test_pressure_of_a_trajectory_without_a_log_says_what_it_skipped(run_file):
     ds = granpost.coarse_grain(u, (4, 4), "pressure", dimension=2, periodic=(True, False), diameter=1.0)
     assert "pressure_kinetic" in ds and "T2" in ds
     assert "no event log" in ds.attrs["skipped"]
+
+
+def test_a_run_that_outgrows_its_disk_stops_readable_and_resumes(tmp_path, monkeypatch):
+    """The pre-start check sees the snapshots; the event log can still grow past the disk, so the
+    run stops at the snapshot where the file passes the limit, with a checkpoint."""
+    from granpost.limits import ResourceError
+
+    updates = {"time.equilibrate": 5.0, "time.end": 55.0, "time.snapshot_every": 1.0}  # 51 small snapshots
+    out = tmp_path / "big.h5md"
+    monkeypatch.setenv("GRANPOST_MAX_FILE_BYTES", str(2_000_000))
+    with pytest.raises(ResourceError, match=r"reached .* bytes at t = .* it stopped there, readable, with a checkpoint"):
+        granpost.simulate("thermal-walls-300", out, progress=False, updates=updates)
+    part = granpost.open_run(out)
+    assert not part.complete and 1 < part.n_snapshots < 51
+    assert out.stat().st_size < 2_000_000 + 4_000_000  # stopped within a snapshot's worth of events
+    monkeypatch.delenv("GRANPOST_MAX_FILE_BYTES")
+    granpost.simulate("thermal-walls-300", out, progress=False, updates=updates, resume=True)
+    whole = granpost.open_run(out)
+    assert whole.complete and whole.n_snapshots == 51

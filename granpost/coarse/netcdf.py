@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
 import xarray as xr
 
-from .._files import publish
+from .._files import discard, publish, temporary
 
 __all__ = ["encoding", "to_netcdf", "write_chunks"]
 
@@ -24,12 +22,6 @@ def encoding(ds: xr.Dataset) -> dict:
         elif var.dtype.kind in "fiu" and var.ndim >= 1:
             enc[name] = {"zlib": True, "complevel": 4, "shuffle": True}
     return enc
-
-
-def _temporary(path: Path) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    return Path(tmp)
 
 
 def to_netcdf(ds: xr.Dataset, path: str | Path) -> Path:
@@ -47,12 +39,12 @@ def to_netcdf(ds: xr.Dataset, path: str | Path) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _temporary(path)
+    tmp = temporary(path)
     try:
         ds.to_netcdf(tmp, engine="netcdf4", encoding=encoding(ds))
         publish(tmp, path)
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        discard(tmp)
         raise
     return path
 
@@ -86,7 +78,7 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
 
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _temporary(out)
+    tmp = temporary(out)
     try:
         first = True
         for part in chunks:
@@ -120,6 +112,6 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
             extra.to_netcdf(tmp, mode="a", engine="netcdf4", encoding=encoding(extra))
         publish(tmp, out)
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        discard(tmp)
         raise
     return out

@@ -9,8 +9,6 @@ nothing here simulates.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +17,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
 from .. import geometry as G
-from .._files import publish
+from .._files import publish, temporary
 from ..coarse.derived import error_measures
 from ..transport import henderson
 from .specs import SPECS
@@ -39,15 +37,13 @@ def _save(fig, png: Path, data: xr.Dataset, caption: str) -> None:
     panels = sum(1 for a in fig.axes if a.get_label() != "<colorbar>")
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.suptitle(caption if len(caption) < 110 else caption[:107] + "...", fontsize=8)
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=png.parent)
-    os.close(fd)
+    tmp = temporary(png, suffix=".png")
     fig.savefig(tmp, dpi=110)
     publish(tmp, png)
     nc = png.with_suffix(".nc")
     data.attrs["caption"] = caption
     data.attrs["panels"] = panels
-    fd, tmp = tempfile.mkstemp(suffix=".nc", dir=png.parent)
-    os.close(fd)
+    tmp = temporary(nc, suffix=".nc")
     data.to_netcdf(tmp)
     publish(tmp, nc)
 
