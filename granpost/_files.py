@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import os
+import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -89,8 +90,6 @@ def _umask() -> int:
 
 def temporary(final: str | os.PathLike, suffix: str = ".tmp") -> Path:
     """A new temporary file beside ``final`` (registered: :func:`remove_pending` deletes it)."""
-    import tempfile
-
     final = Path(final)
     fd, tmp = tempfile.mkstemp(prefix=final.name + ".", suffix=suffix, dir=final.parent)
     os.close(fd)

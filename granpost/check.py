@@ -53,13 +53,14 @@ def _read_all(f: h5py.File) -> int:
     f.visititems(lambda name, obj: names.append(name) if isinstance(obj, h5py.Dataset) else None)
     for name in names:
         ds = f[name]
-        step = ds.chunks[0] if ds.chunks else max(ds.shape[0] if ds.shape else 1, 1)
-        n = ds.shape[0] if ds.shape else 0
+        k0 = 0
         try:
             if not ds.shape:
                 ds[()]
-            for k0 in range(0, n, step * 16):
-                ds[k0 : min(n, k0 + step * 16)]
+                continue
+            step = 16 * (ds.chunks[0] if ds.chunks else max(ds.shape[0], 1))  # whole chunks at a time
+            for k0 in range(0, ds.shape[0], step):
+                ds[k0 : k0 + step]
         except OSError as exc:
             raise RunFileError(f"{f.filename}: dataset /{name} is damaged near index {k0} ({exc})") from None
     return len(names)

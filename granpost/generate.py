@@ -187,17 +187,16 @@ def _simulate(sc: Scene, out: Path, ck_path: Path, *, resume: bool, progress: bo
     if resume and ck_path.exists():
         try:
             ck = dict(np.load(ck_path, allow_pickle=False))
-            str(ck["scene"]), int(ck["snapshot"][0]), int(ck["n_frames"][0]), int(ck["n_events"][0])
+            ck_scene, k0, ke_sum = str(ck["scene"]), int(ck["snapshot"][0]), float(ck["ke_sum"][0])
+            counts = (int(ck["n_frames"][0]), int(ck["n_events"][0]))
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
             raise RunFileError(f"checkpoint {ck_path} is damaged ({exc}); delete it and run with --overwrite to "
                                "start again") from None
-        if str(ck["scene"]) != scene_yaml:
+        if ck_scene != scene_yaml:
             raise RunFileError(f"checkpoint {ck_path} was written for a different scene; "
                                "run without --resume to start again")
         eng = Engine.from_checkpoint(sc, ck, log_capacity=EVENT_CHUNK)
-        k0 = int(ck["snapshot"][0])
-        ke_sum = float(ck["ke_sum"][0])
-        writer = RunWriter(out, sc, resume_counts=(int(ck["n_frames"][0]), int(ck["n_events"][0])))
+        writer = RunWriter(out, sc, resume_counts=counts)
         eng.preload_log(writer.resume_tail)
         resumed = True
     else:

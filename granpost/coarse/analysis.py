@@ -108,6 +108,7 @@ class CoarseGrain:
         self.grid = make_grid(self.source, cells)
         self.plan = plan if isinstance(plan, Plan) else resolve_plan(plan, estimator, kernel, self.source)
         self._results: xr.Dataset | None = None
+        self._warned_outside = False
         run = self.source.run
         if run is not None and not run.complete:
             warnings.warn(f"run: {run.path} is incomplete (its writer stopped): it holds {run.n_snapshots} of the "
@@ -188,10 +189,10 @@ class CoarseGrain:
     def _outside(self, message: str) -> None:
         if self.source.run is not None:
             raise CoarseGrainError(message + "; the run file may be damaged (granpost check RUN)")
-        if not getattr(self, "_warned", False):
+        if not self._warned_outside:
             warnings.warn(message + "; their outside part is missing from the fields (give the box= that holds "
                           "them, or make that axis periodic=)", UserWarning, stacklevel=4)
-            self._warned = True
+            self._warned_outside = True
 
     def _check_inside(self, k: int, pos: np.ndarray) -> None:
         """Grains reaching beyond a wall lose their outside part: refuse (a run file) or warn (a trajectory)."""

@@ -177,16 +177,6 @@ class EventRows:
         """Number of rows."""
         return int(self.particle.size)
 
-    @property
-    def dv(self) -> np.ndarray:
-        """Velocity change of each row, ``va - vb``."""
-        return self.va - self.vb
-
-    @property
-    def dke(self) -> np.ndarray:
-        """Change of ``v²/2`` of each row."""
-        return 0.5 * (np.einsum("ka,ka->k", self.va, self.va) - np.einsum("ka,ka->k", self.vb, self.vb))
-
 
 def participants(ev: dict, d: int, coll: Collisions | None = None, mass=None) -> EventRows:
     """The :class:`EventRows` of an interval's events.
@@ -249,6 +239,16 @@ def _last(A: Frame, rows: EventRows, n: int):
     return lt, lr, lv
 
 
+def _carry(r, v, s, g, d):
+    """Position and velocity after flights of durations ``s`` from ``(r, v)`` (parabolas under gravity)."""
+    r_end = r + v * s[:, None]
+    v_end = v.copy()
+    if g:
+        v_end[:, d - 1] -= g * s
+        r_end[:, d - 1] -= 0.5 * g * s * s
+    return r_end, v_end
+
+
 def _check(diff, tol, rows: EventRows, what):
     err = np.abs(diff).max(axis=1)
     scale = 1.0 + np.abs(rows.va).max(axis=1)
@@ -286,22 +286,12 @@ def chain(A: Frame, B: Frame, rows: EventRows, src: Source) -> Flights:
     prev_t[nf] = rows.time[np.nonzero(nf)[0] - 1]
     prev_r[nf] = rows.position[np.nonzero(nf)[0] - 1]
     if p.size:
-        s = rows.time - prev_t
-        v_in = prev_v.copy()
-        expect = prev_r + prev_v * s[:, None]
-        if g:
-            v_in[:, d - 1] -= g * s
-            expect[:, d - 1] -= 0.5 * g * s * s
+        expect, v_in = _carry(prev_r, prev_v, rows.time - prev_t, g, d)
         _check(rows.vb - v_in, _VEL_TOL, rows, "velocity before the event differs from the flight that ends there")
         _check(min_image(rows.position - expect, src.box, src.periodic), _POS_TOL, rows,
                "position at contact is not on the particle's flight")
     lt, lr, lv = _last(A, rows, n)
-    s = B.t - lt
-    v_end = lv.copy()
-    expect = lr + lv * s[:, None]
-    if g:
-        v_end[:, d - 1] -= g * s
-        expect[:, d - 1] -= 0.5 * g * s * s
+    expect, v_end = _carry(lr, lv, B.t - lt, g, d)
     dv = np.abs(B.vel - v_end).max(axis=1)
     dr = np.abs(min_image(B.pos - expect, src.box, src.periodic)).max(axis=1)
     if np.any(dv > _VEL_TOL * (1 + np.abs(B.vel).max())) or np.any(dr > _POS_TOL):

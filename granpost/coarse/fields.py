@@ -191,17 +191,17 @@ def _volume_fields(plan: Plan, src: Source, grid: Grid, pos, vel):
         f.lab_momentum_flux = cell_tensor(ov.cell, v, v, w, nc)
         if plan.heat_flux:
             e = 0.5 * np.einsum("ka,ka->k", v, v)
-            f.lab_energy_flux = np.stack([cell_sum(ov.cell, w * e * v[:, a], nc) for a in range(d)], -1)
+            f.lab_energy_flux = cell_sums(ov.cell, w * e, v, nc)
     return ov, f
 
 
 def _point_fields(plan: Plan, src: Source, grid: Grid, pos, vel) -> CellFields:
     d, nc, m = src.dimension, grid.n_cells, src.mass
     cell = grid.cell_of(pos)
+    ones = np.ones(src.n)
     f = CellFields(mass=cell_sum(cell, m, nc), momentum=cell_sums(cell, m, vel, nc),
-                   ke_components=np.stack([cell_sum(cell, 0.5 * m * vel[:, a] ** 2, nc) for a in range(d)], -1),
-                   number=cell_sum(cell, np.ones(src.n), nc),
-                   number_velocity=np.stack([cell_sum(cell, vel[:, a], nc) for a in range(d)], -1))
+                   ke_components=cell_sums(cell, 0.5 * m, vel**2, nc), number=cell_sum(cell, ones, nc),
+                   number_velocity=cell_sums(cell, ones, vel, nc))
     if src.gravity and plan.fields:
         f.potential_energy = src.gravity * cell_sum(cell, m * pos[:, d - 1], nc)
     return f

@@ -15,28 +15,30 @@ import numpy as np
 import xarray as xr
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
+from matplotlib.ticker import NullFormatter
 
 from .. import geometry as G
 from .._files import publish, temporary
 from ..coarse.derived import error_measures
 from ..transport import henderson
-from .specs import SPECS
+from .specs import SPECS, figure_number
 
 __all__ = ["draw"]
 
 
-def _subplots(*args, figsize=None, constrained_layout=None, layout=None, **kw):
-    """A figure and its axes, without pyplot (no backend is chosen at import or draw)."""
-    fig = Figure(figsize=figsize, constrained_layout=constrained_layout, layout=layout)
+def _subplots(*args, figsize=None, layout="constrained", **kw):
+    """A figure and its axes, without pyplot (no backend is chosen at import or draw); the
+    constrained layout keeps panel titles, axis labels and the figure title apart and inside."""
+    fig = Figure(figsize=figsize, layout=layout)
     return fig, fig.subplots(*args, **kw)
 
 
 
-def _save(fig, png: Path, data: xr.Dataset, caption: str) -> None:
+def _save(fig, png: Path, data: xr.Dataset, caption: str, title: str) -> None:
     png = Path(png)
     panels = sum(1 for a in fig.axes if a.get_label() != "<colorbar>")
     png.parent.mkdir(parents=True, exist_ok=True)
-    fig.suptitle(caption if len(caption) < 110 else caption[:107] + "...", fontsize=8)
+    fig.suptitle(title, fontsize=9)  # short, never cut: the caption is in the report and the .nc
     tmp = temporary(png, suffix=".png")
     fig.savefig(tmp, dpi=110)
     publish(tmp, png)
@@ -307,6 +309,8 @@ def _error_dt(spec, inputs):
     ax.loglog(dt, np.maximum(ex, floor), "s-", label="Er, exact (granpost; 0 drawn at 1e-16 max Er)")
     ax.loglog(dt, eu[0] * dt / dt[0], "k:", label="~ dt")
     ax.set_xlabel("dt")
+    ax.set_xticks(dt, [f"{x:g}" for x in dt])  # the intervals drawn (log minor labels ran together)
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_ylabel(f"error of the {b} balance (mean over cells)")
     ax.legend(fontsize=7)
     return fig, xr.Dataset({"Er_euler": ("dt", eu), "Er2_euler": ("dt", er2), "ECM_euler": ("dt", ecm),
@@ -491,5 +495,5 @@ def draw(name: str, inputs: dict, png: str | Path, **overrides) -> Path:
     if missing:
         raise ValueError(f"inputs: figure {name} needs {', '.join(missing)}")
     fig, data = _KINDS[spec["kind"]](spec, inputs)
-    _save(fig, Path(png), data, spec["caption"])
+    _save(fig, Path(png), data, spec["caption"], f"Figure {figure_number(name)} of the thesis")
     return Path(png)
