@@ -50,31 +50,40 @@ def _wrap(k, n, periodic):
 def count_cells(pos, rad, lo, h, shape, periodic, counts):
     """Number of cells each particle touches (the touching test of the fill pass)."""
     N, d = pos.shape
-    for i in prange(N):
-        R = rad[i]
-        R2 = R * R
+    nblk = max(1, min(256, N // 64))  # as fill_cells: the scratch allocated once per block
+    for blk in prange(nblk):
         k0 = np.empty(d, np.int64)
         k1 = np.empty(d, np.int64)
-        for ax in range(d):
-            k0[ax], k1[ax] = _span(pos[i, ax], R, lo[ax], h[ax], shape[ax], periodic[ax])
-        cnt = 0
-        if d == 2:
-            for kx in range(k0[0], k1[0] + 1):
-                gx = _gap(pos[i, 0], lo[0] + kx * h[0], lo[0] + (kx + 1) * h[0])
-                for ky in range(k0[1], k1[1] + 1):
-                    gy = _gap(pos[i, 1], lo[1] + ky * h[1], lo[1] + (ky + 1) * h[1])
-                    if gx * gx + gy * gy < R2:
+        for i in range(blk * N // nblk, (blk + 1) * N // nblk):
+            counts[i] = _count_one(pos, rad, i, lo, h, shape, periodic, k0, k1)
+
+
+@jit
+def _count_one(pos, rad, i, lo, h, shape, periodic, k0, k1):
+    """Cells particle ``i`` touches (``k0``, ``k1``: scratch for its span)."""
+    d = pos.shape[1]
+    R = rad[i]
+    R2 = R * R
+    for ax in range(d):
+        k0[ax], k1[ax] = _span(pos[i, ax], R, lo[ax], h[ax], shape[ax], periodic[ax])
+    cnt = 0
+    if d == 2:
+        for kx in range(k0[0], k1[0] + 1):
+            gx = _gap(pos[i, 0], lo[0] + kx * h[0], lo[0] + (kx + 1) * h[0])
+            for ky in range(k0[1], k1[1] + 1):
+                gy = _gap(pos[i, 1], lo[1] + ky * h[1], lo[1] + (ky + 1) * h[1])
+                if gx * gx + gy * gy < R2:
+                    cnt += 1
+    else:
+        for kx in range(k0[0], k1[0] + 1):
+            gx = _gap(pos[i, 0], lo[0] + kx * h[0], lo[0] + (kx + 1) * h[0])
+            for ky in range(k0[1], k1[1] + 1):
+                gy = _gap(pos[i, 1], lo[1] + ky * h[1], lo[1] + (ky + 1) * h[1])
+                for kz in range(k0[2], k1[2] + 1):
+                    gz = _gap(pos[i, 2], lo[2] + kz * h[2], lo[2] + (kz + 1) * h[2])
+                    if gx * gx + gy * gy + gz * gz < R2:
                         cnt += 1
-        else:
-            for kx in range(k0[0], k1[0] + 1):
-                gx = _gap(pos[i, 0], lo[0] + kx * h[0], lo[0] + (kx + 1) * h[0])
-                for ky in range(k0[1], k1[1] + 1):
-                    gy = _gap(pos[i, 1], lo[1] + ky * h[1], lo[1] + (ky + 1) * h[1])
-                    for kz in range(k0[2], k1[2] + 1):
-                        gz = _gap(pos[i, 2], lo[2] + kz * h[2], lo[2] + (kz + 1) * h[2])
-                        if gx * gx + gy * gy + gz * gz < R2:
-                            cnt += 1
-        counts[i] = cnt
+    return cnt
 
 
 @jit_parallel
@@ -89,7 +98,8 @@ def fill_cells(pos, rad, lo, h, shape, periodic, offsets, max_span, out_cell, ou
     N, d = pos.shape
     nq = out_val.shape[1]
     nv = max_span + 1
-    nblk = min(N, 256)
+    # blocks of at least 64 particles (each allocates its scratch once), at most 256
+    nblk = max(1, min(256, N // 64))
     for blk in prange(nblk):
         start = blk * N // nblk
         stop = (blk + 1) * N // nblk

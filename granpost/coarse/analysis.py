@@ -27,9 +27,10 @@ from .dataset import AXES, chunk_dataset, final_dataset, grid_coords
 from .derived import derived
 from .errors import CoarseGrainError
 from .eventlog import EventReader, chain, check_event_count, pair_collisions, participants
-from .fields import Frame, frame_variables, snapshot_fields
+from .fields import Frame, frame_variables, snapshot_fields_block, stack_frames
 from .netcdf import write_chunks
 from .plan import Plan, resolve_plan
+from .registry import lookup
 from .source import Source, open_source
 from .stress import interval_stress
 from .temperature import TemperatureSums
@@ -109,6 +110,8 @@ class CoarseGrain:
         self.plan = plan if isinstance(plan, Plan) else resolve_plan(plan, estimator, kernel, self.source)
         self._results: xr.Dataset | None = None
         self._warned_outside = False
+        #: snapshots read and turned into fields together (about 2^18 grains at a time)
+        self.block_size = max(1, min(256, (1 << 18) // self.source.n))
         run = self.source.run
         if run is not None and not run.complete:
             warnings.warn(f"run: {run.path} is incomplete (its writer stopped): it holds {run.n_snapshots} of the "
@@ -159,26 +162,66 @@ class CoarseGrain:
 
     def _single_frame(self, k: int, first: bool):
         """Fields of snapshot ``k`` and, with an event log, the terms of the interval it closes."""
+        return self._block([k], first)[0]
+
+    def _block(self, ks: Sequence[int], first: bool) -> list:
+        """:meth:`_single_frame` of the consecutive selected snapshots ``ks``: one read and one
+        set of field kernels for all of them (``first``: ``ks[0]`` opens the selection)."""
         src, plan, grid = self.source, self.plan, self.grid
-        t = float(src.times[k])
-        pos, vel = src.frame(k)
-        self._check_inside(k, pos)
-        fr = snapshot_fields(plan, src, grid, t, pos, vel)
-        if fr.volume is not None:
-            self._check_mass(k, fr.volume.mass)
-        self._ke_sum += 0.5 * float(np.sum(src.mass[:, None] * vel * vel))
-        self._ke_count += 1
-        # a chunk that starts after snapshot 0 shares its first snapshot with the
-        # previous chunk, which already counted it in the time averages
-        if not (first and k > 0):
-            for sfx, acc in self._sums.items():
-                acc.add(fr.kernel(sfx))
-        terms = None
-        if self._reader is not None and self._prev is not None:
-            terms = self._interval(self._prev, fr, self._reader.interval(self._prev_k, k))
-        self._prev = fr if self._reader is not None else None
-        self._prev_k = k
-        return fr, terms
+        pos, vel = src.block(ks)
+        self._check_inside(ks, pos)
+        frames = snapshot_fields_block(plan, src, grid, src.times[np.asarray(ks)], pos, vel)
+        if frames[0].volume is not None:
+            self._check_mass(ks, np.stack([fr.volume.mass for fr in frames]))
+        ke = 0.5 * np.sum(src.mass[None, :, None] * vel * vel, axis=(1, 2))
+        pairs, closes = [], []
+        for f, (k, fr) in enumerate(zip(ks, frames)):
+            self._ke_sum += float(ke[f])
+            self._ke_count += 1
+            # a chunk that starts after snapshot 0 shares its first snapshot with the
+            # previous chunk, which already counted it in the time averages
+            if not (first and f == 0 and k > 0):
+                for sfx, acc in self._sums.items():
+                    acc.add(fr.kernel(sfx))
+            closes.append(self._reader is not None and self._prev is not None)
+            if closes[-1]:
+                pairs.append((self._prev, fr, self._prev_k, k))
+            self._prev = fr if self._reader is not None else None
+            self._prev_k = k
+        terms = iter(self._intervals(pairs))
+        return [(fr, next(terms) if c else None) for fr, c in zip(frames, closes)]
+
+    def _intervals(self, pairs) -> list[dict[str, np.ndarray]]:
+        """The terms of consecutive intervals ``(A, B, k_A, k_B)``, stacked as replicas of one
+        system (:mod:`granpost.coarse.stack`): one pass of the interval kernels for all."""
+        if not pairs:
+            return []
+        src, reader = self.source, self._reader
+        ev = reader.interval(pairs[0][2], pairs[-1][3])
+        F = len(pairs)
+        if F == 1:
+            return [self._interval(src, pairs[0][0], pairs[0][1], ev)]
+        n, nc = src.n, self.grid.n_cells
+        first = int(reader.counts[pairs[0][2]])
+        ends = reader.counts[np.array([p[3] for p in pairs])]
+        rep = np.searchsorted(ends, first + np.arange(ev["time"].shape[0]), side="right")
+        ev = dict(ev)
+        ev["i"] = ev["i"].astype(np.int64) + rep * n
+        j = ev["j"].astype(np.int64)
+        ev["j"] = np.where(j >= 0, j + rep * n, j)
+        A = stack_frames([p[0] for p in pairs], n, nc)
+        B = stack_frames([p[1] for p in pairs], n, nc)
+        out = self._interval(src.stacked(F), A, B, ev)
+        split = []
+        for f in range(F):
+            one = {}
+            for key, val in out.items():
+                if lookup(key)[0].dims in ("wall", "box"):
+                    one[key] = val[f]
+                else:
+                    one[key] = val.reshape((F, nc) + val.shape[1:])[f]
+            split.append(one)
+        return split
 
     #: a grain may reach a wall to round-off of the event times (the run file's walls keep
     #: centres a radius away): beyond that, part of it lies outside the cells
@@ -194,27 +237,35 @@ class CoarseGrain:
                           "them, or make that axis periodic=)", UserWarning, stacklevel=4)
             self._warned_outside = True
 
-    def _check_inside(self, k: int, pos: np.ndarray) -> None:
-        """Grains reaching beyond a wall lose their outside part: refuse (a run file) or warn (a trajectory)."""
+    def _check_inside(self, ks: Sequence[int], pos: np.ndarray) -> None:
+        """Grains reaching beyond a wall lose their outside part: refuse (a run file) or warn (a trajectory).
+
+        ``pos``: the positions of snapshots ``ks``, shape ``(F, n, d)``.
+        """
         src = self.source
         R = src.radius
         for ax in range(src.dimension):
             if src.periodic[ax]:
                 continue
-            beyond = np.maximum(R - pos[:, ax], pos[:, ax] + R - src.box[ax])
+            beyond = np.maximum(R - pos[:, :, ax], pos[:, :, ax] + R - src.box[ax])
             bad = beyond > self._INSIDE_TOL * R
             if np.any(bad):
-                worst = int(np.argmax(beyond))
-                self._outside(f"run: snapshot {k}: {int(bad.sum())} grain(s) reach beyond the walls of axis "
-                              f"{AXES[ax]} (worst: grain {worst}, {float(beyond[worst]):.3g} beyond the box "
+                f = int(np.argmax(bad.any(axis=1)))
+                worst = int(np.argmax(beyond[f]))
+                self._outside(f"run: snapshot {ks[f]}: {int(bad[f].sum())} grain(s) reach beyond the walls of axis "
+                              f"{AXES[ax]} (worst: grain {worst}, {float(beyond[f, worst]):.3g} beyond the box "
                               f"[0, {src.box[ax]:g}])")
                 return
 
-    def _check_mass(self, k: int, cell_mass: np.ndarray) -> None:
+    def _check_mass(self, ks: Sequence[int], cell_mass: np.ndarray) -> None:
+        """``cell_mass``: the cell masses of snapshots ``ks``, shape ``(F, nc)``."""
         total = float(self.source.mass.sum())
-        got = float(cell_mass.sum())
-        if abs(got - total) > self._MASS_TOL * total:
-            self._outside(f"run: snapshot {k}: the cells hold a mass of {got:.12g}, the grains {total:.12g}")
+        got = cell_mass.sum(axis=1)
+        bad = np.abs(got - total) > self._MASS_TOL * total
+        if np.any(bad):
+            f = int(np.argmax(bad))
+            self._outside(f"run: snapshot {ks[f]}: the cells hold a mass of {float(got[f]):.12g}, the grains "
+                          f"{total:.12g}")
 
     def _floats_per_cell(self) -> int:
         """Numbers held per cell and snapshot by the plan (an estimate for the memory check)."""
@@ -231,8 +282,8 @@ class CoarseGrain:
     def _check_memory(self, snapshots_held: int) -> None:
         check_grid(self.grid, float(self.source.radius.max()), self.source.n, snapshots_held, self._floats_per_cell())
 
-    def _interval(self, A: Frame, B: Frame, ev: dict) -> dict[str, np.ndarray]:
-        src, plan, grid = self.source, self.plan, self.grid
+    def _interval(self, src: Source, A: Frame, B: Frame, ev: dict) -> dict[str, np.ndarray]:
+        plan, grid = self.plan, self.grid
         coll = pair_collisions(ev, src.dimension, src.box, src.periodic, src.mass) if plan.collisional else None
         rows = participants(ev, src.dimension, coll, src.mass)
         flights = chain(A, B, rows, src) if (plan.exact or plan.eta_box) else None
@@ -269,9 +320,13 @@ class CoarseGrain:
         def flush():
             return chunk_dataset(self.grid, fields, terms, times, ivals, n_interval, with_intervals)
 
+        def blocks():
+            size = self.block_size
+            for b in range(0, len(frames), size):
+                yield from self._block(frames[b : b + size], first=b == 0)
+
         try:
-            for i, k in enumerate(frames):
-                fr, iv = self._single_frame(k, first=i == 0)
+            for i, (fr, iv) in enumerate(blocks()):
                 times.append(fr.t)
                 for key, val in frame_variables(fr, self.plan, cv).items():
                     fields.setdefault(key, []).append(val)

@@ -23,11 +23,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import CellOverlaps, Grid, _grid_overlaps, wrap
+from ..geometry import CellOverlaps, Grid, wrap
 from .eventlog import EventRows, Flights
 from .fields import Frame, cell_sum
 from .plan import Plan
 from .source import Source
+from .stack import cell_times, n_cells, overlaps, particle_times
 
 __all__ = ["interval_balance", "event_overlaps"]
 
@@ -45,7 +46,7 @@ def event_overlaps(src: Source, grid: Grid, rows: EventRows, what="volume") -> C
     """Cell overlaps of every event row's grain at its contact position (None without events)."""
     if not rows.size:
         return None
-    return _grid_overlaps(rows.position, src.radius[rows.particle], grid, what)
+    return overlaps(src, grid, rows.position, rows.particle, what)
 
 
 def interval_balance(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, rows: EventRows,
@@ -55,8 +56,9 @@ def interval_balance(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, ro
     ``ov``: :func:`event_overlaps` of ``rows``; ``flights``: :func:`~granpost.coarse.eventlog.chain`
     (needed by the exact estimator).
     """
-    d, nc, g = src.dimension, grid.n_cells, src.gravity
-    dt = B.t - A.t
+    d, nc, g = src.dimension, n_cells(src, grid), src.gravity
+    dt = cell_times(grid, B.t) - cell_times(grid, A.t)  # per cell when stacked
+    dtv = dt[:, None] if np.ndim(dt) else dt
     out: dict[str, np.ndarray] = {}
     fa, fb = A.volume, B.volume
     out["mass_change"] = fb.mass - fa.mass
@@ -86,7 +88,7 @@ def interval_balance(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, ro
     if plan.euler:
         suffix = "_euler" if plan.estimator == "both" else ""
         out["mass_flux" + suffix] = dt * fa.flux_mass
-        out["momentum_flux" + suffix] = dt * fa.flux_momentum
+        out["momentum_flux" + suffix] = dtv * fa.flux_momentum
         out["energy_flux" + suffix] = dt * fa.flux_energy
         if g:
             gp = zero_v.copy()
@@ -119,7 +121,7 @@ def _residuals(out, suffix):
 
 def _exact(src: Source, grid: Grid, A: Frame, B: Frame, rows: EventRows, ov, fl: Flights, out):
     """Flux terms as sums over free-flight segments of exact differences of I."""
-    d, nc, g = src.dimension, grid.n_cells, src.gravity
+    d, nc, g = src.dimension, n_cells(src, grid), src.gravity
     delta = src.density
     flux_P = np.zeros((nc, d))
     flux_K = np.zeros(nc)
@@ -142,7 +144,7 @@ def _exact(src: Source, grid: Grid, A: Frame, B: Frame, rows: EventRows, ov, fl:
     oa, ob = A.overlaps, B.overlaps
     wa = delta[oa.particle] * oa.volume
     wb = delta[ob.particle] * ob.volume
-    v_end = fl.last_v - (g * (B.t - fl.last_t))[:, None] * _ez(d) if g else fl.last_v
+    v_end = fl.last_v - (g * (particle_times(src, B.t) - fl.last_t))[:, None] * _ez(d) if g else fl.last_v
     va_, vb_ = A.vel[oa.particle], v_end[ob.particle]
     flux_M += cell_sum(ob.cell, wb, nc) - cell_sum(oa.cell, wa, nc)
     for ax in range(d):
@@ -170,13 +172,13 @@ def _exact(src: Source, grid: Grid, A: Frame, B: Frame, rows: EventRows, ov, fl:
 
 def _gravity_quadrature(src: Source, grid: Grid, B: Frame, rows: EventRows, fl: Flights):
     """``Σ_i δ_i ∫ I_c dt`` and ``Σ_i δ_i ∫ v_z I_c dt`` over every parabolic segment."""
-    d, nc, g, n = src.dimension, grid.n_cells, src.gravity, src.n
+    d, nc, g, n = src.dimension, n_cells(src, grid), src.gravity, src.n
     # segments: (start time, start position, start velocity, end time, particle); the
     # event rows' incoming flights, then the last flight of each particle, to t_{n+1}
     t0 = np.concatenate([fl.prev_t, fl.last_t])
     r0 = np.concatenate([fl.prev_r, fl.last_r])
     v0 = np.concatenate([fl.prev_v, fl.last_v])
-    t1 = np.concatenate([rows.time, np.full(n, B.t)])
+    t1 = np.concatenate([rows.time, particle_times(src, B.t)])
     p = np.concatenate([rows.particle, np.arange(n)])
     nodes, weights = np.polynomial.legendre.leggauss(GRAVITY_NODES)
     Q = np.zeros(nc)
@@ -187,7 +189,7 @@ def _gravity_quadrature(src: Source, grid: Grid, B: Frame, rows: EventRows, fl: 
         r = r0 + v0 * s[:, None]
         r[:, d - 1] -= 0.5 * g * s * s
         vz = v0[:, d - 1] - g * s
-        ov = _grid_overlaps(wrap(r, src.box, src.periodic), src.radius[p], grid, "volume")
+        ov = overlaps(src, grid, wrap(r, src.box, src.periodic), p, "volume")
         k = ov.particle
         ww = 0.5 * wq * h[k] * src.density[p[k]] * ov.volume
         Q += cell_sum(ov.cell, ww, nc)

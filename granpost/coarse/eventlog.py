@@ -20,6 +20,7 @@ import numpy as np
 from ..geometry import min_image
 from ..io import EVENT_FIELDS, Run, h5open
 from .errors import EventLogError
+from .stack import particle_times
 
 if TYPE_CHECKING:
     from .fields import Frame
@@ -223,10 +224,10 @@ class Flights:
     last_v: np.ndarray
 
 
-def _last(A: Frame, rows: EventRows, n: int):
+def _last(A: Frame, rows: EventRows, src: Source):
     """Start of each particle's last flight in the interval: (time, position, velocity)."""
     p = rows.particle
-    lt = np.full(n, A.t)
+    lt = particle_times(src, A.t)
     lr = A.pos.copy()
     lv = A.vel.copy()
     if p.size:
@@ -249,13 +250,13 @@ def _carry(r, v, s, g, d):
     return r_end, v_end
 
 
-def _check(diff, tol, rows: EventRows, what):
+def _check(diff, tol, rows: EventRows, what, grains):
     err = np.abs(diff).max(axis=1)
     scale = 1.0 + np.abs(rows.va).max(axis=1)
     bad = err > tol * scale
     if np.any(bad):
         k = int(np.argmax(bad))
-        raise EventLogError(f"event log does not match the snapshots: particle {rows.particle[k]} at "
+        raise EventLogError(f"event log does not match the snapshots: particle {rows.particle[k] % grains} at "
                             f"t={rows.time[k]:.12g}: {what} (off by {err[k]:.3g})")
 
 
@@ -271,7 +272,7 @@ def chain(A: Frame, B: Frame, rows: EventRows, src: Source) -> Flights:
     EventLogError
         Naming the first particle and time where the log and the snapshots disagree.
     """
-    d, n, g = src.dimension, src.n, src.gravity
+    d, g = src.dimension, src.gravity
     p = rows.particle
     first = np.ones(p.size, bool)
     first[1:] = p[1:] != p[:-1]
@@ -279,7 +280,7 @@ def chain(A: Frame, B: Frame, rows: EventRows, src: Source) -> Flights:
     prev_t = np.empty(p.size)
     prev_r = np.empty_like(rows.position)
     prev_v[first] = A.vel[p[first]]
-    prev_t[first] = A.t
+    prev_t[first] = particle_times(src, A.t)[p[first]]
     prev_r[first] = A.pos[p[first]]
     nf = ~first
     prev_v[nf] = rows.va[np.nonzero(nf)[0] - 1]
@@ -287,17 +288,18 @@ def chain(A: Frame, B: Frame, rows: EventRows, src: Source) -> Flights:
     prev_r[nf] = rows.position[np.nonzero(nf)[0] - 1]
     if p.size:
         expect, v_in = _carry(prev_r, prev_v, rows.time - prev_t, g, d)
-        _check(rows.vb - v_in, _VEL_TOL, rows, "velocity before the event differs from the flight that ends there")
+        _check(rows.vb - v_in, _VEL_TOL, rows, "velocity before the event differs from the flight that ends there", src.grains)
         _check(min_image(rows.position - expect, src.box, src.periodic), _POS_TOL, rows,
-               "position at contact is not on the particle's flight")
-    lt, lr, lv = _last(A, rows, n)
-    expect, v_end = _carry(lr, lv, B.t - lt, g, d)
+               "position at contact is not on the particle's flight", src.grains)
+    lt, lr, lv = _last(A, rows, src)
+    tb = particle_times(src, B.t)
+    expect, v_end = _carry(lr, lv, tb - lt, g, d)
     dv = np.abs(B.vel - v_end).max(axis=1)
     dr = np.abs(min_image(B.pos - expect, src.box, src.periodic)).max(axis=1)
     if np.any(dv > _VEL_TOL * (1 + np.abs(B.vel).max())) or np.any(dr > _POS_TOL):
         bad = int(np.argmax(np.maximum(dv, dr)))
         raise EventLogError(
-            f"event log does not match the snapshots: particle {bad} reaches t={B.t:g} with velocity "
+            f"event log does not match the snapshots: particle {bad % src.grains} reaches t={tb[bad]:g} with velocity "
             f"{v_end[bad].tolist()} at {expect[bad].tolist()}, but the snapshot has {B.vel[bad].tolist()} at "
             f"{B.pos[bad].tolist()} (events missing or truncated?)")
     return Flights(prev_t=prev_t, prev_r=prev_r, prev_v=prev_v, last_t=lt, last_r=lr, last_v=lv)

@@ -19,7 +19,8 @@ from ..geometry import CellOverlaps, Grid, _grid_overlaps, wrap
 from .plan import Plan
 from .source import Source
 
-__all__ = ["CellFields", "Frame", "snapshot_fields", "cell_sum", "cell_sums", "frame_variables"]
+__all__ = ["CellFields", "Frame", "snapshot_fields", "snapshot_fields_block", "stack_frames", "cell_sum",
+           "cell_sums", "frame_variables"]
 
 
 def cell_sum(cell: np.ndarray, weights: np.ndarray, n_cells: int) -> np.ndarray:
@@ -142,96 +143,177 @@ def _cap(dist, R, d):
     return math.pi * R**3 * (1 - u) ** 2 * (2 + u) / 3.0
 
 
-def kinetic_stress(ov: CellOverlaps, vel, delta, volume, nc):
+def kinetic_stress(cell, vol, v, delta_p, volume_p, nc):
     """Cell-integrated kinetic stress ``Σ δ C_α C_β I`` and heat flux ``Σ δ (C²/2) C I`` (3.15, 3.16).
 
-    ``C_i = v_i - V_c`` with ``V_c`` the number-weighted cell mean (2.35) at this instant.
+    Per (particle, cell) row: ``cell``, ``vol`` = ``I_c``, ``v`` the particle's velocity,
+    ``delta_p`` its density and ``volume_p`` its volume; ``nc`` cells.
+    ``C = v - V_c`` with ``V_c`` the number-weighted cell mean (2.35) at this instant.
     """
-    p = ov.particle
-    nw = ov.volume / volume[p]
-    N = cell_sum(ov.cell, nw, nc)
-    V = cell_sums(ov.cell, nw, vel[p], nc)
+    nw = vol / volume_p
+    N = cell_sum(cell, nw, nc)
+    V = cell_sums(cell, nw, v, nc)
     V = np.where((N > 0)[:, None], V / np.where(N > 0, N, 1.0)[:, None], 0.0)
-    C = vel[p] - V[ov.cell]
-    w = delta[p] * ov.volume
-    P = cell_tensor(ov.cell, C, C, w, nc)
+    C = v - V[cell]
+    w = delta_p * vol
+    P = cell_tensor(cell, C, C, w, nc)
     c2 = 0.5 * np.einsum("ka,ka->k", C, C)
-    Q = cell_sums(ov.cell, w * c2, C, nc)
+    Q = cell_sums(cell, w * c2, C, nc)
     return P, Q
 
 
 def _volume_fields(plan: Plan, src: Source, grid: Grid, pos, vel):
-    d, nc, g = src.dimension, grid.n_cells, src.gravity
+    """Volume-kernel fields of ``F`` snapshots at once: ``pos``, ``vel`` of shape ``(F, n, d)``.
+
+    The snapshots are stacked as one system of ``F n`` grains on ``F`` copies of the grid
+    (grain ``f n + i``, cell ``f nc + c``): every sum then runs over the same rows in the same
+    order as for one snapshot, so the fields are those of the snapshots taken one by one, to
+    the bit.  Returns the stacked overlaps and a :class:`VolumeFields` of arrays with a
+    leading snapshot axis.
+    """
+    F, n, d = pos.shape
+    nc, g = grid.n_cells, src.gravity
     what = ["volume"]
     if plan.euler:
         what.append("normal")
     if plan.potential_energy:
         what.append("moment")
-    ov = _grid_overlaps(pos, src.radius, grid, what)
-    delta = src.density
-    p = ov.particle
-    w = delta[p] * ov.volume
-    v = vel[p]
+    P = pos.reshape(F * n, d)
+    V = vel.reshape(F * n, d)
+    ov = _grid_overlaps(P, np.tile(src.radius, F) if F > 1 else src.radius, grid, what)
+    frame = ov.particle // n
+    p = ov.particle - frame * n  # the grain
+    cell = ov.cell + frame * nc  # the cell of its snapshot's copy of the grid
+    ncs = F * nc
+    delta = src.density[p]
+    w = delta * ov.volume
+    v = V[ov.particle]
     nw = ov.volume / src.volume[p]
-    f = VolumeFields(mass=cell_sum(ov.cell, w, nc), momentum=cell_sums(ov.cell, w, v, nc),
-                     ke_components=cell_sums(ov.cell, 0.5 * w, v**2, nc), number=cell_sum(ov.cell, nw, nc),
-                     number_velocity=cell_sums(ov.cell, nw, v, nc))
+
+    def shaped(a):
+        return a.reshape((F, nc) + a.shape[1:])
+
+    f = VolumeFields(mass=shaped(cell_sum(cell, w, ncs)), momentum=shaped(cell_sums(cell, w, v, ncs)),
+                     ke_components=shaped(cell_sums(cell, 0.5 * w, v**2, ncs)),
+                     number=shaped(cell_sum(cell, nw, ncs)), number_velocity=shaped(cell_sums(cell, nw, v, ncs)))
     if plan.potential_energy:
-        z = pos[p, d - 1]
-        f.potential_energy = g * cell_sum(ov.cell, delta[p] * (z * ov.volume + ov.moment[:, d - 1]), nc)
+        z = P[ov.particle, d - 1]
+        f.potential_energy = shaped(g * cell_sum(cell, delta * (z * ov.volume + ov.moment[:, d - 1]), ncs))
     if plan.euler:
         vh = np.einsum("ka,ka->k", v, ov.normal)
-        f.flux_mass = cell_sum(ov.cell, delta[p] * vh, nc)
-        f.flux_momentum = np.stack([cell_sum(ov.cell, delta[p] * v[:, a] * vh, nc) for a in range(d)], -1)
-        f.flux_energy = cell_sum(ov.cell, delta[p] * 0.5 * np.einsum("ka,ka->k", v, v) * vh, nc)
+        f.flux_mass = shaped(cell_sum(cell, delta * vh, ncs))
+        f.flux_momentum = shaped(np.stack([cell_sum(cell, delta * v[:, a] * vh, ncs) for a in range(d)], -1))
+        f.flux_energy = shaped(cell_sum(cell, delta * 0.5 * np.einsum("ka,ka->k", v, v) * vh, ncs))
         if g:
-            f.vz_mass = cell_sum(ov.cell, w * v[:, d - 1], nc)
+            f.vz_mass = shaped(cell_sum(cell, w * v[:, d - 1], ncs))
     if plan.pressure or plan.heat_flux:
-        f.pressure_kinetic, f.heat_flux_kinetic = kinetic_stress(ov, vel, delta, src.volume, nc)
-        f.lab_momentum_flux = cell_tensor(ov.cell, v, v, w, nc)
+        pk, qk = kinetic_stress(cell, ov.volume, v, delta, src.volume[p], ncs)
+        f.pressure_kinetic, f.heat_flux_kinetic = shaped(pk), shaped(qk)
+        f.lab_momentum_flux = shaped(cell_tensor(cell, v, v, w, ncs))
         if plan.heat_flux:
             e = 0.5 * np.einsum("ka,ka->k", v, v)
-            f.lab_energy_flux = cell_sums(ov.cell, w * e, v, nc)
+            f.lab_energy_flux = shaped(cell_sums(cell, w * e, v, ncs))
     return ov, f
 
 
 def _point_fields(plan: Plan, src: Source, grid: Grid, pos, vel) -> CellFields:
-    d, nc, m = src.dimension, grid.n_cells, src.mass
-    cell = grid.cell_of(pos)
-    ones = np.ones(src.n)
-    f = CellFields(mass=cell_sum(cell, m, nc), momentum=cell_sums(cell, m, vel, nc),
-                   ke_components=cell_sums(cell, 0.5 * m, vel**2, nc), number=cell_sum(cell, ones, nc),
-                   number_velocity=cell_sums(cell, ones, vel, nc))
+    """Point-kernel fields of ``F`` snapshots at once (stacked as in :func:`_volume_fields`)."""
+    F, n, d = pos.shape
+    nc = grid.n_cells
+    P = pos.reshape(F * n, d)
+    V = vel.reshape(F * n, d)
+    cell = grid.cell_of(P) + np.repeat(np.arange(F) * nc, n)
+    ncs = F * nc
+    m = np.tile(src.mass, F) if F > 1 else src.mass
+    ones = np.ones(F * n)
+
+    def shaped(a):
+        return a.reshape((F, nc) + a.shape[1:])
+
+    f = CellFields(mass=shaped(cell_sum(cell, m, ncs)), momentum=shaped(cell_sums(cell, m, V, ncs)),
+                   ke_components=shaped(cell_sums(cell, 0.5 * m, V**2, ncs)), number=shaped(cell_sum(cell, ones, ncs)),
+                   number_velocity=shaped(cell_sums(cell, ones, V, ncs)))
     if src.gravity and plan.fields:
-        f.potential_energy = src.gravity * cell_sum(cell, m * pos[:, d - 1], nc)
+        f.potential_energy = shaped(src.gravity * cell_sum(cell, m * P[:, d - 1], ncs))
     return f
 
 
 def _centre_of_mass(src: Source, pos):
-    """Centre of mass with the point kernel (4.5) and the volume kernel (4.6)."""
+    """Centre of mass with the volume kernel (4.6) and the point kernel (4.5), of ``(F, n, d)``
+    positions: two ``(F, d)`` arrays."""
     M = src.mass.sum()
-    com_point = (src.mass[:, None] * pos).sum(0) / M
-    com = (src.mass[:, None] * pos).sum(0)
+    mp = src.mass[None, :, None] * pos
+    com_point = mp.sum(1) / M
+    com = mp.sum(1)
     delta = src.density
     for ax in range(src.dimension):
         if src.periodic[ax]:
             L = src.box[ax]
             R = src.radius
-            hi = _cap(L - pos[:, ax], R, src.dimension)  # the part beyond x = L lies near 0
-            lo = _cap(pos[:, ax], R, src.dimension)  # the part below 0 lies near L
-            com[ax] += L * (np.sum(delta * lo) - np.sum(delta * hi))
+            hi = _cap(L - pos[:, :, ax], R, src.dimension)  # the part beyond x = L lies near 0
+            lo = _cap(pos[:, :, ax], R, src.dimension)  # the part below 0 lies near L
+            com[:, ax] += L * (np.sum(delta * lo, axis=1) - np.sum(delta * hi, axis=1))
     return com / M, com_point
+
+
+def _rows(ov: CellOverlaps, f: int, n: int) -> CellOverlaps:
+    """The rows of snapshot ``f`` of stacked overlaps, with its own grain indices."""
+    a, b = np.searchsorted(ov.particle, [f * n, (f + 1) * n])
+    return CellOverlaps(ov.grid, ov.particle[a:b] - f * n, ov.cell[a:b], ov.volume[a:b], ov.normal[a:b],
+                        ov.moment[a:b])
+
+
+def _select(fields, f: int):
+    """Snapshot ``f`` of fields with a leading snapshot axis."""
+    if fields is None:
+        return None
+    return type(fields)(**{k: (None if v is None else v[f]) for k, v in vars(fields).items()})
+
+
+def snapshot_fields_block(plan: Plan, src: Source, grid: Grid, times, pos, vel) -> list[Frame]:
+    """The :class:`Frame` of each of ``F`` snapshots, computed together.
+
+    ``times`` has shape ``(F,)``, ``pos`` and ``vel`` ``(F, n, d)``; positions are wrapped
+    into the box first.  The fields are those of :func:`snapshot_fields` on each snapshot.
+    """
+    F, n, d = pos.shape
+    pos = wrap(pos.reshape(F * n, d), src.box, src.periodic).reshape(F, n, d)
+    ov, vol = _volume_fields(plan, src, grid, pos, vel) if plan.volume_kernel else (None, None)
+    point = _point_fields(plan, src, grid, pos, vel) if plan.point_kernel else None
+    com = com_point = None
+    if plan.fields:
+        com, com_point = _centre_of_mass(src, pos)
+    frames = []
+    for f in range(F):
+        fr = Frame(float(times[f]), pos[f], vel[f], None if ov is None else (ov if F == 1 else _rows(ov, f, n)),
+                   _select(vol, f), _select(point, f))
+        if com is not None:
+            fr.com, fr.com_point = com[f], com_point[f]
+        frames.append(fr)
+    return frames
+
+
+def stack_frames(frames: list[Frame], n: int, nc: int) -> Frame:
+    """Frames of ``n`` grains on ``nc`` cells as one frame of replicas (:mod:`granpost.coarse.stack`):
+    a time per replica, grains ``f n + i``, cells ``f nc + c`` (volume kernel only)."""
+    ov = None
+    if frames[0].overlaps is not None:
+        parts = [fr.overlaps for fr in frames]
+        ov = CellOverlaps(parts[0].grid, np.concatenate([o.particle + f * n for f, o in enumerate(parts)]),
+                          np.concatenate([o.cell + f * nc for f, o in enumerate(parts)]),
+                          np.concatenate([o.volume for o in parts]), np.concatenate([o.normal for o in parts]),
+                          np.concatenate([o.moment for o in parts]))
+    vol = None
+    if frames[0].volume is not None:
+        vol = VolumeFields(**{k: (None if v is None else np.concatenate([getattr(fr.volume, k) for fr in frames]))
+                              for k, v in vars(frames[0].volume).items()})
+    return Frame(np.array([fr.t for fr in frames]), np.concatenate([fr.pos for fr in frames]),
+                 np.concatenate([fr.vel for fr in frames]), ov, vol, None)
 
 
 def snapshot_fields(plan: Plan, src: Source, grid: Grid, t: float, pos, vel) -> Frame:
     """The :class:`Frame` of one snapshot (positions wrapped into the box first)."""
-    pos = wrap(pos, src.box, src.periodic)
-    ov, vol = _volume_fields(plan, src, grid, pos, vel) if plan.volume_kernel else (None, None)
-    point = _point_fields(plan, src, grid, pos, vel) if plan.point_kernel else None
-    fr = Frame(t, pos, vel, ov, vol, point)
-    if plan.fields:
-        fr.com, fr.com_point = _centre_of_mass(src, pos)
-    return fr
+    return snapshot_fields_block(plan, src, grid, np.array([t]), pos[None], vel[None])[0]
 
 
 def frame_variables(frame: Frame, plan: Plan, cell_volume: float) -> dict[str, np.ndarray]:

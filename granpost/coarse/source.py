@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -49,6 +49,12 @@ class Source:
         Snapshot times.
     read_frame : callable
         ``k -> (positions, velocities)``, each ``(n, d)`` float64.
+    read_block : callable or None
+        ``indices -> (positions, velocities)``, each ``(len(indices), n, d)``: several
+        snapshots in one read (increasing indices); None reads them one by one.
+    replicas : int
+        1, or the number of intervals stacked in one system (:meth:`stacked`): grain
+        ``f * grains + i`` is grain ``i`` of interval ``f``.
     run : granpost.io.Run or None
         The run file (its event log), or None for a third-party trajectory.
     scene_yaml : str
@@ -67,11 +73,25 @@ class Source:
     read_frame: Callable[[int], tuple[np.ndarray, np.ndarray]]
     run: Run | None
     scene_yaml: str = ""
+    read_block: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+    replicas: int = 1
 
     @property
     def n(self) -> int:
         """Number of particles."""
         return int(self.radius.shape[0])
+
+    @property
+    def grains(self) -> int:
+        """Grains of one replica (``n`` unless stacked)."""
+        return self.n // self.replicas
+
+    def stacked(self, count: int) -> Source:
+        """``count`` copies of this source as one system (the per-grain constants repeated),
+        so that ``count`` intervals go through the interval kernels in one call."""
+        if count == 1:
+            return self
+        return replace(self, radius=np.tile(self.radius, count), mass=np.tile(self.mass, count), replicas=count)
 
     @property
     def volume(self) -> np.ndarray:
@@ -93,11 +113,30 @@ class Source:
     def frame(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """Positions and velocities of snapshot ``k``, checked for shape and finiteness."""
         pos, vel = self.read_frame(k)
-        d = self.dimension
-        if pos.shape != (self.n, d) or vel.shape != (self.n, d):
-            raise CoarseGrainError(f"run: snapshot {k} has positions {pos.shape} / velocities {vel.shape}, "
-                                   f"expected ({self.n}, {d})")
-        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+        pos, vel = self._checked([k], np.asarray(pos)[None], np.asarray(vel)[None])
+        return pos[0], vel[0]
+
+    def block(self, indices) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and velocities of the snapshots ``indices`` (increasing), shape
+        ``(len(indices), n, d)`` each, checked for shape and finiteness: one read where the
+        source can (a run file), else one per snapshot."""
+        ks = np.asarray(indices, dtype=np.int64)
+        if self.read_block is not None:
+            pos, vel = self.read_block(ks)
+        else:
+            frames = [self.read_frame(int(k)) for k in ks]
+            pos = np.stack([np.asarray(p, np.float64) for p, _ in frames])
+            vel = np.stack([np.asarray(v, np.float64) for _, v in frames])
+        return self._checked(ks, pos, vel)
+
+    def _checked(self, ks, pos, vel):
+        d, F = self.dimension, len(ks)
+        if pos.shape != (F, self.n, d) or vel.shape != (F, self.n, d):
+            raise CoarseGrainError(f"run: snapshot {int(ks[0])} has positions {pos.shape[1:]} / velocities "
+                                   f"{vel.shape[1:]}, expected ({self.n}, {d})")
+        bad = ~(np.isfinite(pos).all(axis=(1, 2)) & np.isfinite(vel).all(axis=(1, 2)))
+        if np.any(bad):
+            k = int(ks[int(np.argmax(bad))])
             raise CoarseGrainError(f"run: snapshot {k} (t={float(self.times[k]):g}) has non-finite positions or "
                                    "velocities")
         return pos, vel
@@ -141,12 +180,27 @@ def from_run(run: Run) -> Source:
                                f"snapshots before it read (granpost check {path.name})") from None
         return pos.astype(np.float64), vel.astype(np.float64)
 
+    def read_block(ks):
+        # one hyperslab read of the range, then the selected rows (a step or a list)
+        k0, k1 = int(ks[0]), int(ks[-1]) + 1
+        try:
+            with h5open(path) as f:
+                pos = f["particles/trajectory/position/value"][k0:k1, :, :d]
+                vel = f["particles/trajectory/velocity/value"][k0:k1, :, :d]
+        except (OSError, KeyError):
+            for k in ks:  # one by one: the error names the first damaged snapshot
+                read_frame(int(k))
+            raise
+        if len(ks) != k1 - k0:
+            pos, vel = pos[ks - k0], vel[ks - k0]
+        return pos.astype(np.float64), vel.astype(np.float64)
+
     n = int(diameter.shape[0])
     return Source(
         name=sc.name, dimension=d, box=np.asarray(sc.box, float), periodic=tuple(sc.periodic),
         radius=_per_particle(0.5 * diameter, n, "diameter"), mass=_per_particle(mass, n, "mass"),
         gravity=float(sc.gravity), walls=bool(sc.walls), times=np.asarray(times, float), read_frame=read_frame,
-        run=run, scene_yaml=sc.to_yaml(),
+        run=run, scene_yaml=sc.to_yaml(), read_block=read_block,
     )
 
 

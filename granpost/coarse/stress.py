@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import CellOverlaps, Grid, _grid_overlaps, grid_segments, wrap
+from ..geometry import CellOverlaps, Grid, grid_segments, wrap
 from ..scene import FACES
 from .eventlog import Collisions, EventRows, Flights
 from .fields import Frame, VolumeFields, cell_sum, cell_sums, cell_tensor
 from .plan import Plan
 from .source import Source
+from .stack import cell_times, cells_of, n_cells, overlaps, particle_times, replica_of
 
 __all__ = ["collisional", "wall_pressure", "flight_stress", "interval_stress", "IK_VOLUME_NODES"]
 
@@ -52,7 +53,7 @@ def collisional(coll: Collisions, rows: EventRows | None, row_ov_moment: CellOve
         (``*_elastic``); with ``heat`` also ``heat_ik`` (nc, d).
     """
     d = src.dimension
-    nc = grid.n_cells
+    nc = n_cells(src, grid)
     out = {}
     if "thesis" in want:
         P = np.zeros((nc, d, d))
@@ -81,9 +82,10 @@ def collisional(coll: Collisions, rows: EventRows | None, row_ov_moment: CellOve
     if "ik" in want or "heat" in want:
         seg = grid_segments(coll.rj, coll.rij, grid)
         k = seg.segment
+        cell = cells_of(src, grid, seg.cell, coll.i[k])
         if "ik" in want:
-            out["ik"] = cell_tensor(seg.cell, coll.dpi[k], coll.rij[k], seg.fraction, nc)
-            out["ik_elastic"] = cell_tensor(seg.cell, coll.dpi_el[k], coll.rij[k], seg.fraction, nc)
+            out["ik"] = cell_tensor(cell, coll.dpi[k], coll.rij[k], seg.fraction, nc)
+            out["ik_elastic"] = cell_tensor(cell, coll.dpi_el[k], coll.rij[k], seg.fraction, nc)
         if "heat" in want:
             # energy carried from j to i, in the frame of the local mean velocity U at the
             # contact point: tau = (ΔE'_i - ΔE'_j)/2, ΔE'_a = Δp_a · ((v_a + v_a')/2 - U)
@@ -92,18 +94,17 @@ def collisional(coll: Collisions, rows: EventRows | None, row_ov_moment: CellOve
             ci = 0.5 * (coll.vib + coll.via) - U
             cj = 0.5 * (coll.vjb + coll.vja) - U
             tau = 0.5 * (np.einsum("ka,ka->k", coll.dpi, ci) + np.einsum("ka,ka->k", coll.dpi, cj))
-            out["heat_ik"] = cell_sums(seg.cell, seg.fraction * tau[k], coll.rij[k], nc)
+            out["heat_ik"] = cell_sums(cell, seg.fraction * tau[k], coll.rij[k], nc)
     if "ik_volume" in want:
         P = np.zeros((nc, d, d))
         Pe = np.zeros((nc, d, d))
         s, w = np.polynomial.legendre.leggauss(nodes)
         s = 0.5 * (s + 1.0)
         w = 0.5 * w
-        R = src.radius[coll.i]
         V = src.volume[coll.i]
         for sq, wq in zip(s, w):
             pts = wrap(coll.rj + sq * coll.rij, src.box, src.periodic)
-            ov = _grid_overlaps(pts, np.ascontiguousarray(R), grid, "volume")
+            ov = overlaps(src, grid, pts, coll.i, "volume")
             k = ov.particle
             ww = wq * ov.volume / V[k]
             P += cell_tensor(ov.cell, coll.dpi[k], coll.rij[k], ww, nc)
@@ -118,16 +119,18 @@ def _local_velocity(coll: Collisions, src: Source, grid: Grid, fields: VolumeFie
     c = coll.rj + frac[:, None] * coll.rij
     N = fields.number
     V = fields.number_velocity / np.where(N > 0, N, 1.0)[:, None]
-    return V[grid.cell_of(c)]
+    return V[cells_of(src, grid, grid.cell_of(c), coll.j)]
 
 
-def wall_pressure(rows: EventRows, src: Source, grid: Grid, dt: float) -> dict[str, np.ndarray]:
+def wall_pressure(rows: EventRows, src: Source, grid: Grid, dt) -> dict[str, np.ndarray]:
     """Momentum delivered to each wall per unit time and length/area, resolved along the wall (8.9).
 
     Returns ``{face: array over the cells along the wall}``: ``Σ m Δv_n`` of the wall events
     whose contact point lies over each cell, divided by ``Δt`` and the cell's extent along the wall.
+    Stacked intervals (``dt`` one per replica) give arrays with a leading replica axis.
     """
     d = src.dimension
+    F = getattr(src, "replicas", 1)
     out = {}
     for f in range(2 * d):
         face = FACES[f]
@@ -136,26 +139,39 @@ def wall_pressure(rows: EventRows, src: Source, grid: Grid, dt: float) -> dict[s
             continue
         tang = [a for a in range(d) if a != ax]
         shape = tuple(grid.shape[a] for a in tang)
+        size = int(np.prod(shape))
+        full = (F,) + shape if F > 1 else shape
         sel = rows.wall == f + 1
-        arr = np.zeros(shape)
+        arr = np.zeros(full)
         if np.any(sel):
             side = 1.0 if f % 2 == 0 else -1.0  # the low wall pushes +n, the high wall -n
             dpn = side * src.mass[rows.particle[sel]] * (rows.va[sel, ax] - rows.vb[sel, ax])
             idx = grid.cell_index(rows.position[sel])[:, tang]
-            flat = np.ravel_multi_index(tuple(idx.T), shape)
-            arr = np.bincount(flat, weights=dpn, minlength=int(np.prod(shape))).reshape(shape)
+            flat = np.ravel_multi_index(tuple(idx.T), shape) + replica_of(src, rows.particle[sel]) * size
+            arr = np.bincount(flat, weights=dpn, minlength=F * size).reshape(full)
         area = float(np.prod([grid.spacing[a] for a in tang]))
-        out[face] = arr / (area * dt)
+        dtw = np.asarray(dt, dtype=np.float64).reshape((-1,) + (1,) * len(shape)) if F > 1 else dt
+        out[face] = arr / (area * dtw)
     return out
 
 
-def flight_stress(B: Frame, rows: EventRows, fl: Flights, mass, g: float, d: int) -> np.ndarray:
-    """``∫ Σ m v_α v_β dt`` over every free flight of the interval (exact; parabolas under gravity)."""
+def flight_stress(B: Frame, rows: EventRows, fl: Flights, src: Source) -> np.ndarray:
+    """``∫ Σ m v_α v_β dt`` over every free flight of the interval (exact; parabolas under gravity):
+    ``(d, d)``, or ``(F, d, d)`` for ``F`` stacked intervals."""
+    d, g, F = src.dimension, src.gravity, getattr(src, "replicas", 1)
+    mass = src.mass
     t0 = np.concatenate([fl.prev_t, fl.last_t])
-    t1 = np.concatenate([rows.time, np.full(fl.last_t.shape[0], B.t)])
+    t1 = np.concatenate([rows.time, particle_times(src, B.t)])
     v0 = np.concatenate([fl.prev_v, fl.last_v])
     m = np.concatenate([mass[rows.particle], mass])
     h = t1 - t0
+    if F > 1:
+        rep = replica_of(src, np.concatenate([rows.particle, np.arange(src.n)]))
+        return np.stack([_flight_sum(m[rep == f], h[rep == f], v0[rep == f], g, d) for f in range(F)])
+    return _flight_sum(m, h, v0, g, d)
+
+
+def _flight_sum(m, h, v0, g, d):
     S = np.einsum("k,ka,kb->ab", m * h, v0, v0)
     if g:
         z = d - 1
@@ -194,8 +210,11 @@ def _collision_split(src: Source, nc: int, d: int, rows: EventRows, ov: CellOver
 def interval_stress(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, coll: Collisions | None,
                     rows: EventRows | None, flights: Flights | None) -> dict[str, np.ndarray]:
     """Pressure tensors, heat flux and the box's integrated stress of one interval (registry names)."""
-    d, nc = src.dimension, grid.n_cells
-    dt = B.t - A.t
+    d, nc = src.dimension, n_cells(src, grid)
+    F = getattr(src, "replicas", 1)
+    dt = cell_times(grid, B.t) - cell_times(grid, A.t)  # per cell when stacked
+    dt3 = dt[:, None, None] if np.ndim(dt) else dt
+    dt2 = dt[:, None] if np.ndim(dt) else dt
     Ac = grid.cell_volume
     fa, fb = A.volume, B.volume
     out = {}
@@ -205,30 +224,38 @@ def interval_stress(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, col
         if plan.pressure:
             want |= {"thesis", "ik", "ik_volume"}
             if rows.size:
-                ov = _grid_overlaps(rows.position, src.radius[rows.particle], grid, "moment")
+                ov = overlaps(src, grid, rows.position, rows.particle, "moment")
         if plan.heat_flux:
             want.add("heat")
         col = collisional(coll, rows, ov, src, grid, fa, want)
         if plan.pressure:
             for name in ("thesis", "ik", "ik_volume"):
-                out[f"pressure_collisional_{name}"] = col[name] / (Ac * dt)
-                out[f"pressure_collisional_{name}_elastic"] = col[name + "_elastic"] / (Ac * dt)
-                out[f"pressure_collisional_{name}_inelastic"] = (col[name] - col[name + "_elastic"]) / (Ac * dt)
+                out[f"pressure_collisional_{name}"] = col[name] / (Ac * dt3)
+                out[f"pressure_collisional_{name}_elastic"] = col[name + "_elastic"] / (Ac * dt3)
+                out[f"pressure_collisional_{name}_inelastic"] = (col[name] - col[name + "_elastic"]) / (Ac * dt3)
             mP, mP_all, mK, mK_all = _collision_split(src, nc, d, rows, ov)
             out["momentum_collision_elastic"] = mP
             out["momentum_collision_inelastic"] = mP_all - mP
             out["energy_collision_elastic"] = mK
             out["energy_collision_inelastic"] = mK_all - mK
             if src.walls:
-                for face, arr in wall_pressure(rows, src, grid, dt).items():
+                dtw = (np.asarray(B.t) - np.asarray(A.t)) if F > 1 else dt
+                for face, arr in wall_pressure(rows, src, grid, dtw).items():
                     out[f"pressure_wall_{face}"] = arr
         if plan.heat_flux:
-            out["heat_flux_collisional"] = col["heat_ik"] / (Ac * dt)
+            out["heat_flux_collisional"] = col["heat_ik"] / (Ac * dt2)
         if plan.eta_box:
-            S = flight_stress(B, rows, flights, src.mass, src.gravity, d)
-            S += np.einsum("ka,kb->ab", coll.dpi, coll.rij)
+            S = flight_stress(B, rows, flights, src)
+            if F > 1:
+                rep = replica_of(src, coll.i)
+                for f in range(F):
+                    sel = rep == f
+                    S[f] += np.einsum("ka,kb->ab", coll.dpi[sel], coll.rij[sel])
+                out["box_collisions"] = np.bincount(rep, minlength=F).astype(float)
+            else:
+                S += np.einsum("ka,kb->ab", coll.dpi, coll.rij)
+                out["box_collisions"] = np.array(float(coll.n))
             out["box_stress_integral"] = S
-            out["box_collisions"] = np.array(float(coll.n))
     if plan.pressure:
         out["pressure_kinetic_mean"] = 0.5 * (fa.pressure_kinetic + fb.pressure_kinetic) / Ac
     if plan.pressure or plan.heat_flux:

@@ -1,0 +1,117 @@
+"""Pipeline benchmark: the cost of the analysis against the cost of the simulation it analyses.
+
+For each system, simulate it (``granpost.simulate``: snapshots and event log written) and
+coarse-grain the run with each quantity group alone and with all of them (exact estimator,
+volume kernel, one thread), and print the ratio analysis / simulation.  Goals (issue
+"performance"): all quantities <= 1.0, fields alone <= 0.2.
+
+Systems:
+
+* ``tw300``: thermal-walls-300 (the thesis's system, 300 discs, phi = 0.59, walls at T = 1
+  and 5), ``--time`` time units with snapshots every 0.1, on the thesis's 19 x 19 cells;
+* ``tw4800``: thermal-walls-4800 (4 800 discs in 80 x 80), ``--time / 5`` time units, on
+  76 x 76 cells (the same cell size);
+* ``p3d``: 32 000 elastic spheres, fully periodic, phi = 0.3, ``--time / 50`` time units with
+  snapshots every 0.1, on 16^3 cells;
+
+then a threads row: the full set on the thesis system with 1 and with ``--threads`` threads.
+
+Every timing is the best of ``--repeat`` runs in this process (the first also compiles or
+loads the cached kernels, and noise only ever slows a run down); compare ratios, not times:
+the machines are shared.
+
+    .venv/bin/python benchmarks/pipeline.py [--time 100] [--repeat 2] [--systems tw300,tw4800,p3d]
+                                            [--out benchmarks/results/pipeline.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shutil
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import granpost
+from granpost import Scene, coarse_grain, load_scene, simulate
+from _report import write_json  # noqa: E402  (benchmarks/ is on sys.path)
+
+GROUPS = ["fields", "balance", "temperature", "pressure", "heat_flux", "viscosity"]
+ALL = ",".join(GROUPS)
+
+
+def systems(T: float) -> dict:
+    tw300 = load_scene("thermal-walls-300")
+    tw4800 = load_scene("thermal-walls-4800")
+    p3 = load_scene("periodic-elastic-3d").to_dict()
+    L = (32000 * math.pi / 6 / 0.3) ** (1 / 3)
+    p3.update(name="periodic-3d-32000", box=[L, L, L], particles=dict(p3["particles"], count=32000))
+    return {
+        "tw300": (tw300, {"time.equilibrate": 0.0, "time.end": T, "time.snapshot_every": 0.1}, (19, 19)),
+        "tw4800": (tw4800, {"time.equilibrate": 0.0, "time.end": T / 5, "time.snapshot_every": 0.1}, (76, 76)),
+        "p3d": (Scene.from_dict(p3), {"time.equilibrate": 0.0, "time.end": T / 50, "time.snapshot_every": 0.1},
+                (16, 16, 16)),
+    }
+
+
+def best(f, repeat):
+    t = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        f()
+        t = min(t, time.perf_counter() - t0)
+    return t
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--time", type=float, default=100.0, help="time units of the thesis system")
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--systems", default="tw300,tw4800,p3d")
+    ap.add_argument("--threads", type=int, default=os.cpu_count() or 1, help="threads of the threads row")
+    ap.add_argument("--out", default="benchmarks/results/pipeline.json")
+    args = ap.parse_args()
+    warnings.simplefilter("ignore")  # empty cells give NaN temperatures by design
+    tmp = Path(tempfile.mkdtemp(prefix="granpost-pipeline-"))
+    rows, threads_rows = [], []
+    try:
+        for key in args.systems.split(","):
+            sc, upd, cells = systems(args.time)[key]
+            run_path = tmp / f"{key}.h5md"
+
+            t_sim = best(lambda sc=sc, out=run_path, upd=upd: simulate(sc, out, updates=upd, progress=False,
+                                                                       overwrite=True), args.repeat)
+            run = granpost.open_run(run_path)
+            n_ev, n_snap = run.n_events, run.n_snapshots
+            size = run_path.stat().st_size
+            print(f"\n{key}: {sc.particles.count} grains, {n_snap} snapshots, {n_ev} events, "
+                  f"simulated in {t_sim:.3f} s, run file {size / 1e6:.1f} MB; cells {cells}")
+            print(f"{'quantities':<58} {'time (s)':>9} {'/ sim':>7} {'us/event':>9}")
+            for q in GROUPS + [ALL]:
+                t = best(lambda run=run, cells=cells, q=q: coarse_grain(run, cells, q, threads=1), args.repeat)
+                r = dict(system=key, n=sc.particles.count, snapshots=n_snap, events=n_ev, cells=list(cells),
+                         quantities=q, seconds=t, simulate_seconds=t_sim, ratio=t / t_sim,
+                         us_per_event=1e6 * t / max(n_ev, 1), run_file_bytes=size)
+                rows.append(r)
+                print(f"{q:<58} {t:9.3f} {r['ratio']:7.2f} {r['us_per_event']:9.2f}")
+            if key == "tw300" and args.threads > 1:
+                t1 = best(lambda run=run, cells=cells: coarse_grain(run, cells, ALL, threads=1), args.repeat)
+                tn = best(lambda run=run, cells=cells: coarse_grain(run, cells, ALL, threads=args.threads),
+                          args.repeat)
+                threads_rows.append(dict(system=key, threads=args.threads, one_thread=t1, seconds=tn,
+                                         speedup=t1 / tn, per_core=t1 / tn / args.threads))
+                print(f"all quantities, 1 thread {t1:.3f} s, {args.threads} threads {tn:.3f} s: "
+                      f"speed-up {t1 / tn:.2f} ({t1 / tn / args.threads:.2f} per core)")
+            run_path.unlink()
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    load = os.getloadavg()
+    write_json(args.out, meta=dict(load=load, time=args.time, repeat=args.repeat, date=time.strftime("%Y-%m-%d")),
+               rows=rows, threads=threads_rows)
+
+
+if __name__ == "__main__":
+    main()

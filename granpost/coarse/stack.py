@@ -1,0 +1,65 @@
+"""Intervals stacked as replicas of one system, so that the interval kernels run once for many.
+
+``F`` consecutive intervals of ``n`` grains on a grid of ``nc`` cells are one system of
+``F n`` grains (grain ``f n + i`` is grain ``i`` in interval ``f``) on ``F`` disjoint copies
+of the grid (cell ``f nc + c``), with a start and an end time per copy.  Every sum over a
+cell then runs over the rows of one interval, in the order it would alone, so a stacked
+call gives each interval's terms to the bit.  :meth:`Source.stacked
+<granpost.coarse.source.Source.stacked>` repeats the per-grain constants; the helpers here
+turn a grain's index into its copy's cells and times.  With one replica they are the
+identity, and the interval modules read as for a single interval.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..geometry import CellOverlaps, Grid, _grid_overlaps
+
+__all__ = ["n_cells", "cells_of", "overlaps", "particle_times", "cell_times", "replica_of"]
+
+
+def _replicas(src) -> int:
+    return getattr(src, "replicas", 1)
+
+
+def n_cells(src, grid: Grid) -> int:
+    """Cells of all the copies of the grid."""
+    return grid.n_cells * _replicas(src)
+
+
+def replica_of(src, particles: np.ndarray) -> np.ndarray:
+    """The interval (replica) of each stacked grain index."""
+    return particles // src.grains if _replicas(src) > 1 else np.zeros(len(particles), np.int64)
+
+
+def cells_of(src, grid: Grid, cell: np.ndarray, particles: np.ndarray) -> np.ndarray:
+    """Cells of one grid, moved to the copy of the grain in each row."""
+    if _replicas(src) == 1:
+        return cell
+    return cell + (particles // src.grains) * grid.n_cells
+
+
+def overlaps(src, grid: Grid, pos: np.ndarray, particles: np.ndarray, what) -> CellOverlaps:
+    """Cell overlaps of grains ``particles`` at ``pos`` (row ``k`` of ``ov.particle`` indexes
+    ``particles``), the cells in each grain's copy of the grid."""
+    ov = _grid_overlaps(pos, src.radius[particles], grid, what)
+    if _replicas(src) > 1:
+        ov = replace(ov, cell=cells_of(src, grid, ov.cell, particles[ov.particle]))
+    return ov
+
+
+def particle_times(src, t) -> np.ndarray:
+    """A time per grain from a frame's time (a number, or one per replica)."""
+    t = np.asarray(t, dtype=np.float64).reshape(-1)
+    return np.repeat(t, src.grains) if t.size > 1 else np.full(src.n, t[0])
+
+
+def cell_times(grid: Grid, t):
+    """A frame's time per cell of the stacked grid (a number stays a number)."""
+    t = np.asarray(t, dtype=np.float64)
+    if t.ndim == 0:
+        return float(t)
+    return np.repeat(t, grid.n_cells)

@@ -1,0 +1,86 @@
+"""The batched coarse-graining (snapshots read and turned into fields together, intervals
+stacked as replicas, granpost/coarse/stack.py) gives the datasets of the snapshot-by-snapshot
+path: the batching only reorders work between kernel calls, never the sums within a cell."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import granpost
+from granpost.coarse.analysis import CoarseGrain
+
+ALL = "fields,balance,temperature,pressure,heat_flux,viscosity"
+
+
+@pytest.fixture(scope="module")
+def gravity_run(tmp_path_factory):
+    """3D, gravity, a hard inelastic wall, a thermal floor and a periodic axis: every term."""
+    sc = granpost.Scene.from_dict(dict(
+        name="g3", dimension=3, box=[5.0, 5.0, 7.0], periodic=[True, False, False], gravity=0.5, restitution=0.9,
+        particles=dict(count=40, diameter=1.0),
+        walls=dict(y_low=dict(kind="hard", restitution=0.8), y_high=dict(kind="hard"),
+                   z_low=dict(kind="thermal", temperature=2.0), z_high=dict(kind="hard")),
+        initial=dict(kind="lattice", temperature=1.0, seed=3),
+        time=dict(equilibrate=0.5, end=2.5, snapshot_every=0.05)))
+    out = tmp_path_factory.mktemp("g3") / "g3.h5md"
+    granpost.simulate(sc, out, progress=False)
+    return out
+
+
+def _both(run, cells, block, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # empty cells: NaN temperatures by design
+        one = CoarseGrain(run, cells, ALL, **kw)
+        one.block_size = 1  # snapshot by snapshot, one interval at a time
+        many = CoarseGrain(run, cells, ALL, **kw)
+        many.block_size = block
+        return one.run(progress=False).results, many.run(progress=False).results
+
+
+@pytest.mark.parametrize("block", [7, 256])
+def test_batched_equals_one_by_one_2d(small_run, block):
+    a, b = _both(small_run[0], (6, 6), block, estimator="both", kernel="both")
+    assert a.sizes["interval"] > block or block == 256
+    # identical, not merely close: same rows, same order in every cell sum
+    xr.testing.assert_identical(a, b)
+
+
+def test_batched_equals_one_by_one_3d_gravity(gravity_run):
+    a, b = _both(gravity_run, (3, 3, 4), 16, estimator="both", kernel="both")
+    assert float(np.abs(a.momentum_gravity).max()) > 0  # gravity terms present
+    xr.testing.assert_identical(a, b)
+
+
+def test_batched_with_a_step_and_a_universe(small_run):
+    run = granpost.open_run(small_run[0])
+    one = CoarseGrain(run, (5, 5), "fields,balance")
+    one.block_size = 1
+    many = CoarseGrain(run, (5, 5), "fields,balance")
+    xr.testing.assert_identical(one.run(step=3, progress=False).results, many.run(step=3, progress=False).results)
+    # a trajectory without a block reader (an MDAnalysis Universe) reads its snapshots one by one
+    u = run.to_universe()
+    src = granpost.coarse.source.open_source(u, dimension=2, periodic=(True, False), diameter=1.0)
+    assert src.read_block is None
+    pos, vel = src.block([0, 2, 5])
+    for f, k in enumerate([0, 2, 5]):
+        p, v = src.frame(k)
+        np.testing.assert_array_equal(pos[f], p)
+        np.testing.assert_array_equal(vel[f], v)
+
+
+def test_a_damaged_snapshot_inside_a_block_is_named(small_run, tmp_path):
+    """A block read that fails is retried snapshot by snapshot, so the error names the snapshot."""
+    import shutil
+
+    import h5py
+
+    path = tmp_path / "d.h5md"
+    shutil.copy(small_run[0], path)
+    with h5py.File(path, "r+") as f:
+        f["particles/trajectory/position/value"][3, 0, 0] = np.nan
+    with pytest.raises(granpost.CoarseGrainError, match=r"snapshot 3 \(t=.*\) has non-finite positions"):
+        granpost.coarse_grain(path, (4, 4), "fields")
