@@ -287,11 +287,16 @@ class CoarseGrain:
         coll = pair_collisions(ev, src.dimension, src.box, src.periodic, src.mass) if plan.collisional else None
         rows = participants(ev, src.dimension, coll, src.mass)
         flights = chain(A, B, rows, src) if (plan.exact or plan.eta_box) else None
+        # the grains' overlaps at their events, once for the balance and the stresses (the
+        # thesis's collisional stress also needs their first moments)
+        ov = None
+        if plan.balance or plan.pressure:
+            ov = event_overlaps(src, grid, rows, "moment" if plan.pressure else "volume")
         out = {}
         if plan.balance:
-            out.update(interval_balance(plan, src, grid, A, B, rows, event_overlaps(src, grid, rows), flights))
+            out.update(interval_balance(plan, src, grid, A, B, rows, ov, flights))
         if plan.pressure or plan.heat_flux:
-            out.update(interval_stress(plan, src, grid, A, B, coll, rows, flights))
+            out.update(interval_stress(plan, src, grid, A, B, coll, rows, flights, ov))
         return out
 
     def _conclude(self, frames) -> xr.Dataset:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._kernels.scatter import scatter_tensor, scatter_tensor_pair_at, scatter_vectors
 from ..geometry import CellOverlaps, Grid, _grid_overlaps, wrap
 from .plan import Plan
 from .source import Source
@@ -30,18 +31,39 @@ def cell_sum(cell: np.ndarray, weights: np.ndarray, n_cells: int) -> np.ndarray:
 
 def cell_sums(cell: np.ndarray, weights: np.ndarray, vectors: np.ndarray, n_cells: int) -> np.ndarray:
     """``Σ_k weights[k] vectors[k, a]`` per cell and component: shape ``(n_cells, d)``."""
-    return np.stack([np.bincount(cell, weights=weights * vectors[:, a], minlength=n_cells)
-                     for a in range(vectors.shape[1])], -1)
+    out = np.zeros((n_cells, vectors.shape[1]))
+    scatter_vectors(_cells(cell, n_cells), _floats(weights), _floats(vectors), out)
+    return out
 
 
 def cell_tensor(cell: np.ndarray, a: np.ndarray, b: np.ndarray, w: np.ndarray, n_cells: int) -> np.ndarray:
     """``Σ_k w[k] a[k, α] b[k, β]`` per cell: shape ``(n_cells, d, d)``."""
     d = a.shape[1]
-    out = np.empty((n_cells, d, d))
-    for al in range(d):
-        for be in range(d):
-            out[:, al, be] = np.bincount(cell, weights=w * a[:, al] * b[:, be], minlength=n_cells)
+    out = np.zeros((n_cells, d, d))
+    scatter_tensor(_cells(cell, n_cells), _floats(a), _floats(b), _floats(w), out)
     return out
+
+
+def cell_tensor_pair_at(cell, idx, a1, a2, b, w, out1, out2) -> None:
+    """Add ``Σ_r w[r] a1[idx[r], α] b[idx[r], β]`` per cell into ``out1`` and the same with ``a2``
+    into ``out2`` (``(n_cells, d, d)`` each): :func:`cell_tensor` of gathered rows, without the gathers."""
+    idx = np.ascontiguousarray(idx, dtype=np.int64)
+    if idx.size and (idx.min() < 0 or idx.max() >= b.shape[0]):
+        raise ValueError(f"idx: row indices must lie in 0..{b.shape[0] - 1}")
+    scatter_tensor_pair_at(_cells(cell, out1.shape[0]), idx, _floats(a1), _floats(a2), _floats(b), _floats(w), out1,
+                           out2)
+
+
+def _cells(cell, n_cells):
+    """Row cells for the scatter kernels, which index without bounds checks: checked here."""
+    cell = np.ascontiguousarray(cell, dtype=np.int64)
+    if cell.size and (cell.min() < 0 or cell.max() >= n_cells):
+        raise ValueError(f"cell: indices must lie in 0..{n_cells - 1}")
+    return cell
+
+
+def _floats(x):
+    return np.ascontiguousarray(x, dtype=np.float64)
 
 
 @dataclass

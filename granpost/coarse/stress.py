@@ -12,7 +12,7 @@ import numpy as np
 from ..geometry import CellOverlaps, Grid, grid_segments, wrap
 from ..scene import FACES
 from .eventlog import Collisions, EventRows, Flights
-from .fields import Frame, VolumeFields, cell_sum, cell_sums, cell_tensor
+from .fields import Frame, VolumeFields, cell_sum, cell_sums, cell_tensor, cell_tensor_pair_at
 from .plan import Plan
 from .source import Source
 from .stack import cell_times, cells_of, n_cells, overlaps, particle_times, replica_of
@@ -107,8 +107,11 @@ def collisional(coll: Collisions, rows: EventRows | None, row_ov_moment: CellOve
             ov = overlaps(src, grid, pts, coll.i, "volume")
             k = ov.particle
             ww = wq * ov.volume / V[k]
-            P += cell_tensor(ov.cell, coll.dpi[k], coll.rij[k], ww, nc)
-            Pe += cell_tensor(ov.cell, coll.dpi_el[k], coll.rij[k], ww, nc)
+            # the per-node sums, then added: the order of the sums this replaced
+            Pq, Peq = np.zeros_like(P), np.zeros_like(Pe)
+            cell_tensor_pair_at(ov.cell, k, coll.dpi, coll.dpi_el, coll.rij, ww, Pq, Peq)
+            P += Pq
+            Pe += Peq
         out["ik_volume"], out["ik_volume_elastic"] = P, Pe
     return out
 
@@ -208,8 +211,14 @@ def _collision_split(src: Source, nc: int, d: int, rows: EventRows, ov: CellOver
 
 
 def interval_stress(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, coll: Collisions | None,
-                    rows: EventRows | None, flights: Flights | None) -> dict[str, np.ndarray]:
-    """Pressure tensors, heat flux and the box's integrated stress of one interval (registry names)."""
+                    rows: EventRows | None, flights: Flights | None,
+                    row_overlaps: CellOverlaps | None = None) -> dict[str, np.ndarray]:
+    """Pressure tensors, heat flux and the box's integrated stress of one interval (registry names).
+
+    ``row_overlaps``: the event rows' cell overlaps with their first moments
+    (:func:`granpost.coarse.balance.event_overlaps` with ``"moment"``), when the caller has
+    them; else they are computed here (with ``pressure``).
+    """
     d, nc = src.dimension, n_cells(src, grid)
     F = getattr(src, "replicas", 1)
     dt = cell_times(grid, B.t) - cell_times(grid, A.t)  # per cell when stacked
@@ -223,7 +232,9 @@ def interval_stress(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, col
         ov = None
         if plan.pressure:
             want |= {"thesis", "ik", "ik_volume"}
-            if rows.size:
+            if row_overlaps is not None:
+                ov = row_overlaps
+            elif rows.size:
                 ov = overlaps(src, grid, rows.position, rows.particle, "moment")
         if plan.heat_flux:
             want.add("heat")
