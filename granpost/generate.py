@@ -83,6 +83,25 @@ class Summary:
         return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)
 
 
+#: wall-clock seconds between checkpoints (GRANPOST_CHECKPOINT_SECONDS overrides; 0: at every
+#: time.checkpoint_every)
+CHECKPOINT_SECONDS = 60.0
+
+
+def checkpoint_seconds() -> float:
+    """Wall-clock seconds between two checkpoints of a run."""
+    raw = os.environ.get("GRANPOST_CHECKPOINT_SECONDS")
+    if raw is None:
+        return CHECKPOINT_SECONDS
+    try:
+        value = float(raw)
+    except ValueError:
+        value = math.nan
+    if not value >= 0:
+        raise ValueError(f"GRANPOST_CHECKPOINT_SECONDS: expected a number of seconds >= 0, got {raw!r}")
+    return value
+
+
 def checkpoint_path(out: str | Path) -> Path:
     """The checkpoint file of the run file ``out`` (``OUT.ckpt``)."""
     out = Path(out)
@@ -233,6 +252,8 @@ def _simulate(sc: Scene, out: Path, ck_path: Path, *, resume: bool, progress: bo
 
     log_on = sc.log_events
     size_limit = file_limit(out)
+    ck_seconds = checkpoint_seconds()
+    last_save = _time.perf_counter()
     try:
         for k in range(k0 + 1, n_snap):
             t_k = sc.snapshot_time(k)
@@ -244,11 +265,21 @@ def _simulate(sc: Scene, out: Path, ck_path: Path, *, resume: bool, progress: bo
             writer.add_snapshot(t_k, p, v, writer.events_received + eng.n_logged)
             ke_sum += 0.5 * sc.mass * float((v * v).sum())
             too_big = size_limit is not None and os.path.getsize(writer.path) > size_limit
-            if k % ck_stride == 0 or k == n_snap - 1 or too_big:
+            # every checkpoint_every the engine synchronises and rebuilds its lists (cheap, and
+            # what makes a resumed run bit-identical to an uninterrupted one); the checkpoint
+            # itself (the log flushed, the file synced, the state saved) only once
+            # checkpoint_seconds of wall-clock time have passed since the last one
+            at_stride = k % ck_stride == 0
+            now = _time.perf_counter()
+            save = (at_stride and now - last_save >= ck_seconds) or k == n_snap - 1 or too_big
+            if save:
                 writer.write_partial(eng.log_view())
+            if at_stride or save:
                 eng.rebuild()
+            if save:
                 writer.sync()
                 _write_checkpoint(ck_path, eng, k, writer, ke_sum, scene_yaml)
+                last_save = _time.perf_counter()
             if too_big and k < n_snap - 1:
                 raise ResourceError(
                     f"run file {out} reached {os.path.getsize(writer.path)} bytes at t = {t_k:g}, above the "

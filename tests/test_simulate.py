@@ -76,9 +76,11 @@ def test_killed_run_is_readable_and_resumes_identically(tmp_path):
 
     part = tmp_path / "part.h5md"
     ck = checkpoint_path(part)
+    # a checkpoint at every time.checkpoint_every (by default they wait a minute of wall clock)
+    env = dict(os.environ, GRANPOST_CHECKPOINT_SECONDS="0")
     proc = subprocess.Popen([sys.executable, "-m", "granpost", "simulate", str(path), "--out",
                              str(part), "--quiet"], cwd=ROOT, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+                            stderr=subprocess.DEVNULL, env=env)
     try:
         deadline = time.time() + 120
         while time.time() < deadline:
@@ -147,3 +149,23 @@ def test_event_log_written_incrementally_and_resumable_twice(tmp_path):
             for k in EVENT_FIELDS:
                 stored = f["granpost/events"][k][:]
                 np.testing.assert_array_equal(stored, log[k].astype(stored.dtype))
+
+
+def test_checkpoints_by_wall_clock_do_not_change_the_run(tmp_path, monkeypatch):
+    """The lists are rebuilt at every time.checkpoint_every whether or not a checkpoint is
+    saved there, so the wall-clock policy (a checkpoint a minute) cannot change the events."""
+    sc = granpost.load_scene("thermal-walls-300")
+    upd = {"time.equilibrate": 1.0, "time.end": 11.0, "time.checkpoint_every": 0.5}
+    logs = []
+    for seconds in ("0", "1e9"):
+        monkeypatch.setenv("GRANPOST_CHECKPOINT_SECONDS", seconds)
+        out = tmp_path / f"ck{seconds}.h5md"
+        granpost.simulate(sc, out, updates=upd, progress=False)
+        with h5py.File(out) as f:
+            logs.append({k: f["granpost/events"][k][:] for k in f["granpost/events"]})
+    assert logs[0]["time"].size > 1000
+    for k in logs[0]:
+        np.testing.assert_array_equal(logs[0][k], logs[1][k])
+    monkeypatch.setenv("GRANPOST_CHECKPOINT_SECONDS", "soon")
+    with pytest.raises(ValueError, match="GRANPOST_CHECKPOINT_SECONDS: expected a number"):
+        granpost.simulate(sc, tmp_path / "bad.h5md", updates=upd, progress=False)
