@@ -87,12 +87,12 @@ def main() -> None:
             run = granpost.open_run(run_path)
             n_ev, n_snap = run.n_events, run.n_snapshots
             size = run_path.stat().st_size
-            print(f"\n{key}: {sc.particles.count} grains, {n_snap} snapshots, {n_ev} events, "
+            print(f"\n{key}: {sc.count} grains, {n_snap} snapshots, {n_ev} events, "
                   f"simulated in {t_sim:.3f} s, run file {size / 1e6:.1f} MB; cells {cells}")
             print(f"{'quantities':<58} {'time (s)':>9} {'/ sim':>7} {'us/event':>9}")
             for q in GROUPS + [ALL]:
                 t = best(lambda run=run, cells=cells, q=q: coarse_grain(run, cells, q, threads=1), args.repeat)
-                r = dict(system=key, n=sc.particles.count, snapshots=n_snap, events=n_ev, cells=list(cells),
+                r = dict(system=key, n=sc.count, snapshots=n_snap, events=n_ev, cells=list(cells),
                          quantities=q, seconds=t, simulate_seconds=t_sim, ratio=t / t_sim,
                          us_per_event=1e6 * t / max(n_ev, 1), run_file_bytes=size)
                 rows.append(r)

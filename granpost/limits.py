@@ -79,8 +79,10 @@ def file_limit(out) -> int | None:
 
 
 def snapshot_bytes(scene) -> int:
-    """Bytes of a run file's snapshots: positions and velocities, three float64 components each."""
-    return int(scene.n_snapshots) * int(scene.count) * 2 * 3 * 8
+    """Bytes of a run file's snapshots: positions and velocities, three components each (8 or 4
+    bytes, ``snapshot_precision``)."""
+    item = 4 if getattr(scene, "snapshot_precision", "float64") == "float32" else 8
+    return int(scene.n_snapshots) * int(scene.count) * 2 * 3 * item
 
 
 def check_run(scene, out, *, max_file_bytes: int | None = None, max_memory_bytes: int | None = None) -> None:

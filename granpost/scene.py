@@ -186,6 +186,9 @@ class Scene:
         Times of the run.
     log_events : bool
         Whether the event log is written.
+    snapshot_precision : str
+        ``"float64"`` (default) or ``"float32"``: how snapshot positions and velocities are
+        stored (the event log is always float64).
     tc : float
         The TC collapse model's ``t_c``.
     max_event_rate : float or None
@@ -217,6 +220,7 @@ class Scene:
     tc: float
     max_event_rate: float | None
     shell: float | None
+    snapshot_precision: str = "float64"
     description: str = ""
     raw: dict = field(default_factory=dict, compare=False, repr=False)
 
@@ -332,7 +336,7 @@ class Scene:
             d, "",
             {"name", "dimension", "box", "particles", "time"},
             {"periodic", "restitution", "inelasticity", "walls", "initial", "log_events",
-             "collapse", "gravity", "description", "engine"},
+             "collapse", "gravity", "description", "engine", "snapshot_precision"},
         )
         name = d["name"]
         if not isinstance(name, str) or not name:
@@ -433,6 +437,9 @@ class Scene:
                        f"time.snapshot_every ({dt}), got {checkpoint_every}")
 
         log_events = _boolean(d, "log_events", "", True)
+        precision = d.get("snapshot_precision", "float64")
+        if precision not in ("float64", "float32"):
+            raise _err("snapshot_precision", f"must be float64 or float32, got {precision!r}")
         col = _check_keys(d.get("collapse", {}) or {}, "collapse", set(),
                           {"tc", "max_events_per_particle_per_time"})
         tc = _number(col, "tc", "collapse", default=0.0, nonneg=True)
@@ -452,7 +459,7 @@ class Scene:
             diameter=diameter, mass=mass, restitution=alpha, walls=walls, gravity=gravity,
             initial=initial, equilibrate=equilibrate, end=end, snapshot_every=dt,
             checkpoint_every=checkpoint_every, log_events=log_events, tc=tc,
-            max_event_rate=max_rate, shell=shell, description=description, raw=d,
+            max_event_rate=max_rate, shell=shell, snapshot_precision=precision, description=description, raw=d,
         )
         scene._check_fits()
         return scene

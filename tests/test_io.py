@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import granpost
 
 from granpost.io import open_run
 
@@ -51,3 +52,31 @@ def test_mdanalysis_reads_the_run(small_run):
     np.testing.assert_allclose(u2.atoms.velocities[:, :2], run.snapshots.velocity[3].values,
                                rtol=1e-5)
     assert u2.trajectory.ts.time == pytest.approx(5.3)
+
+
+def test_single_precision_snapshots(tmp_path):
+    """snapshot_precision: float32 stores the snapshots in 4 bytes (the log stays float64); the
+    exact balance then closes to the rounding of the stored states instead of to 1e-15."""
+    import h5py
+    import warnings
+
+    sc = granpost.load_scene("thermal-walls-300").with_updates(
+        {"snapshot_precision": "float32", "time.equilibrate": 2.0, "time.end": 7.0})
+    out = tmp_path / "single.h5md"
+    granpost.simulate(sc, out, progress=False)
+    with h5py.File(out) as f:
+        assert f["particles/trajectory/position/value"].dtype == np.float32
+        assert f["particles/trajectory/velocity/value"].dtype == np.float32
+        assert f["granpost/events/position_i"].dtype == np.float64
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ds = granpost.coarse_grain(out, (19, 19), "fields,balance")
+    assert float(ds.mass.sum("cell_x").sum("cell_y").isel(time=0)) == pytest.approx(300, rel=1e-10)
+    # a stored position is off by at most eps32 L / 2 = 1.2e-6 (L = 20), which moves a grain's
+    # I_c by at most 2R times that and its v I_c by |v| times it (|v| < 10 here), a velocity by
+    # eps32 |v| / 2: a few grains per cell keep the momentum residual below 1e-4 and the energy
+    # residual (|v|^2/2 instead of |v|) below 1e-3, where float64 snapshots give 1e-14
+    assert float(np.abs(ds.momentum_residual).max()) < 1e-4
+    assert float(np.abs(ds.energy_residual).max()) < 1e-3
+    with pytest.raises(granpost.SceneError, match="snapshot_precision: must be float64 or float32"):
+        sc.with_updates({"snapshot_precision": "half"})

@@ -248,7 +248,7 @@ class CoarseGrain:
             if src.periodic[ax]:
                 continue
             beyond = np.maximum(R - pos[:, :, ax], pos[:, :, ax] + R - src.box[ax])
-            bad = beyond > self._INSIDE_TOL * R
+            bad = beyond > self._INSIDE_TOL * R + 2 * src.snapshot_eps * src.box[ax]
             if np.any(bad):
                 f = int(np.argmax(bad.any(axis=1)))
                 worst = int(np.argmax(beyond[f]))

@@ -273,6 +273,10 @@ def chain(A: Frame, B: Frame, rows: EventRows, src: Source) -> Flights:
         Naming the first particle and time where the log and the snapshots disagree.
     """
     d, g = src.dimension, src.gravity
+    # single-precision snapshots: the flights start from rounded states
+    eps = getattr(src, "snapshot_eps", 0.0)
+    vel_tol = _VEL_TOL + 8 * eps
+    pos_tol = _POS_TOL + 16 * eps * float(np.max(src.box))
     p = rows.particle
     first = np.ones(p.size, bool)
     first[1:] = p[1:] != p[:-1]
@@ -288,15 +292,15 @@ def chain(A: Frame, B: Frame, rows: EventRows, src: Source) -> Flights:
     prev_r[nf] = rows.position[np.nonzero(nf)[0] - 1]
     if p.size:
         expect, v_in = _carry(prev_r, prev_v, rows.time - prev_t, g, d)
-        _check(rows.vb - v_in, _VEL_TOL, rows, "velocity before the event differs from the flight that ends there", src.grains)
-        _check(min_image(rows.position - expect, src.box, src.periodic), _POS_TOL, rows,
+        _check(rows.vb - v_in, vel_tol, rows, "velocity before the event differs from the flight that ends there", src.grains)
+        _check(min_image(rows.position - expect, src.box, src.periodic), pos_tol, rows,
                "position at contact is not on the particle's flight", src.grains)
     lt, lr, lv = _last(A, rows, src)
     tb = particle_times(src, B.t)
     expect, v_end = _carry(lr, lv, tb - lt, g, d)
     dv = np.abs(B.vel - v_end).max(axis=1)
     dr = np.abs(min_image(B.pos - expect, src.box, src.periodic)).max(axis=1)
-    if np.any(dv > _VEL_TOL * (1 + np.abs(B.vel).max())) or np.any(dr > _POS_TOL):
+    if np.any(dv > vel_tol * (1 + np.abs(B.vel).max())) or np.any(dr > pos_tol):
         bad = int(np.argmax(np.maximum(dv, dr)))
         raise EventLogError(
             f"event log does not match the snapshots: particle {bad % src.grains} reaches t={tb[bad]:g} with velocity "

@@ -52,6 +52,9 @@ class Source:
     read_block : callable or None
         ``indices -> (positions, velocities)``, each ``(len(indices), n, d)``: several
         snapshots in one read (increasing indices); None reads them one by one.
+    snapshot_eps : float
+        Relative rounding of the stored snapshots (0 for float64 files, float32's
+        epsilon for ``snapshot_precision: float32``): the consistency checks widen by it.
     replicas : int
         1, or the number of intervals stacked in one system (:meth:`stacked`): grain
         ``f * grains + i`` is grain ``i`` of interval ``f``.
@@ -74,6 +77,7 @@ class Source:
     run: Run | None
     scene_yaml: str = ""
     read_block: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+    snapshot_eps: float = 0.0
     replicas: int = 1
 
     @property
@@ -163,6 +167,7 @@ def from_run(run: Run) -> Source:
     try:
         with h5open(run.path) as f:
             times = f["particles/trajectory/position/time"][: run.n_snapshots]
+            stored = f["particles/trajectory/position/value"].dtype
             mass = f["granpost/particles/mass"][...]
             diameter = f["granpost/particles/diameter"][...]
     except (OSError, KeyError) as exc:
@@ -201,6 +206,7 @@ def from_run(run: Run) -> Source:
         radius=_per_particle(0.5 * diameter, n, "diameter"), mass=_per_particle(mass, n, "mass"),
         gravity=float(sc.gravity), walls=bool(sc.walls), times=np.asarray(times, float), read_frame=read_frame,
         run=run, scene_yaml=sc.to_yaml(), read_block=read_block,
+        snapshot_eps=float(np.finfo(stored).eps) if stored != np.float64 else 0.0,
     )
 
 

@@ -68,8 +68,10 @@ class RunWriter:
         box.attrs["boundary"] = np.array(bnd, dtype=h5py.string_dtype())
         self._edges3 = np.array(list(sc.box) + [sc.diameter] * (3 - d))
         self._time_series(box.create_group("edges"), (3,), "Angstrom")
-        self._time_series(traj.create_group("position"), (n, 3), "Angstrom")
-        self._time_series(traj.create_group("velocity"), (n, 3), "Angstrom ps-1")
+        # snapshot precision: float32 halves the snapshots (the event log stays float64)
+        prec = np.float32 if sc.snapshot_precision == "float32" else np.float64
+        self._time_series(traj.create_group("position"), (n, 3), "Angstrom", prec)
+        self._time_series(traj.create_group("velocity"), (n, 3), "Angstrom ps-1", prec)
         self._time_series(f.create_group("observables/kinetic_energy"), (), None)
         g = f.create_group("granpost")
         g.attrs["scene"] = sc.to_yaml()
@@ -100,7 +102,7 @@ class RunWriter:
         self.n_events = 0  # events in the file or queued for it
 
     @staticmethod
-    def _time_series(group, shape, unit):
+    def _time_series(group, shape, unit, dtype=np.float64):
         group.create_dataset("step", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(1024,))
         t = group.create_dataset("time", shape=(0,), maxshape=(None,), dtype=np.float64,
                                  chunks=(1024,))
@@ -109,7 +111,7 @@ class RunWriter:
             # snapshots per chunk: each chunk costs HDF5 ~0.1 ms to index and filter,
             # so small systems group frames; at most ~256 KB per chunk so that a
             # reader's 1 MB chunk cache holds it while it reads frame by frame
-            per = max(1, min(64, (1 << 18) // (8 * int(np.prod(shape)))))
+            per = max(1, min(64, (1 << 18) // (np.dtype(dtype).itemsize * int(np.prod(shape)))))
             chunks = (per,) + shape
             # unfiltered: lzf compresses snapshots 1.5x on 2D runs (their z padding)
             # and 1.05x in 3D, at 135-210 MB/s in the writer thread, which then
@@ -122,7 +124,7 @@ class RunWriter:
             chunks = (256,) + shape
             filters = _COMPRESSION
         v = group.create_dataset("value", shape=(0,) + shape, maxshape=(None,) + shape,
-                                 dtype=np.float64, chunks=chunks, **filters)
+                                 dtype=dtype, chunks=chunks, **filters)
         if unit is not None:
             v.attrs["unit"] = unit
 
