@@ -86,6 +86,112 @@ def _count_one(pos, rad, i, lo, h, shape, periodic, k0, k1):
     return cnt
 
 
+@jit
+def _scratch(d, nv, nq):
+    """Per-worker scratch of :func:`_particle_cells` (``nv``: vertices per axis, ``nq`` columns)."""
+    k0 = np.empty(d, np.int64)
+    k1 = np.empty(d, np.int64)
+    ex = np.empty((d, nv))
+    # vertex values, flat: [((vx * nv + vy) * nv + vz) * nq + q] (vz = 0 in 2D)
+    vert = np.empty(nv * nv * (nv if d == 3 else 1) * nq)
+    tmp = np.empty(nq)
+    if d == 3:
+        cap = np.empty((3, nv))
+        edge = np.empty((3, nv, nv))
+        wc = np.empty((nv, nv, nv))
+        vol = np.empty((nv, nv, nv))
+    else:
+        cap = np.empty((0, 0))
+        edge = np.empty((0, 0, 0))
+        wc = np.empty((0, 0, 0))
+        vol = np.empty((0, 0, 0))
+    return k0, k1, ex, vert, tmp, cap, edge, wc, vol
+
+
+@jit
+def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell, out_val, row):
+    """The cells particle ``i`` (at ``pos[i]``, radius ``R``) touches, with their integrals,
+    written from row ``row`` on (``nq`` columns as :func:`fill_cells`); returns the next row."""
+    d = pos.shape[1]
+    k0, k1, ex, vert, tmp, cap, edge, wc, vol = scratch
+    R2 = R * R
+    for ax in range(d):
+        k0[ax], k1[ax] = _span(pos[i, ax], R, lo[ax], h[ax], shape[ax], periodic[ax])
+        for v in range(k1[ax] - k0[ax] + 2):
+            ex[ax, v] = _clip(lo[ax] + (k0[ax] + v) * h[ax] - pos[i, ax], R)
+    if d == 2:
+        nx = k1[0] - k0[0] + 1
+        ny = k1[1] - k0[1] + 1
+        if nx <= 0 or ny <= 0:
+            return row
+        for vx in range(nx + 1):
+            for vy in range(ny + 1):
+                _vertex2(ex[0, vx], ex[1, vy], R, nq, tmp)
+                base = (vx * nv + vy) * nq
+                for q in range(nq):
+                    vert[base + q] = tmp[q]
+        for cx in range(nx):
+            gx = _gap(0.0, ex[0, cx], ex[0, cx + 1])
+            for cy in range(ny):
+                gy = _gap(0.0, ex[1, cy], ex[1, cy + 1])
+                if gx * gx + gy * gy < R2:
+                    kx = _wrap(k0[0] + cx, shape[0], periodic[0])
+                    ky = _wrap(k0[1] + cy, shape[1], periodic[1])
+                    out_cell[row] = kx * shape[1] + ky
+                    v00 = (cx * nv + cy) * nq
+                    v10 = v00 + nv * nq
+                    for q in range(nq):
+                        out_val[row, q] = vert[v10 + nq + q] - vert[v00 + nq + q] - vert[v10 + q] + vert[v00 + q]
+                    row += 1
+    else:
+        nx = k1[0] - k0[0] + 1
+        ny = k1[1] - k0[1] + 1
+        nz = k1[2] - k0[2] + 1
+        if nx <= 0 or ny <= 0 or nz <= 0:
+            return row
+        _vertex_volumes3(ex, nx + 1, ny + 1, nz + 1, R, cap, edge, wc, vol)
+        for vx in range(nx + 1):
+            for vy in range(ny + 1):
+                for vz in range(nz + 1):
+                    base = ((vx * nv + vy) * nv + vz) * nq
+                    vert[base] = vol[vx, vy, vz]
+                    if nq > 1:
+                        _vertex3(ex[0, vx], ex[1, vy], ex[2, vz], R, nq, tmp, False)
+                        for q in range(1, nq):
+                            vert[base + q] = tmp[q]
+        for cx in range(nx):
+            gx = _gap(0.0, ex[0, cx], ex[0, cx + 1])
+            for cy in range(ny):
+                gy = _gap(0.0, ex[1, cy], ex[1, cy + 1])
+                for cz in range(nz):
+                    gz = _gap(0.0, ex[2, cz], ex[2, cz + 1])
+                    if gx * gx + gy * gy + gz * gz < R2:
+                        kx = _wrap(k0[0] + cx, shape[0], periodic[0])
+                        ky = _wrap(k0[1] + cy, shape[1], periodic[1])
+                        kz = _wrap(k0[2] + cz, shape[2], periodic[2])
+                        out_cell[row] = (kx * shape[1] + ky) * shape[2] + kz
+                        sx = nv * nv * nq
+                        sy = nv * nq
+                        v000 = ((cx * nv + cy) * nv + cz) * nq
+                        for q in range(nq):
+                            v = v000 + q
+                            out_val[row, q] = (
+                                vert[v + sx + sy + nq]
+                                - vert[v + sy + nq]
+                                - vert[v + sx + nq]
+                                - vert[v + sx + sy]
+                                + vert[v + nq]
+                                + vert[v + sy]
+                                + vert[v + sx]
+                                - vert[v]
+                            )
+                        row += 1
+    # the touching test above uses the clipped offsets; it agrees with the
+    # count pass, which uses the unclipped ones (clipping at ±R keeps a
+    # gap below R unchanged and one at or beyond R at or beyond R)
+    return row
+
+
 @jit_parallel
 def fill_cells(pos, rad, lo, h, shape, periodic, offsets, max_span, out_cell, out_val):
     """Every (particle, cell) pair with ``out_val[:, 0] = I``, ``[1:1+d] = H``,
@@ -101,102 +207,9 @@ def fill_cells(pos, rad, lo, h, shape, periodic, offsets, max_span, out_cell, ou
     # blocks of at least 64 particles (each allocates its scratch once), at most 256
     nblk = max(1, min(256, N // 64))
     for blk in prange(nblk):
-        start = blk * N // nblk
-        stop = (blk + 1) * N // nblk
-        k0 = np.empty(d, np.int64)
-        k1 = np.empty(d, np.int64)
-        ex = np.empty((d, nv))
-        # vertex values, flat: [((vx * nv + vy) * nv + vz) * nq + q] (vz = 0 in 2D)
-        vert = np.empty(nv * nv * (nv if d == 3 else 1) * nq)
-        tmp = np.empty(nq)
-        if d == 3:
-            cap = np.empty((3, nv))
-            edge = np.empty((3, nv, nv))
-            wc = np.empty((nv, nv, nv))
-            vol = np.empty((nv, nv, nv))
-        else:
-            cap = np.empty((0, 0))
-            edge = np.empty((0, 0, 0))
-            wc = np.empty((0, 0, 0))
-            vol = np.empty((0, 0, 0))
-        for i in range(start, stop):
-            R = rad[i]
-            R2 = R * R
-            for ax in range(d):
-                k0[ax], k1[ax] = _span(pos[i, ax], R, lo[ax], h[ax], shape[ax], periodic[ax])
-                for v in range(k1[ax] - k0[ax] + 2):
-                    ex[ax, v] = _clip(lo[ax] + (k0[ax] + v) * h[ax] - pos[i, ax], R)
-            row = offsets[i]
-            if d == 2:
-                nx = k1[0] - k0[0] + 1
-                ny = k1[1] - k0[1] + 1
-                if nx <= 0 or ny <= 0:
-                    continue
-                for vx in range(nx + 1):
-                    for vy in range(ny + 1):
-                        _vertex2(ex[0, vx], ex[1, vy], R, nq, tmp)
-                        base = (vx * nv + vy) * nq
-                        for q in range(nq):
-                            vert[base + q] = tmp[q]
-                for cx in range(nx):
-                    gx = _gap(0.0, ex[0, cx], ex[0, cx + 1])
-                    for cy in range(ny):
-                        gy = _gap(0.0, ex[1, cy], ex[1, cy + 1])
-                        if gx * gx + gy * gy < R2:
-                            kx = _wrap(k0[0] + cx, shape[0], periodic[0])
-                            ky = _wrap(k0[1] + cy, shape[1], periodic[1])
-                            out_cell[row] = kx * shape[1] + ky
-                            v00 = (cx * nv + cy) * nq
-                            v10 = v00 + nv * nq
-                            for q in range(nq):
-                                out_val[row, q] = vert[v10 + nq + q] - vert[v00 + nq + q] - vert[v10 + q] + vert[v00 + q]
-                            row += 1
-            else:
-                nx = k1[0] - k0[0] + 1
-                ny = k1[1] - k0[1] + 1
-                nz = k1[2] - k0[2] + 1
-                if nx <= 0 or ny <= 0 or nz <= 0:
-                    continue
-                _vertex_volumes3(ex, nx + 1, ny + 1, nz + 1, R, cap, edge, wc, vol)
-                for vx in range(nx + 1):
-                    for vy in range(ny + 1):
-                        for vz in range(nz + 1):
-                            base = ((vx * nv + vy) * nv + vz) * nq
-                            vert[base] = vol[vx, vy, vz]
-                            if nq > 1:
-                                _vertex3(ex[0, vx], ex[1, vy], ex[2, vz], R, nq, tmp, False)
-                                for q in range(1, nq):
-                                    vert[base + q] = tmp[q]
-                for cx in range(nx):
-                    gx = _gap(0.0, ex[0, cx], ex[0, cx + 1])
-                    for cy in range(ny):
-                        gy = _gap(0.0, ex[1, cy], ex[1, cy + 1])
-                        for cz in range(nz):
-                            gz = _gap(0.0, ex[2, cz], ex[2, cz + 1])
-                            if gx * gx + gy * gy + gz * gz < R2:
-                                kx = _wrap(k0[0] + cx, shape[0], periodic[0])
-                                ky = _wrap(k0[1] + cy, shape[1], periodic[1])
-                                kz = _wrap(k0[2] + cz, shape[2], periodic[2])
-                                out_cell[row] = (kx * shape[1] + ky) * shape[2] + kz
-                                sx = nv * nv * nq
-                                sy = nv * nq
-                                v000 = ((cx * nv + cy) * nv + cz) * nq
-                                for q in range(nq):
-                                    v = v000 + q
-                                    out_val[row, q] = (
-                                        vert[v + sx + sy + nq]
-                                        - vert[v + sy + nq]
-                                        - vert[v + sx + nq]
-                                        - vert[v + sx + sy]
-                                        + vert[v + nq]
-                                        + vert[v + sy]
-                                        + vert[v + sx]
-                                        - vert[v]
-                                    )
-                                row += 1
-            # the touching test above uses the clipped offsets; it agrees with the
-            # count pass, which uses the unclipped ones (clipping at ±R keeps a
-            # gap below R unchanged and one at or beyond R at or beyond R)
+        scratch = _scratch(d, nv, nq)
+        for i in range(blk * N // nblk, (blk + 1) * N // nblk):
+            _particle_cells(pos, i, rad[i], lo, h, shape, periodic, nq, nv, scratch, out_cell, out_val, offsets[i])
 
 
 # ------------------------------------------------------------------ segments

@@ -7,7 +7,12 @@ left to right, as ``numpy.bincount`` does with the weights ``w * a * b``: the su
 
 from __future__ import annotations
 
-from .._numba import jit_kernel
+import math
+
+import numpy as np
+
+from .._numba import jit, jit_kernel
+from .geometry import _particle_cells, _scratch
 
 
 @jit_kernel
@@ -47,3 +52,114 @@ def scatter_tensor_pair_at(cell, idx, a1, a2, b, w, out1, out2):
             for be in range(d):
                 out1[c, al, be] += w1 * b[k, be]
                 out2[c, al, be] += w2 * b[k, be]
+
+
+@jit
+def line_of_centres_tensors(rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weights, lo, h, shape, periodic, box,
+                            shift, max_span, P, Pe):
+    """The volume-kernel Irving–Kirkwood sums of a set of collisions, in one pass.
+
+    For collision ``c`` (grain ``grain[c]``, ``r_j`` = ``rj[c]``, ``r_ij`` = ``rij[c]``) and each
+    Gauss–Legendre node ``s`` (weight ``w``): the cells of a disc/sphere of the grain's radius at
+    ``r_j + s r_ij`` (wrapped on periodic axes) with their ``I_c``, and
+    ``P[c', α, β] += w I_c / V Δp_α r_β`` (``Pe`` with the elastic ``Δp``), ``c' = c + shift[c]``.
+    Nothing is stored per (collision, cell) pair.
+    """
+    n, d = rj.shape
+    nv = max_span + 1
+    scratch = _scratch(d, nv, 1)
+    rows = max_span**d
+    cell = np.empty(rows, np.int64)
+    val = np.empty((rows, 1))
+    x = np.empty((1, d))
+    for c in range(n):
+        g = grain[c]
+        R = rad[g]
+        V = vol[g]
+        for q in range(nodes.shape[0]):
+            for k in range(d):
+                y = rj[c, k] + nodes[q] * rij[c, k]
+                if periodic[k]:
+                    y = y - box[k] * math.floor(y / box[k])
+                    if y >= box[k]:
+                        y = 0.0
+                x[0, k] = y
+            m = _particle_cells(x, 0, R, lo, h, shape, periodic, 1, nv, scratch, cell, val, 0)
+            for r in range(m):
+                ww = weights[q] * val[r, 0] / V
+                cc = cell[r] + shift[c]
+                for al in range(d):
+                    w1 = ww * dpi[c, al]
+                    w2 = ww * dpi_el[c, al]
+                    for be in range(d):
+                        P[cc, al, be] += w1 * rij[c, be]
+                        Pe[cc, al, be] += w2 * rij[c, be]
+
+
+@jit_kernel
+def event_row_terms(cell, row, vol, moment, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div,
+                    want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe):
+    """The per-cell sums over the cell overlaps of the grains at their events, in one pass.
+
+    Overlap row ``r``: cell ``cell[r]``, event row ``k = row[r]`` (grain ``particle[k]``, wall
+    number ``wall[k]``, 0 for a pair collision), ``I = vol[r]``, first moments ``moment[r]``;
+    ``w = δ I``, ``Δv = va - vb``, ``Δk = (va² - vb²)/2``.  ``want``: 1 the collision and wall
+    terms (``CP``, ``CK``: pairs; ``FP``, ``FK``: walls; ``Σ w Δv``, ``Σ w Δk``), 2 the exact
+    flux's event terms (``XP``, ``XK``: ``Σ w (v_in - v_out)``, ``Σ w (v_in² - v_out²)/2``, ``v_in``
+    the flight ending at the event under gravity ``g``), 4 the elastic parts (``MP``, ``MK``:
+    ``Σ w Δv_el``, ``Σ w ((vb + Δv_el)² - vb²)/2``, pairs), 8 the thesis's collisional stress
+    (``TP``, ``TPe``: ``Σ (-δ/d) Δv ⊗ K``, ``Σ (-δ/d) Δv_el ⊗ K``, pairs).  Each product is
+    formed as the per-variable numpy expressions did, and each cell adds its rows in order.
+    """
+    d = vb.shape[1]
+    z = d - 1
+    for r in range(cell.shape[0]):
+        c = cell[r]
+        k = row[r]
+        a = particle[k]
+        w = density[a] * vol[r]
+        pair = wall[k] == 0
+        if want & 1:
+            s_a = 0.0
+            s_b = 0.0
+            for ax in range(d):
+                s_a += va[k, ax] * va[k, ax]
+                s_b += vb[k, ax] * vb[k, ax]
+            dk = 0.5 * (s_a - s_b)
+            if pair:
+                for ax in range(d):
+                    CP[c, ax] += w * (va[k, ax] - vb[k, ax])
+                CK[c] += w * dk
+            else:
+                for ax in range(d):
+                    FP[c, ax] += w * (va[k, ax] - vb[k, ax])
+                FK[c] += w * dk
+        if want & 2:
+            s_in = 0.0
+            s_out = 0.0
+            for ax in range(d):
+                vi = prev_v[k, ax]
+                if g != 0.0 and ax == z:
+                    vi = vi - g * (time[k] - prev_t[k])
+                vo = va[k, ax]
+                XP[c, ax] += w * (vi - vo)
+                s_in += vi * vi
+                s_out += vo * vo
+            XK[c] += w * (0.5 * s_in - 0.5 * s_out)
+        if pair and (want & 4):
+            s_e = 0.0
+            s_b = 0.0
+            for ax in range(d):
+                ve = vb[k, ax] + dv_el[k, ax]
+                s_e += ve * ve
+                s_b += vb[k, ax] * vb[k, ax]
+                MP[c, ax] += w * dv_el[k, ax]
+            MK[c] += w * (0.5 * (s_e - s_b))
+        if pair and (want & 8):
+            wt = -density[a] / d_div
+            for al in range(d):
+                w1 = wt * (va[k, al] - vb[k, al])
+                w2 = wt * dv_el[k, al]
+                for be in range(d):
+                    TP[c, al, be] += w1 * moment[r, be]
+                    TPe[c, al, be] += w2 * moment[r, be]

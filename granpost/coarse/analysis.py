@@ -22,7 +22,7 @@ from .._files import check_output
 from ..limits import check_grid
 from .._numba import threads as _threads
 from ..geometry import Grid
-from .balance import event_overlaps, interval_balance
+from .balance import COLLISIONS, ELASTIC, EXACT_FLUX, THESIS_STRESS, event_overlaps, interval_balance, row_terms
 from .dataset import AXES, chunk_dataset, final_dataset, grid_coords
 from .derived import derived
 from .errors import CoarseGrainError
@@ -292,11 +292,18 @@ class CoarseGrain:
         ov = None
         if plan.balance or plan.pressure:
             ov = event_overlaps(src, grid, rows, "moment" if plan.pressure else "volume")
+        # and every per-cell sum over them, in one pass
+        want = 0
+        if plan.balance:
+            want |= COLLISIONS | (EXACT_FLUX if plan.exact else 0)
+        if plan.pressure:
+            want |= COLLISIONS | ELASTIC | THESIS_STRESS
+        terms = row_terms(src, grid, rows, ov, flights, want) if want else None
         out = {}
         if plan.balance:
-            out.update(interval_balance(plan, src, grid, A, B, rows, ov, flights))
+            out.update(interval_balance(plan, src, grid, A, B, rows, ov, flights, terms))
         if plan.pressure or plan.heat_flux:
-            out.update(interval_stress(plan, src, grid, A, B, coll, rows, flights, ov))
+            out.update(interval_stress(plan, src, grid, A, B, coll, rows, flights, ov, terms))
         return out
 
     def _conclude(self, frames) -> xr.Dataset:

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..geometry import CellOverlaps, Grid, wrap
 from .eventlog import EventRows, Flights
+from .._kernels.scatter import event_row_terms
 from .fields import Frame, cell_sum
 from .plan import Plan
 from .source import Source
@@ -49,12 +50,52 @@ def event_overlaps(src: Source, grid: Grid, rows: EventRows, what="volume") -> C
     return overlaps(src, grid, rows.position, rows.particle, what)
 
 
+#: :func:`row_terms` parts: collision and wall terms, the exact flux's event terms, the elastic
+#: parts of the collision terms, the thesis's collisional stress
+COLLISIONS, EXACT_FLUX, ELASTIC, THESIS_STRESS = 1, 2, 4, 8
+
+
+def row_terms(src: Source, grid: Grid, rows: EventRows, ov: CellOverlaps | None, flights: Flights | None,
+              want: int) -> dict[str, np.ndarray]:
+    """Per-cell sums over the grains' overlaps at their events, in one pass (``want``: the
+    parts, an or of :data:`COLLISIONS`, :data:`EXACT_FLUX`, :data:`ELASTIC`,
+    :data:`THESIS_STRESS`; see :func:`granpost._kernels.scatter.event_row_terms`).
+
+    Returns ``CP``, ``CK`` (pair collisions), ``FP``, ``FK`` (walls), ``XP``, ``XK`` (exact
+    flux), ``MP``, ``MK`` (elastic parts), ``TP``, ``TPe`` (thesis stress and its elastic
+    part), zero where not asked for or without events.
+    """
+    d, nc = src.dimension, n_cells(src, grid)
+    out = dict(CP=np.zeros((nc, d)), CK=np.zeros(nc), FP=np.zeros((nc, d)), FK=np.zeros(nc), XP=np.zeros((nc, d)),
+               XK=np.zeros(nc), MP=np.zeros((nc, d)), MK=np.zeros(nc), TP=np.zeros((nc, d, d)),
+               TPe=np.zeros((nc, d, d)))
+    if ov is None or not len(ov):
+        return out
+    if want & THESIS_STRESS and ov.moment.shape[1] != d:
+        raise ValueError("ov: the thesis's stress needs the first moments (event_overlaps(..., 'moment'))")
+    if want & EXACT_FLUX and flights is None:
+        raise ValueError("flights: the exact flux needs the flights (eventlog.chain)")
+    moment = ov.moment if want & THESIS_STRESS else np.zeros((len(ov), d))
+    g = float(src.gravity) if want & EXACT_FLUX else 0.0  # only the flights feel it
+    pv = flights.prev_v if flights is not None else rows.vb
+    pt = flights.prev_t if flights is not None else rows.time
+    f = np.ascontiguousarray
+    event_row_terms(f(ov.cell, dtype=np.int64), f(ov.particle, dtype=np.int64), f(ov.volume), f(moment),
+                    f(rows.particle, dtype=np.int64), f(rows.wall, dtype=np.int64), f(src.density), f(rows.vb),
+                    f(rows.va), f(rows.dv_el), f(pv), f(pt), f(rows.time), g, float(d), int(want),
+                    out["CP"], out["CK"], out["FP"], out["FK"], out["XP"], out["XK"], out["MP"], out["MK"],
+                    out["TP"], out["TPe"])
+    return out
+
+
 def interval_balance(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, rows: EventRows,
-                     ov: CellOverlaps | None, flights: Flights | None) -> dict[str, np.ndarray]:
+                     ov: CellOverlaps | None, flights: Flights | None,
+                     terms: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """Balance terms of the interval from ``A`` to ``B`` (registry names, flat cells).
 
     ``ov``: :func:`event_overlaps` of ``rows``; ``flights``: :func:`~granpost.coarse.eventlog.chain`
-    (needed by the exact estimator).
+    (needed by the exact estimator); ``terms``: :func:`row_terms` of them with at least
+    :data:`COLLISIONS` (and :data:`EXACT_FLUX` for the exact estimator), when the caller has them.
     """
     d, nc, g = src.dimension, n_cells(src, grid), src.gravity
     dt = cell_times(grid, B.t) - cell_times(grid, A.t)  # per cell when stacked
@@ -65,33 +106,22 @@ def interval_balance(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, ro
     out["momentum_change"] = fb.momentum - fa.momentum
     out["energy_change"] = fb.kinetic_energy - fa.kinetic_energy
 
-    zero_v = np.zeros((nc, d))
-    C_P, C_K, F_P, F_K = zero_v.copy(), np.zeros(nc), zero_v.copy(), np.zeros(nc)
-    if ov is not None:
-        k = ov.particle
-        a = rows.particle[k]
-        w = src.density[a] * ov.volume
-        dv = rows.va[k] - rows.vb[k]
-        dk = 0.5 * (np.einsum("ka,ka->k", rows.va[k], rows.va[k]) - np.einsum("ka,ka->k", rows.vb[k], rows.vb[k]))
-        pair = rows.wall[k] == 0
-        for mask, P_, K_ in ((pair, C_P, C_K), (~pair, F_P, F_K)):
-            if np.any(mask):
-                for ax in range(d):
-                    P_[:, ax] += cell_sum(ov.cell[mask], (w * dv[:, ax])[mask], nc)
-                K_ += cell_sum(ov.cell[mask], (w * dk)[mask], nc)
+    if terms is None:
+        terms = row_terms(src, grid, rows, ov, flights, COLLISIONS | (EXACT_FLUX if plan.exact else 0))
+    C_P, C_K, F_P, F_K = terms["CP"], terms["CK"], terms["FP"], terms["FK"]
     out["momentum_collision"], out["energy_collision"] = C_P, C_K
     if src.walls:
         out["momentum_wall"], out["energy_wall"] = F_P, F_K
 
     if plan.exact:
-        _exact(src, grid, A, B, rows, ov, flights, out)
+        _exact(src, grid, A, B, rows, terms, flights, out)
     if plan.euler:
         suffix = "_euler" if plan.estimator == "both" else ""
         out["mass_flux" + suffix] = dt * fa.flux_mass
         out["momentum_flux" + suffix] = dtv * fa.flux_momentum
         out["energy_flux" + suffix] = dt * fa.flux_energy
         if g:
-            gp = zero_v.copy()
+            gp = np.zeros((nc, d))
             gp[:, d - 1] = -g * dt * fa.mass
             out["momentum_gravity" + suffix] = gp
             out["energy_gravity" + suffix] = -g * dt * fa.vz_mass
@@ -119,26 +149,17 @@ def _residuals(out, suffix):
         out[f"{name}_residual{suffix}"] = r
 
 
-def _exact(src: Source, grid: Grid, A: Frame, B: Frame, rows: EventRows, ov, fl: Flights, out):
+def _exact(src: Source, grid: Grid, A: Frame, B: Frame, rows: EventRows, terms, fl: Flights, out):
     """Flux terms as sums over free-flight segments of exact differences of I."""
     d, nc, g = src.dimension, n_cells(src, grid), src.gravity
     delta = src.density
     flux_P = np.zeros((nc, d))
     flux_K = np.zeros(nc)
     flux_M = np.zeros(nc)
-    if ov is not None:
-        k = ov.particle
-        a = rows.particle[k]
-        w = delta[a] * ov.volume
-        # a segment's ΔI contributes v_seg (I_end − I_start): at an event row the
-        # segment ending there brings +v_in I, the one starting there −v_out I
-        v_in = fl.prev_v[k] - (g * (rows.time[k] - fl.prev_t[k]))[:, None] * _ez(d) if g else fl.prev_v[k]
-        v_out = rows.va[k]
-        ke_in = 0.5 * np.einsum("ka,ka->k", v_in, v_in)
-        ke_out = 0.5 * np.einsum("ka,ka->k", v_out, v_out)
-        for ax in range(d):
-            flux_P[:, ax] += cell_sum(ov.cell, w * (v_in[:, ax] - v_out[:, ax]), nc)
-        flux_K += cell_sum(ov.cell, w * (ke_in - ke_out), nc)
+    # a segment's ΔI contributes v_seg (I_end − I_start): at an event row the segment
+    # ending there brings +v_in I, the one starting there −v_out I (row_terms, EXACT_FLUX)
+    flux_P += terms["XP"]
+    flux_K += terms["XK"]
     # the ends of the interval: −v(t_n) I(t_n) for the first segment, +v_end I(t_{n+1})
     # for the last (v_end from the log's last velocity, carried to t_{n+1})
     oa, ob = A.overlaps, B.overlaps

@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import CellOverlaps, Grid, grid_segments, wrap
+from .._kernels.scatter import line_of_centres_tensors
+from ..geometry import CellOverlaps, Grid, grid_segments
 from ..scene import FACES
+from .balance import COLLISIONS, ELASTIC, THESIS_STRESS, row_terms
 from .eventlog import Collisions, EventRows, Flights
-from .fields import Frame, VolumeFields, cell_sum, cell_sums, cell_tensor, cell_tensor_pair_at
+from .fields import Frame, VolumeFields, cell_sums, cell_tensor
 from .plan import Plan
 from .source import Source
 from .stack import cell_times, cells_of, n_cells, overlaps, particle_times, replica_of
@@ -24,7 +26,8 @@ IK_VOLUME_NODES = 6
 
 
 def collisional(coll: Collisions, rows: EventRows | None, row_ov_moment: CellOverlaps | None, src: Source,
-                grid: Grid, fields_at_start: VolumeFields | None, want, nodes: int = IK_VOLUME_NODES) -> dict:
+                grid: Grid, fields_at_start: VolumeFields | None, want, nodes: int = IK_VOLUME_NODES,
+                terms: dict | None = None) -> dict:
     """Cell-integrated collisional stresses (and heat flux) of one interval's collisions.
 
     Parameters
@@ -43,6 +46,9 @@ def collisional(coll: Collisions, rows: EventRows | None, row_ov_moment: CellOve
         Any of ``"thesis"``, ``"ik"``, ``"ik_volume"``, ``"heat"``.
     nodes : int
         Gauss–Legendre nodes of the volume-kernel line-of-centres weight.
+    terms : dict, optional
+        :func:`granpost.coarse.balance.row_terms` of the rows with :data:`THESIS_STRESS`
+        (else computed here).
 
     Returns
     -------
@@ -56,21 +62,12 @@ def collisional(coll: Collisions, rows: EventRows | None, row_ov_moment: CellOve
     nc = n_cells(src, grid)
     out = {}
     if "thesis" in want:
-        P = np.zeros((nc, d, d))
-        Pe = np.zeros((nc, d, d))
         if row_ov_moment is not None and len(row_ov_moment):
-            ov = row_ov_moment
-            k = ov.particle
-            pair = rows.wall[k] == 0
-            a = rows.particle[k][pair]
-            cell = ov.cell[pair]
-            K = ov.moment[pair]
-            dv = (rows.va - rows.vb)[k][pair]
-            dv_el = rows.dv_el[k][pair]
-            w = -src.density[a] / d
-            P += cell_tensor(cell, dv, K, w, nc)
-            Pe += cell_tensor(cell, dv_el, K, w, nc)
-        out["thesis"], out["thesis_elastic"] = P, Pe
+            if terms is None:
+                terms = row_terms(src, grid, rows, row_ov_moment, None, THESIS_STRESS)
+            out["thesis"], out["thesis_elastic"] = terms["TP"], terms["TPe"]
+        else:
+            out["thesis"], out["thesis_elastic"] = np.zeros((nc, d, d)), np.zeros((nc, d, d))
     if coll.n == 0:
         for name in ("ik", "ik_volume"):
             if name in want:
@@ -99,21 +96,19 @@ def collisional(coll: Collisions, rows: EventRows | None, row_ov_moment: CellOve
         P = np.zeros((nc, d, d))
         Pe = np.zeros((nc, d, d))
         s, w = np.polynomial.legendre.leggauss(nodes)
-        s = 0.5 * (s + 1.0)
-        w = 0.5 * w
-        V = src.volume[coll.i]
-        for sq, wq in zip(s, w):
-            pts = wrap(coll.rj + sq * coll.rij, src.box, src.periodic)
-            ov = overlaps(src, grid, pts, coll.i, "volume")
-            k = ov.particle
-            ww = wq * ov.volume / V[k]
-            # the per-node sums, then added: the order of the sums this replaced
-            Pq, Peq = np.zeros_like(P), np.zeros_like(Pe)
-            cell_tensor_pair_at(ov.cell, k, coll.dpi, coll.dpi_el, coll.rij, ww, Pq, Peq)
-            P += Pq
-            Pe += Peq
+        lo, h, shape, per = grid._arrays()
+        gi = np.ascontiguousarray(coll.i, dtype=np.int64)
+        shift = cells_of(src, grid, np.zeros(coll.n, np.int64), gi)
+        max_span = int(np.max(np.floor(2 * src.radius.max() / h))) + 4
+        line_of_centres_tensors(_f(coll.rj), _f(coll.rij), gi, _f(src.radius), _f(src.volume), _f(coll.dpi),
+                                _f(coll.dpi_el), 0.5 * (s + 1.0), 0.5 * w, lo, h, shape, per,
+                                _f(np.asarray(src.box, dtype=np.float64)), np.ascontiguousarray(shift), max_span, P, Pe)
         out["ik_volume"], out["ik_volume_elastic"] = P, Pe
     return out
+
+
+def _f(a):
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def _local_velocity(coll: Collisions, src: Source, grid: Grid, fields: VolumeFields):
@@ -185,41 +180,24 @@ def _flight_sum(m, h, v0, g, d):
     return S
 
 
-def _collision_split(src: Source, nc: int, d: int, rows: EventRows, ov: CellOverlaps | None):
+def _collision_split(terms: dict[str, np.ndarray]):
     """The elastic/inelastic split of the collision terms of the balances (B.9/B.10, B.14/B.15):
-    what an elastic collision would have given each grain, against what it got."""
-    mP = np.zeros((nc, d))
-    mK = np.zeros(nc)
-    if ov is None or not len(ov):
-        return mP, mP.copy(), mK, mK.copy()
-    k = ov.particle
-    pair = rows.wall[k] == 0
-    a = rows.particle[k][pair]
-    w = src.density[a] * ov.volume[pair]
-    dv_el = rows.dv_el[k][pair]
-    vb = rows.vb[k][pair]
-    ke_el = 0.5 * (np.einsum("ka,ka->k", vb + dv_el, vb + dv_el) - np.einsum("ka,ka->k", vb, vb))
-    for ax in range(d):
-        mP[:, ax] = cell_sum(ov.cell[pair], w * dv_el[:, ax], nc)
-    mK = cell_sum(ov.cell[pair], w * ke_el, nc)
-    dv = (rows.va - rows.vb)[k][pair]
-    va = rows.va[k][pair]
-    dk = 0.5 * (np.einsum("ka,ka->k", va, va) - np.einsum("ka,ka->k", vb, vb))
-    mP_all = np.stack([cell_sum(ov.cell[pair], w * dv[:, ax], nc) for ax in range(d)], -1)
-    mK_all = cell_sum(ov.cell[pair], w * dk, nc)
-    return mP, mP_all, mK, mK_all
+    what an elastic collision would have given each grain (:func:`row_terms`, ``ELASTIC``),
+    against what it got (``COLLISIONS``)."""
+    return terms["MP"], terms["CP"], terms["MK"], terms["CK"]
 
 
 def interval_stress(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, coll: Collisions | None,
                     rows: EventRows | None, flights: Flights | None,
-                    row_overlaps: CellOverlaps | None = None) -> dict[str, np.ndarray]:
+                    row_overlaps: CellOverlaps | None = None,
+                    terms: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """Pressure tensors, heat flux and the box's integrated stress of one interval (registry names).
 
     ``row_overlaps``: the event rows' cell overlaps with their first moments
-    (:func:`granpost.coarse.balance.event_overlaps` with ``"moment"``), when the caller has
-    them; else they are computed here (with ``pressure``).
+    (:func:`granpost.coarse.balance.event_overlaps` with ``"moment"``), and ``terms`` their
+    :func:`~granpost.coarse.balance.row_terms` with ``COLLISIONS | ELASTIC | THESIS_STRESS``,
+    when the caller has them; else they are computed here (with ``pressure``).
     """
-    d, nc = src.dimension, n_cells(src, grid)
     F = getattr(src, "replicas", 1)
     dt = cell_times(grid, B.t) - cell_times(grid, A.t)  # per cell when stacked
     dt3 = dt[:, None, None] if np.ndim(dt) else dt
@@ -238,13 +216,15 @@ def interval_stress(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, col
                 ov = overlaps(src, grid, rows.position, rows.particle, "moment")
         if plan.heat_flux:
             want.add("heat")
-        col = collisional(coll, rows, ov, src, grid, fa, want)
+        if plan.pressure and terms is None:
+            terms = row_terms(src, grid, rows, ov, None, COLLISIONS | ELASTIC | THESIS_STRESS)
+        col = collisional(coll, rows, ov, src, grid, fa, want, terms=terms)
         if plan.pressure:
             for name in ("thesis", "ik", "ik_volume"):
                 out[f"pressure_collisional_{name}"] = col[name] / (Ac * dt3)
                 out[f"pressure_collisional_{name}_elastic"] = col[name + "_elastic"] / (Ac * dt3)
                 out[f"pressure_collisional_{name}_inelastic"] = (col[name] - col[name + "_elastic"]) / (Ac * dt3)
-            mP, mP_all, mK, mK_all = _collision_split(src, nc, d, rows, ov)
+            mP, mP_all, mK, mK_all = _collision_split(terms)
             out["momentum_collision_elastic"] = mP
             out["momentum_collision_inelastic"] = mP_all - mP
             out["energy_collision_elastic"] = mK
