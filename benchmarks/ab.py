@@ -65,17 +65,28 @@ for name, q in (("fields", "fields"), ("exact balance", "balance"), ("every quan
         coarse_grain(run, (19, 19), q)
         best = min(best, time.perf_counter() - t0)
     out[f"coarse-grain {name} (s)"] = best
-print(json.dumps(out))
+import granpost
+print(json.dumps({"imported": granpost.__file__, **out}))
 """
 
 
-def _time(pythonpath: str | None, run: Path) -> dict:
+def _time(tree: Path, run: Path) -> dict:
+    """The timings of the granpost in ``tree``, in a fresh process.
+
+    The child runs in ``tree`` with ``tree`` first on PYTHONPATH: a ``python -c`` puts its
+    working directory first on ``sys.path``, so a child started in this tree would import this
+    tree's granpost whatever PYTHONPATH says (this script measured this tree twice until it
+    checked); the child reports the granpost it imported and that is checked.
+    """
     env = {k: v for k, v in _USER_ENV.items() if k != "PYTHONPATH"}
-    if pythonpath:
-        env["PYTHONPATH"] = pythonpath
-    res = subprocess.run([sys.executable, "-W", "ignore", "-c", _TIMED, str(run)], env=env, cwd=ROOT,
+    env["PYTHONPATH"] = str(tree)
+    res = subprocess.run([sys.executable, "-W", "ignore", "-c", _TIMED, str(run)], env=env, cwd=tree,
                          capture_output=True, text=True, check=True)
-    return json.loads(res.stdout.strip().splitlines()[-1])
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    imported = Path(out.pop("imported")).resolve()
+    if not imported.is_relative_to(tree.resolve()):
+        raise RuntimeError(f"the child imported {imported}, not the granpost of {tree}")
+    return out
 
 
 def main():
@@ -95,8 +106,8 @@ def main():
                           updates={"time.equilibrate": 20.0, "time.end": 70.0})
         rows = {"before": [], "after": []}
         for _ in range(args.rounds):
-            rows["before"].append(_time(str(tree), run))
-            rows["after"].append(_time(None, run))
+            rows["before"].append(_time(tree, run))
+            rows["after"].append(_time(ROOT, run))
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, capture_output=True)
         shutil.rmtree(tmp, ignore_errors=True)
