@@ -1,8 +1,10 @@
 """Generator benchmark: collisions per second, event log off and on.
 
 Fully periodic elastic systems, N = 4000: 2D at phi = 0.3, 0.5, 0.6 and 3D at
-phi = 0.3, 0.5. Compile time and equilibration are kept out of the timing (a
-warm-up run compiles the kernels and equilibrates from the lattice).
+phi = 0.3, 0.5, each an equilibrated fluid: a disordered start (initial.kind: disordered;
+a lattice at 3D phi = 0.5 stays crystalline) run 4 time units, and its collisions per particle
+checked against Enskog's with the Carnahan-Starling/Henderson contact value (the "state"
+column). Compile time and equilibration are kept out of the timing.
 
 Three rates per case, measured in the same run, each the best of --repeat runs
 (the machines are shared and noise only ever slows a run down):
@@ -43,19 +45,37 @@ def scene(d, n, phi, end, log):
     return Scene.from_dict(dict(
         name=f"bench-{d}d-{phi}", dimension=d, box=[L] * d, periodic=[True] * d,
         particles=dict(count=n, diameter=1.0), restitution=1.0,
-        initial=dict(kind="lattice", temperature=1.0, seed=1),
+        initial=dict(kind="disordered", temperature=1.0, seed=1),
         time=dict(equilibrate=0.0, end=end, snapshot_every=end / 10), log_events=log))
 
 
+def enskog_frequency(d, phi, T=1.0):
+    """Collisions per particle and unit time of an equilibrium hard-sphere/disc fluid (diameter 1,
+    mass 1): Enskog's frequency with the Carnahan–Starling (3D) or Henderson (2D) contact value."""
+    if d == 3:
+        n, g = 6 * phi / math.pi, (1 - phi / 2) / (1 - phi) ** 3
+        return 4 * n * g * math.sqrt(math.pi * T)
+    n, g = 4 * phi / math.pi, (1 - 7 * phi / 16) / (1 - phi) ** 2
+    return 2 * n * g * math.sqrt(math.pi * T)
+
+
+def _phase(ratio):
+    """A state by its collision frequency: an equilibrium fluid makes Enskog's (CS/Henderson
+    contact values, a few per cent at these densities); a crystal far fewer (3D phi = 0.5 FCC: 0.68)."""
+    return f"fluid ({ratio:.2f})" if abs(ratio - 1) < 0.1 else f"NOT a fluid ({ratio:.2f})"
+
+
 def collision_rate(d, n, phi):
-    """Collisions per unit time (from a short run), to size the timed runs."""
+    """Collisions per unit time (from a short run after equilibrating the disordered start), to
+    size the timed runs, and the state's collisions per particle against Enskog's (a fluid: 1)."""
     sc = scene(d, n, phi, 1.0, False)
     p, v = initial_state(sc)
     e = Engine(sc, p, v)
-    e.run_until(2.0, log_on=False)
-    c0 = e.n_collisions
     e.run_until(4.0, log_on=False)
-    return (e.n_collisions - c0) / 2.0, e
+    c0, t0 = e.n_collisions, e.time
+    e.run_until(t0 + 2.0, log_on=False)
+    rate = (e.n_collisions - c0) / 2.0
+    return rate, e, 2 * rate / n / enskog_frequency(d, phi)
 
 
 def simulate_rate(d, n, phi, span, log):
@@ -92,15 +112,15 @@ def scaling(sizes, collisions, repeat):
     rows = []
     for d in (2, 3):
         for n in sizes:
-            rate, eng = collision_rate(d, n, 0.5)
+            rate, eng, enskog = collision_rate(d, n, 0.5)
             span = collisions / rate
             best = 0.0
             for _ in range(repeat):
                 t0, c0, w0 = eng.time, eng.n_collisions, time.perf_counter()
                 eng.run_until(t0 + span, log_on=False)
                 best = max(best, (eng.n_collisions - c0) / (time.perf_counter() - w0))
-            rows.append(dict(dimension=d, phi=0.5, n=n, engine=best))
-            print(f"{d}D phi=0.5 N={n}: engine {best:.3e}/s", flush=True)
+            rows.append(dict(dimension=d, phi=0.5, n=n, engine=best, over_enskog=enskog, phase=_phase(enskog)))
+            print(f"{d}D phi=0.5 N={n}: engine {best:.3e}/s ({_phase(enskog)})", flush=True)
     return rows
 
 
@@ -119,14 +139,14 @@ def main():
     if args.scaling:
         sizes = [int(x) for x in args.scaling.split(",")]
         res = scaling(sizes, args.collisions / 2, args.repeat)
-        print(f"\n{'case':<10}{'N':>9}{'engine /s':>12}")
+        print(f"\n{'case':<10}{'N':>9}{'engine /s':>12}  state (collisions / Enskog's)")
         for r in res:
-            print(f"{r['dimension']}D 0.5{r['n']:>11}{r['engine']:>12.3e}")
+            print(f"{r['dimension']}D 0.5{r['n']:>11}{r['engine']:>12.3e}  {r['phase']}")
         write_json(Path(args.out).with_name("generator-scaling.json"), rows=res)
         return
     rows = []
     for (d, phi), ref in REFERENCE.items():
-        rate, eng = collision_rate(d, args.n, phi)
+        rate, eng, enskog = collision_rate(d, args.n, phi)
         span = args.collisions / rate
         # the engine alone, from the equilibrated state: no snapshots, no log
         engine = 0.0
@@ -146,16 +166,16 @@ def main():
                          repeats=args.repeat,
                          engine=engine, simulate_log_off=off, simulate_log_on=on,
                          log_cost=1 - on / off, reference=ref,
-                         engine_over_reference=engine / ref))
+                         engine_over_reference=engine / ref, over_enskog=enskog, phase=_phase(enskog)))
         print(f"{d}D phi={phi}: engine {engine:.3e}/s  simulate {off:.3e}/s, with log "
               f"{on:.3e}/s", flush=True)
     print()
     print(f"{'case':<12}{'engine /s':>11}{'C ref /s':>11}{'eng/ref':>9}{'sim, no log':>13}"
-          f"{'sim, log':>11}{'log cost':>10}")
+          f"{'sim, log':>11}{'log cost':>10}  state")
     for r in rows:
         print(f"{r['dimension']}D phi={r['phi']:<5}{r['engine']:>11.3e}{r['reference']:>11.2e}"
               f"{r['engine_over_reference']:>9.2f}{r['simulate_log_off']:>13.3e}"
-              f"{r['simulate_log_on']:>11.3e}{100 * r['log_cost']:>9.1f}%")
+              f"{r['simulate_log_on']:>11.3e}{100 * r['log_cost']:>9.1f}%  {r['phase']}")
     scenes = scene_rates()
     print()
     print(f"{'embedded scene':<22}{'N':>6}{'snapshots':>11}{'collisions /s':>15}{'engine share':>14}")

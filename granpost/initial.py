@@ -139,6 +139,26 @@ def random_positions(scene: Scene, rng: np.random.Generator, max_tries: int = 20
     return pos
 
 
+def disordered_positions(scene: Scene, rng: np.random.Generator, max_sweeps: int = 5000) -> np.ndarray:
+    """Uniform random positions from ``rng`` with their overlaps pushed apart
+    (:func:`granpost._kernels.relax.push_apart`): a disordered state at any packing fraction
+    below random close packing, to be equilibrated into a fluid (no lattice to melt)."""
+    from ._kernels.relax import push_apart
+
+    d, n, box, per = scene.dimension, scene.count, np.array(scene.box, float), scene.periodic
+    R, sigma = scene.radius, scene.diameter
+    lo = np.array([0.0 if p else R for p in per])
+    hi = np.array([L if p else L - R for L, p in zip(box, per)])
+    pos = lo + rng.random((n, d)) * (hi - lo)
+    if n < 2:
+        return pos
+    sweeps = push_apart(pos, box, np.array(per, dtype=np.bool_), lo, hi, sigma, 0.02, max_sweeps)
+    if sweeps < 0:
+        raise SceneError(f"initial.kind: disordered: the overlaps were not all pushed apart in {max_sweeps} sweeps "
+                         f"(phi = {scene.packing_fraction:.3f}, near random close packing); use kind: lattice")
+    return pos
+
+
 def thermal_velocities(scene: Scene, rng: np.random.Generator) -> np.ndarray:
     """Maxwellian velocities from ``rng`` at the ``scene``'s ``initial.temperature``, zero total momentum.
 
@@ -187,5 +207,10 @@ def initial_state(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
         vel = np.array(scene.initial["velocities"], dtype=float).reshape(scene.count, scene.dimension)
         check_explicit(scene, pos)
         return pos, vel
-    pos = lattice_positions(scene, rng) if kind == "lattice" else random_positions(scene, rng)
+    if kind == "lattice":
+        pos = lattice_positions(scene, rng)
+    elif kind == "disordered":
+        pos = disordered_positions(scene, rng)
+    else:
+        pos = random_positions(scene, rng)
     return pos, thermal_velocities(scene, rng)

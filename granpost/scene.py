@@ -42,6 +42,9 @@ FACES = tuple(f"{a}_{s}" for a in AXES for s in ("low", "high"))
 MAX_PACKING = {2: math.pi / (2.0 * math.sqrt(3.0)), 3: math.pi / (3.0 * math.sqrt(2.0))}
 # random sequential insertion is offered for dilute systems only
 MAX_RANDOM_PACKING = {2: 0.35, 3: 0.25}
+# overlaps pushed apart from uniform positions: below random close packing (0.82 discs, 0.64
+# spheres) with a margin; it needed 24 (2D, 0.5), 59 (2D, 0.6) and 47 (3D, 0.5) sweeps
+MAX_DISORDERED_PACKING = {2: 0.75, 3: 0.58}
 
 
 class SceneError(ValueError):
@@ -405,8 +408,8 @@ class Scene:
         init = _check_keys(d.get("initial", {"kind": "lattice"}), "initial", {"kind"},
                            {"temperature", "seed", "positions", "velocities"})
         kind = init["kind"]
-        if kind not in ("lattice", "random", "explicit"):
-            raise _err("initial.kind", f"must be lattice, random or explicit, got {kind!r}")
+        if kind not in ("lattice", "random", "disordered", "explicit"):
+            raise _err("initial.kind", f"must be lattice, random, disordered or explicit, got {kind!r}")
         t_init = _number(init, "temperature", "initial", default=1.0, nonneg=True)
         seed = _integer(init, "seed", "initial", default=1, minimum=0)
         initial: dict[str, Any] = {"kind": kind, "temperature": t_init, "seed": seed}
@@ -481,7 +484,10 @@ class Scene:
         if self.initial["kind"] == "random" and phi > MAX_RANDOM_PACKING[d]:
             raise _err("initial.kind", f"random insertion is for dilute systems "
                        f"(phi <= {MAX_RANDOM_PACKING[d]}), this scene has phi = {phi:.3f}; "
-                       "use kind: lattice")
+                       "use kind: disordered or lattice")
+        if self.initial["kind"] == "disordered" and phi > MAX_DISORDERED_PACKING[d]:
+            raise _err("initial.kind", f"a disordered start is for phi <= {MAX_DISORDERED_PACKING[d]} "
+                       f"(random close packing lies near), this scene has phi = {phi:.3f}; use kind: lattice")
 
 
 def _parse_wall(w: Any, path: str) -> Wall:

@@ -37,3 +37,45 @@ def test_lattice_reaches_high_density(d, phi):
     r = np.sqrt((dx**2).sum(-1))
     np.fill_diagonal(r, np.inf)
     assert r.min() >= 1.0
+
+
+@pytest.mark.parametrize("d, phi, periodic", [(2, 0.6, True), (3, 0.5, True), (3, 0.45, False), (2, 0.7, False)])
+def test_disordered_start_has_no_overlap_and_no_lattice(d, phi, periodic):
+    """kind: disordered pushes the overlaps of uniform random positions apart: no pair closer
+    than a diameter, every centre a radius inside the walls, and no lattice (the nearest-neighbour
+    distances spread, where a lattice start has one value)."""
+    import math
+
+    from granpost.geometry import min_image
+
+    n = 600
+    L = (n * (math.pi / 4 if d == 2 else math.pi / 6) / phi) ** (1 / d)
+    doc = dict(name="dis", dimension=d, box=[L] * d, periodic=[periodic] * d, particles=dict(count=n, diameter=1.0),
+               initial=dict(kind="disordered", temperature=1.0, seed=4),
+               time=dict(equilibrate=0.0, end=1.0, snapshot_every=0.5))
+    if not periodic:
+        doc["walls"] = {f"{a}_{s}": dict(kind="hard") for a in "xyz"[:d] for s in ("low", "high")}
+    sc = Scene.from_dict(doc)
+    pos, vel = initial_state(sc)
+    dx = min_image((pos[:, None, :] - pos[None, :, :]).reshape(-1, d), sc.box, sc.periodic).reshape(n, n, d)
+    r = np.sqrt((dx**2).sum(-1)) + 10 * np.eye(n)
+    assert r.min() >= 1.0  # pushed to 1 + 2 % and checked at 1 + 4e-9
+    if not periodic:
+        assert pos.min() >= 0.5 and pos.max() <= L - 0.5
+    # no lattice: a lattice gives every grain the same number of neighbours within 1.3
+    # diameters (bulk), a disordered state spreads it
+    shell = (r < 1.3).sum(axis=1)
+    assert shell.std() > 0.5, np.bincount(shell)
+    assert vel.shape == (n, d)
+    # and it runs: the engine accepts it
+    import granpost
+
+    granpost.engine.Engine(sc, pos, vel).run_until(0.5, log_on=False)
+
+
+def test_disordered_start_refuses_near_random_close_packing():
+    doc = dict(name="dis", dimension=3, box=[6.0] * 3, periodic=[True] * 3, particles=dict(count=260, diameter=1.0),
+               initial=dict(kind="disordered", temperature=1.0, seed=4),
+               time=dict(equilibrate=0.0, end=1.0, snapshot_every=0.5))
+    with pytest.raises(SceneError, match="initial.kind: a disordered start is for phi <= 0.58"):
+        Scene.from_dict(doc)
