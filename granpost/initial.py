@@ -156,7 +156,12 @@ def disordered_positions(scene: Scene, rng: np.random.Generator, max_sweeps: int
     if sweeps < 0:
         raise SceneError(f"initial.kind: disordered: the overlaps were not all pushed apart in {max_sweeps} sweeps "
                          f"(phi = {scene.packing_fraction:.3f}, near random close packing); use kind: lattice")
-    return pos
+    # numbered in spatial order (row-major over cells of a diameter), as a lattice is: neighbours
+    # then lie near in memory (random numbering cost the engine 8 % at N = 4000, 2D phi = 0.5)
+    ncell = np.maximum(1, (box / sigma).astype(np.int64))
+    cell = np.minimum((pos / (box / ncell)).astype(np.int64), ncell - 1)
+    order = np.lexsort(tuple(cell[:, k] for k in reversed(range(d))))
+    return pos[order]
 
 
 def thermal_velocities(scene: Scene, rng: np.random.Generator) -> np.ndarray:

@@ -73,3 +73,24 @@ def test_unknown_figure_and_missing_inputs(tmp_path):
         draw("fig_9_9", {}, tmp_path / "x.png")
     with pytest.raises(ValueError, match="fig_4_27 needs main"):
         draw("fig_4_27", {}, tmp_path / "x.png")
+
+
+def test_report_captions_are_valid_restructured_text():
+    """Captions are plain text; the report reads them as reStructuredText, where ``|Er2|`` is a
+    substitution reference (a Docutils error box) unless escaped."""
+    import io
+
+    import docutils.core
+
+    from granpost.figures.specs import SPECS, caption_text
+
+    def messages(text):
+        doc = docutils.core.publish_doctree(text, settings_overrides={"report_level": 2, "halt_level": 5,
+                                                                      "warning_stream": io.StringIO()})
+        return [m.astext() for m in doc.findall() if m.tagname in ("system_message", "problematic")]
+
+    assert messages("the |Er2| of the Euler estimator")  # the check sees what the report would
+    for name in SPECS:
+        text = caption_text(name)
+        assert not messages(text), (name, messages(text))
+        assert "Er2" not in SPECS[name]["caption"] or "\\|Er2\\|" in text

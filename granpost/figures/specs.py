@@ -129,9 +129,17 @@ def figure_number(name: str) -> str:
     return ".".join(name.split("_")[1:])
 
 
+def _rst_escape(text: str) -> str:
+    """Plain text as reStructuredText: the characters that start inline markup escaped
+    (``|Er2|`` would otherwise be a substitution reference, an error box in the report)."""
+    for ch in ("\\", "|", "*", "`", "_"):
+        text = text.replace(ch, "\\" + ch)
+    return text
+
+
 def caption_text(name: str) -> str:
-    """The report caption of figure ``name`` (reStructuredText)."""
-    return f"Figure {figure_number(name)} of the thesis. {SPECS[name]['caption']}\n"
+    """The report caption of figure ``name`` (reStructuredText, the caption's text escaped)."""
+    return f"Figure {figure_number(name)} of the thesis. {_rst_escape(SPECS[name]['caption'])}\n"
 
 
 def write_captions(directory: str | Path) -> dict[str, Path]:
