@@ -94,3 +94,31 @@ def test_report_captions_are_valid_restructured_text():
         text = caption_text(name)
         assert not messages(text), (name, messages(text))
         assert "Er2" not in SPECS[name]["caption"] or "\\|Er2\\|" in text
+
+
+def test_snapshot_draws_its_runs_cells_and_the_periodic_images(tmp_path):
+    """5.1 draws the grid of the run it shows (3 x 3 cells of the few-disc box, passed by the
+    workflow from the run's config), and 4.1 draws a disc crossing the periodic wall on both sides."""
+    import granpost
+    import importlib
+
+    import numpy as np
+
+    D = importlib.import_module("granpost.figures.draw")
+    from granpost.figures.specs import SPECS
+
+    out = tmp_path / "few.h5md"
+    granpost.simulate("few-discs-12", out, progress=False, updates={"time.equilibrate": 1.0, "time.end": 3.0})
+    spec = dict(SPECS["fig_5_1"], cells=[3, 3])
+    fig, _ = D._snapshot(spec, {"run_few": str(out)})
+    ax = fig.axes[0]
+    box = granpost.open_run(out).scene.box
+    lines = [ln for ln in ax.lines if ln.get_linestyle() == ":"]
+    assert len(lines) == 2 * 4  # 3 x 3 cells: 4 lines per axis
+    xs = sorted({round(float(ln.get_xdata()[0]), 9) for ln in lines if ln.get_xdata()[0] == ln.get_xdata()[1]})
+    np.testing.assert_allclose(xs, np.linspace(0, box[0], 4))
+    run = granpost.open_run(out)
+    pos = run.snapshots.position[run.n_snapshots // 2].values
+    R = run.scene.diameter / 2
+    crossing = sum(1 for p in pos if run.scene.periodic[0] and (p[0] < R or p[0] > box[0] - R))
+    assert crossing > 0 and len(ax.patches) == len(pos) + crossing

@@ -154,8 +154,17 @@ def _snapshot(spec, inputs):
     sc = run.scene
     cells = spec.get("cells", (19, 19))
     fig, ax = _subplots(figsize=(5, 5))
+    R = sc.diameter / 2
     for p in pos:
-        ax.add_patch(Circle(p, sc.diameter / 2, fill=False, lw=0.6))
+        # a disc crossing a periodic wall shows on both sides (its images within reach)
+        shifts = [np.zeros(2)]
+        for a in range(2):
+            if sc.periodic[a]:
+                L = sc.box[a]
+                extra = [L] if p[a] < R else [-L] if p[a] > L - R else []
+                shifts += [sh + np.eye(2)[a] * e for sh in shifts for e in extra]
+        for sh in shifts:
+            ax.add_patch(Circle(p[:2] + sh, R, fill=False, lw=0.6))
     ax.plot(pos[:, 0], pos[:, 1], "k.", ms=2)
     if spec.get("arrows"):
         ax.quiver(pos[:, 0], pos[:, 1], vel[:, 0], vel[:, 1], color="C3", angles="xy")

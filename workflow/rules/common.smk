@@ -59,6 +59,12 @@ def quantities_of(run):
     return run_config(run).get("quantities", config["quantities"])
 
 
+def figure_overrides(name):
+    """What a figure takes from the configuration: the cells of the run whose grid it draws."""
+    spec = FIGURE_SPECS[name]
+    return {"cells": [int(c) for c in cells_of(RUN_ALIAS[spec["grid"]])]} if "grid" in spec else {}
+
+
 def figure_inputs(name):
     """The files a figure reads, by the keys granpost.figures expects."""
     out = {}

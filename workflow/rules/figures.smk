@@ -17,6 +17,7 @@ for _name in FIGURES:
             f"logs/figures/{_name}.log",
         params:
             name=_name,
+            overrides=figure_overrides(_name),
         threads: 1
         conda:
             "../envs/granpost.yaml"
