@@ -124,6 +124,30 @@ def scaling(sizes, collisions, repeat):
     return rows
 
 
+def loaded_log_cost(n, collisions, repeat):
+    """The event log's cost when other jobs hold every core: simulate with and without the log,
+    alternated, while one spinning process per core loads the machine (the writer thread then
+    competes for a core instead of taking the idle one)."""
+    import os
+    import subprocess
+    import sys
+
+    rate, _eng, _ = collision_rate(3, n, 0.5)
+    span = collisions / rate
+    loaders = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(os.cpu_count() or 1)]
+    try:
+        off = on = 0.0
+        for _ in range(repeat):
+            off = max(off, simulate_rate(3, n, 0.5, span, False))
+            on = max(on, simulate_rate(3, n, 0.5, span, True))
+    finally:
+        for p in loaders:
+            p.kill()
+            p.wait()
+    return dict(dimension=3, phi=0.5, n=n, loaders=len(loaders), simulate_log_off=off, simulate_log_on=on,
+                log_cost=1 - on / off)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=4000)
@@ -176,13 +200,17 @@ def main():
         print(f"{r['dimension']}D phi={r['phi']:<5}{r['engine']:>11.3e}{r['reference']:>11.2e}"
               f"{r['engine_over_reference']:>9.2f}{r['simulate_log_off']:>13.3e}"
               f"{r['simulate_log_on']:>11.3e}{100 * r['log_cost']:>9.1f}%  {r['phase']}")
+    loaded = loaded_log_cost(args.n, args.collisions, args.repeat)
+    print(f"\nlog cost with every core busy (3D phi = 0.5, {loaded['loaders']} spinning processes): "
+          f"{loaded['simulate_log_off']:.3e}/s without the log, {loaded['simulate_log_on']:.3e}/s with it: "
+          f"{100 * loaded['log_cost']:.1f} %", flush=True)
     scenes = scene_rates()
     print()
     print(f"{'embedded scene':<22}{'N':>6}{'snapshots':>11}{'collisions /s':>15}{'engine share':>14}")
     for r in scenes:
         print(f"{r['scene']:<22}{r['particles']:>6}{r['snapshots']:>11}"
               f"{r['collisions_per_second']:>15.3e}{100 * r['engine_share']:>13.0f}%")
-    write_json(args.out, rows=rows, scenes=scenes)
+    write_json(args.out, rows=rows, loaded_log_cost=loaded, scenes=scenes)
 
 
 if __name__ == "__main__":
