@@ -15,7 +15,7 @@ from .engine import EVENT_CHUNK, Engine
 from .initial import initial_state
 from ._files import WriterLock, check_output
 from .io import RunFileError, RunWriter, atomic_save_npz
-from .limits import ResourceError, check_run, file_limit
+from .limits import ResourceError, check_run, file_limit, projected_run_bytes
 from .scene import Scene, load_scene
 
 __all__ = ["simulate", "Summary", "checkpoint_path"]
@@ -254,6 +254,9 @@ def _simulate(sc: Scene, out: Path, ck_path: Path, *, resume: bool, progress: bo
     size_limit = file_limit(out)
     ck_seconds = checkpoint_seconds()
     last_save = _time.perf_counter()
+    span = sc.end - sc.equilibrate
+    projected = resumed  # a resumed run was probed before it stopped
+    why = None
     try:
         for k in range(k0 + 1, n_snap):
             t_k = sc.snapshot_time(k)
@@ -265,6 +268,17 @@ def _simulate(sc: Scene, out: Path, ck_path: Path, *, resume: bool, progress: bo
             writer.add_snapshot(t_k, p, v, writer.events_received + eng.n_logged)
             ke_sum += 0.5 * sc.mass * float((v * v).sum())
             too_big = size_limit is not None and os.path.getsize(writer.path) > size_limit
+            # after a probe of the first 2 % of the run (at least a second of wall clock), the
+            # event rate it showed projects the file's final size: refuse then, not at the disk's end
+            if (not projected and size_limit is not None and log_on
+                    and (t_k - sc.equilibrate >= 0.02 * span or _time.perf_counter() - rec0 > 1.0)):
+                projected = True
+                logged = writer.events_received + eng.n_logged
+                final = projected_run_bytes(sc, logged, t_k - sc.equilibrate)
+                if final > size_limit:
+                    too_big = True
+                    why = (f"its event log, at the {logged} events of its first {t_k - sc.equilibrate:g} time units, "
+                           f"projects a file of {final / 1e9:.3g} GB")
             # every checkpoint_every the engine synchronises and rebuilds its lists (cheap, and
             # what makes a resumed run bit-identical to an uninterrupted one); the checkpoint
             # itself (the log flushed, the file synced, the state saved) only once
@@ -281,11 +295,13 @@ def _simulate(sc: Scene, out: Path, ck_path: Path, *, resume: bool, progress: bo
                 _write_checkpoint(ck_path, eng, k, writer, ke_sum, scene_yaml)
                 last_save = _time.perf_counter()
             if too_big and k < n_snap - 1:
+                if why is None:
+                    why = f"it reached {os.path.getsize(writer.path)} bytes at t = {t_k:g}"
                 raise ResourceError(
-                    f"run file {out} reached {os.path.getsize(writer.path)} bytes at t = {t_k:g}, above the "
-                    f"{size_limit} it may take (the free disk space less a reserve, or GRANPOST_MAX_FILE_BYTES); "
-                    f"it stopped there, readable, with a checkpoint: free space or raise the limit and continue "
-                    f"with --resume, or log less (log_events: false, a larger time.snapshot_every)")
+                    f"run file {out}: {why}, above the {size_limit} bytes it may take (the free disk space less "
+                    f"a reserve, or GRANPOST_MAX_FILE_BYTES); it stopped at t = {t_k:g}, readable, with a "
+                    f"checkpoint: free space or raise the limit and continue with --resume, or log less "
+                    f"(log_events: false, a shorter time.end)")
             bar(eng)
     except BaseException:
         bar.close()

@@ -85,6 +85,20 @@ def snapshot_bytes(scene) -> int:
     return int(scene.n_snapshots) * int(scene.count) * 2 * 3 * item
 
 
+def event_bytes(dimension: int) -> int:
+    """Bytes of one logged event in a run file: time (8), i and j (4 each) and six d-vectors of
+    float64 (before the lzf compression of time, i and j, which is small)."""
+    return 16 + 6 * 8 * int(dimension)
+
+
+def projected_run_bytes(scene, events: int, elapsed: float) -> int:
+    """A run file's size at its end: the snapshots, and the event log at the rate of ``events``
+    logged over ``elapsed`` units of the recorded time."""
+    span = scene.end - scene.equilibrate
+    rate = events / elapsed if elapsed > 0 else 0.0
+    return int(snapshot_bytes(scene) + rate * span * event_bytes(scene.dimension))
+
+
 def check_run(scene, out, *, max_file_bytes: int | None = None, max_memory_bytes: int | None = None) -> None:
     """Refuse a run whose snapshots alone would not fit on the disk, or whose engine would not fit in memory.
 
