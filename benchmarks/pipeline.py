@@ -37,6 +37,7 @@ from pathlib import Path
 
 import granpost
 from granpost import Scene, coarse_grain, load_scene, simulate
+from granpost.limits import snapshot_bytes
 from _report import write_json  # noqa: E402  (benchmarks/ is on sys.path)
 
 GROUPS = ["fields", "balance", "temperature", "pressure", "heat_flux", "viscosity"]
@@ -87,14 +88,19 @@ def main() -> None:
             run = granpost.open_run(run_path)
             n_ev, n_snap = run.n_events, run.n_snapshots
             size = run_path.stat().st_size
+            snap_bytes = snapshot_bytes(sc) / sc.n_snapshots  # per snapshot, as stored
+            per_mevent = (size - snapshot_bytes(sc)) / max(n_ev, 1) * 1e6
             print(f"\n{key}: {sc.count} grains, {n_snap} snapshots, {n_ev} events, "
-                  f"simulated in {t_sim:.3f} s, run file {size / 1e6:.1f} MB; cells {cells}")
+                  f"simulated in {t_sim:.3f} s, run file {size / 1e6:.1f} MB "
+                  f"({snap_bytes / 1e3:.1f} kB per snapshot, {per_mevent / 1e6:.0f} MB per million events); "
+                  f"cells {cells}")
             print(f"{'quantities':<58} {'time (s)':>9} {'/ sim':>7} {'us/event':>9}")
             for q in GROUPS + [ALL]:
                 t = best(lambda run=run, cells=cells, q=q: coarse_grain(run, cells, q, threads=1), args.repeat)
                 r = dict(system=key, n=sc.count, snapshots=n_snap, events=n_ev, cells=list(cells),
                          quantities=q, seconds=t, simulate_seconds=t_sim, ratio=t / t_sim,
-                         us_per_event=1e6 * t / max(n_ev, 1), run_file_bytes=size)
+                         us_per_event=1e6 * t / max(n_ev, 1), run_file_bytes=size,
+                         bytes_per_snapshot=snap_bytes, bytes_per_million_events=per_mevent)
                 rows.append(r)
                 print(f"{q:<58} {t:9.3f} {r['ratio']:7.2f} {r['us_per_event']:9.2f}")
             if key == "tw300" and args.threads > 1:
