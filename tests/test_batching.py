@@ -84,3 +84,26 @@ def test_a_damaged_snapshot_inside_a_block_is_named(small_run, tmp_path):
         f["particles/trajectory/position/value"][3, 0, 0] = np.nan
     with pytest.raises(granpost.CoarseGrainError, match=r"snapshot 3 \(t=.*\) has non-finite positions"):
         granpost.coarse_grain(path, (4, 4), "fields")
+
+
+@pytest.mark.parametrize("which", ["2d walls", "3d periodic"])
+def test_fields_without_pairs_equal_the_pairs_sums(small_run, make_periodic, tmp_path, which, monkeypatch):
+    """Fields alone (and temperatures) go through one kernel that stores no (grain, cell) pairs;
+    it gives the sums of the pairs to the bit."""
+    import granpost.coarse.fields as F
+
+    if which == "2d walls":
+        run, cells = small_run[0], (6, 6)
+    else:
+        run, cells = tmp_path / "p3.h5md", (3, 4, 5)
+        granpost.simulate(make_periodic(3, 300, 0.3, end=2.0, dt=0.1), run, progress=False)
+    calls = []
+    fused_fields = F._fused_volume_fields
+    monkeypatch.setattr(F, "_fused_volume_fields", lambda *a: calls.append(1) or fused_fields(*a))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        fused = granpost.coarse_grain(run, cells, "fields,temperature")
+        assert calls  # the kernel without pairs ran
+        monkeypatch.setattr(F, "_needs_pairs", lambda _plan: True)
+        pairs = granpost.coarse_grain(run, cells, "fields,temperature")
+    xr.testing.assert_identical(fused, pairs)

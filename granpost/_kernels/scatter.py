@@ -11,7 +11,9 @@ import math
 
 import numpy as np
 
-from .._numba import jit, jit_kernel
+from numba import prange
+
+from .._numba import jit, jit_kernel, jit_parallel
 from .geometry import _particle_cells, _scratch
 
 
@@ -163,3 +165,42 @@ def event_row_terms(cell, row, vol, moment, particle, wall, density, vb, va, dv_
                 for be in range(d):
                     TP[c, al, be] += w1 * moment[r, be]
                     TPe[c, al, be] += w2 * moment[r, be]
+
+
+@jit_parallel
+def volume_fields(pos, vel, rad, density, volume, lo, h, shape, periodic, max_span, mass, mom, ke, num, numvel):
+    """The volume-kernel fields of ``F`` snapshots without storing the (grain, cell) pairs.
+
+    ``pos``, ``vel``: ``(F, n, d)``; per snapshot ``f`` and cell ``c``: ``mass[f, c] = Σ δ I``,
+    ``mom[f, c] = Σ δ I v``, ``ke[f, c] = Σ (δ I / 2) v²`` per component, ``num[f, c] = Σ I / V``,
+    ``numvel[f, c] = Σ (I / V) v`` (outputs zeroed by the caller).  Each cell adds its grains in
+    grain order with the products formed as :func:`granpost.coarse.fields._volume_fields` forms
+    them, so the fields are those of the stored pairs to the bit; snapshots run in parallel
+    (their cells are disjoint).
+    """
+    F, n, d = pos.shape
+    nv = max_span + 1
+    rows = max_span**d
+    for f in prange(F):
+        scratch = _scratch(d, nv, 1)
+        cell = np.empty(rows, np.int64)
+        val = np.empty((rows, 1))
+        p = pos[f]
+        for i in range(n):
+            m = _particle_cells(p, i, rad[i], lo, h, shape, periodic, 1, nv, scratch, cell, val, 0)
+            w = 0.0
+            for r in range(m):
+                I = val[r, 0]
+                if I == 0.0:  # a touch within round-off: the stored pairs drop it
+                    continue
+                c = cell[r]
+                w = density[i] * I
+                nw = I / volume[i]
+                mass[f, c] += w
+                num[f, c] += nw
+                hw = 0.5 * w
+                for a in range(d):
+                    v = vel[f, i, a]
+                    mom[f, c, a] += w * v
+                    ke[f, c, a] += hw * (v * v)
+                    numvel[f, c, a] += nw * v

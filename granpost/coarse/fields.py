@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._kernels.scatter import scatter_tensor, scatter_tensor_pair_at, scatter_vectors
+from .._kernels.scatter import scatter_tensor, scatter_tensor_pair_at, scatter_vectors, volume_fields
 from ..geometry import CellOverlaps, Grid, _grid_overlaps, wrap
 from .plan import Plan
 from .source import Source
@@ -195,6 +195,8 @@ def _volume_fields(plan: Plan, src: Source, grid: Grid, pos, vel):
     """
     F, n, d = pos.shape
     nc, g = grid.n_cells, src.gravity
+    if not _needs_pairs(plan):
+        return None, _fused_volume_fields(src, grid, pos, vel)
     what = ["volume"]
     if plan.euler:
         what.append("normal")
@@ -236,6 +238,27 @@ def _volume_fields(plan: Plan, src: Source, grid: Grid, pos, vel):
             e = 0.5 * np.einsum("ka,ka->k", v, v)
             f.lab_energy_flux = shaped(cell_sums(cell, w * e, v, ncs))
     return ov, f
+
+
+def _needs_pairs(plan: Plan) -> bool:
+    """Whether anything past the basic fields needs the (grain, cell) pairs of a snapshot: the
+    exact balance (the interval's end terms), the Euler fluxes, the potential energy, the stresses."""
+    return bool(plan.reads_events or plan.euler or plan.potential_energy or plan.pressure or plan.heat_flux)
+
+
+def _fused_volume_fields(src: Source, grid: Grid, pos, vel) -> VolumeFields:
+    """The basic volume-kernel fields of ``(F, n, d)`` snapshots in one kernel, no pairs stored
+    (:func:`granpost._kernels.scatter.volume_fields`; the same sums as the pairs give)."""
+    F, n, d = pos.shape
+    nc = grid.n_cells
+    lo, h, shape, per = grid._arrays()
+    max_span = int(np.max(np.floor(2 * src.radius.max() / h))) + 4
+    out = dict(mass=np.zeros((F, nc)), momentum=np.zeros((F, nc, d)), ke_components=np.zeros((F, nc, d)),
+               number=np.zeros((F, nc)), number_velocity=np.zeros((F, nc, d)))
+    volume_fields(F * n, _floats(pos), _floats(vel), _floats(src.radius), _floats(src.density), _floats(src.volume),
+                  lo, h, shape, per, max_span, out["mass"], out["momentum"], out["ke_components"], out["number"],
+                  out["number_velocity"])
+    return VolumeFields(**out)
 
 
 def _point_fields(plan: Plan, src: Source, grid: Grid, pos, vel) -> CellFields:
