@@ -122,3 +122,20 @@ def test_snapshot_draws_its_runs_cells_and_the_periodic_images(tmp_path):
     R = run.scene.diameter / 2
     crossing = sum(1 for p in pos if run.scene.periodic[0] and (p[0] < R or p[0] > box[0] - R))
     assert crossing > 0 and len(ax.patches) == len(pos) + crossing
+
+
+def test_texts_outside_the_canvas_are_found():
+    """The layout check behind every figure (the workflow test asserts none for each): a text that
+    sticks out is named; tick labels of ticks beyond the view limits, never drawn, are not."""
+    from matplotlib.figure import Figure
+
+    from granpost.figures.draw import texts_outside
+
+    fig = Figure(figsize=(3, 2), layout="constrained")
+    ax = fig.subplots()
+    ax.plot([0, 1], [0, 1])
+    ax.set_xlabel("t")
+    ax.set_xlim(0.1, 0.9)  # the locator still makes labels for 0 and 1, outside the view
+    assert texts_outside(fig) == []
+    fig.text(0.95, 0.5, "a label that runs off the right edge")
+    assert texts_outside(fig) == ["a label that runs off the right edge"]

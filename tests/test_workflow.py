@@ -98,6 +98,8 @@ def test_end_to_end_every_figure(tiny):
         with xr.open_dataset(png.with_suffix(".nc")) as data:
             panels, names = EXPECT[spec["kind"]]
             assert data.attrs["caption"] == spec["caption"]
+            # every title, label, tick label and legend inside the canvas (draw.texts_outside)
+            assert int(data.attrs["text_outside_canvas"]) == 0, name
             if panels is not None:
                 assert int(data.attrs["panels"]) == panels, (name, data.attrs["panels"])
             if names is not None:

@@ -9,6 +9,7 @@ nothing here simulates.
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -34,17 +35,53 @@ def _subplots(*args, figsize=None, layout="constrained", **kw):
 
 
 
+def texts_outside(fig) -> list[str]:
+    """The texts of ``fig`` (titles, labels, tick labels, legends, annotations) that reach beyond
+    its canvas once laid out, as matplotlib draws them (window extents against the figure's box)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.text import Text
+
+    canvas = FigureCanvasAgg(fig)  # a Figure made without pyplot has no renderer of its own
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    W, H = fig.bbox.width, fig.bbox.height
+    # tick labels exist for ticks beyond the view limits too, and those are never drawn
+    ticks, drawn = set(), []
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            lo, hi = sorted(axis.get_view_interval())
+            pad = 1e-9 * max(abs(lo), abs(hi), 1.0)
+            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
+                labels = (tick.label1, tick.label2)
+                ticks.update(id(t) for t in labels)
+                if lo - pad <= tick.get_loc() <= hi + pad:
+                    drawn.extend(labels)
+    texts = [t for t in fig.findobj(Text) if id(t) not in ticks] + drawn
+    out = []
+    for t in texts:
+        if not t.get_visible() or not t.get_text().strip():
+            continue
+        bb = t.get_window_extent(renderer)
+        if bb.x0 < -1 or bb.y0 < -1 or bb.x1 > W + 1 or bb.y1 > H + 1:
+            out.append(t.get_text()[:40])
+    return out
+
+
 def _save(fig, png: Path, data: xr.Dataset, caption: str, title: str) -> None:
     png = Path(png)
     panels = sum(1 for a in fig.axes if a.get_label() != "<colorbar>")
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.suptitle(title, fontsize=9)  # short, never cut: the caption is in the report and the .nc
+    outside = texts_outside(fig)
+    if outside:
+        warnings.warn(f"{png.name}: text outside the canvas: {'; '.join(outside)}", UserWarning, stacklevel=2)
     tmp = temporary(png, suffix=".png")
     fig.savefig(tmp, dpi=110)
     publish(tmp, png)
     nc = png.with_suffix(".nc")
     data.attrs["caption"] = caption
     data.attrs["panels"] = panels
+    data.attrs["text_outside_canvas"] = len(outside)
     tmp = temporary(nc, suffix=".nc")
     data.to_netcdf(tmp)
     publish(tmp, nc)
