@@ -104,6 +104,26 @@ def _rows(ds):
     return ds.cell_y.values
 
 
+#: the stress definitions, as a legend names them
+_STRESS = {"thesis": "thesis's collisional stress", "ik_volume": "line of centres, volume kernel",
+           "ik": "line of centres"}
+#: temperatures T^(1), T^(2) (2.29-2.39), never to be read as the wall temperatures T1, T2
+_TEMPERATURE = {"T1": "T⁽¹⁾ (about the cell mean)", "T2": "T⁽²⁾ (kinetic)"}
+
+
+def _human(name: str) -> str:
+    """A legend's words for a variable name (``eta_d1_ik`` -> "η from P_xx - P_yy, line of centres")."""
+    if name in _TEMPERATURE:
+        return _TEMPERATURE[name]
+    for prefix, words in (("eta_d1_", "η from P_xx − P_yy"), ("eta_d2_", "η from P_xy"),
+                          ("eta_gk_unbiased_", "η Green–Kubo"), ("eta_gk_biased_", "η Green–Kubo (biased)"),
+                          ("eta_gk_covariance_", "η Green–Kubo (covariance)")):
+        if name.startswith(prefix):
+            rest = name[len(prefix):]
+            return f"{words}, {_STRESS.get(rest, rest)}"
+    return name.replace("_", " ")
+
+
 def _profile(ax, da, label, **kw):
     """Min/mean/max over the cells at one height (the thesis's bars)."""
     y = da.cell_y.values
@@ -384,8 +404,8 @@ def _temperature_profile(spec, inputs):
     titles = spec.get("titles", spec["inputs"])
     for ax, key, title in zip(axs[0], spec["inputs"], titles):
         ds = _open(inputs, key)
-        _profile(ax, ds.T1, "T1")
-        _profile(ax, ds.T2, "T2")
+        _profile(ax, ds.T1, _human("T1"))
+        _profile(ax, ds.T2, _human("T2"))
         line = _wall_line(ds)
         if line is not None:
             ax.plot(*line, "k:", label="linear profile between the walls")
@@ -402,7 +422,7 @@ def _temperature_map(_spec, inputs):
     fig, ax = _subplots(figsize=(5, 4.5))
     m = ax.pcolormesh(np.r_[ds.cell_x_bounds[:, 0], ds.cell_x_bounds[-1, 1]],
                       np.r_[ds.cell_y_bounds[:, 0], ds.cell_y_bounds[-1, 1]], ds.T2.values.T)
-    fig.colorbar(m, ax=ax, label="T2")
+    fig.colorbar(m, ax=ax, label=_human("T2"))
     ax.set_aspect("equal")
     return fig, ds[["T2"]]
 
@@ -477,7 +497,7 @@ def _eta_profile(spec, inputs):
     for v in spec["var"]:
         names = [v] if v in ds else [f"{v}_{d}" for d in ("thesis", "ik") if f"{v}_{d}" in ds]
         for name in names:
-            _profile(ax, ds[name], name)
+            _profile(ax, ds[name], _human(name))
             data[name] = ds[name]
     ax.set_xlabel("y")
     ax.set_ylabel("eta")
