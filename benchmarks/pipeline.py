@@ -88,8 +88,9 @@ def main() -> None:
             run = granpost.open_run(run_path)
             n_ev, n_snap = run.n_events, run.n_snapshots
             size = run_path.stat().st_size
-            snap_bytes = snapshot_bytes(sc) / sc.n_snapshots  # per snapshot, as stored
-            per_mevent = (size - snapshot_bytes(sc)) / max(n_ev, 1) * 1e6
+            ran = sc.with_updates(upd)  # the scene as run (its snapshot count)
+            snap_bytes = snapshot_bytes(ran) / ran.n_snapshots  # per snapshot, as stored
+            per_mevent = (size - snapshot_bytes(ran)) / max(n_ev, 1) * 1e6
             print(f"\n{key}: {sc.count} grains, {n_snap} snapshots, {n_ev} events, "
                   f"simulated in {t_sim:.3f} s, run file {size / 1e6:.1f} MB "
                   f"({snap_bytes / 1e3:.1f} kB per snapshot, {per_mevent / 1e6:.0f} MB per million events); "
