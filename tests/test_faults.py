@@ -356,46 +356,47 @@ def test_pressure_of_a_trajectory_without_a_log_says_what_it_skipped(run_file):
     assert "no event log" in ds.attrs["skipped"]
 
 
-def test_a_run_whose_log_would_outgrow_its_disk_stops_after_its_probe(tmp_path, monkeypatch):
-    """The pre-start check sees the snapshots only; the event rate of the first 2 % of the run
-    projects the log, and the run stops there (readable, with a checkpoint) when the projection
-    passes the limit, instead of writing until the disk is full."""
+def _outgrow_then_resume(tmp_path, monkeypatch, match):
+    """Run thermal-walls-300 (51 small snapshots) under a 2 MB file limit: it must stop with
+    ``match``, readable and incomplete; without the limit ``--resume`` completes it.
+    Returns the stopped run's snapshot count and file size."""
     from granpost.limits import ResourceError
 
-    updates = {"time.equilibrate": 5.0, "time.end": 55.0, "time.snapshot_every": 1.0}  # 51 small snapshots
+    updates = {"time.equilibrate": 5.0, "time.end": 55.0, "time.snapshot_every": 1.0}
     out = tmp_path / "big.h5md"
     monkeypatch.setenv("GRANPOST_MAX_FILE_BYTES", str(2_000_000))
-    with pytest.raises(ResourceError, match=r"its event log, at the \d+ events of its first 1 time units, projects a "
-                                            r"file of .* GB, above the 2000000 bytes .* stopped at t = 6, readable"):
+    with pytest.raises(ResourceError, match=match):
         granpost.simulate("thermal-walls-300", out, progress=False, updates=updates)
     part = granpost.open_run(out)
-    assert not part.complete and part.n_snapshots == 2
+    assert not part.complete
+    stopped = (part.n_snapshots, out.stat().st_size)
     monkeypatch.delenv("GRANPOST_MAX_FILE_BYTES")
     granpost.simulate("thermal-walls-300", out, progress=False, updates=updates, resume=True)
     whole = granpost.open_run(out)
     assert whole.complete and whole.n_snapshots == 51
+    return stopped
+
+
+def test_a_run_whose_log_would_outgrow_its_disk_stops_after_its_probe(tmp_path, monkeypatch):
+    """The pre-start check sees the snapshots only; the event rate of the first 2 % of the run
+    projects the log, and the run stops there (readable, with a checkpoint) when the projection
+    passes the limit, instead of writing until the disk is full."""
+    n, _ = _outgrow_then_resume(tmp_path, monkeypatch, r"its event log, at the \d+ events of its first 1 time "
+                                                       r"units, projects a file of .* GB, above the 2000000 bytes "
+                                                       r".* stopped at t = 6, readable")
+    assert n == 2
 
 
 def test_a_run_that_outgrows_its_disk_stops_readable_and_resumes(tmp_path, monkeypatch):
     """Where the probe underestimates (a rate that grows later), the file's size is still watched
     at every snapshot: the run stops where the file passes the limit, with a checkpoint."""
     import granpost.generate
-    from granpost.limits import ResourceError
 
     def underestimate(_scene, _events, _elapsed):
         return 0
 
     monkeypatch.setattr(granpost.generate, "projected_run_bytes", underestimate)
-    updates = {"time.equilibrate": 5.0, "time.end": 55.0, "time.snapshot_every": 1.0}  # 51 small snapshots
-    out = tmp_path / "big.h5md"
-    monkeypatch.setenv("GRANPOST_MAX_FILE_BYTES", str(2_000_000))
-    with pytest.raises(ResourceError, match=r"it reached .* bytes at t = .* it stopped at t = .*, readable, with a "
-                                            r"checkpoint"):
-        granpost.simulate("thermal-walls-300", out, progress=False, updates=updates)
-    part = granpost.open_run(out)
-    assert not part.complete and 1 < part.n_snapshots < 51
-    assert out.stat().st_size < 2_000_000 + 4_000_000  # stopped within a snapshot's worth of events
-    monkeypatch.delenv("GRANPOST_MAX_FILE_BYTES")
-    granpost.simulate("thermal-walls-300", out, progress=False, updates=updates, resume=True)
-    whole = granpost.open_run(out)
-    assert whole.complete and whole.n_snapshots == 51
+    n, size = _outgrow_then_resume(tmp_path, monkeypatch, r"it reached .* bytes at t = .* it stopped at t = .*, "
+                                                          r"readable, with a checkpoint")
+    assert 1 < n < 51
+    assert size < 2_000_000 + 4_000_000  # stopped within a snapshot's worth of events
