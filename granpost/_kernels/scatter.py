@@ -39,23 +39,6 @@ def scatter_tensor(cell, a, b, w, out):
                 out[c, al, be] += wa * b[k, be]
 
 
-@jit_kernel
-def scatter_tensor_pair_at(cell, idx, a1, a2, b, w, out1, out2):
-    """Two tensors over the same rows, the factors gathered through ``idx``:
-    ``out1[cell[r], α, β] += w[r] * a1[idx[r], α] * b[idx[r], β]`` and the same with ``a2``
-    into ``out2`` (``cell_tensor`` of ``a1[idx]``, ``a2[idx]``, ``b[idx]``, to the bit)."""
-    d = b.shape[1]
-    for r in range(cell.shape[0]):
-        c = cell[r]
-        k = idx[r]
-        for al in range(d):
-            w1 = w[r] * a1[k, al]
-            w2 = w[r] * a2[k, al]
-            for be in range(d):
-                out1[c, al, be] += w1 * b[k, be]
-                out2[c, al, be] += w2 * b[k, be]
-
-
 @jit
 def line_of_centres_tensors(rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weights, lo, h, shape, periodic, box,
                             shift, max_span, P, Pe):

@@ -212,16 +212,10 @@ class CoarseGrain:
         A = stack_frames([p[0] for p in pairs], n, nc)
         B = stack_frames([p[1] for p in pairs], n, nc)
         out = self._interval(src.stacked(F), A, B, ev)
-        split = []
-        for f in range(F):
-            one = {}
-            for key, val in out.items():
-                if lookup(key)[0].dims in ("wall", "box"):
-                    one[key] = val[f]
-                else:
-                    one[key] = val.reshape((F, nc) + val.shape[1:])[f]
-            split.append(one)
-        return split
+        # per box or wall: a leading replica axis; per cell: the replicas' cells one after another
+        by_replica = {key: (val if lookup(key)[0].dims in ("wall", "box") else val.reshape((F, nc) + val.shape[1:]))
+                      for key, val in out.items()}
+        return [{key: val[f] for key, val in by_replica.items()} for f in range(F)]
 
     #: a grain may reach a wall to round-off of the event times (the run file's walls keep
     #: centres a radius away): beyond that, part of it lies outside the cells

@@ -15,8 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._kernels.scatter import scatter_tensor, scatter_tensor_pair_at, scatter_vectors, volume_fields
+from .._kernels.scatter import scatter_tensor, scatter_vectors, volume_fields
 from ..geometry import CellOverlaps, Grid, _grid_overlaps, wrap
+from ..geometry.grid import _max_span
 from .plan import Plan
 from .source import Source
 
@@ -42,16 +43,6 @@ def cell_tensor(cell: np.ndarray, a: np.ndarray, b: np.ndarray, w: np.ndarray, n
     out = np.zeros((n_cells, d, d))
     scatter_tensor(_cells(cell, n_cells), _floats(a), _floats(b), _floats(w), out)
     return out
-
-
-def cell_tensor_pair_at(cell, idx, a1, a2, b, w, out1, out2) -> None:
-    """Add ``Σ_r w[r] a1[idx[r], α] b[idx[r], β]`` per cell into ``out1`` and the same with ``a2``
-    into ``out2`` (``(n_cells, d, d)`` each): :func:`cell_tensor` of gathered rows, without the gathers."""
-    idx = np.ascontiguousarray(idx, dtype=np.int64)
-    if idx.size and (idx.min() < 0 or idx.max() >= b.shape[0]):
-        raise ValueError(f"idx: row indices must lie in 0..{b.shape[0] - 1}")
-    scatter_tensor_pair_at(_cells(cell, out1.shape[0]), idx, _floats(a1), _floats(a2), _floats(b), _floats(w), out1,
-                           out2)
 
 
 def _cells(cell, n_cells):
@@ -252,7 +243,7 @@ def _fused_volume_fields(src: Source, grid: Grid, pos, vel) -> VolumeFields:
     F, n, d = pos.shape
     nc = grid.n_cells
     lo, h, shape, per = grid._arrays()
-    max_span = int(np.max(np.floor(2 * src.radius.max() / h))) + 4
+    max_span = _max_span(float(src.radius.max()), h)
     out = dict(mass=np.zeros((F, nc)), momentum=np.zeros((F, nc, d)), ke_components=np.zeros((F, nc, d)),
                number=np.zeros((F, nc)), number_velocity=np.zeros((F, nc, d)))
     volume_fields(F * n, _floats(pos), _floats(vel), _floats(src.radius), _floats(src.density), _floats(src.volume),

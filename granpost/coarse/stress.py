@@ -11,10 +11,11 @@ import numpy as np
 
 from .._kernels.scatter import line_of_centres_tensors
 from ..geometry import CellOverlaps, Grid, grid_segments
+from ..geometry.grid import _max_span
 from ..scene import FACES
 from .balance import COLLISIONS, ELASTIC, THESIS_STRESS, row_terms
 from .eventlog import Collisions, EventRows, Flights
-from .fields import Frame, VolumeFields, cell_sums, cell_tensor
+from .fields import Frame, VolumeFields, _floats, cell_sums, cell_tensor
 from .plan import Plan
 from .source import Source
 from .stack import cell_times, cells_of, n_cells, overlaps, particle_times, replica_of
@@ -99,16 +100,12 @@ def collisional(coll: Collisions, rows: EventRows | None, row_ov_moment: CellOve
         lo, h, shape, per = grid._arrays()
         gi = np.ascontiguousarray(coll.i, dtype=np.int64)
         shift = cells_of(src, grid, np.zeros(coll.n, np.int64), gi)
-        max_span = int(np.max(np.floor(2 * src.radius.max() / h))) + 4
-        line_of_centres_tensors(_f(coll.rj), _f(coll.rij), gi, _f(src.radius), _f(src.volume), _f(coll.dpi),
-                                _f(coll.dpi_el), 0.5 * (s + 1.0), 0.5 * w, lo, h, shape, per,
-                                _f(np.asarray(src.box, dtype=np.float64)), np.ascontiguousarray(shift), max_span, P, Pe)
+        max_span = _max_span(float(src.radius.max()), h)
+        line_of_centres_tensors(_floats(coll.rj), _floats(coll.rij), gi, _floats(src.radius), _floats(src.volume),
+                                _floats(coll.dpi), _floats(coll.dpi_el), 0.5 * (s + 1.0), 0.5 * w, lo, h, shape, per,
+                                _floats(src.box), np.ascontiguousarray(shift), max_span, P, Pe)
         out["ik_volume"], out["ik_volume_elastic"] = P, Pe
     return out
-
-
-def _f(a):
-    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def _local_velocity(coll: Collisions, src: Source, grid: Grid, fields: VolumeFields):

@@ -317,6 +317,12 @@ def _offsets(counts):
     return offsets
 
 
+def _max_span(radius: float, spacing) -> int:
+    """Cells per axis a particle of ``radius`` can touch: at most floor(2R/h) + 2, plus one at
+    each end where the kernels widen the span against rounding (``_kernels.geometry._span``)."""
+    return int(np.max(np.floor(2 * radius / np.asarray(spacing)))) + 4
+
+
 def _overlaps(pos, rad, grid: Grid, first: int, nq: int) -> CellOverlaps:
     lo, h, shape, per = grid._arrays()
     d = grid.dimension
@@ -329,9 +335,7 @@ def _overlaps(pos, rad, grid: Grid, first: int, nq: int) -> CellOverlaps:
     cell = np.empty(total, np.int64)
     val = np.empty((total, nq))
     if total:
-        # cells per axis: at most floor(2R/h) + 2, plus one at each end where the
-        # kernel widens the span against rounding (_span)
-        max_span = int(np.max(np.floor(2 * rad.max() / h))) + 4
+        max_span = _max_span(float(rad.max()), h)
         _k.fill_cells(n, pos, rad, lo, h, shape, per, offsets, max_span, cell, val)
     particle = np.repeat(np.arange(first, first + n, dtype=np.int64), counts)
     # a cell touched within round-off of tangency; H alone may be nonzero there
