@@ -115,6 +115,8 @@ def _human(name: str) -> str:
     """A legend's words for a variable name (``eta_d1_ik`` -> "η from P_xx - P_yy, line of centres")."""
     if name in _TEMPERATURE:
         return _TEMPERATURE[name]
+    if name == "eta_theory":  # derived.py: (1 / 2σ) sqrt(m T⁽²⁾ / π), discs
+        return "η of the dilute gas (Chapman–Enskog) at the local T⁽²⁾"
     for prefix, words in (("eta_d1_", "η from P_xx − P_yy"), ("eta_d2_", "η from P_xy"),
                           ("eta_gk_unbiased_", "η Green–Kubo"), ("eta_gk_biased_", "η Green–Kubo (biased)"),
                           ("eta_gk_covariance_", "η Green–Kubo (covariance)")):
