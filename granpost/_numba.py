@@ -5,8 +5,8 @@ Every kernel is compiled through :func:`jit`; no kernel passes flags of its own.
 * ``FASTMATH`` is off: event-driven dynamics needs the exact IEEE order of
   operations, otherwise predicted collision times (and hence the order of
   events) change with the compiler's reassociation choices.
-* ``CACHE`` is on so that tests and CLI calls reuse compiled kernels
-  (``__pycache__`` next to the module, or ``NUMBA_CACHE_DIR``).
+* ``CACHE`` is on so that tests and CLI calls reuse compiled kernels, in
+  ``~/.cache/granpost/numba/<hash of the kernel sources>`` (or ``NUMBA_CACHE_DIR``).
 * ``NOGIL`` lets the event loop run while another thread compresses and
   writes the event log.
 * ``ERROR_MODEL = "numpy"``: a division by zero gives ``inf`` (a velocity
@@ -36,7 +36,36 @@ import types
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 os.environ.setdefault("KMP_BLOCKTIME", "0")  # the same for Intel's OpenMP runtime
 
+
+
+def _kernel_cache_dir() -> str:
+    """Where compiled kernels are cached: a folder named by a hash of every kernel source.
+
+    numba keys its on-disk cache by the modification time of the file that defines a kernel,
+    not of the helpers it inlines from other files: editing ``predict.py`` alone would leave
+    ``ed.run_events`` loading its stale build. A folder per source hash makes any edit (or a
+    new version) compile afresh. ``NUMBA_CACHE_DIR`` set by the user wins.
+    """
+    import hashlib
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for path in sorted([here / "_numba.py", *(here / "_kernels").glob("*.py")]):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return str(base / "granpost" / "numba" / h.hexdigest()[:16])
+
+
+if "NUMBA_CACHE_DIR" not in os.environ:
+    os.environ["NUMBA_CACHE_DIR"] = _kernel_cache_dir()
+
 import numba  # noqa: E402
+
+if numba.config.CACHE_DIR != os.environ["NUMBA_CACHE_DIR"]:
+    # numba was imported before granpost: point its cache here all the same
+    numba.config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
 
 FASTMATH = False
 CACHE = True

@@ -94,11 +94,16 @@ class Engine:
         self.wtemp = np.zeros(nf)
         self.walpha = np.ones(nf)
         self.wdiffuse = np.zeros(nf, np.bool_)
+        self.wvib = np.zeros((nf, 4))  # a plate's (z0, A, omega, phase)
+        kinds = {"hard": ed.WALL_HARD, "thermal": ed.WALL_THERMAL, "vibrating": ed.WALL_VIBRATING}
         for f, face in enumerate(FACES[:nf]):
             w = scene.walls.get(face)
             if w is None:
                 continue
-            self.wkind[f] = ed.WALL_THERMAL if w.kind == "thermal" else ed.WALL_HARD
+            self.wkind[f] = kinds[w.kind]
+            if w.kind == "vibrating":
+                L = scene.box[f // 2]
+                self.wvib[f] = (L - w.amplitude if f % 2 else w.amplitude, w.amplitude, w.omega, w.phase)
             self.wtemp[f] = w.temperature
             self.walpha[f] = w.restitution
             self.wdiffuse[f] = w.tangential == "diffusive"
@@ -204,7 +209,7 @@ class Engine:
         """Synchronise all particles to the current time, rebuild lists, predict all."""
         t = self.time
         ok = ed.rebuild_all(t, self._box, self._periodic, self._state(), self._cells(), self._events(),
-                            self.wkind, self.shell, self.scene.gravity)
+                            self.wkind, self.wvib, self.shell, self.scene.gravity)
         if not ok:
             self._overflow()
 
@@ -265,7 +270,7 @@ class Engine:
         log = (self.log_count, L["time"], L["i"], L["j"], L["position_i"], L["position_j"],
                L["velocity_i_before"], L["velocity_i_after"], L["velocity_j_before"], L["velocity_j_after"])
         st = ed.run_events(float(t_stop), int(max_events), bool(log_on), self._box, self._periodic, self._state(),
-                           self._cells(), self._events(), (self.wkind, self.wtemp, self.walpha, self.wdiffuse),
+                           self._cells(), self._events(), (self.wkind, self.wtemp, self.walpha, self.wdiffuse, self.wvib),
                            (self.rng, self.fpar, self.stats, self.virial, self.wall_impulse, self.work), log)
         if st == ed.ST_NBR_OVERFLOW:
             self._overflow()

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
 import numpy as np
 
-from .scene import MAX_PACKING, Scene, SceneError
+from .scene import AXES, MAX_PACKING, Scene, SceneError
 
 __all__ = ["initial_state", "lattice_positions", "random_positions", "thermal_velocities"]
 
@@ -183,11 +184,15 @@ def thermal_velocities(scene: Scene, rng: np.random.Generator) -> np.ndarray:
 def check_explicit(scene: Scene, pos: np.ndarray) -> None:
     """Raise :class:`SceneError` naming the first particle outside the box or overlapping."""
     d, box, per, R = scene.dimension, np.array(scene.box), scene.periodic, scene.radius
+    # the faces at t = 0 (a vibrating plate sits inside its face)
+    lo = [scene.wall_position(f"{AXES[k]}_low", 0.0) for k in range(d)]
+    hi = [scene.wall_position(f"{AXES[k]}_high", 0.0) for k in range(d)]
     for i, x in enumerate(pos):
         for k in range(d):
-            if not per[k] and not (R <= x[k] <= box[k] - R):
-                raise SceneError(f"initial.positions[{i}]: particle reaches outside the box "
-                                 f"along axis {k} (coordinate {x[k]}, allowed [{R}, {box[k] - R}])")
+            if not per[k] and not (lo[k] + R <= x[k] <= hi[k] - R):
+                what = "the box" if not scene.plate_inset(k) else "the box between its plates at t = 0"
+                raise SceneError(f"initial.positions[{i}]: particle reaches outside {what} "
+                                 f"along axis {k} (coordinate {x[k]}, allowed [{lo[k] + R}, {hi[k] - R}])")
             if per[k] and not (0.0 <= x[k] < box[k]):
                 raise SceneError(f"initial.positions[{i}]: coordinate {x[k]} along periodic "
                                  f"axis {k} must lie in [0, {box[k]})")
@@ -212,10 +217,21 @@ def initial_state(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
         vel = np.array(scene.initial["velocities"], dtype=float).reshape(scene.count, scene.dimension)
         check_explicit(scene, pos)
         return pos, vel
+    # vibrating plates: place the grains where no plate ever reaches (each sweeps [0, 2A] of its face)
+    inset = np.zeros(scene.dimension)
+    inner = scene
+    if scene.plates:
+        box = list(scene.box)
+        for face, w in scene.plates.items():
+            k = AXES.index(face[0])
+            box[k] -= 2.0 * w.amplitude
+            if face.endswith("low"):
+                inset[k] = 2.0 * w.amplitude
+        inner = dataclasses.replace(scene, box=tuple(box))
     if kind == "lattice":
-        pos = lattice_positions(scene, rng)
+        pos = lattice_positions(inner, rng)
     elif kind == "disordered":
-        pos = disordered_positions(scene, rng)
+        pos = disordered_positions(inner, rng)
     else:
-        pos = random_positions(scene, rng)
-    return pos, thermal_velocities(scene, rng)
+        pos = random_positions(inner, rng)
+    return pos + inset, thermal_velocities(scene, rng)

@@ -148,16 +148,22 @@ def _boolean(d: dict, key: str, path: str, default: bool) -> bool:
 class Wall:
     """One non-periodic face of the box.
 
-    ``kind`` is ``hard`` (restitution ``alpha_p``) or ``thermal`` (outgoing
+    ``kind`` is ``hard`` (restitution ``alpha_p``), ``thermal`` (outgoing
     normal speed from the flux Maxwellian at ``temperature``, thesis 4.1;
     tangential velocity kept, or redrawn from N(0, T/m) when
-    ``tangential == "diffusive"``).
+    ``tangential == "diffusive"``) or ``vibrating`` (a plate oscillating along its
+    axis with ``amplitude`` A, angular frequency ``omega`` and ``phase``, about a mean
+    position A inside the box's face, so that it sweeps ``[0, 2A]`` of the box; the
+    velocity relative to the plate is reflected with restitution ``alpha_p``).
     """
 
     kind: str
     temperature: float = 0.0
     restitution: float = 1.0
     tangential: str = "keep"
+    amplitude: float = 0.0
+    omega: float = 0.0
+    phase: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -245,7 +251,32 @@ class Scene:
 
     @property
     def box_volume(self) -> float:
-        return math.prod(self.box)
+        """The box's mean free volume: ``prod(box)``, less on each axis the mean inset of its
+        vibrating plates (a plate of amplitude A moves about A inside its face)."""
+        return math.prod(self.box[k] - self.plate_inset(k) for k in range(self.dimension))
+
+    @property
+    def plates(self) -> dict[str, Wall]:
+        """The vibrating walls, by face."""
+        return {f: w for f, w in self.walls.items() if w.kind == "vibrating"}
+
+    def plate_inset(self, axis: int) -> float:
+        """Sum of the amplitudes of the vibrating plates on ``axis`` (their mean insets)."""
+        return sum(self.walls[f].amplitude for f in (f"{AXES[axis]}_low", f"{AXES[axis]}_high")
+                   if f in self.walls and self.walls[f].kind == "vibrating")
+
+    def wall_position(self, face: str, t: float) -> float:
+        """Where face ``face`` (e.g. ``"z_low"``) is at time ``t``: 0 or the box length for a
+        fixed wall, ``z0 + A sin(omega t + phase)`` for a plate (``z0 = A`` on the low face,
+        ``L - A`` on the high face)."""
+        axis = AXES.index(face[0])
+        high = face.endswith("high")
+        w = self.walls.get(face)
+        L = self.box[axis]
+        if w is None or w.kind != "vibrating":
+            return L if high else 0.0
+        z0 = L - w.amplitude if high else w.amplitude
+        return z0 + w.amplitude * math.sin(w.omega * t + w.phase)
 
     @property
     def packing_fraction(self) -> float:
@@ -402,7 +433,7 @@ class Scene:
                     continue
                 if face not in walls_in:
                     raise _err(f"walls.{face}", f"axis {AXES[k]} is not periodic, so face "
-                               f"{face} needs a wall (kind: hard or thermal)")
+                               f"{face} needs a wall (kind: hard, thermal or vibrating)")
                 walls[face] = _parse_wall(walls_in[face], f"walls.{face}")
 
         init = _check_keys(d.get("initial", {"kind": "lattice"}), "initial", {"kind"},
@@ -467,6 +498,21 @@ class Scene:
         scene._check_fits()
         return scene
 
+    def _check_plates(self) -> None:
+        """A plate needs the gap it leaves the grains to stay wider than a diameter at all times."""
+        for k in range(self.dimension):
+            lo, hi = self.walls.get(f"{AXES[k]}_low"), self.walls.get(f"{AXES[k]}_high")
+            if not any(w is not None and w.kind == "vibrating" for w in (lo, hi)):
+                continue
+            gap = _plate_gap(lo, hi, self.box[k])
+            if gap <= self.diameter:
+                face = f"{AXES[k]}_high" if hi is not None and hi.kind == "vibrating" else f"{AXES[k]}_low"
+                raise _err(f"walls.{face}.amplitude", f"the plates on axis {AXES[k]} come within {gap:.6g} of "
+                           f"each other (box[{k}] = {self.box[k]:g}; a plate of amplitude A sweeps [0, 2A] "
+                           f"inside its face), which leaves no room for a grain of diameter {self.diameter:g}: "
+                           "use smaller amplitudes, a longer box, or plates moving together (equal omega and "
+                           "phase)")
+
     def _check_fits(self) -> None:
         d = self.dimension
         for k in range(d):
@@ -476,6 +522,7 @@ class Scene:
             if self.periodic[k] and self.box[k] <= 2.0 * self.diameter:
                 raise _err(f"box[{k}]", f"a periodic axis must be longer than two "
                            f"diameters ({2 * self.diameter}), got {self.box[k]}")
+        self._check_plates()
         phi = self.packing_fraction
         if phi >= MAX_PACKING[d]:
             raise _err("particles.count", f"{self.count} particles of diameter "
@@ -490,15 +537,22 @@ class Scene:
                        f"(random close packing lies near), this scene has phi = {phi:.3f}; use kind: lattice")
 
 
+def _plate_gap(lo: Wall | None, hi: Wall | None, length: float) -> float:
+    """The least distance between the two faces of an axis of ``length`` over all times."""
+    a_lo = lo.amplitude if lo is not None and lo.kind == "vibrating" else 0.0
+    a_hi = hi.amplitude if hi is not None and hi.kind == "vibrating" else 0.0
+    if (a_lo and a_hi and lo.omega == hi.omega and math.remainder(lo.phase - hi.phase, 2 * math.pi) == 0.0):
+        # moving together: the gap L - a_lo - a_hi + (a_hi - a_lo) sin(.) is least at |a_hi - a_lo|
+        return length - a_lo - a_hi - abs(a_hi - a_lo)
+    return length - 2.0 * a_lo - 2.0 * a_hi  # their extremes can meet
+
+
 def _parse_wall(w: Any, path: str) -> Wall:
     _check_keys(w, path, {"kind"}, {"temperature", "restitution", "tangential",
-                                    "amplitude", "omega"})
+                                    "amplitude", "omega", "phase"})
     kind = w["kind"]
-    if kind == "vibrating":
-        raise _err(f"{path}.kind", "vibrating walls are not supported by this version "
-                   "of the generator yet; use hard or thermal")
-    if kind not in ("hard", "thermal"):
-        raise _err(f"{path}.kind", f"must be hard or thermal, got {kind!r}")
+    if kind not in ("hard", "thermal", "vibrating"):
+        raise _err(f"{path}.kind", f"must be hard, thermal or vibrating, got {kind!r}")
     if kind == "thermal":
         if "temperature" not in w:
             raise _err(f"{path}.temperature", "a thermal wall needs a temperature")
@@ -506,11 +560,24 @@ def _parse_wall(w: Any, path: str) -> Wall:
         tang = w.get("tangential", "keep")
         if tang not in ("keep", "diffusive"):
             raise _err(f"{path}.tangential", f"must be keep or diffusive, got {tang!r}")
-        for key in ("restitution", "amplitude", "omega"):
+        for key in ("restitution", "amplitude", "omega", "phase"):
             if key in w:
                 raise _err(f"{path}.{key}", "is not a property of a thermal wall")
         return Wall(kind="thermal", temperature=temp, tangential=tang)
-    for key in ("temperature", "tangential", "amplitude", "omega"):
+    if kind == "vibrating":
+        for key in ("temperature", "tangential"):
+            if key in w:
+                raise _err(f"{path}.{key}", "is not a property of a vibrating wall")
+        for key in ("amplitude", "omega"):
+            if key not in w:
+                raise _err(f"{path}.{key}", "a vibrating wall needs an amplitude and an omega "
+                           "(angular frequency)")
+        amp = _number(w, "amplitude", path, positive=True)
+        omega = _number(w, "omega", path, positive=True)
+        phase = _number(w, "phase", path, default=0.0)
+        alpha = _number(w, "restitution", path, default=1.0, lo=0.0, hi=1.0)
+        return Wall(kind="vibrating", restitution=alpha, amplitude=amp, omega=omega, phase=phase)
+    for key in ("temperature", "tangential", "amplitude", "omega", "phase"):
         if key in w:
             raise _err(f"{path}.{key}", "is not a property of a hard wall")
     alpha = _number(w, "restitution", path, default=1.0, lo=0.0, hi=1.0)

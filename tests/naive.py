@@ -366,3 +366,55 @@ def flight_momentum_flux(r0, v, t, R, mass, lo, hi, steps=20_000):
         H = geometry.surface_normal_integral(r, R, lo, hi)
         total += delta * np.asarray(v) * float(np.dot(v, H)) * h
     return total
+
+
+def plate_gap(s, x, v, t0, r, g, side, z0, amp, omega, phase):
+    """Gap between a particle's surface and a vibrating plate ``z0 + amp sin(omega t + phase)``
+    at times ``t0 + s`` (array), for a flight ``x + v s - g s^2/2``; positive inside the box."""
+    s = np.asarray(s, float)
+    z = x + v * s - 0.5 * g * s * s
+    zw = z0 + amp * np.sin(omega * (t0 + s) + phase)
+    return (z - zw) - r if side == 0 else (zw - z) - r
+
+
+def plate_contact_time(x, v, t0, r, g, side, z0, amp, omega, phase, horizon, dt=1e-5, s0=0.0):
+    """First time step at which the gap of :func:`plate_gap` is <= 0, stepping from ``s0`` by ``dt``
+    (a brute-force time-stepped detection, exact to within ``dt``), then bisected to round-off.
+    Returns ``(coarse, refined)``, or ``(inf, inf)`` when no step before ``horizon`` touches."""
+    chunk = 200_000
+    start = s0
+    while start < horizon:
+        s = start + dt * np.arange(1, chunk + 1)
+        h = plate_gap(s, x, v, t0, r, g, side, z0, amp, omega, phase)
+        hit = np.nonzero(h <= 0.0)[0]
+        if len(hit):
+            k = int(hit[0])
+            a = s[k - 1] if k > 0 else start
+            b = s[k]
+            for _ in range(200):
+                m = 0.5 * (a + b)
+                if m in (a, b):
+                    break
+                if plate_gap(m, x, v, t0, r, g, side, z0, amp, omega, phase) > 0.0:
+                    a = m
+                else:
+                    b = m
+            return float(s[k]), 0.5 * (a + b)
+        start = float(s[-1])
+    return math.inf, math.inf
+
+
+def bouncing_ball_map(t, v, amp, omega, g, alpha=1.0, phase=0.0, z0=0.0, dt=1e-5, horizon=100.0):
+    """One step of the exact bouncing-ball map of a point ball on a plate ``z0 + amp sin(omega t +
+    phase)``: from a bounce at time ``t`` leaving with velocity ``v`` (the ball at the plate), the
+    next impact time (brute-force stepping, then bisection) and the velocity after it,
+    ``v' = u - alpha (v_in - u)`` with ``u`` the plate's velocity."""
+    x = z0 + amp * math.sin(omega * t + phase)
+    # start a little after the bounce: the gap is 0 at s = 0 and grows (the ball leaves the plate)
+    _, s = plate_contact_time(x, v, t, 0.0, g, 0, z0, amp, omega, phase, horizon, dt=dt, s0=dt * 1e-3)
+    if not math.isfinite(s):
+        return math.inf, math.nan
+    t1 = t + s
+    u = amp * omega * math.cos(omega * t1 + phase)
+    v_in = v - g * s
+    return t1, u - alpha * (v_in - u)

@@ -14,6 +14,7 @@ EV_SHELL = 3
 WALL_PERIODIC = 0
 WALL_HARD = 1
 WALL_THERMAL = 2
+WALL_VIBRATING = 3  # a plate z0 + A sin(omega t + phase), restitution relative to the plate
 
 # status codes returned by run_events
 ST_REACHED = 0  # next event lies beyond t_stop

@@ -42,9 +42,9 @@ from .calendar import (  # noqa: F401
     queue_top, queue_update)
 from .codes import (  # noqa: F401
     EV_NONE, EV_PAIR, EV_SHELL, EV_WALL, INF, N_STATS, S_ERRPART, S_EVENTS, S_PAIR, S_SHELL, S_STALE, S_TC, S_WALL,
-    ST_LOG_FULL, ST_MAX_EVENTS, ST_NBR_OVERFLOW, ST_REACHED, WALL_HARD, WALL_PERIODIC, WALL_THERMAL)
+    ST_LOG_FULL, ST_MAX_EVENTS, ST_NBR_OVERFLOW, ST_REACHED, WALL_HARD, WALL_PERIODIC, WALL_THERMAL, WALL_VIBRATING)
 from .neighbours import _largest, _rebuild_one, rebuild_all  # noqa: F401
-from .predict import _advance, _min_image, _pair_time, _state_at, _wall_time, predict  # noqa: F401
+from .predict import _advance, _min_image, _pair_time, _plate_motion, _state_at, _wall_time, predict  # noqa: F401
 from .rng import rng_next, rng_normal, rng_uniform  # noqa: F401
 # --------------------------------------------------------------------------
 # collision rules
@@ -78,7 +78,9 @@ def _collide_pair(i, j, pos, vel, mass, box, periodic, alpha, virial, dx):
 
 
 @jit_inline
-def _collide_wall(i, face, vel, mass, wkind, wtemp, walpha, wdiffuse, rng, elastic, wall_impulse):
+def _collide_wall(i, face, vel, mass, wkind, wtemp, walpha, wdiffuse, rng, elastic, wall_impulse, u, wmin):
+    """Wall collision of particle i on ``face``; ``u`` is the face's velocity (a vibrating plate),
+    ``wmin`` the least speed away from a plate a bounce leaves (the TC model's, or 0)."""
     d = vel.shape[1]
     k = face // 2
     inward = 1.0 if face % 2 == 0 else -1.0
@@ -92,6 +94,13 @@ def _collide_wall(i, face, vel, mass, wkind, wtemp, walpha, wdiffuse, rng, elast
             for l in range(d):
                 if l != k:
                     vel[i, l] = s * rng_normal(rng)
+    elif kind == WALL_VIBRATING:
+        # the velocity relative to the plate is reflected: v' - u = -alpha_p (v - u)
+        a = 1.0 if elastic else walpha[face]
+        vel[i, k] = u - a * (v_before - u)
+        # the TC model on a plate: no flight shorter than about t_c (docs/generator.md)
+        if inward * (vel[i, k] - u) < wmin:
+            vel[i, k] = u + inward * wmin
     else:
         a = 1.0 if elastic else walpha[face]
         vel[i, k] = -a * v_before
@@ -143,7 +152,8 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
       and the cell grid of the shell centres;
     * ``events = (ev_time, ev_type, ev_partner, ev_pcount, queue)``: each particle's next
       event and the calendar;
-    * ``walls = (wkind, wtemp, walpha, wdiffuse)``: per face;
+    * ``walls = (wkind, wtemp, walpha, wdiffuse, wvib)``: per face; ``wvib[f] = (z0, A, omega,
+      phase)`` of a vibrating plate at ``z0 + A sin(omega t + phase)``;
     * ``run = (rng, fpar, stats, virial, wall_impulse, work)``: ``fpar = [alpha, tc, g, shell]``,
       ``work`` (3, 3) scratch space (the loop allocates nothing: it is compiled without
       numba's reference counting);
@@ -154,7 +164,7 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
     tnow, pos, vel, tp, rad, mass, last, counter = state
     cpos, nbr, nnbr, ncell, clen, cfirst, cnext, cprev, cof = cells
     ev_time, ev_type, ev_partner, ev_pcount, queue = events
-    wkind, wtemp, walpha, wdiffuse = walls
+    wkind, wtemp, walpha, wdiffuse, wvib = walls
     rng, fpar, stats, virial, wall_impulse, work = run
     lc, ltime, li, lj, lri, lrj, lvib, lvia, lvjb, lvja = log
     alpha = fpar[0]
@@ -189,7 +199,7 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
             if ev_pcount[i] != counter[j]:
                 stats[S_STALE] += 1
                 predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
-                        wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+                        wkind, wvib, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
                 queue_update(queue, ev_time, i)
                 continue
             _advance(pos, vel, tp, i, t, g, d)
@@ -213,34 +223,54 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
             else:
                 stats[S_STALE] += 1
             predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
-                    wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+                    wkind, wvib, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
             queue_update(queue, ev_time, i)
             predict(j, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
-                    wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+                    wkind, wvib, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
             queue_update(queue, ev_time, j)
         elif typ == EV_WALL:
             face = ev_partner[i]
             _advance(pos, vel, tp, i, t, g, d)
+            if face >= 2 * d:
+                # a plate's check event: no contact came before it; predict again from here
+                stats[S_STALE] += 1
+                predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
+                        wkind, wvib, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+                queue_update(queue, ev_time, i)
+                continue
             for k in range(d):
                 vib[k] = vel[i, k]
             k = face // 2
-            outward = vel[i, k] < 0.0 if face % 2 == 0 else vel[i, k] > 0.0
+            zw = 0.0
+            u = 0.0
+            if wkind[face] == WALL_VIBRATING:
+                zw, u = _plate_motion(wvib, face, t)
+            outward = vel[i, k] < u if face % 2 == 0 else vel[i, k] > u
             if outward:
                 elastic = tc > 0.0 and t - last[i] < tc
                 if elastic:
                     stats[S_TC] += 1
+                wmin = 0.0
+                if tc > 0.0 and wkind[face] == WALL_VIBRATING:
+                    # the relative speed whose flight lasts t_c: |h''| <= g + A omega^2
+                    wmin = 0.5 * tc * ((g if k == d - 1 else 0.0) + wvib[face, 1] * wvib[face, 2] * wvib[face, 2])
                 _collide_wall(i, face, vel, mass, wkind, wtemp, walpha, wdiffuse, rng,
-                              elastic, wall_impulse)
+                              elastic, wall_impulse, u, wmin)
                 stats[S_WALL] += 1
                 counter[i] += 1
                 last[i] = t
                 if log_on:
                     _log(lc, ltime, li, lj, lri, lrj, lvib, lvia, lvjb, lvja, t, i,
                          -(face + 1), pos, vel, vib, vjb, box, periodic)
+                    if wkind[face] == WALL_VIBRATING:
+                        # the plate's position and velocity at contact, in the partner's columns
+                        lrj[lc[0] - 1, k] = zw
+                        lvjb[lc[0] - 1, k] = u
+                        lvja[lc[0] - 1, k] = u
             else:
                 stats[S_STALE] += 1
             predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
-                    wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+                    wkind, wvib, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
             queue_update(queue, ev_time, i)
         else:
             # EV_SHELL (EV_NONE, no event at all, lies at infinity: queue_top never
@@ -252,7 +282,7 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
                 stats[S_ERRPART] = i
                 return ST_NBR_OVERFLOW
             predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
-                    wkind, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+                    wkind, wvib, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
             queue_update(queue, ev_time, i)
 
 

@@ -143,7 +143,7 @@ def _rebuild_one(i, pos, rad, cpos, box, periodic, ncell, clen, cfirst, cnext, c
 
 
 @jit_kernel
-def rebuild_all(t, box, periodic, state, cells, events, wkind, shell, g):
+def rebuild_all(t, box, periodic, state, cells, events, wkind, wvib, shell, g):
     """Synchronise every particle to time t, rebuild all lists, predict all events.
 
     ``state``, ``cells``, ``events``: the tuples of :func:`granpost._kernels.ed.run_events`.
@@ -170,7 +170,7 @@ def rebuild_all(t, box, periodic, state, cells, events, wkind, shell, g):
                            nnbr, shell, rmax, True):
             return False
     for i in range(n):
-        predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind,
+        predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind, wvib,
                 ev_time, ev_type, ev_partner, ev_pcount, shell, g)
     queue_build(queue, ev_time, t, QUEUE_PER_BUCKET)
     return True

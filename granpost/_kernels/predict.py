@@ -5,8 +5,12 @@ from __future__ import annotations
 import math
 
 
-from .._numba import jit_inline
-from .codes import EV_NONE, EV_PAIR, EV_SHELL, EV_WALL, INF, WALL_PERIODIC
+from .._numba import jit_inline, jit_kernel
+from .codes import EV_NONE, EV_PAIR, EV_SHELL, EV_WALL, INF, WALL_PERIODIC, WALL_VIBRATING
+
+#: steps of the plate-contact search per prediction; past them the particle is predicted
+#: again from where the search stopped (a check event), so a search never loops forever
+PLATE_MAXIT = 48
 
 # --------------------------------------------------------------------------
 @jit_inline
@@ -127,13 +131,114 @@ def _pair_time(xi, vi, ri, pos, vel, tp, rad, box, periodic, j, t, g, horizon):
 
 
 @jit_inline
-def _wall_time(pos, vel, tp, rad, box, wkind, i, g):
-    """Earliest wall contact of particle i: (absolute time, face)."""
+def _entry_time(c, b, a2):
+    """Earliest ``s >= 0`` with ``c + b s + a2 s^2 <= 0``, given ``c >= 0`` (inf if never)."""
+    if a2 == 0.0:
+        if b < 0.0:
+            return c / -b
+        return INF
+    disc = b * b - 4.0 * a2 * c
+    if a2 < 0.0:
+        # concave: the positive root always exists (disc >= b^2)
+        sq = math.sqrt(disc)
+        if b <= 0.0:
+            return 2.0 * c / (sq - b)
+        return (b + sq) / (-2.0 * a2)
+    # convex: reaches zero only when approaching, and only if the minimum is low enough
+    if b >= 0.0 or disc < 0.0:
+        return INF
+    return 2.0 * c / (-b + math.sqrt(disc))
+
+
+@jit_kernel  # not inlined: the event loop inlines predict() at six sites, and this search is long
+def _plate_time(x, v, t0, r, gk, side, z0, amp, om, ph, tol):
+    """Earliest contact of a particle with a plane face (docs/generator.md, "Vibrating plates").
+
+    The particle is at ``x`` (its coordinate along the face's axis) with velocity ``v`` at time
+    ``t0`` and acceleration ``-gk``; the face sits at ``z0 + amp sin(om t + ph)`` (``amp = 0``: a
+    fixed wall at ``z0``) on the low (``side`` 0) or high (1) end of the axis.
+
+    Returns ``(s, contact)``: the contact comes at ``t0 + s``; or, when ``contact`` is False, no
+    contact can come before ``t0 + s`` and the particle must be predicted again from there.
+
+    The gap ``h(s)`` (particle surface to plate, positive inside the box) has ``|h''| <= gk +
+    amp om^2 = M``, so ``h(s + u) >= h + h' u - M u^2 / 2``: the search steps to the first root of
+    that bound, which can never pass a root of ``h`` (no contact is skipped, grazing or not), and
+    converges quadratically on a simple root. Outside the band ``|z - z0| <= amp`` the plate
+    cannot be reached, and the band's entry time is exact (the flight is a parabola).
+    """
+    sgn = 1.0 if side == 0 else -1.0
+    y0 = sgn * (x - z0) - r  # distance to the plate's mean position
+    y1 = sgn * v
+    a2 = -0.5 * sgn * gk  # y(s) = y0 + y1 s + a2 s^2
+    if amp == 0.0:
+        if y0 <= 0.0 and y1 < 0.0:
+            return 0.0, True
+        return _entry_time(max(y0, 0.0), y1, a2), True
+    s = 0.0
+    if y0 > amp:
+        s = _entry_time(y0 - amp, y1, a2)
+        if s == INF:
+            return INF, True
+    M = abs(gk) + amp * om * om
+    smin = 1e-15 * (1.0 + abs(t0))  # a few ulps of t0: a vanishing flight cannot stall the clock
+    for _ in range(PLATE_MAXIT):
+        ys = y0 + s * (y1 + a2 * s)
+        dys = y1 + 2.0 * a2 * s
+        if ys > amp + tol:
+            # above the band again (a rising flight): no contact before it comes back
+            e = _entry_time(ys - amp, dys, a2)
+            if e == INF:
+                return INF, True
+            s += e
+            continue
+        th = om * (t0 + s) + ph
+        h = ys - sgn * amp * math.sin(th)
+        h1 = dys - sgn * amp * om * math.cos(th)
+        if h <= tol:
+            if h1 < 0.0:
+                return s, True
+            h = max(h, 0.0)  # touching and separating (just bounced, or grazing)
+        disc = math.sqrt(h1 * h1 + 2.0 * M * h)
+        if h1 < 0.0:
+            s += 2.0 * h / (disc - h1)  # approaching: converges quadratically on the root
+        else:
+            s += max((h1 + disc) / M, smin)  # separating or grazing: a step that moves the clock
+    return s, False
+
+
+@jit_inline
+def _plate_motion(wvib, face, t):
+    """Position and velocity of a vibrating plate at time t."""
+    th = wvib[face, 2] * t + wvib[face, 3]
+    return (wvib[face, 0] + wvib[face, 1] * math.sin(th),
+            wvib[face, 1] * wvib[face, 2] * math.cos(th))
+
+
+@jit_inline
+def _wall_time(pos, vel, tp, rad, box, wkind, wvib, i, g):
+    """Earliest wall contact of particle i: (absolute time, face). A face ``f + 2 d`` is a check
+    event of face ``f``: no contact before that time (a vibrating plate's search stopped)."""
     d = len(box)
     best = INF
     face = -1
     for k in range(d):
         if wkind[2 * k] == WALL_PERIODIC:
+            continue
+        if wkind[2 * k] == WALL_VIBRATING or wkind[2 * k + 1] == WALL_VIBRATING:
+            gk = g if k == d - 1 else 0.0
+            tol = 1e-12 * (1.0 + box[k])
+            for side in range(2):
+                f = 2 * k + side
+                if wkind[f] == WALL_VIBRATING:
+                    s, contact = _plate_time(pos[i, k], vel[i, k], tp[i], rad[i], gk, side, wvib[f, 0],
+                                             wvib[f, 1], wvib[f, 2], wvib[f, 3], tol)
+                else:
+                    s, contact = _plate_time(pos[i, k], vel[i, k], tp[i], rad[i], gk, side,
+                                             0.0 if side == 0 else box[k], 0.0, 0.0, 0.0, tol)
+                if s < best:
+                    best = s
+                    face = f if contact else f + 2 * d
             continue
         x = pos[i, k]
         v = vel[i, k]
@@ -217,10 +322,10 @@ def _shell_time(pos, vel, tp, cpos, i, shell, g, d):
 
 
 @jit_inline
-def predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind,
+def predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind, wvib,
             ev_time, ev_type, ev_partner, ev_pcount, shell, g):
     """Schedule particle i's earliest event (prediction made at time t)."""
-    best, face = _wall_time(pos, vel, tp, rad, box, wkind, i, g)
+    best, face = _wall_time(pos, vel, tp, rad, box, wkind, wvib, i, g)
     typ = EV_WALL if face >= 0 else EV_NONE
     partner = face
     pcount = 0

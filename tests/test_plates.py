@@ -1,0 +1,175 @@
+"""Vibrating plates (docs/generator.md, "Vibrating plates"): the contact search against a
+brute-force time-stepped reference and the bouncing-ball map, no grain through a plate, the
+TC model's least rebound, the scene's checks and the exact balances of a vibrated 3D box."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import granpost
+from granpost import Scene
+from granpost._kernels import ed
+from granpost._kernels import predict as pk
+from granpost.engine import Engine
+from granpost.scene import SceneError
+from tests import naive
+
+# the search stops within 1e-12 (1 + L) of the plate (predict.py); the time of a contact with
+# approach speed w is then off by tol / w, and the bisected reference is exact to round-off
+TOL = 1e-12 * (1.0 + 10.0)
+
+
+def _box(amp=0.05, omega=10.0, alpha_p=1.0, height=10.0, top="hard", g=1.0, count=1, pos=None, vel=None,
+         **extra):
+    walls = dict(z_low=dict(kind="vibrating", amplitude=amp, omega=omega, restitution=alpha_p))
+    walls["z_high"] = (dict(kind="vibrating", amplitude=amp, omega=omega, restitution=alpha_p) if top == "vibrating"
+                       else dict(kind="hard"))
+    doc = dict(name="plate", dimension=3, box=[4.0, 4.0, height], periodic=[True, True, False],
+               particles=dict(count=count, diameter=1.0), gravity=g, walls=walls,
+               time=dict(equilibrate=0.0, end=1.0, snapshot_every=1.0))
+    if pos is not None:
+        doc["initial"] = dict(kind="explicit", positions=pos, velocities=vel)
+    doc.update(extra)
+    return Scene.from_dict(doc)
+
+
+def _search(x, v, t0, r, g, side, z0, amp, om, ph, horizon):
+    """The engine's search, followed through its check events, as the event loop does."""
+    s_tot = 0.0
+    for _ in range(10_000):
+        s, contact = pk._plate_time(x, v, t0, r, g, side, z0, amp, om, ph, TOL)
+        if contact or not math.isfinite(s) or s_tot + s > horizon:
+            return s_tot + s
+        x, v, t0, s_tot = x + v * s - 0.5 * g * s * s, v - g * s, t0 + s, s_tot + s
+    raise AssertionError("the search made no progress")
+
+
+@pytest.mark.parametrize("amp,omega,g", [(0.01, 10.0, 1.0), (0.05, 10.0, 1.0), (0.2, 3.0, 0.0), (0.02, 40.0, 1.0)])
+def test_plate_search_finds_the_earliest_contact(amp, omega, g):
+    # random flights near a floor and a ceiling plate, grazing ones included: the engine's contact
+    # is the first touch of the brute-force stepping (dt = 1e-5), never a later one
+    rng = np.random.default_rng(int(amp * 1000 + omega))
+    r, horizon, checked = 0.5, 3.0, 0
+    for trial in range(60):
+        side = trial % 2
+        z0 = amp if side == 0 else 4.0 - amp
+        t0 = rng.uniform(0.0, 50.0)
+        ph = rng.uniform(0.0, 2 * math.pi)
+        # start inside the box, within a few amplitudes of the plate; slow flights graze
+        zw = z0 + amp * math.sin(omega * t0 + ph)
+        x = zw + r + rng.uniform(0.0, 4 * amp) if side == 0 else zw - r - rng.uniform(0.0, 4 * amp)
+        v = rng.normal(0.0, 0.3) if trial % 3 else rng.normal(0.0, 0.02)
+        gk = g if side == 0 else -g  # the ceiling case: a flight pushed towards it
+        got = _search(x, v, t0, r, gk, side, z0, amp, omega, ph, horizon)
+        coarse, ref = naive.plate_contact_time(x, v, t0, r, gk, side, z0, amp, omega, ph, horizon)
+        if not math.isfinite(ref):
+            assert got > horizon - 1e-5, trial
+            continue
+        checked += 1
+        # never later than the first step that touches, and at a touch: gap 0, approaching
+        assert got <= coarse + 1e-12, trial
+        h = naive.plate_gap(got, x, v, t0, r, gk, side, z0, amp, omega, ph)
+        assert abs(h) <= 2 * TOL, (trial, h)
+        # the stepped reference sees the same contact: no earlier root skipped by either
+        assert got == pytest.approx(ref, abs=1e-5), trial
+    assert checked >= 20  # most trials touch within the horizon (the rest are checked to miss)
+
+
+def test_single_sphere_every_bounce_against_the_bouncing_ball_map():
+    # one sphere on the thesis's plate (A = 0.01, omega = 10, alpha_p = 1, g = 1), ceiling far away
+    sc = _box(amp=0.01, omega=10.0, height=50.0, pos=[[2.0, 2.0, 1.2]], vel=[[0.0, 0.0, 0.3]])
+    eng = Engine(sc, np.array([[2.0, 2.0, 1.2]]), np.array([[0.0, 0.0, 0.3]]), log_capacity=10_000)
+    eng.rebuild()
+    eng.advance(60.0, 10**6, True)
+    n = eng.n_logged
+    L = eng.log
+    t, z, zw = L["time"][:n], L["position_i"][:n, 2], L["position_j"][:n, 2]
+    vb, va, u = L["velocity_i_before"][:n, 2], L["velocity_i_after"][:n, 2], L["velocity_j_before"][:n, 2]
+    assert n > 20
+    np.testing.assert_allclose(z - 0.5, zw, atol=2 * TOL)  # every bounce at the plate
+    np.testing.assert_allclose(va, 2 * u - vb, atol=1e-12)  # elastic relative to the plate
+    for k in range(n - 1):
+        # the map from the engine's bounce k: the next impact and the velocity after it
+        t1, v1 = naive.bouncing_ball_map(float(t[k]), float(va[k]), 0.01, 10.0, 1.0, z0=0.01)
+        # the stepped detection is exact to dt = 1e-5 before bisection; bisected, round-off is
+        # amplified by 1/(approach speed) ~ 10: 1e-9 is a wide margin
+        assert t[k + 1] == pytest.approx(t1, abs=1e-9), k
+        assert va[k + 1] == pytest.approx(v1, abs=1e-8), k
+
+
+def test_no_sphere_crosses_a_plate_in_a_million_wall_events():
+    # 16 spheres shaken hard (Gamma = A omega^2 / g = 5) between two plates moving together
+    sc = _box(amp=0.05, omega=10.0, height=2.5, top="vibrating", count=16, restitution=0.9,
+              initial=dict(kind="random", temperature=1.0, seed=4))
+    pos, vel = granpost.initial.initial_state(sc)
+    eng = Engine(sc, pos, vel, log_capacity=1 << 16)
+    eng.rebuild()
+    walls = worst = 0
+    t = 0.0
+    while walls < 1_000_000:
+        t += 2.0
+        eng.advance(t, 10**8, True)
+        n = eng.n_logged
+        L = eng.log
+        plate = L["j"][:n] < 0
+        z, zw = L["position_i"][:n, 2][plate], L["position_j"][:n, 2][plate]
+        low = L["j"][:n][plate] == -5
+        gap = np.where(low, z - 0.5 - zw, zw - z - 0.5)
+        worst = min(worst, float(gap.min()))
+        walls += int(plate.sum())
+        eng.log_count[0] = 0
+        # and between events: every sphere inside both plates at this instant
+        p, _ = eng.state_at(eng.time)
+        lo, hi = sc.wall_position("z_low", eng.time), sc.wall_position("z_high", eng.time)
+        assert p[:, 2].min() >= lo + 0.5 - 2 * TOL and p[:, 2].max() <= hi - 0.5 + 2 * TOL, t
+    assert worst >= -2 * TOL, worst
+
+
+def test_tc_bounds_a_sphere_caught_by_an_inelastic_plate():
+    # alpha_p = 0.5 at Gamma = 1: without the TC model the flights shrink to nothing (inelastic
+    # collapse onto the plate: a million bounces before t = 10); with t_c every flight lasts
+    # about t_c or more
+    pos, vel = [[2.0, 2.0, 1.0]], [[0.0, 0.0, 0.0]]
+    stuck = _box(amp=0.01, omega=10.0, alpha_p=0.5, height=3.0, pos=pos, vel=vel)
+    eng = Engine(stuck, np.array(pos), np.array(vel), log_capacity=10**6)
+    eng.rebuild()
+    assert eng.advance(10.0, 10**6, False) == ed.ST_MAX_EVENTS and eng.time < 10.0
+    tc = 1e-3
+    held = _box(amp=0.01, omega=10.0, alpha_p=0.5, height=3.0, pos=pos, vel=vel, collapse=dict(tc=tc))
+    eng = Engine(held, np.array(pos), np.array(vel), log_capacity=10**6)
+    eng.rebuild()
+    assert eng.advance(20.0, 10**6, True) == ed.ST_REACHED
+    n = eng.n_logged
+    dt = np.diff(eng.log["time"][:n])
+    # the least rebound w = t_c (g + A omega^2)/2 flies at least 2 w / (g + A omega^2) = t_c
+    assert dt.min() >= tc * (1 - 1e-9) and n < 20.0 / tc
+
+
+@pytest.mark.parametrize("change,key", [
+    ({"walls": {"x_low": {"kind": "vibrating", "amplitude": 0.1, "omega": 1.0}}}, "walls.x_low"),
+    ({"walls.z_low.amplitude": -0.01}, "walls.z_low.amplitude"),
+    ({"walls.z_low.amplitude": float("inf")}, "walls.z_low.amplitude"),
+    ({"walls.z_low.omega": -10.0}, "walls.z_low.omega"),
+    ({"walls.z_low.omega": float("nan")}, "walls.z_low.omega"),
+    ({"walls.z_low.phase": float("inf")}, "walls.z_low.phase"),
+    ({"walls.z_low.temperature": 1.0}, "walls.z_low.temperature"),
+    ({"walls.z_low.amplitude": 0.5}, "walls.z_high.amplitude"),  # the plates leave no room
+    ({"walls.z_high.omega": 11.0}, "walls.z_high.amplitude"),  # not together: they can meet
+])
+def test_bad_plates_are_refused_naming_the_key(change, key):
+    base = _box(amp=0.3, omega=10.0, height=2.0, top="vibrating").to_dict()  # together: a gap of 1.4
+    if "walls" in change:
+        base["walls"].update(change["walls"])
+        change = {}
+    sc = dict(base)
+    with pytest.raises(SceneError, match=key.replace(".", r"\.")):
+        Scene.from_dict(sc).with_updates(change) if change else Scene.from_dict(sc)
+
+
+def test_a_start_overlapping_a_plate_is_refused():
+    # the floor plate sits at A + A sin(0) = A at t = 0: a sphere at z = 0.5 + A/2 overlaps it
+    with pytest.raises(SceneError, match=r"initial\.positions\[0\].*between its plates"):
+        granpost.initial.initial_state(_box(amp=0.1, pos=[[2.0, 2.0, 0.55]], vel=[[0.0, 0.0, 0.0]]))
