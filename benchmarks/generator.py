@@ -17,6 +17,9 @@ Three rates per case, measured in the same run, each the best of --repeat runs
     .venv/bin/python benchmarks/generator.py [--collisions 3e6] [--repeat 3] [--out benchmarks/results/generator.json]
     .venv/bin/python benchmarks/generator.py --scaling 4000,32000,256000   # engine rate against N
 
+A row times the vibrating plates: the thesis's vibrated box (elastic grains) with its plates
+vibrating against the same box with fixed hard plates, collisions (pair and wall) per second.
+
 Reference (PERFORMANCE.md, fastest C code on these machines, one core):
 2D 0.97 / 1.52 / 1.75 x 10^6, 3D 0.70 / 1.33 x 10^6 collisions per second.
 """
@@ -148,6 +151,42 @@ def loaded_log_cost(n, collisions, repeat):
                 log_cost=1 - on / off)
 
 
+def _plate_scenes():
+    """The thesis's vibrated box with elastic grains, and the same box with fixed hard plates at the
+    plates' mean positions (box[2] less 2 A): the plate's cost with the same dynamics otherwise."""
+    vib = load_scene("vibrated-box-400").to_dict()
+    vib.update(restitution=1.0, initial=dict(kind="disordered", temperature=0.15, seed=1))
+    vib.pop("inelasticity", None)
+    fixed = dict(vib, name="fixed-plates-400", box=[20.0, 20.0, 1.85],
+                 walls=dict(z_low=dict(kind="hard", restitution=1.0), z_high=dict(kind="hard", restitution=1.0)))
+    return Scene.from_dict(vib), Scene.from_dict(fixed)
+
+
+def plate_cost(contacts, repeat):
+    """Pair and wall collisions per second of the engine in the vibrated box, its plates vibrating
+    or fixed (alternated, best of ``repeat``), and the ratio."""
+    best = {}
+    engines = {}
+    for sc in _plate_scenes():
+        p, v = initial_state(sc)
+        e = Engine(sc, p, v)
+        e.run_until(5.0, log_on=False)
+        engines[sc.name] = e
+    for _ in range(repeat):
+        for name, e in engines.items():
+            c0 = e.n_collisions + e.n_wall_events
+            t0, w0 = e.time, time.perf_counter()
+            rate0 = (c0 + 1) / max(t0, 1e-9)
+            e.run_until(t0 + contacts / rate0, log_on=False)
+            r = (e.n_collisions + e.n_wall_events - c0) / (time.perf_counter() - w0)
+            best[name] = max(best.get(name, 0.0), r)
+            walls = e.n_wall_events / max(e.n_collisions + e.n_wall_events, 1)
+            best[name + ":walls"] = walls
+    vib, fixed = best["vibrated-box-400"], best["fixed-plates-400"]
+    return dict(n=400, vibrating=vib, fixed=fixed, ratio=vib / fixed,
+                wall_share_vibrating=best["vibrated-box-400:walls"], wall_share_fixed=best["fixed-plates-400:walls"])
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=4000)
@@ -200,6 +239,10 @@ def main():
         print(f"{r['dimension']}D phi={r['phi']:<5}{r['engine']:>11.3e}{r['reference']:>11.2e}"
               f"{r['engine_over_reference']:>9.2f}{r['simulate_log_off']:>13.3e}"
               f"{r['simulate_log_on']:>11.3e}{100 * r['log_cost']:>9.1f}%  {r['phase']}")
+    plates = plate_cost(args.collisions / 3, args.repeat)
+    print(f"\nvibrated box (400 elastic spheres, 20 x 20 x 1.85): {plates['vibrating']:.3e} collisions/s with the "
+          f"plates vibrating ({100 * plates['wall_share_vibrating']:.0f} % at a plate), {plates['fixed']:.3e}/s with "
+          f"them fixed ({100 * plates['wall_share_fixed']:.0f} %): ratio {plates['ratio']:.2f}", flush=True)
     loaded = loaded_log_cost(args.n, args.collisions, args.repeat)
     print(f"\nlog cost with every core busy (3D phi = 0.5, {loaded['loaders']} spinning processes): "
           f"{loaded['simulate_log_off']:.3e}/s without the log, {loaded['simulate_log_on']:.3e}/s with it: "
@@ -210,7 +253,7 @@ def main():
     for r in scenes:
         print(f"{r['scene']:<22}{r['particles']:>6}{r['snapshots']:>11}"
               f"{r['collisions_per_second']:>15.3e}{100 * r['engine_share']:>13.0f}%")
-    write_json(args.out, rows=rows, loaded_log_cost=loaded, scenes=scenes)
+    write_json(args.out, rows=rows, plate_cost=plates, loaded_log_cost=loaded, scenes=scenes)
 
 
 if __name__ == "__main__":

@@ -395,7 +395,7 @@ def test_wall_contact_times_against_naive(d, g):
     rad = np.full(n, R)
     wkind = np.array([ed.WALL_PERIODIC, ed.WALL_PERIODIC] + [ed.WALL_HARD] * (2 * d - 2), np.int64)
     for i in range(n):
-        t, face = predict._wall_time(pos, vel, tp, rad, box, wkind, np.zeros((2 * d, 4)), i, g)
+        t, face = predict._wall_time(pos, vel, tp, rad, box, wkind, i, g)
         best, best_face = math.inf, -1
         for k in range(1, d):
             gk = g if k == d - 1 else 0.0

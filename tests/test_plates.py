@@ -40,8 +40,8 @@ def _search(x, v, t0, r, g, side, z0, amp, om, ph, horizon):
     """The engine's search, followed through its check events, as the event loop does."""
     s_tot = 0.0
     for _ in range(10_000):
-        s, contact = pk._plate_time(x, v, t0, r, g, side, z0, amp, om, ph, TOL)
-        if contact or not math.isfinite(s) or s_tot + s > horizon:
+        s, contact = pk._plate_time(x, v, t0, r, g, side, z0, amp, om, ph, TOL, horizon - s_tot)
+        if contact or not math.isfinite(s):
             return s_tot + s
         x, v, t0, s_tot = x + v * s - 0.5 * g * s * s, v - g * s, t0 + s, s_tot + s
     raise AssertionError("the search made no progress")

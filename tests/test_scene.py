@@ -51,7 +51,7 @@ def test_base_scene_is_valid():
     (with_(box=[20.0]), "box", "2 lengths"),
     (with_(walls__x_low=dict(kind="hard")), "walls.x_low", "periodic"),
     (with_(time__snapshot_every=0.3), "time.snapshot_every", "whole intervals"),
-    (with_(walls__y_low=dict(kind="sticky")), "walls.y_low.kind", "hard or thermal"),
+    (with_(walls__y_low=dict(kind="sticky")), "walls.y_low.kind", "hard, thermal or vibrating"),
     (with_(initial__kind="random"), "initial.kind", "dilute"),
 ])
 def test_bad_scene_names_the_key(doc, key, words):

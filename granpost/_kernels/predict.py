@@ -151,7 +151,7 @@ def _entry_time(c, b, a2):
 
 
 @jit_kernel  # not inlined: the event loop inlines predict() at six sites, and this search is long
-def _plate_time(x, v, t0, r, gk, side, z0, amp, om, ph, tol):
+def _plate_time(x, v, t0, r, gk, side, z0, amp, om, ph, tol, smax):
     """Earliest contact of a particle with a plane face (docs/generator.md, "Vibrating plates").
 
     The particle is at ``x`` (its coordinate along the face's axis) with velocity ``v`` at time
@@ -159,7 +159,8 @@ def _plate_time(x, v, t0, r, gk, side, z0, amp, om, ph, tol):
     fixed wall at ``z0``) on the low (``side`` 0) or high (1) end of the axis.
 
     Returns ``(s, contact)``: the contact comes at ``t0 + s``; or, when ``contact`` is False, no
-    contact can come before ``t0 + s`` and the particle must be predicted again from there.
+    contact can come before ``t0 + s`` and the particle must be predicted again from there;
+    ``(inf, True)`` when no contact comes before ``t0 + smax`` (another event comes first).
 
     The gap ``h(s)`` (particle surface to plate, positive inside the box) has ``|h''| <= gk +
     amp om^2 = M``, so ``h(s + u) >= h + h' u - M u^2 / 2``: the search steps to the first root of
@@ -178,23 +179,23 @@ def _plate_time(x, v, t0, r, gk, side, z0, amp, om, ph, tol):
     s = 0.0
     if y0 > amp:
         s = _entry_time(y0 - amp, y1, a2)
-        if s == INF:
-            return INF, True
     M = abs(gk) + amp * om * om
+    th0 = om * t0 + ph
+    th0 -= 2.0 * math.pi * math.floor(th0 / (2.0 * math.pi))  # reduced once: the steps take sin of small angles
+    aw = amp * om
     smin = 1e-15 * (1.0 + abs(t0))  # a few ulps of t0: a vanishing flight cannot stall the clock
     for _ in range(PLATE_MAXIT):
+        if s > smax or s == INF:
+            return INF, True
         ys = y0 + s * (y1 + a2 * s)
         dys = y1 + 2.0 * a2 * s
         if ys > amp + tol:
             # above the band again (a rising flight): no contact before it comes back
-            e = _entry_time(ys - amp, dys, a2)
-            if e == INF:
-                return INF, True
-            s += e
+            s += _entry_time(ys - amp, dys, a2)
             continue
-        th = om * (t0 + s) + ph
+        th = th0 + om * s
         h = ys - sgn * amp * math.sin(th)
-        h1 = dys - sgn * amp * om * math.cos(th)
+        h1 = dys - sgn * aw * math.cos(th)
         if h <= tol:
             if h1 < 0.0:
                 return s, True
@@ -216,9 +217,9 @@ def _plate_motion(wvib, face, t):
 
 
 @jit_inline
-def _wall_time(pos, vel, tp, rad, box, wkind, wvib, i, g):
-    """Earliest wall contact of particle i: (absolute time, face). A face ``f + 2 d`` is a check
-    event of face ``f``: no contact before that time (a vibrating plate's search stopped)."""
+def _wall_time(pos, vel, tp, rad, box, wkind, i, g):
+    """Earliest contact of particle i with a fixed wall: (absolute time, face). Vibrating plates
+    are left to :func:`_plate_bounds` and :func:`_plate_search`."""
     d = len(box)
     best = INF
     face = -1
@@ -230,15 +231,12 @@ def _wall_time(pos, vel, tp, rad, box, wkind, wvib, i, g):
             tol = 1e-12 * (1.0 + box[k])
             for side in range(2):
                 f = 2 * k + side
-                if wkind[f] == WALL_VIBRATING:
-                    s, contact = _plate_time(pos[i, k], vel[i, k], tp[i], rad[i], gk, side, wvib[f, 0],
-                                             wvib[f, 1], wvib[f, 2], wvib[f, 3], tol)
-                else:
-                    s, contact = _plate_time(pos[i, k], vel[i, k], tp[i], rad[i], gk, side,
-                                             0.0 if side == 0 else box[k], 0.0, 0.0, 0.0, tol)
-                if s < best:
-                    best = s
-                    face = f if contact else f + 2 * d
+                if wkind[f] != WALL_VIBRATING:  # a fixed face facing a plate: exact
+                    s, _ = _plate_time(pos[i, k], vel[i, k], tp[i], rad[i], gk, side,
+                                       0.0 if side == 0 else box[k], 0.0, 0.0, 0.0, tol, INF)
+                    if s < best:
+                        best = s
+                        face = f
             continue
         x = pos[i, k]
         v = vel[i, k]
@@ -291,6 +289,53 @@ def _wall_time(pos, vel, tp, rad, box, wkind, wvib, i, g):
 
 
 @jit_inline
+def _plate_bounds(pos, vel, tp, rad, box, wkind, wvib, i, g):
+    """Bounds on particle i's next plate contact, ``(lo, hi)`` absolute times (inf, inf without
+    plates): no contact before it enters a plate's band (``lo``), and one by the time it would
+    pass the band's far side (``hi``). Both exact, from the parabolic flight."""
+    d = len(box)
+    lo = INF
+    hi = INF
+    for f in range(2 * d):
+        if wkind[f] != WALL_VIBRATING:
+            continue
+        k = f // 2
+        sgn = 1.0 if f % 2 == 0 else -1.0
+        y0 = sgn * (pos[i, k] - wvib[f, 0]) - rad[i]
+        y1 = sgn * vel[i, k]
+        a2 = -0.5 * sgn * (g if k == d - 1 else 0.0)
+        amp = wvib[f, 1]
+        s_in = _entry_time(y0 - amp, y1, a2) if y0 > amp else 0.0
+        if s_in == INF:
+            continue  # never enters the band (a ceiling above the flight's apex): nor passes it
+        s_out = _entry_time(y0 + amp, y1, a2) if y0 > -amp else 0.0
+        lo = min(lo, tp[i] + s_in)
+        hi = min(hi, tp[i] + s_out)
+    return lo, hi
+
+
+@jit_inline
+def _plate_search(pos, vel, tp, rad, box, wkind, wvib, i, g, horizon):
+    """Particle i's earliest plate contact before ``horizon``: (absolute time, face), a face
+    ``f + 2 d`` being a check event of face ``f`` (no contact before that time: the search
+    stopped; predict again then); (inf, -1) if none comes before ``horizon``."""
+    d = len(box)
+    best = INF
+    face = -1
+    for f in range(2 * d):
+        if wkind[f] != WALL_VIBRATING:
+            continue
+        k = f // 2
+        s, contact = _plate_time(pos[i, k], vel[i, k], tp[i], rad[i], g if k == d - 1 else 0.0, f % 2,
+                                 wvib[f, 0], wvib[f, 1], wvib[f, 2], wvib[f, 3], 1e-12 * (1.0 + box[k]),
+                                 min(horizon, best) - tp[i])
+        if tp[i] + s < best:
+            best = tp[i] + s
+            face = f if contact else f + 2 * d
+    return best, face
+
+
+@jit_inline
 def _shell_time(pos, vel, tp, cpos, i, shell, g, d):
     """Time by which particle i may leave its shell (exact without gravity)."""
     b = 0.0
@@ -324,26 +369,43 @@ def _shell_time(pos, vel, tp, cpos, i, shell, g, d):
 @jit_inline
 def predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind, wvib,
             ev_time, ev_type, ev_partner, ev_pcount, shell, g):
-    """Schedule particle i's earliest event (prediction made at time t)."""
-    best, face = _wall_time(pos, vel, tp, rad, box, wkind, wvib, i, g)
+    """Schedule particle i's earliest event (prediction made at time t).
+
+    A vibrating plate's contact needs a search (:func:`_plate_time`); it runs last, and only when
+    the plate can come before every other event: the pairs are pruned by the bound ``hi`` by
+    which the plate is certainly reached, and the search is skipped when another event comes
+    before the particle even enters a plate's band (``lo``).
+    """
+    best, face = _wall_time(pos, vel, tp, rad, box, wkind, i, g)
     typ = EV_WALL if face >= 0 else EV_NONE
     partner = face
     pcount = 0
+    lo, hi = _plate_bounds(pos, vel, tp, rad, box, wkind, wvib, i, g)
+    horizon = min(best, hi)
     ts = _shell_time(pos, vel, tp, cpos, i, shell, g, len(box))
     if ts < best:
         best = ts
         typ = EV_SHELL
         partner = -1
+        horizon = min(horizon, ts)
     xi, vi = _state_at(pos, vel, tp, i, t, g, len(box))
     ri = rad[i]
     for k in range(nnbr[i]):
         j = nbr[i, k]
-        tc = _pair_time(xi, vi, ri, pos, vel, tp, rad, box, periodic, j, t, g, best)
+        tc = _pair_time(xi, vi, ri, pos, vel, tp, rad, box, periodic, j, t, g, horizon)
         if tc < best:
             best = tc
             typ = EV_PAIR
             partner = j
             pcount = counter[j]
+            horizon = min(horizon, tc)
+    if lo < best:
+        tw, f = _plate_search(pos, vel, tp, rad, box, wkind, wvib, i, g, best)
+        if tw < best:
+            best = tw
+            typ = EV_WALL
+            partner = f
+            pcount = 0
     if best < t:
         best = t
     ev_time[i] = best
