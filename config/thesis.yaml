@@ -9,6 +9,13 @@ runs:
   large:
     scene: thermal-walls-4800
     quantities: fields,temperature
+  equal:
+    scene: thermal-walls-300-equal
+    quantities: fields,balance,pressure
+  vibrated:
+    scene: vibrated-box-400
+    set: {time.end: 1099.9}  # 9 999 intervals from t = 100, as the thesis
+    cells: [19, 19, 1]
   few:
     scene: few-discs-12
     cells: [3, 3]

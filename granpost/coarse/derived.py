@@ -118,8 +118,19 @@ def _viscosities(ds, d, h, periodic, Ac, m, D, out, meta):
             gk = transport.green_kubo(fn(x), dt, kappa=0.5, half_first=half)
             eta = Ac / T.transpose(*cdims).values * gk
             out[f"eta_gk_{est}_{name}"] = xr.DataArray(eta, dims=cdims, attrs=meta(f"eta_gk_{est}_{name}"))
+        if d == 3:
+            # 7.26: every off-diagonal component on its own (the box is not isotropic: gravity, plates)
+            for a, b in ((0, 1), (1, 0), (2, 0), (2, 1), (0, 2), (1, 2)):
+                x = tot.isel(component=a, component2=b).transpose("interval", *cdims).values
+                for est, fn, half in (("unbiased", transport.autocorr_thesis_unbiased, False),
+                                      ("covariance", transport.autocov_fft, True)):
+                    gk = transport.green_kubo(fn(x), dt, kappa=0.5, half_first=half)
+                    key = f"eta_gk_component_{est}_{name}_{AXES[a]}{AXES[b]}"
+                    out[key] = xr.DataArray(Ac / T.transpose(*cdims).values * gk, dims=cdims, attrs=meta(key))
     if d == 2:
         out["eta_theory"] = (1.0 / (2.0 * D) * np.sqrt(m * T / math.pi)).assign_attrs(meta("eta_theory"))
+    else:  # Chapman-Enskog, first order, hard spheres
+        out["eta_theory"] = (5.0 / (16.0 * D * D) * np.sqrt(m * T / math.pi)).assign_attrs(meta("eta_theory"))
     if "box_stress_integral" in ds and all(periodic):
         A = ds["box_stress_integral"].values
         Tk = float(ds.attrs["kinetic_temperature"])

@@ -216,8 +216,10 @@ VARIABLES: dict[str, Variable] = {
                         "static"),
     "eta_gk_covariance": _v("shear viscosity per cell, Green-Kubo, mean-subtracted covariance (FFT), half weight at "
                             "lag 0, {name} stress, kappa = 0.5", "cells", 0, VISC, "3.25", "viscosity", "static"),
-    "eta_theory": _v("dilute hard-disc viscosity (1/(2D)) sqrt(m T/pi) (4.21)", "cells", 0, VISC, "4.21",
-                     "viscosity", "static"),
+    "eta_gk_component": _v("shear viscosity per cell, Green-Kubo ({estimator}), from the {pair} component of the "
+                           "{name} stress alone, kappa = 0.5 (3D)", "cells", 0, VISC, "7.26", "viscosity", "static"),
+    "eta_theory": _v("dilute-gas viscosity at the local T2: discs (1/(2D)) sqrt(m T/pi) (4.21), spheres "
+                     "(5/(16 D^2)) sqrt(m T/pi)", "cells", 0, VISC, "4.21", "viscosity", "static"),
     "eta_box": _v("shear viscosity of the periodic box, Einstein-Helfand from the exactly integrated stress, slope of "
                   "the mean square integrated stress over lags of 5-20 mean free times", "scalar", 0, VISC,
                   "docs/pressure.md (Einstein-Helfand)", "viscosity", "static"),
@@ -227,7 +229,7 @@ VARIABLES: dict[str, Variable] = {
 
 #: families whose names carry a part: ``pressure_wall_<face>``, ``p_<name>``, ...
 _FAMILIES = ("pressure_wall", "pressure_total", "eos", "eta_d1", "eta_d2", "eta_gk_unbiased", "eta_gk_biased",
-             "eta_gk_covariance", "p")
+             "eta_gk_covariance", "eta_gk_component", "p")
 _TAGS = {"_euler": " (Euler estimator)", "_point": " (point kernel)"}
 _STRESS_PARTS = {"_elastic": ", elastic part (B.5, B.16)", "_inelastic": ", inelastic part (B.6, B.17)"}
 
@@ -255,6 +257,10 @@ def lookup(name: str) -> tuple[Variable, dict[str, str], str]:
     for fam in _FAMILIES:
         if name.startswith(fam + "_"):
             part = name[len(fam) + 1:]
+            if fam == "eta_gk_component":  # eta_gk_component_<estimator>_<stress>_<ab>
+                est, rest = part.split("_", 1)
+                stress, pair = rest.rsplit("_", 1)
+                return VARIABLES[fam], {"estimator": est, "name": stress, "pair": pair}, tag
             return VARIABLES[fam], {"face": part, "name": part}, tag
     raise KeyError(f"{name!r} is not in the variable registry (granpost/coarse/registry.py)")
 

@@ -1,4 +1,4 @@
-"""Drawing the thesis's figures (chapters 2, 4, 5) from coarse-grained datasets.
+"""Drawing the thesis's figures (chapters 2, 4-7, appendix B) from coarse-grained datasets.
 
 Each figure is a :data:`SPECS` entry: a drawing *kind*, the inputs it needs (keys of
 the workflow's coarse-grained files), the variable(s) and the thesis's caption.
@@ -15,13 +15,13 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle
+from matplotlib.patches import Circle, Rectangle
 from matplotlib.ticker import NullFormatter
 
 from .. import geometry as G
 from .._files import publish, temporary
 from ..coarse.derived import error_measures
-from ..transport import henderson
+from ..transport import carnahan_starling, henderson
 from .specs import SPECS, figure_number
 
 __all__ = ["draw"]
@@ -88,7 +88,17 @@ def _save(fig, png: Path, data: xr.Dataset, caption: str, title: str) -> None:
 
 
 def _open(inputs, key):
-    return xr.open_dataset(inputs[key]).load()
+    """A coarse-grained dataset; a 3D one with a single layer of cells in z (the vibrated box,
+    measured on cells spanning its height) loses its ``cell_z`` axis, so that it draws as a
+    2D one with the horizontal y as its rows (the thesis's chapter 7)."""
+    ds = xr.open_dataset(inputs[key]).load()
+    if ds.sizes.get("cell_z") == 1:
+        ds = ds.isel(cell_z=0, drop=True)
+    return ds
+
+
+def _key(spec):
+    return spec["inputs"][0]
 
 
 def _sel_var(ds, var, component=None):
@@ -108,7 +118,8 @@ def _rows(ds):
 _STRESS = {"thesis": "thesis's collisional stress", "ik_volume": "line of centres, volume kernel",
            "ik": "line of centres"}
 #: temperatures T^(1), T^(2) (2.29-2.39), never to be read as the wall temperatures T1, T2
-_TEMPERATURE = {"T1": "T⁽¹⁾ (about the cell mean)", "T2": "T⁽²⁾ (kinetic)"}
+_TEMPERATURE = {"T1": "T⁽¹⁾ (about the cell mean)", "T2": "T⁽²⁾ (kinetic)", "T2_xy": "T⁽²⁾ in the plane (x, y)",
+                "T2_z": "T⁽²⁾ vertical (z)", "T1_xy": "T⁽¹⁾ in the plane (x, y)", "T1_z": "T⁽¹⁾ vertical (z)"}
 
 
 def _human(name: str) -> str:
@@ -132,12 +143,14 @@ def _profile(ax, da, label, **kw):
     mean = da.mean("cell_x").values
     lo = da.min("cell_x").values
     hi = da.max("cell_x").values
-    ax.errorbar(y, mean, yerr=[mean - lo, hi - mean], fmt="o-", ms=3, capsize=2, label=label, **kw)
+    kw.setdefault("ms", 3)
+    ax.errorbar(y, mean, yerr=[mean - lo, hi - mean], fmt="o-", capsize=2, label=label, **kw)
 
 
 # ------------------------------------------------------------------- kinds
 def _exact_crossing(spec, _inputs):
     R, V = 0.5, 1.0
+    d = spec.get("dimension", 2)
     t = np.linspace(-1.2, 1.2, 241)
     if spec["split"] == 2:
         cells = {"left": ([-5, -5], [0, 5]), "right": ([0, -5], [5, 5])}
@@ -145,8 +158,14 @@ def _exact_crossing(spec, _inputs):
     else:
         cells = {"lower left": ([-5, -5], [0, 0]), "lower right": ([0, -5], [5, 0]),
                  "upper left": ([-5, 0], [0, 5]), "upper right": ([0, 0], [5, 5])}
-        path = lambda s: [V * s / math.sqrt(2) + 0.1, V * s / math.sqrt(2)]  # noqa: E731
-    vol = {k: np.array([G.overlap_volume(path(s), R, lo, hi) for s in t]) / (math.pi * R * R)
+        # through the corner (the thesis's d1 = d2): the two side cells see equal parts
+        path = lambda s: [V * s / math.sqrt(2), V * s / math.sqrt(2)]  # noqa: E731
+    if d == 3:  # a sphere at constant height, the cells spanning the box's height (6.4)
+        cells = {k: (lo + [-5], hi + [5]) for k, (lo, hi) in cells.items()}
+        path2 = path
+        path = lambda s: path2(s) + [0.0]  # noqa: E731
+    full = math.pi * R * R if d == 2 else 4.0 / 3.0 * math.pi * R**3
+    vol = {k: np.array([G.overlap_volume(path(s), R, lo, hi) for s in t]) / full
            for k, (lo, hi) in cells.items()}
     fig, ax = _subplots(figsize=(6, 4))
     for k, v in vol.items():
@@ -227,7 +246,7 @@ def _snapshot(spec, inputs):
     ax.plot(pos[:, 0], pos[:, 1], "k.", ms=2)
     if spec.get("arrows"):
         ax.quiver(pos[:, 0], pos[:, 1], vel[:, 0], vel[:, 1], color="C3", angles="xy")
-    for ax_i, n in enumerate(cells):
+    for ax_i, n in enumerate(cells[:2]):  # a 3D box seen from above: its x and y cells
         for e in np.linspace(0, sc.box[ax_i], n + 1):
             (ax.axvline if ax_i == 0 else ax.axhline)(e, ls=":", lw=0.5, color="0.5")
     ax.set_xlim(0, sc.box[0])
@@ -237,8 +256,8 @@ def _snapshot(spec, inputs):
                             "velocity": (("particle", "component"), vel)}, attrs={"time": float(s.time[k])})
 
 
-def _com(_spec, inputs):
-    ds = _open(inputs, "main")
+def _com(spec, inputs):
+    ds = _open(inputs, _key(spec))
     fig, axs = _subplots(1, 2, figsize=(9, 3.5), sharey=True)
     for ax, v, title in ((axs[0], "center_of_mass_point", "(a) point particles (4.5)"),
                          (axs[1], "center_of_mass", "(b) discs with a mass density (4.6)")):
@@ -256,12 +275,13 @@ def _cells_of_interest(ds):
 
 
 def _cell_series(spec, inputs):
-    ds = _open(inputs, "main")
+    ds = _open(inputs, _key(spec))
     where = _cells_of_interest(ds)
     fig, axs = _subplots(1, 2, figsize=(9, 3.5))
     data = {}
-    for ax, (name, tag) in zip(axs, (("central", "(a)"), ("upper", "(b)"))):
-        for sfx, label in (("", "discs (volume kernel)"), ("_point", "point particles")):
+    grain = "spheres" if ds.attrs.get("dimension") == 3 else "discs"
+    for ax, (name, tag) in zip(axs, zip(spec.get("cells", ("central", "upper")), ("(a)", "(b)"))):
+        for sfx, label in (("", f"{grain} (volume kernel)"), ("_point", "point particles")):
             da = _sel_var(ds, spec["var"] + sfx, spec.get("component")).isel(**where[name])
             ax.plot(ds.time, da, lw=0.7, label=label)
             data[f"{name}{sfx}"] = da.drop_vars([c for c in da.coords if c != "time"])
@@ -273,7 +293,7 @@ def _cell_series(spec, inputs):
 
 
 def _profile_stats(spec, inputs):
-    ds = _open(inputs, "main")
+    ds = _open(inputs, _key(spec))
     fig, axs = _subplots(1, 2, figsize=(9, 3.5))
     data = {}
     for sfx, label in (("", "discs"), ("_point", "points")):
@@ -315,7 +335,7 @@ def _quiver(spec, inputs):
 
 
 def _balance_terms(spec, inputs):
-    ds = _open(inputs, "main")
+    ds = _open(inputs, _key(spec))
     cell = _cells_of_interest(ds)[spec["row"]]
     b = spec["balance"]
     comp = spec.get("component")
@@ -338,7 +358,7 @@ def _balance_terms(spec, inputs):
 
 
 def _balance_error_series(spec, inputs):
-    ds = _open(inputs, "main")
+    ds = _open(inputs, _key(spec))
     cell = _cells_of_interest(ds)["mid"]
     b = spec["balance"]
     fig, ax = _subplots(figsize=(8, 4))
@@ -406,21 +426,20 @@ def _temperature_profile(spec, inputs):
     titles = spec.get("titles", spec["inputs"])
     for ax, key, title in zip(axs[0], spec["inputs"], titles):
         ds = _open(inputs, key)
-        _profile(ax, ds.T1, _human("T1"))
-        _profile(ax, ds.T2, _human("T2"))
+        for v in spec.get("var", ["T1", "T2"]):
+            _profile(ax, ds[v], _human(v))
+            data[f"{v}_{key}"] = ds[v]
         line = _wall_line(ds)
         if line is not None:
             ax.plot(*line, "k:", label="linear profile between the walls")
         ax.set_title(title, fontsize=8)
         ax.set_xlabel("y")
-        data[f"T1_{key}"], data[f"T2_{key}"] = ds.T1, ds.T2
         ax.legend(fontsize=7)
-    return fig, xr.Dataset({k: v.rename({d: f"{d}_{k.split('_', 1)[1]}" for d in v.dims})
-                            for k, v in data.items()})
+    return fig, xr.Dataset({k: v.rename({d: f"{d}_{k}" for d in v.dims}) for k, v in data.items()})
 
 
-def _temperature_map(_spec, inputs):
-    ds = _open(inputs, "large")
+def _temperature_map(spec, inputs):
+    ds = _open(inputs, _key(spec))
     fig, ax = _subplots(figsize=(5, 4.5))
     m = ax.pcolormesh(np.r_[ds.cell_x_bounds[:, 0], ds.cell_x_bounds[-1, 1]],
                       np.r_[ds.cell_y_bounds[:, 0], ds.cell_y_bounds[-1, 1]], ds.T2.values.T)
@@ -453,9 +472,11 @@ def _pressure_grids(_spec, inputs):
 
 def _pressure_components(spec, inputs):
     ds = _open(inputs, spec["inputs"][0])
-    fig, axs = _subplots(2, 2, figsize=(9, 7))
+    comps = spec.get("components", ["xx", "xy", "yx", "yy"])
+    shape = (2, 2) if len(comps) == 4 else (1, len(comps))
+    fig, axs = _subplots(*shape, figsize=(9, 7) if len(comps) == 4 else (4.5 * len(comps), 3.8), squeeze=False)
     data = {}
-    for ax, tag, (a, b) in zip(axs.ravel(), "abcd", (("x", "x"), ("x", "y"), ("y", "x"), ("y", "y"))):
+    for ax, tag, (a, b) in zip(axs.ravel(), "abcd", comps):
         for v, label in (("pressure_kinetic_flow", "kinetic"), ("pressure_collisional_thesis", "collisional, thesis"),
                          ("pressure_collisional_ik", "collisional, line of centres")):
             da = ds[v].sel(component=a, component2=b).mean("interval").drop_vars(["component", "component2"])
@@ -463,7 +484,7 @@ def _pressure_components(spec, inputs):
             data[f"{v}_{a}{b}"] = da
         ax.set_title(f"({tag}) {a}{b}", fontsize=8)
         ax.set_xlabel("y")
-    axs[0, 0].legend(fontsize=6)
+    axs.ravel()[0].legend(fontsize=6)
     return fig, xr.Dataset(data)
 
 
@@ -479,8 +500,12 @@ def _eos(spec, inputs):
         axs[0].plot(nT.values.ravel(), p.values.ravel(), ".", label=label)
         axs[1].plot((n * float(ds.attrs["grain_volume"])).values.ravel(), ds[f"eos_{name}"].values.ravel(), ".", label=label)
         data[f"p_{name}"], data[f"eos_{name}"] = p, ds[f"eos_{name}"]
-    phi = np.linspace(0.01, 0.8, 100)
-    axs[1].plot(phi, henderson(phi), "k-", label="Henderson H(phi)")
+    if int(ds.attrs.get("dimension", 2)) == 3:
+        phi = np.linspace(0.01, 0.6, 100)
+        axs[1].plot(phi, carnahan_starling(phi), "k-", label="Carnahan–Starling")
+    else:
+        phi = np.linspace(0.01, 0.8, 100)
+        axs[1].plot(phi, henderson(phi), "k-", label="Henderson H(phi)")
     lim = float(nT.max())
     axs[0].plot([0, lim], [0, lim], "k:", label="p = n T2")
     axs[0].set_xlabel("n T2")
@@ -544,13 +569,117 @@ def _balance_panels(spec, inputs):
     return fig, xr.Dataset(data)
 
 
+def _side_view(spec, inputs):
+    """The vibrated box from the side (x, z): the spheres of a snapshot, both plates where they are
+    at that instant (solid) and the band each sweeps (shaded)."""
+    from ..io import open_run
+
+    run = open_run(inputs[_key(spec)])
+    sc = run.scene
+    s = run.snapshots
+    k = run.n_snapshots // 2
+    t = float(s.time[k])
+    pos = s.position[k].values
+    R = sc.diameter / 2
+    fig, ax = _subplots(figsize=(9, 2.6))
+    band = np.abs(pos[:, 1] - sc.box[1] / 2) < 2.0  # a slab of the box, 4 diameters thick
+    for p in pos[band]:
+        ax.add_patch(Circle((p[0], p[2]), R, fill=False, lw=0.6))
+    Lz = sc.box[2]
+    for face in ("z_low", "z_high"):
+        w = sc.walls[face]
+        z = sc.wall_position(face, t)
+        ax.axhline(z, color="k", lw=1.5)
+        if w.kind == "vibrating":
+            z0 = w.amplitude if face == "z_low" else Lz - w.amplitude
+            ax.add_patch(Rectangle((0, z0 - w.amplitude), sc.box[0], 2 * w.amplitude, color="C0", alpha=0.3, lw=0))
+    ax.set_xlim(0, sc.box[0])
+    ax.set_ylim(-0.05, Lz + 0.05)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("z")
+    ax.set_title(f"a slab |y - Ly/2| < 2 at t = {t:g}; shaded: the band each plate sweeps", fontsize=8)
+    return fig, xr.Dataset({"position": (("particle", "component"), pos[band])},
+                           attrs={"time": t, "floor": sc.wall_position("z_low", t),
+                                  "ceiling": sc.wall_position("z_high", t)})
+
+
+def _balance_split(spec, inputs):
+    """A balance in one cell over a window, its terms in groups (one panel each), the change in every
+    panel (7.21, 7.22)."""
+    ds = _open(inputs, _key(spec))
+    cell = _cells_of_interest(ds)[spec.get("row", "central")]
+    comp = spec.get("component")
+    t0 = float(ds.interval_start[0])
+    win = ds.interval_start.values < t0 + spec.get("window", 10.0)
+    t = ds.interval_start.values[win]
+    fig, axs = _subplots(1, len(spec["groups"]), figsize=(4.8 * len(spec["groups"]), 3.6), squeeze=False)
+    data = {}
+    for ax, (tag, group) in zip(axs[0], zip("abcd", spec["groups"])):
+        for k, (var, label) in enumerate(group):
+            da = _sel_var(ds, var, comp if "momentum" in var else None).isel(**cell).isel(interval=win)
+            ax.plot(t, da, "k" if k == 0 else f"C{k}", lw=1.2 if k == 0 else 0.7, label=label)
+            data[var] = da.drop_vars([c for c in da.coords if c != "interval"])
+        ax.set_title(f"({tag}) " + spec["titles"][ord(tag) - 97], fontsize=8)
+        ax.set_xlabel("t")
+        ax.legend(fontsize=6)
+    return fig, xr.Dataset(data)
+
+
+def _eta_components(spec, inputs):
+    """Shear viscosity per cell from single off-diagonal stress components (7.26)."""
+    ds = _open(inputs, _key(spec))
+    fig, axs = _subplots(1, len(spec["pairs"]), figsize=(4.8 * len(spec["pairs"]), 3.8), squeeze=False)
+    data = {}
+    for ax, tag, pairs in zip(axs[0], "ab", spec["pairs"]):
+        for k, ab in enumerate(pairs):
+            for stress, words in (("thesis", "thesis's stress"), ("ik", "line of centres")):
+                v = f"eta_gk_component_{spec.get('estimator', 'unbiased')}_{stress}_{ab}"
+                # shifted a little sideways, as the thesis does, so that the bars do not hide each other
+                da = ds[v].assign_coords(cell_y=ds.cell_y + 0.12 * (k - 1))
+                _profile(ax, da, f"{ab}, {words}", ls="-" if stress == "thesis" else "--")
+                data[v] = ds[v]
+        ax.set_title(f"({tag}) " + ", ".join(pairs), fontsize=8)
+        ax.set_xlabel("y")
+        ax.set_ylabel("eta")
+        ax.legend(fontsize=6)
+    return fig, xr.Dataset(data)
+
+
+def _split_profiles(spec, inputs):
+    """Time-mean collision terms and stresses with their elastic and inelastic parts, by row
+    (appendix B: B.1-B.5)."""
+    ds = _open(inputs, _key(spec))
+    panels = spec["panels"]
+    shape = (2, (len(panels) + 1) // 2) if len(panels) > 3 else (1, len(panels))
+    fig, axs = _subplots(*shape, figsize=(4.6 * shape[1], 3.6 * shape[0]), squeeze=False)
+    data = {}
+    for ax, tag, (title, var, comp) in zip(axs.ravel(), "abcdef", panels):
+        for part, label, kw in (("_elastic", "elastic part", {}), ("_inelastic", "inelastic part", {}),
+                                ("", "total (= elastic + inelastic)", dict(color="k", ls="--", ms=2))):
+            da = ds[var + part]
+            if comp is not None:
+                da = da.sel(component=comp[0]) if len(comp) == 1 else da.sel(component=comp[0], component2=comp[1])
+            da = da.mean("interval")
+            _profile(ax, da.drop_vars(["component", "component2"], errors="ignore"), label, **kw)
+            data[f"{var}{part}{'_' + comp if comp else ''}"] = da.drop_vars(["component", "component2"],
+                                                                             errors="ignore")
+        ax.set_title(f"({tag}) {title}", fontsize=8)
+        ax.set_xlabel("y")
+    axs.ravel()[0].legend(fontsize=6)
+    for ax in axs.ravel()[len(panels):]:
+        ax.set_visible(False)
+    return fig, xr.Dataset(data)
+
+
 _KINDS = {
     "exact_crossing": _exact_crossing, "exact_single": _exact_single, "exact_two_disc": _exact_two_disc,
     "snapshot": _snapshot, "com": _com, "cell_series": _cell_series, "profile_stats": _profile_stats,
     "quiver": _quiver, "balance_terms": _balance_terms, "balance_error_series": _balance_error_series,
     "error_dt": _error_dt, "temperature_profile": _temperature_profile, "temperature_map": _temperature_map,
     "pressure_grids": _pressure_grids, "pressure_components": _pressure_components, "eos": _eos,
-    "eta_profile": _eta_profile, "maps": _maps, "balance_panels": _balance_panels,
+    "eta_profile": _eta_profile, "maps": _maps, "balance_panels": _balance_panels, "side_view": _side_view,
+    "balance_split": _balance_split, "eta_components": _eta_components, "split_profiles": _split_profiles,
 }
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 __all__ = ["SPECS", "caption_text", "write_captions", "figure_number"]
 
 #: inputs: "main" = thermal-walls-300 on the thesis grid; "elastic", "equal", "q010";
+#: "vibrated" = vibrated-box-400 on 19 x 19 x 1 cells;
 #: "large" = thermal-walls-4800; "few" = few-discs-12; "grids" = main on 3..18 cells;
 #: "dt" = main coarse-grained every k-th snapshot; "run_main"/"run_few" = run files
 SPECS: dict[str, dict] = {
@@ -121,6 +122,135 @@ SPECS: dict[str, dict] = {
                     caption="Scalar pressure per cell: (a) p against n T, (b) p/(nT) against H."),
     "fig_5_8": dict(kind="eta_profile", inputs=["few"], var=["eta_gk_unbiased", "eta_gk_covariance", "eta_theory"],
                     caption="eta_GK with the unbiased estimator (3.27), the covariance estimator and the theory."),
+    # ---------------------------------------------------------------- chapter 6: a sphere between cells
+    "fig_6_1": dict(kind="exact_crossing", inputs=[], split=2, dimension=3,
+                    caption="Portion of a sphere in each cell over time as it passes, at constant height and speed "
+                            "R/T, from one cell to the next (cells spanning the box's height); its centre crosses the "
+                            "cell wall at t = 0."),
+    "fig_6_2": dict(kind="exact_crossing", inputs=[], split=4, dimension=3,
+                    caption="A sphere passing near a corner of four cells at constant height (the path of fig. 2.5): "
+                            "the portion in each cell over time; its centre passes from one cell to the diagonal one "
+                            "at t = 0."),
+    # ---------------------------------------------------------------- chapter 7: the vibrated shallow box
+    "fig_7_1": dict(kind="side_view", inputs=["run_vibrated"],
+                    caption="The shallow box vibrated vertically, seen from the side: spheres of diameter 1 between a "
+                            "floor and a ceiling 1.85 apart that move together as A sin(omega t) (A = 0.01, omega = "
+                            "10); the shaded bands are the heights each plate sweeps."),
+    "fig_7_2": dict(kind="snapshot", inputs=["run_vibrated"], grid="vibrated",
+                    caption="The 3D system of 400 spheres in a box periodic in x and y, seen from above: the outline "
+                            "of each sphere and its centre; dotted lines: the measurement cells (19 x 19, none in z)."),
+    "fig_7_3": dict(kind="cell_series", inputs=["vibrated"], var="mass", cells=("bottom", "central"),
+                    caption="Mass in a cell over time: (a) a cell of the lowest row (y), (b) the central cell."),
+    "fig_7_4": dict(kind="profile_stats", inputs=["vibrated"], var="mass",
+                    caption="Statistics of the mass per cell: (a) time mean, bars spanning the least and largest means "
+                            "of the cells of one row (y), (b) standard deviation."),
+    "fig_7_5": dict(kind="cell_series", inputs=["vibrated"], var="momentum", component="x", cells=("bottom", "central"),
+                    caption="x momentum in a cell over time: (a) a cell of the lowest row, (b) the central cell."),
+    "fig_7_6": dict(kind="profile_stats", inputs=["vibrated"], var="momentum", component="x",
+                    caption="Statistics of the x momentum per cell: (a) time mean, (b) standard deviation."),
+    "fig_7_7": dict(kind="cell_series", inputs=["vibrated"], var="momentum", component="y", cells=("bottom", "central"),
+                    caption="y momentum in a cell over time: (a) a cell of the lowest row, (b) the central cell."),
+    "fig_7_8": dict(kind="profile_stats", inputs=["vibrated"], var="momentum", component="y",
+                    caption="Statistics of the y momentum per cell: (a) time mean, (b) standard deviation."),
+    "fig_7_9": dict(kind="cell_series", inputs=["vibrated"], var="momentum", component="z", cells=("bottom", "central"),
+                    caption="z (vertical) momentum in a cell over time: (a) a cell of the lowest row, (b) the central "
+                            "cell."),
+    "fig_7_10": dict(kind="profile_stats", inputs=["vibrated"], var="momentum", component="z",
+                     caption="Statistics of the z momentum per cell: (a) time mean, (b) standard deviation."),
+    "fig_7_11": dict(kind="quiver", inputs=["vibrated"], var=["momentum", "velocity"],
+                     caption="Time-mean fields in the xy plane per cell of the vibrated box: (a) momentum, (b) velocity."),
+    "fig_7_12": dict(kind="cell_series", inputs=["vibrated"], var="kinetic_energy", cells=("bottom", "central"),
+                     caption="Kinetic energy K_3D in a cell over time: (a) a cell of the lowest row, (b) the central "
+                             "cell."),
+    "fig_7_13": dict(kind="profile_stats", inputs=["vibrated"], var="kinetic_energy",
+                     caption="Statistics of K_3D per cell: (a) time mean, (b) standard deviation."),
+    "fig_7_14": dict(kind="cell_series", inputs=["vibrated"], var="potential_energy", cells=("bottom", "central"),
+                     caption="Potential energy U_3D (m g z over each sphere's volume, z from the bottom of the box) in a "
+                             "cell over time: (a) a cell of the lowest row, (b) the central cell."),
+    "fig_7_15": dict(kind="profile_stats", inputs=["vibrated"], var="potential_energy",
+                     caption="Statistics of U_3D per cell: (a) time mean, (b) standard deviation."),
+    "fig_7_16": dict(kind="temperature_map", inputs=["vibrated"],
+                     caption="Temperature T2 per cell, time mean."),
+    "fig_7_17": dict(kind="temperature_profile", inputs=["vibrated"], var=["T2_xy", "T2_z"],
+                     titles=["in-plane and vertical temperatures"],
+                     caption="Temperature in the horizontal plane, T_xy (the two horizontal components, / 2), and in "
+                             "the vertical direction, T_z, measured separately; T2 = (2 T_xy + T_z) / 3."),
+    "fig_7_18": dict(kind="balance_split", inputs=["vibrated"], window=5.0,
+                     groups=[[("mass_change", "change ΔM"), ("mass_flux", "flux (exact)")]],
+                     titles=["mass"],
+                     caption="Mass balance term by term in the central cell over five time units: the change equals "
+                             "the flux (the exact estimator closes it to round-off)."),
+    "fig_7_19": dict(kind="balance_split", inputs=["vibrated"], window=5.0, component="x",
+                     groups=[[("momentum_change", "change ΔP_x"), ("momentum_collision", "collisions"),
+                              ("momentum_flux", "flux (exact)")]], titles=["x momentum"],
+                     caption="x-momentum balance term by term in the central cell over five time units (no wall or "
+                             "gravity term acts along x)."),
+    "fig_7_20": dict(kind="balance_split", inputs=["vibrated"], window=5.0, component="y",
+                     groups=[[("momentum_change", "change ΔP_y"), ("momentum_collision", "collisions"),
+                              ("momentum_flux", "flux (exact)")]], titles=["y momentum"],
+                     caption="y-momentum balance term by term in the central cell over five time units."),
+    "fig_7_21": dict(kind="balance_split", inputs=["vibrated"], window=5.0, component="z",
+                     groups=[[("momentum_change", "change ΔP_z"), ("momentum_collision", "collisions between grains"),
+                              ("momentum_flux", "transport (flux)")],
+                             [("momentum_change", "change ΔP_z"), ("momentum_wall", "plates F_Pz"),
+                              ("momentum_gravity", "gravity F_g")]],
+                     titles=["grain collisions and transport", "plates and gravity"],
+                     caption="Terms of the z-momentum balance in the central cell, in two panels, the change ΔP_z in "
+                             "both: (a) collisions between grains and transport by the flow, (b) the source terms of "
+                             "the collisions with the plates, F_Pz, and of gravity, F_g."),
+    "fig_7_22": dict(kind="balance_split", inputs=["vibrated"], window=5.0,
+                     groups=[[("energy_change", "change ΔK"), ("energy_collision", "collisions between grains"),
+                              ("energy_flux", "transport (flux)"), ("energy_gravity", "work of gravity")],
+                             [("potential_energy_change", "change ΔU"), ("potential_energy_flux", "transport of U"),
+                              ("potential_energy_gravity", "from K (work of gravity)"),
+                              ("energy_wall", "plates F_E (on K)")]],
+                     titles=["kinetic energy", "potential energy and the plates"],
+                     caption="Terms of the energy balance in the central cell over time: (a) the kinetic energy and "
+                             "the collisions between grains, (b) the potential energy and the collisions with the "
+                             "plates."),
+    "fig_7_23": dict(kind="pressure_components", inputs=["vibrated"], components=["xy", "zx", "xz"],
+                     caption="Row means of the collisional and kinetic pressure tensors, off-diagonal components: "
+                             "(a) xy (like yx), (b) zx (like zy), (c) xz (like yz); collisional with the thesis's "
+                             "definition and with the line-of-centres stress (granpost)."),
+    "fig_7_24": dict(kind="pressure_components", inputs=["vibrated"], components=["xx", "zz"],
+                     caption="Row means of the collisional and kinetic pressure tensors, diagonal components: (a) xx "
+                             "(like yy), (b) zz."),
+    "fig_7_25": dict(kind="eos", inputs=["vibrated"],
+                     caption="Scalar pressure per cell against the equation of state: (a) p against n T2, (b) p/(n T2) "
+                             "against Carnahan–Starling at the cell's packing fraction (volume of the cell: its base "
+                             "times the box height, the plates' sweep included). The thesis's collisional pressure "
+                             "gives p close to n T2; the line-of-centres stress (granpost) recovers the collisional "
+                             "part. The bulk equation of state is not expected to hold exactly: the plates confine "
+                             "the spheres to 0.85 diameters in height and gravity packs them towards the floor."),
+    "fig_7_26": dict(kind="eta_components", inputs=["vibrated"], pairs=[["xy", "yx", "zx"], ["zy", "xz", "yz"]],
+                     caption="Shear viscosity from single components of the total pressure tensor, Green–Kubo with the "
+                             "unbiased estimator (3.27), the first and third curves of each panel shifted a little "
+                             "sideways: (a) xy, yx and zx, (b) zy, xz and yz; thesis's and line-of-centres stress."),
+    # ---------------------------------------------------------------- appendix B: the elastic/inelastic split
+    "fig_B_1": dict(kind="split_profiles", inputs=["equal"], panels=[("energy collision term", "energy_collision", None)],
+                    caption="The energy sink broken down, time mean by row, in the 2D system between thermal walls at "
+                            "equal temperature (T1 = T2 = 1, q = 0.01): the collision term of the energy balance, its "
+                            "elastic part (an exchange between cells) and its inelastic part (the loss, <= 0)."),
+    "fig_B_2": dict(kind="split_profiles", inputs=["equal"],
+                    panels=[("xx", "pressure_collisional_thesis", "xx"), ("yy", "pressure_collisional_thesis", "yy"),
+                            ("xy", "pressure_collisional_thesis", "xy"), ("yx", "pressure_collisional_thesis", "yx")],
+                    caption="Time means per row of P^elas and P^inel (thesis's collisional stress) in the 2D system "
+                            "with thermal walls of equal temperature: (a) xx, (b) yy, (c) xy, (d) yx; P^inel = -q "
+                            "P^elas with q = 0.01."),
+    "fig_B_3": dict(kind="split_profiles", inputs=["vibrated"],
+                    panels=[("x", "momentum_collision", "x"), ("y", "momentum_collision", "y"),
+                            ("z", "momentum_collision", "z")],
+                    caption="Time mean of each member of the identity (B.7), the collision term of the momentum "
+                            "balance and its elastic and inelastic parts, in the vibrated box: (a) x, (b) y, (c) z."),
+    "fig_B_4": dict(kind="split_profiles", inputs=["vibrated"],
+                    panels=[("energy collision term", "energy_collision", None)],
+                    caption="The energy sink broken down, time mean by row, in the vibrated box: the collision term "
+                            "of the energy balance and its elastic and inelastic parts."),
+    "fig_B_5": dict(kind="split_profiles", inputs=["vibrated"],
+                    panels=[(c, "pressure_collisional_thesis", c) for c in ("xx", "yy", "xy", "yx", "zx", "zy")],
+                    caption="Time means per row of the elastic and inelastic pressure tensors P^elas and P^inel "
+                            "(thesis's collisional stress) in the vibrated box: (a) xx, (b) yy, (c) xy, (d) yx, "
+                            "(e) zx, (f) zy."),
 }
 
 

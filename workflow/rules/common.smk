@@ -19,7 +19,8 @@ def _figure_runs():
 # scenes, `set:` keys, cells against the dimension, run names: at load time (snakemake -n)
 check_config(config, _figure_runs())
 
-FIGURES = sorted(FIGURE_SPECS, key=lambda n: tuple(int(x) for x in n.split("_")[1:]))
+# in the thesis's order: chapters by number, then the appendices (fig_B_1 after fig_7_26)
+FIGURES = sorted(FIGURE_SPECS, key=lambda n: tuple(int(x) if x.isdigit() else 100 + ord(x) for x in n.split("_")[1:]))
 # the report's captions come from granpost.figures.specs, the one place they are written
 CAPTIONS = write_captions(Path(workflow.basedir) / "results" / "report" / "captions")
 CHUNKS = int(config.get("chunks", 1))
