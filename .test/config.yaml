@@ -8,6 +8,11 @@ runs:
     scene: thermal-walls-4800
     set: {time.equilibrate: 0.5, time.end: 1.0, time.snapshot_every: 0.25}
     quantities: fields,temperature
+  equal: {scene: thermal-walls-300-equal, set: {time.equilibrate: 2.0, time.end: 4.0}, quantities: "fields,balance,pressure"}
+  vibrated:
+    scene: vibrated-box-400
+    set: {time.equilibrate: 2.0, time.end: 4.0}
+    cells: [5, 5, 1]
   few:
     scene: few-discs-12
     set: {time.equilibrate: 1.0, time.end: 2.0}

@@ -173,3 +173,31 @@ def test_a_start_overlapping_a_plate_is_refused():
     # the floor plate sits at A + A sin(0) = A at t = 0: a sphere at z = 0.5 + A/2 overlaps it
     with pytest.raises(SceneError, match=r"initial\.positions\[0\].*between its plates"):
         granpost.initial.initial_state(_box(amp=0.1, pos=[[2.0, 2.0, 0.55]], vel=[[0.0, 0.0, 0.0]]))
+
+
+def test_balances_of_a_vibrated_box_close_with_the_plates_as_sources(tmp_path):
+    # the thesis's box, short: cells of half a diameter and two layers in z (a sphere spans up to
+    # 27 cells), plate events in the log; the exact estimator closes every balance to round-off
+    path = tmp_path / "vib.h5md"
+    granpost.simulate("vibrated-box-400", path, progress=False,
+                      updates={"time.equilibrate": 20.0, "time.end": 21.0})
+    run = granpost.open_run(path)
+    ds = granpost.coarse_grain(run, (40, 40, 2), "fields,balance")
+    cells = [d for d in ds.dims if d.startswith("cell_")]
+    for name in ("mass", "momentum", "energy", "potential_energy"):
+        terms = [v for v in ds.data_vars if v.startswith(name + "_") and not v.endswith(("_euler", "_residual"))]
+        scale = max(float(np.abs(ds[v]).max()) for v in terms)
+        # a sum of a few hundred terms of the size of the largest, each exact to round-off
+        assert float(np.abs(ds[f"{name}_residual"]).max()) <= 1e-10 * scale, name
+    # every sphere lies in the box [0, L] at all times (the plates sweep [0, 2A] inside it): the
+    # cells hold the whole mass, to round-off
+    np.testing.assert_allclose(ds.mass.sum(cells), 400.0, rtol=1e-12)
+    # the plates' input: vertical momentum only, and it is what the run's wall impulses say
+    wall = ds.momentum_wall.sum(cells + ["interval"])
+    assert float(np.abs(wall.sel(component=["x", "y"])).max()) == 0.0
+    assert float(wall.sel(component="z")) > 0.0
+    # the whole box: no grain collision changes the total momentum, so the change of the vertical
+    # momentum is the plates' push less gravity's pull
+    grav = float(ds.momentum_gravity.sum(cells + ["interval"]).sel(component="z"))
+    change = float(ds.momentum_change.sum(cells + ["interval"]).sel(component="z"))
+    np.testing.assert_allclose(change, float(wall.sel(component="z")) + grav, atol=1e-10 * abs(grav))

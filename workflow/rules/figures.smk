@@ -10,7 +10,8 @@ for _name in FIGURES:
             png=report(
                 f"results/figures/{_name}.png",
                 caption=str(CAPTIONS[_name].resolve()),
-                category=f"chapter {_name.split('_')[1]}",
+                category=(f"chapter {_name.split('_')[1]}" if _name.split("_")[1].isdigit()
+                          else f"appendix {_name.split('_')[1]}"),
             ),
             data=f"results/figures/{_name}.nc",
         log:
