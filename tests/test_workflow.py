@@ -73,8 +73,29 @@ EXPECT = {
     "error_dt": (1, {"Er_euler", "Er2_euler", "ECM_euler", "Er_exact"}), "temperature_profile": (2, None), "temperature_map": (1, {"T2"}),
     "pressure_grids": (2, None), "pressure_components": (4, None),
     "eos": (2, {"p_thesis", "p_ik", "eos_thesis", "eos_ik", "eos_reference"}), "eta_profile": (1, None),
-    "maps": (None, None), "balance_panels": (4, None),
+    "maps": (None, None), "balance_panels": (4, None), "side_view": (1, {"position"}),
+    "balance_split": (None, None), "eta_components": (None, None), "split_profiles": (None, None),
 }
+
+
+def _expected(spec):
+    """Panels and series of a figure whose layout its spec sets (the cells, components, groups)."""
+    panels, names = EXPECT[spec["kind"]]
+    kind = spec["kind"]
+    if kind == "cell_series":
+        a, b = spec.get("cells", ("central", "upper"))
+        names = {a, b, f"{a}_point"}
+    elif kind == "pressure_components":
+        panels = len(spec.get("components", "abcd"))
+    elif kind == "balance_split":
+        panels, names = len(spec["groups"]), {v for group in spec["groups"] for v, _ in group}
+    elif kind == "eta_components":
+        panels = len(spec["pairs"])
+    elif kind == "split_profiles":
+        panels = len(spec["panels"])
+    elif kind == "temperature_profile":
+        panels = len(spec["inputs"])
+    return panels, names
 
 
 @pytest.fixture(scope="module")
@@ -96,7 +117,7 @@ def test_end_to_end_every_figure(tiny):
         png = tiny / "results/figures" / f"{name}.png"
         assert png.stat().st_size > 5000, name
         with xr.open_dataset(png.with_suffix(".nc")) as data:
-            panels, names = EXPECT[spec["kind"]]
+            panels, names = _expected(spec)
             assert data.attrs["caption"] == spec["caption"]
             # every title, label, tick label and legend inside the canvas (draw.texts_outside)
             assert int(data.attrs["text_outside_canvas"]) == 0, name
