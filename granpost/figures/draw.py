@@ -296,12 +296,15 @@ def _profile_stats(spec, inputs):
     ds = _open(inputs, _key(spec))
     fig, axs = _subplots(1, 2, figsize=(9, 3.5))
     data = {}
-    for sfx, label in (("", "discs"), ("_point", "points")):
+    grain = "spheres" if ds.attrs.get("dimension") == 3 else "discs"
+    for sfx, label in (("", grain), ("_point", "points")):
         da = _sel_var(ds, spec["var"] + sfx, spec.get("component"))
         m, s = da.mean("time"), da.std("time")
         _profile(axs[0], m, label)
         _profile(axs[1], s, label)
         data["mean" + sfx], data["std" + sfx] = m, s
+    # the thesis's dotted line: the mean over every cell (M_prom of 7.4)
+    axs[0].axhline(float(data["mean"].mean()), color="k", ls=":", lw=0.8, label="mean over all cells")
     axs[0].set_title("(a) time mean", fontsize=8)
     axs[1].set_title("(b) standard deviation", fontsize=8)
     for ax in axs:
@@ -620,7 +623,8 @@ def _balance_split(spec, inputs):
             da = _sel_var(ds, var, comp if "momentum" in var else None).isel(**cell).isel(interval=win)
             ax.plot(t, da, "k" if k == 0 else f"C{k}", lw=1.2 if k == 0 else 0.7, label=label)
             data[var] = da.drop_vars([c for c in da.coords if c != "interval"])
-        ax.set_title(f"({tag}) " + spec["titles"][ord(tag) - 97], fontsize=8)
+        single = len(spec["groups"]) == 1  # one panel: no (a) tag, as the thesis
+        ax.set_title(("" if single else f"({tag}) ") + spec["titles"][ord(tag) - 97], fontsize=8)
         ax.set_xlabel("t")
         ax.legend(fontsize=6)
     return fig, xr.Dataset(data)
@@ -664,7 +668,7 @@ def _split_profiles(spec, inputs):
             _profile(ax, da.drop_vars(["component", "component2"], errors="ignore"), label, **kw)
             data[f"{var}{part}{'_' + comp if comp else ''}"] = da.drop_vars(["component", "component2"],
                                                                              errors="ignore")
-        ax.set_title(f"({tag}) {title}", fontsize=8)
+        ax.set_title(title if len(panels) == 1 else f"({tag}) {title}", fontsize=8)
         ax.set_xlabel("y")
     axs.ravel()[0].legend(fontsize=6)
     for ax in axs.ravel()[len(panels):]:
