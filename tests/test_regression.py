@@ -23,7 +23,12 @@ def test_datasets_match_the_reference_to_round_off(name):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # empty cells: NaN temperatures by design
         ds = granpost.coarse_grain(HERE / f"{name}.h5md", CELLS[name], ALL, estimator="both", kernel="both")
-    assert sorted(ds.data_vars) == sorted(ref.files)
+    # nothing lost; what came after the reference is named here (3D: the viscosity of each
+    # off-diagonal component, thesis 7.26, and the dilute hard-sphere viscosity)
+    new = set(ds.data_vars) - set(ref.files)
+    assert set(ref.files) <= set(ds.data_vars)
+    added = {v for v in new if v.startswith("eta_gk_component_")} | ({"eta_theory"} & new)
+    assert new == added and (not new or ds.attrs["dimension"] == 3), sorted(new - added)
     for v in ref.files:
         a, b = ds[v].values, ref[v]
         assert a.shape == b.shape, v
