@@ -82,7 +82,8 @@ def _cmd_coarse_grain(args) -> int:
     out = args.out or f"results/coarse_grain/{__import__('pathlib').Path(args.run).stem}.nc"
     path = coarse_grain_to_netcdf(args.run, out, args.cells, args.quantities, estimator=args.estimator,
                                   kernel=args.kernel, snapshots=_slice(args.snapshots), chunk=args.chunk,
-                                  progress=not args.quiet, threads=args.threads, overwrite=args.overwrite)
+                                  progress=not args.quiet, threads=args.threads, overwrite=args.overwrite,
+                                  dt=args.dt, dimension=args.dimension, diameter=args.diameter)
     print(f"wrote {path}")
     return 0
 
@@ -118,7 +119,10 @@ def main(argv=None) -> int:
     p.set_defaults(func=_cmd_check)
 
     p = sub.add_parser("coarse-grain", help="coarse-grain a run into a netCDF file of cell fields")
-    p.add_argument("run", help="run file (RUN.h5md)")
+    p.add_argument("run", help="run file (RUN.h5md) or LAMMPS text dump")
+    p.add_argument("--dt", type=float, help="a LAMMPS dump's timestep (time = timestep x dt)")
+    p.add_argument("--dimension", help="a LAMMPS dump's dimension, 2 or 3 (default: 2 if every z is equal)")
+    p.add_argument("--diameter", type=float, help="grain diameter, for a dump without a radius/diameter column")
     p.add_argument("--cells", type=int, nargs="+", required=True, metavar="N",
                    help="cells per axis, e.g. --cells 19 19")
     p.add_argument("--quantities", default="fields",

@@ -87,7 +87,8 @@ class CoarseGrain:
     kernel : {"volume", "point", "both"}
         Heaviside (the thesis's), Dirac, or both (point twins suffixed ``_point``).
     **source_options
-        ``dimension``, ``box``, ``periodic``, ``diameter``, ``mass``, ``gravity`` for a Universe.
+        ``dimension``, ``box``, ``periodic``, ``diameter``, ``mass``, ``gravity`` for a Universe
+        or a LAMMPS dump, and ``dt`` for a dump (see :func:`coarse_grain`).
 
     Attributes
     ----------
@@ -436,15 +437,16 @@ def coarse_grain(run, cells: Sequence[int], quantities: Iterable[str] | str = ("
                  kernel: str = "volume", *, snapshots: slice | None = None, progress: bool = False,
                  threads: int | None = None, dimension: int | None = None, box: Sequence[float] | None = None,
                  periodic: Sequence[bool] | None = None, diameter=None, mass=None,
-                 gravity: float = 0.0) -> xr.Dataset:
+                 gravity: float = 0.0, dt: float | None = None) -> xr.Dataset:
     """Coarse-grain a run on a regular grid of ``cells`` (the whole result in memory).
 
     Parameters
     ----------
     run : path, granpost.io.Run or MDAnalysis.Universe
-        A granpost run (snapshots and event log), or any trajectory with positions and
-        velocities (``fields``, ``temperature`` and the kinetic parts of ``pressure``
-        and ``heat_flux``).
+        A granpost run (snapshots and event log), a LAMMPS text dump (a path; ``dt``,
+        ``dimension``, ``diameter`` as below), or any trajectory MDAnalysis reads with
+        positions and velocities (``fields``, ``temperature`` and the kinetic parts of
+        ``pressure`` and ``heat_flux``).
     cells : sequence of int
         Cells per axis, ``(nx, ny[, nz])``, covering the box.
     quantities : str or sequence of str
@@ -463,18 +465,22 @@ def coarse_grain(run, cells: Sequence[int], quantities: Iterable[str] | str = ("
         Show a progress bar (silent when not on a terminal).
     threads : int, optional
         Threads of the parallel kernels (default: numba's setting, the cores).
-    dimension : int, optional
-        Universe only: 2 or 3 (default 3).
+    dimension : int or str, optional
+        Dump or Universe: 2, 3, ``"2d"`` or ``"3d"`` (a dump: inferred, 2 when every z is
+        equal; a Universe: default 3).
     box : sequence of float, optional
-        Universe only: box lengths, where the trajectory has none.
+        Dump or Universe: box lengths, where the trajectory has none.
     periodic : sequence of bool, optional
-        Universe only: periodic axes (default all).
+        Dump or Universe: periodic axes (a dump: its boundary flags; a Universe: all).
     diameter : float or array, optional
-        Universe only: grain diameters, where the trajectory has no radii.
+        Dump or Universe: grain diameters, where the trajectory has no radius/diameter column.
     mass : float or array, optional
-        Universe only: grain masses (default the trajectory's, else 1).
+        Dump or Universe: grain masses (default the trajectory's, else 1).
     gravity : float
-        Universe only: gravitational acceleration along ``-z``.
+        Dump or Universe: gravitational acceleration along the last axis, downwards.
+    dt : float, optional
+        Dump only: the LAMMPS timestep (time = timestep x dt), required unless the dump
+        has ``ITEM: TIME`` (``dump_modify time yes``).
 
     Returns
     -------
@@ -489,7 +495,7 @@ def coarse_grain(run, cells: Sequence[int], quantities: Iterable[str] | str = ("
         Naming the argument that is wrong; :class:`EventLogError` for a log that does
         not match the snapshots.
     """
-    opts = dict(dimension=dimension, box=box, periodic=periodic, diameter=diameter, mass=mass, gravity=gravity)
+    opts = dict(dimension=dimension, box=box, periodic=periodic, diameter=diameter, mass=mass, gravity=gravity, dt=dt)
     cg = CoarseGrain(run, cells, quantities, estimator=estimator, kernel=kernel, **opts)
     start, stop, step = _selection(snapshots)
     return cg.run(start, stop, step, progress=progress, threads=threads).results
@@ -500,7 +506,7 @@ def coarse_grain_to_netcdf(run, out: str | Path, cells: Sequence[int], quantitie
                            snapshots: slice | None = None, progress: bool = False, threads: int | None = None,
                            overwrite: bool = False, dimension: int | None = None,
                            box: Sequence[float] | None = None, periodic: Sequence[bool] | None = None,
-                           diameter=None, mass=None, gravity: float = 0.0) -> Path:
+                           diameter=None, mass=None, gravity: float = 0.0, dt: float | None = None) -> Path:
     """Coarse-grain and write ``out`` (netCDF4, compressed) in time chunks: bounded memory.
 
     The file is written under a temporary name and renamed when complete, so an
@@ -517,7 +523,7 @@ def coarse_grain_to_netcdf(run, out: str | Path, cells: Sequence[int], quantitie
     overwrite : bool
         Replace an existing ``out`` (never the run itself; by default an existing ``out``
         is refused before any work).
-    dimension, box, periodic, diameter, mass, gravity
+    dimension, box, periodic, diameter, mass, gravity, dt
         As :func:`coarse_grain` (a Universe only).
 
     Returns
@@ -525,7 +531,7 @@ def coarse_grain_to_netcdf(run, out: str | Path, cells: Sequence[int], quantitie
     pathlib.Path
         ``out``.
     """
-    opts = dict(dimension=dimension, box=box, periodic=periodic, diameter=diameter, mass=mass, gravity=gravity)
+    opts = dict(dimension=dimension, box=box, periodic=periodic, diameter=diameter, mass=mass, gravity=gravity, dt=dt)
     cg = CoarseGrain(run, cells, quantities, estimator=estimator, kernel=kernel, **opts)
     start, stop, step = _selection(snapshots)
     return cg.to_netcdf(out, start, stop, step, chunk=chunk, progress=progress, threads=threads, overwrite=overwrite)

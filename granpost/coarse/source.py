@@ -16,6 +16,7 @@ import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -210,6 +211,108 @@ def from_run(run: Run) -> Source:
     )
 
 
+def _dimension(value, default=None):
+    """2 or 3 from ``2``, ``3``, ``"2d"``, ``"3d"`` (any case), or ``default`` when None."""
+    if value is None:
+        return default
+    if isinstance(value, str) and value.strip().lower() in ("2", "3", "2d", "3d"):
+        return int(value.strip()[0])
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool) and int(value) in (2, 3):
+        return int(value)
+    raise CoarseGrainError(f"dimension: must be 2, 3, '2d' or '3d', got {value!r}")
+
+
+def from_lammps_dump(path, dt=None, dimension=None, box=None, periodic=None, diameter=None, mass=None,
+                     gravity=0.0) -> Source:
+    """The :class:`Source` of a LAMMPS text dump (``dump custom`` with ``id``, positions and velocities).
+
+    Time is the dump's ``ITEM: TIME`` (``dump_modify time yes``) or its timestep times ``dt``
+    (required then); the dimension is ``dimension`` or, when not given, 2 if every z and vz of the
+    first frame is equal (a 2D run's dump), else 3; the periodic axes come from the dump's
+    boundary flags (``pp``) unless ``periodic`` is given; radii from a ``radius`` or ``diameter``
+    column or ``diameter=``; masses from a ``mass`` column, ``mass=``, else 1. The box is the
+    dump's bounds, shifted to start at 0. Grains reaching outside a wall are reported by the
+    coarse-graining (a warning with their count and the worst distance), never dropped silently.
+    """
+    from ..io.lammps import DumpError, index_dump
+
+    try:
+        idx = index_dump(path)
+    except DumpError as exc:
+        raise CoarseGrainError(str(exc)) from None
+    cols = {c: i for i, c in enumerate(idx.columns)}
+    if "id" not in cols:
+        raise CoarseGrainError(f"run: {path} has no 'id' column (columns: {' '.join(idx.columns)}); write it "
+                               "(dump ... custom ... id x y z vx vy vz) so that grains can be followed")
+    if not all(c in cols for c in ("vx", "vy")):
+        raise CoarseGrainError(f"run: {path} has no velocities (columns: {' '.join(idx.columns)}); fields need "
+                               "them: write vx vy vz to the dump")
+    pos_cols = next((c for c in (("x", "y", "z"), ("xu", "yu", "zu"), ("xs", "ys", "zs")) if c[0] in cols), None)
+    if pos_cols is None or pos_cols[1] not in cols:
+        raise CoarseGrainError(f"run: {path} has no positions x y (or xu yu, xs ys) among its columns "
+                               f"({' '.join(idx.columns)})")
+    scaled = pos_cols[0] == "xs"
+    lo, L = idx.lo, idx.hi - idx.lo
+    first = idx.read(0)
+    order0 = np.argsort(first[:, cols["id"]], kind="stable")
+    if dimension is None:
+        flat = (pos_cols[2] not in cols or np.ptp(first[:, cols[pos_cols[2]]]) == 0.0) and \
+            ("vz" not in cols or not np.any(first[:, cols["vz"]]))
+        d = 2 if flat else 3
+    else:
+        d = _dimension(dimension)
+    if d == 3 and (pos_cols[2] not in cols or "vz" not in cols):
+        raise CoarseGrainError(f"dimension: 3, but {path} has no z or vz column; pass dimension=2 for discs")
+    if dt is None and idx.times is None:
+        raise CoarseGrainError(f"dt: {path} stores timesteps, not times (no ITEM: TIME); pass dt= (the run's "
+                               "LAMMPS timestep) so that time is timestep x dt")
+    times = idx.times if idx.times is not None else idx.timesteps * float(dt)
+    if np.any(np.diff(times) <= 0):
+        raise CoarseGrainError(f"run: the times of {path} do not increase (frame "
+                               f"{int(np.argmax(np.diff(times) <= 0)) + 1})")
+    if box is None:
+        box = L[:d]
+    box = np.asarray(box, float)
+    if box.shape != (d,) or not np.all(box > 0):
+        raise CoarseGrainError(f"box: expected {d} positive lengths, got {box.tolist()}")
+    if periodic is None:
+        periodic = tuple(f == "pp" for f in idx.flags[:d])
+    periodic = tuple(bool(p) for p in periodic)
+    if len(periodic) != d:
+        raise CoarseGrainError(f"periodic: expected {d} flags, got {len(periodic)}")
+    n = idx.n
+    if diameter is not None:
+        radius = 0.5 * _per_particle(diameter, n, "diameter")
+    elif "radius" in cols:
+        radius = _per_particle(first[order0, cols["radius"]], n, "radius (the dump's column)")
+    elif "diameter" in cols:
+        radius = 0.5 * _per_particle(first[order0, cols["diameter"]], n, "diameter (the dump's column)")
+    else:
+        raise CoarseGrainError(f"diameter: {path} has no radius or diameter column; pass diameter=")
+    if mass is None:
+        mass = first[order0, cols["mass"]] if "mass" in cols else 1.0
+    mass = _per_particle(mass, n, "mass")
+    pc = [cols[c] for c in pos_cols[:d]]
+    vc = [cols[c] for c in ("vx", "vy", "vz")[:d]]
+
+    def read_frame(k):
+        try:
+            a = idx.read(k)
+        except DumpError as exc:
+            raise CoarseGrainError(str(exc)) from None
+        a = a[np.argsort(a[:, cols["id"]], kind="stable")]
+        p = a[:, pc]
+        p = p * L[:d] if scaled else p - lo[:d]
+        for ax in range(d):
+            if periodic[ax]:
+                p[:, ax] -= box[ax] * np.floor(p[:, ax] / box[ax])
+        return np.ascontiguousarray(p), np.ascontiguousarray(a[:, vc])
+
+    return Source(name=Path(path).name, dimension=d, box=box, periodic=periodic, radius=radius, mass=mass,
+                  gravity=float(gravity), walls=not all(periodic), times=np.asarray(times, float),
+                  read_frame=read_frame, run=None)
+
+
 def from_universe(u, dimension=None, box=None, periodic=None, diameter=None, mass=None, gravity=0.0) -> Source:
     """The :class:`Source` of an MDAnalysis ``Universe`` with positions and velocities."""
     n = u.atoms.n_atoms
@@ -217,9 +320,7 @@ def from_universe(u, dimension=None, box=None, periodic=None, diameter=None, mas
     if not getattr(traj.ts, "has_velocities", False):
         raise CoarseGrainError("run: the trajectory has no velocities (fields need them); "
                                "write velocities to the dump (vx vy vz)")
-    d = int(dimension) if dimension is not None else 3
-    if d not in (2, 3):
-        raise CoarseGrainError(f"dimension: must be 2 or 3, got {dimension!r}")
+    d = _dimension(dimension, 3)
     if box is None:
         dims = traj.ts.dimensions
         if dims is None:
@@ -273,8 +374,14 @@ def open_source(run, **options) -> Source:
     if isinstance(run, Run):
         return from_run(run)
     if isinstance(run, (str, os.PathLike)):
+        from ..io.lammps import is_lammps_dump
+
+        if is_lammps_dump(run):
+            return from_lammps_dump(run, **options)
+        options.pop("dt", None)
         return from_run(open_run(run))
     if hasattr(run, "trajectory") and hasattr(run, "atoms"):
+        options.pop("dt", None)
         return from_universe(run, **options)
     raise CoarseGrainError(f"run: expected a run file path, granpost.open_run(...) or an MDAnalysis "
                            f"Universe, got {type(run).__name__}")
