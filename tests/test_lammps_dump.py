@@ -148,3 +148,14 @@ def test_a_file_that_is_neither_run_nor_dump(tmp_path):
     other.write_text("3\ncomment\n")
     with pytest.raises(Exception, match="x.xyz"):
         coarse_grain(other, (2, 2), "fields")
+
+
+def test_a_dump_lists_what_it_cannot_give(walls_run, tmp_path):
+    dump = tmp_path / "q.lammpstrj"
+    write_dump(dump, walls_run, frames=range(6))
+    ds = coarse_grain(dump, (5, 4), "fields,temperature,pressure,heat_flux,viscosity", dt=DT)
+    skipped = ds.attrs["skipped"]
+    for what in ("collisional pressure", "eta_gk_*", "eta_d1", "wall pressure"):
+        assert what in skipped, what
+    assert "pressure_kinetic" in ds and "heat_flux_kinetic" in ds and "T2" in ds
+    assert not any(v.startswith(("pressure_collisional", "eta_gk")) for v in ds.data_vars)

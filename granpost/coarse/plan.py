@@ -161,6 +161,9 @@ def resolve_plan(quantities: Iterable[str] | str, estimator: str, kernel: str, s
     if (pressure or heat) and not has_log:
         skipped.append("collisional pressure and heat flux, wall pressure, eta_box: the trajectory has no "
                        "event log (kinetic parts only)")
+    if "viscosity" in has and not has_log:
+        skipped.append("eta_d1, eta_d2, eta_gk_*: the viscosities need the collisional stress, which needs the event "
+                       "log (eta_theory only)")
     if balance:
         if not source.walls:
             skipped.append("momentum_wall, energy_wall: the box has no walls")
