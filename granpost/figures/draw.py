@@ -169,7 +169,8 @@ def _exact_crossing(spec, _inputs):
            for k, (lo, hi) in cells.items()}
     fig, ax = _subplots(figsize=(6, 4))
     for k, v in vol.items():
-        ax.plot(t, v, label=k)
+        # on the corner path the two side cells coincide: one dashed, so both show
+        ax.plot(t, v, "--" if k == "lower right" else "-", label=k)
     ax.plot(t, sum(vol.values()), "k:", label="sum")
     ax.set_xlabel("t (centre on the wall at t = 0)")
     ax.set_ylabel("I_c / V")
