@@ -94,7 +94,9 @@ class Engine:
         self.wtemp = np.zeros(nf)
         self.walpha = np.ones(nf)
         self.wdiffuse = np.zeros(nf, np.bool_)
-        self.wvib = np.zeros((nf, 4))  # a plate's (z0, A, omega, phase)
+        # a plate's (z0, A, omega, phase) per face; an empty table when the box has no plate, so
+        # that the predictions skip the plates with one test
+        self.wvib = np.zeros((nf if scene.plates else 0, 4))
         kinds = {"hard": ed.WALL_HARD, "thermal": ed.WALL_THERMAL, "vibrating": ed.WALL_VIBRATING}
         for f, face in enumerate(FACES[:nf]):
             w = scene.walls.get(face)

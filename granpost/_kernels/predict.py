@@ -291,11 +291,13 @@ def _wall_time(pos, vel, tp, rad, box, wkind, i, g):
 @jit_inline
 def _plate_bounds(pos, vel, tp, rad, box, wkind, wvib, i, g):
     """Bounds on particle i's next plate contact, ``(lo, hi)`` absolute times (inf, inf without
-    plates): no contact before it enters a plate's band (``lo``), and one by the time it would
+    plates, ``wvib`` then empty): no contact before it enters a plate's band (``lo``), and one by the time it would
     pass the band's far side (``hi``). Both exact, from the parabolic flight."""
     d = len(box)
     lo = INF
     hi = INF
+    if wvib.shape[0] == 0:  # no plates (the engine passes an empty table): one branch, no loop
+        return lo, hi
     for f in range(2 * d):
         if wkind[f] != WALL_VIBRATING:
             continue
