@@ -34,6 +34,7 @@ bench: $(STAMP)  ## benchmarks (tables printed, JSON under benchmarks/results/)
 	$(BIN)/python benchmarks/geometry.py
 	$(BIN)/python benchmarks/coarse_grain.py
 	$(BIN)/python benchmarks/pressure.py
+	$(BIN)/python benchmarks/readers.py
 
 clean:
 	rm -rf $(VENV) results .pytest_cache
