@@ -23,10 +23,10 @@ runs:
     scene: thermal-walls-4800
     set: {time.equilibrate: 20.0, time.end: 40.0, time.snapshot_every: 0.5}
     quantities: fields,temperature
-  equal:           # appendix B (figs. B.1, B.2): walls T1 = T2 = 1, q = 0.01
+  equal:           # fig. 4.23 and appendix B (B.1, B.2): walls T1 = T2 = 1, q = 0.01
     scene: thermal-walls-300-equal
     set: {time.equilibrate: 50.0, time.end: 150.0}
-    quantities: fields,balance,pressure
+    quantities: fields,balance,temperature,pressure
   vibrated:        # thesis ch. 7, appendix B: 400 spheres, plates vibrating, g = 1 (steady from t ~ 30)
     scene: vibrated-box-400
     set: {time.equilibrate: 50.0, time.end: 150.0}

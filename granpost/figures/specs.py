@@ -80,8 +80,9 @@ SPECS: dict[str, dict] = {
                              "between the wall temperatures."),
     "fig_4_22": dict(kind="temperature_map", inputs=["large"],
                      caption="Time-mean temperature T2 per cell, 80 x 80 diameters, 4800 discs, q = 0."),
-    "fig_4_23": dict(kind="temperature_profile", inputs=["main", "q010"],
-                     caption="Temperature T2 per cell in systems of the same size with different inelasticities."),
+    "fig_4_23": dict(kind="temperature_profile", inputs=["equal", "q010"], titles=["q = 0.01", "q = 0.1"],
+                     caption="Temperature per cell in systems of the same size with different inelasticities, both "
+                             "between thermal walls at T1 = T2 = 1: q = 0.01 and q = 0.1."),
     "fig_4_24": dict(kind="quiver", inputs=["main"], var=["T2", "heat_flux_total"],
                      caption="Heat flux: (a) local temperature, for reference; (b) the heat flux per cell (kinetic "
                              "about the mean flow + line-of-centres collisional; the thesis drew the kinetic part 3.15 only)."),
