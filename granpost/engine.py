@@ -104,8 +104,7 @@ class Engine:
                 continue
             self.wkind[f] = kinds[w.kind]
             if w.kind == "vibrating":
-                L = scene.box[f // 2]
-                self.wvib[f] = (L - w.amplitude if f % 2 else w.amplitude, w.amplitude, w.omega, w.phase)
+                self.wvib[f] = (scene.plate_centre(face), w.amplitude, w.omega, w.phase)
             self.wtemp[f] = w.temperature
             self.walpha[f] = w.restitution
             self.wdiffuse[f] = w.tangential == "diffusive"

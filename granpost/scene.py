@@ -265,18 +265,21 @@ class Scene:
         return sum(self.walls[f].amplitude for f in (f"{AXES[axis]}_low", f"{AXES[axis]}_high")
                    if f in self.walls and self.walls[f].kind == "vibrating")
 
+    def plate_centre(self, face: str) -> float:
+        """The mean position of the vibrating plate on ``face``: its amplitude A inside the face
+        (``A`` on a low face, ``L - A`` on a high one), so that it sweeps ``[0, 2A]`` of the box."""
+        w = self.walls[face]
+        axis = AXES.index(face[0])
+        return self.box[axis] - w.amplitude if face.endswith("high") else w.amplitude
+
     def wall_position(self, face: str, t: float) -> float:
         """Where face ``face`` (e.g. ``"z_low"``) is at time ``t``: 0 or the box length for a
         fixed wall, ``z0 + A sin(omega t + phase)`` for a plate (``z0 = A`` on the low face,
         ``L - A`` on the high face)."""
-        axis = AXES.index(face[0])
-        high = face.endswith("high")
         w = self.walls.get(face)
-        L = self.box[axis]
         if w is None or w.kind != "vibrating":
-            return L if high else 0.0
-        z0 = L - w.amplitude if high else w.amplitude
-        return z0 + w.amplitude * math.sin(w.omega * t + w.phase)
+            return self.box[AXES.index(face[0])] if face.endswith("high") else 0.0
+        return self.plate_centre(face) + w.amplitude * math.sin(w.omega * t + w.phase)
 
     @property
     def packing_fraction(self) -> float:

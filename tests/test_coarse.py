@@ -274,21 +274,11 @@ def test_netcdf_streaming_matches_memory(walls_run, tmp_path):
 
 # --------------------------------------------------------------- MDAnalysis
 def _write_lammps_dump(path, run, frames, with_velocities=True):
-    s = run.snapshots
-    L = run.scene.box
-    with open(path, "w") as fh:
-        for k in frames:
-            pos = s.position[k].values
-            vel = s.velocity[k].values
-            fh.write(f"ITEM: TIMESTEP\n{k}\nITEM: NUMBER OF ATOMS\n{pos.shape[0]}\n")
-            fh.write(f"ITEM: BOX BOUNDS pp ff pp\n0 {L[0]}\n0 {L[1]}\n-0.5 0.5\n")
-            cols = "id type x y z" + (" vx vy vz" if with_velocities else "")
-            fh.write(f"ITEM: ATOMS {cols}\n")
-            for i in range(pos.shape[0]):
-                row = f"{i + 1} 1 {pos[i, 0]:.9f} {pos[i, 1]:.9f} 0.0"
-                if with_velocities:
-                    row += f" {vel[i, 0]:.9f} {vel[i, 1]:.9f} 0.0"
-                fh.write(row + "\n")
+    # the writer of tests/test_lammps_dump.py, with the box at the origin as MDAnalysis reads it
+    from tests.test_lammps_dump import write_dump
+
+    write_dump(path, run, frames, lo=(0.0, 0.0), shuffle=False,
+               cols="id type x y z vx vy vz" if with_velocities else "id type x y z")
 
 
 def test_mdanalysis_lammps_dump_gives_the_same_fields(walls_run, tmp_path):

@@ -595,8 +595,8 @@ def _side_view(spec, inputs):
         z = sc.wall_position(face, t)
         ax.axhline(z, color="k", lw=1.5)
         if w.kind == "vibrating":
-            z0 = w.amplitude if face == "z_low" else Lz - w.amplitude
-            ax.add_patch(Rectangle((0, z0 - w.amplitude), sc.box[0], 2 * w.amplitude, color="C0", alpha=0.3, lw=0))
+            ax.add_patch(Rectangle((0, sc.plate_centre(face) - w.amplitude), sc.box[0], 2 * w.amplitude, color="C0",
+                                   alpha=0.3, lw=0))
     ax.set_xlim(0, sc.box[0])
     ax.set_ylim(-0.05, Lz + 0.05)
     ax.set_aspect("equal")
@@ -619,13 +619,13 @@ def _balance_split(spec, inputs):
     t = ds.interval_start.values[win]
     fig, axs = _subplots(1, len(spec["groups"]), figsize=(4.8 * len(spec["groups"]), 3.6), squeeze=False)
     data = {}
-    for ax, (tag, group) in zip(axs[0], zip("abcd", spec["groups"])):
+    single = len(spec["groups"]) == 1  # one panel: no (a) tag, as the thesis
+    for ax, tag, group, title in zip(axs[0], "abcd", spec["groups"], spec["titles"]):
         for k, (var, label) in enumerate(group):
             da = _sel_var(ds, var, comp if "momentum" in var else None).isel(**cell).isel(interval=win)
             ax.plot(t, da, "k" if k == 0 else f"C{k}", lw=1.2 if k == 0 else 0.7, label=label)
             data[var] = da.drop_vars([c for c in da.coords if c != "interval"])
-        single = len(spec["groups"]) == 1  # one panel: no (a) tag, as the thesis
-        ax.set_title(("" if single else f"({tag}) ") + spec["titles"][ord(tag) - 97], fontsize=8)
+        ax.set_title(title if single else f"({tag}) {title}", fontsize=8)
         ax.set_xlabel("t")
         ax.legend(fontsize=6)
     return fig, xr.Dataset(data)
