@@ -152,8 +152,10 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
       and the cell grid of the shell centres;
     * ``events = (ev_time, ev_type, ev_partner, ev_pcount, queue)``: each particle's next
       event and the calendar;
-    * ``walls = (wkind, wtemp, walpha, wdiffuse, wvib)``: per face; ``wvib[f] = (z0, A, omega,
-      phase)`` of a vibrating plate at ``z0 + A sin(omega t + phase)``;
+    * ``walls = (wkind, wtemp, walpha, wdiffuse, wvib, pcache)``: per face; ``wvib[f] = (z0, A,
+      omega, phase)`` of a vibrating plate at ``z0 + A sin(omega t + phase)``; ``pcache`` (N, 6)
+      each particle's last plate prediction (:func:`~granpost._kernels.predict.predict`), empty
+      (0, 6) like ``wvib`` without plates;
     * ``run = (rng, fpar, stats, virial, wall_impulse, work)``: ``fpar = [alpha, tc, g, shell]``,
       ``work`` (3, 3) scratch space (the loop allocates nothing: it is compiled without
       numba's reference counting);
@@ -164,7 +166,7 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
     tnow, pos, vel, tp, rad, mass, last, counter = state
     cpos, nbr, nnbr, ncell, clen, cfirst, cnext, cprev, cof = cells
     ev_time, ev_type, ev_partner, ev_pcount, queue = events
-    wkind, wtemp, walpha, wdiffuse, wvib = walls
+    wkind, wtemp, walpha, wdiffuse, wvib, pcache = walls
     rng, fpar, stats, virial, wall_impulse, work = run
     lc, ltime, li, lj, lri, lrj, lvib, lvia, lvjb, lvja = log
     alpha = fpar[0]
@@ -199,7 +201,7 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
             if ev_pcount[i] != counter[j]:
                 stats[S_STALE] += 1
                 predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
-                        wkind, wvib, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+                        wkind, wvib, pcache, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
                 queue_update(queue, ev_time, i)
                 continue
             _advance(pos, vel, tp, i, t, g, d)
@@ -223,19 +225,21 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
             else:
                 stats[S_STALE] += 1
             predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
-                    wkind, wvib, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+                    wkind, wvib, pcache, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
             queue_update(queue, ev_time, i)
             predict(j, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
-                    wkind, wvib, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+                    wkind, wvib, pcache, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
             queue_update(queue, ev_time, j)
         elif typ == EV_WALL:
             face = ev_partner[i]
             _advance(pos, vel, tp, i, t, g, d)
+            if pcache.shape[0] > 0:
+                pcache[i, 5] = -1.0  # a plate's contact or check event: search again
             if face >= 2 * d:
                 # a plate's check event: no contact came before it; predict again from here
                 stats[S_STALE] += 1
                 predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
-                        wkind, wvib, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+                        wkind, wvib, pcache, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
                 queue_update(queue, ev_time, i)
                 continue
             for k in range(d):
@@ -270,7 +274,7 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
             else:
                 stats[S_STALE] += 1
             predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
-                    wkind, wvib, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+                    wkind, wvib, pcache, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
             queue_update(queue, ev_time, i)
         else:
             # EV_SHELL (EV_NONE, no event at all, lies at infinity: queue_top never
@@ -282,7 +286,7 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
                 stats[S_ERRPART] = i
                 return ST_NBR_OVERFLOW
             predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic,
-                    wkind, wvib, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
+                    wkind, wvib, pcache, ev_time, ev_type, ev_partner, ev_pcount, shell, g)
             queue_update(queue, ev_time, i)
 
 

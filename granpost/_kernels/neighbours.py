@@ -143,10 +143,11 @@ def _rebuild_one(i, pos, rad, cpos, box, periodic, ncell, clen, cfirst, cnext, c
 
 
 @jit_kernel
-def rebuild_all(t, box, periodic, state, cells, events, wkind, wvib, shell, g):
+def rebuild_all(t, box, periodic, state, cells, events, wkind, wvib, pcache, shell, g):
     """Synchronise every particle to time t, rebuild all lists, predict all events.
 
-    ``state``, ``cells``, ``events``: the tuples of :func:`granpost._kernels.ed.run_events`.
+    ``state``, ``cells``, ``events``: the tuples of :func:`granpost._kernels.ed.run_events`;
+    ``pcache`` the plates' prediction cache (:func:`granpost._kernels.predict.predict`).
     Returns False when a neighbour list overflows.
     """
     _tnow, pos, vel, tp, rad, _mass, _last, counter = state
@@ -165,12 +166,14 @@ def rebuild_all(t, box, periodic, state, cells, events, wkind, wvib, shell, g):
         _list_push(cfirst, cnext, cprev, cof, i, _cell_index(cpos, i, box, ncell, clen))
     nnbr[:] = 0
     rmax = _largest(rad)
+    for i in range(pcache.shape[0]):
+        pcache[i, 5] = -1.0  # predict every plate contact afresh (a resumed run then repeats this one)
     for i in range(n):
         if not _scan_cells(i, cpos, rad, box, periodic, ncell, clen, cfirst, cnext, nbr,
                            nnbr, shell, rmax, True):
             return False
     for i in range(n):
-        predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind, wvib,
+        predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind, wvib, pcache,
                 ev_time, ev_type, ev_partner, ev_pcount, shell, g)
     queue_build(queue, ev_time, t, QUEUE_PER_BUCKET)
     return True

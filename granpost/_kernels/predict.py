@@ -162,10 +162,11 @@ def _plate_time(x, v, t0, r, gk, side, z0, amp, om, ph, tol, smax):
     contact can come before ``t0 + s`` and the particle must be predicted again from there;
     ``(inf, True)`` when no contact comes before ``t0 + smax`` (another event comes first).
 
-    The gap ``h(s)`` (particle surface to plate, positive inside the box) has ``|h''| <= gk +
-    amp om^2 = M``, so ``h(s + u) >= h + h' u - M u^2 / 2``: the search steps to the first root of
-    that bound, which can never pass a root of ``h`` (no contact is skipped, grazing or not), and
-    converges quadratically on a simple root. Outside the band ``|z - z0| <= amp`` the plate
+    The gap ``h(s)`` (particle surface to plate, positive inside the box) has ``h'' >= -M``,
+    ``M = max(+-gk + amp om^2, 0)`` (``+`` on the low face, ``-`` on the high one), so
+    ``h(s + u) >= h + h' u - M u^2 / 2``: the search steps to the first root of that bound, which
+    can never pass a root of ``h`` (no contact is skipped, grazing or not), and converges
+    quadratically on a simple root. Outside the band ``|z - z0| <= amp`` the plate
     cannot be reached, and the band's entry time is exact (the flight is a parabola).
     """
     sgn = 1.0 if side == 0 else -1.0
@@ -179,7 +180,9 @@ def _plate_time(x, v, t0, r, gk, side, z0, amp, om, ph, tol, smax):
     s = 0.0
     if y0 > amp:
         s = _entry_time(y0 - amp, y1, a2)
-    M = abs(gk) + amp * om * om
+    # h'' = -sgn gk + sgn amp om^2 sin(th) >= -(sgn gk + amp om^2): a ceiling under gravity has
+    # the smaller bound (zero on the thesis's plates, where amp om^2 = g: h is convex there)
+    M = max(sgn * gk + amp * om * om, 0.0)
     th0 = om * t0 + ph
     th0 -= 2.0 * math.pi * math.floor(th0 / (2.0 * math.pi))  # reduced once: the steps take sin of small angles
     aw = amp * om
@@ -203,6 +206,8 @@ def _plate_time(x, v, t0, r, gk, side, z0, amp, om, ph, tol, smax):
         disc = math.sqrt(h1 * h1 + 2.0 * M * h)
         if h1 < 0.0:
             s += 2.0 * h / (disc - h1)  # approaching: converges quadratically on the root
+        elif M == 0.0:
+            return INF, True  # convex and not approaching: it never comes back
         else:
             s += max((h1 + disc) / M, smin)  # separating or grazing: a step that moves the clock
     return s, False
@@ -289,9 +294,28 @@ def _wall_time(pos, vel, tp, rad, box, wkind, i, g):
 
 
 @jit_inline
+def _leave_time(y0, y1, a2, amp, aw):
+    """Earliest contact time possible for a particle inside a plate's band (``y0 <= amp``, the
+    flight ``y0 + y1 s + a2 s^2`` measured from the plate's mean position): 0 unless it leaves
+    the band faster than the plate can follow (``aw = amp omega``, the plate's top speed), as it
+    does after most bounces. Then the gap only grows until the flight passes the band's top
+    (``y' > aw`` all along), and no contact comes before the flight re-enters the band: the
+    later root of ``y = amp``, or never (no force back, ``a2 >= 0``)."""
+    if y1 <= aw:
+        return 0.0
+    if a2 >= 0.0:
+        return INF
+    disc = y1 * y1 - 4.0 * a2 * (y0 - amp)  # y'^2 where the flight passes the band's top
+    if disc <= aw * aw * (1.0 + 1e-6):  # (the margin: round-off never turns this test)
+        return 0.0
+    return (y1 + math.sqrt(disc)) / (-2.0 * a2)
+
+
+@jit_inline
 def _plate_bounds(pos, vel, tp, rad, box, wkind, wvib, i, g):
     """Bounds on particle i's next plate contact, ``(lo, hi)`` absolute times (inf, inf without
-    plates, ``wvib`` then empty): no contact before it enters a plate's band (``lo``), and one by the time it would
+    plates, ``wvib`` then empty): no contact before it enters a plate's band (``lo``; a particle
+    that leaves the band, :func:`_leave_time`, before it comes back), and one by the time it would
     pass the band's far side (``hi``). Both exact, from the parabolic flight."""
     d = len(box)
     lo = INF
@@ -307,7 +331,10 @@ def _plate_bounds(pos, vel, tp, rad, box, wkind, wvib, i, g):
         y1 = sgn * vel[i, k]
         a2 = -0.5 * sgn * (g if k == d - 1 else 0.0)
         amp = wvib[f, 1]
-        s_in = _entry_time(y0 - amp, y1, a2) if y0 > amp else 0.0
+        if y0 > amp:
+            s_in = _entry_time(y0 - amp, y1, a2)
+        else:
+            s_in = _leave_time(y0, y1, a2, amp, amp * wvib[f, 2])
         if s_in == INF:
             continue  # never enters the band (a ceiling above the flight's apex): nor passes it
         s_out = _entry_time(y0 + amp, y1, a2) if y0 > -amp else 0.0
@@ -369,7 +396,7 @@ def _shell_time(pos, vel, tp, cpos, i, shell, g, d):
 
 
 @jit_inline
-def predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind, wvib,
+def predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wkind, wvib, pcache,
             ev_time, ev_type, ev_partner, ev_pcount, shell, g):
     """Schedule particle i's earliest event (prediction made at time t).
 
@@ -377,12 +404,32 @@ def predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wk
     the plate can come before every other event: the pairs are pruned by the bound ``hi`` by
     which the plate is certainly reached, and the search is skipped when another event comes
     before the particle even enters a plate's band (``lo``).
+
+    Both depend on the particle's flight alone, which a stale event (a partner that collided
+    elsewhere) or a shell crossing leaves as it was: ``pcache[i] = (lo, hi, time, horizon,
+    face, counter)`` keeps the last bounds and search while ``counter[i]`` is unchanged; the
+    search's answer ``(time, face)`` holds for any new horizon up to the one it searched to.
+    The event loop invalidates it (``counter`` -1) at the particle's plate events, and
+    ``rebuild_all`` for everyone. Without plates ``pcache`` is empty, like ``wvib``.
     """
     best, face = _wall_time(pos, vel, tp, rad, box, wkind, i, g)
     typ = EV_WALL if face >= 0 else EV_NONE
     partner = face
     pcount = 0
-    lo, hi = _plate_bounds(pos, vel, tp, rad, box, wkind, wvib, i, g)
+    cached = False
+    if wvib.shape[0] == 0:
+        lo = INF
+        hi = INF
+    elif pcache[i, 5] == counter[i]:
+        cached = True  # its flight is unchanged since the last prediction
+        lo = pcache[i, 0]
+        hi = pcache[i, 1]
+    else:
+        lo, hi = _plate_bounds(pos, vel, tp, rad, box, wkind, wvib, i, g)
+        pcache[i, 0] = lo
+        pcache[i, 1] = hi
+        pcache[i, 3] = -INF  # no search yet
+        pcache[i, 5] = counter[i]
     horizon = min(best, hi)
     ts = _shell_time(pos, vel, tp, cpos, i, shell, g, len(box))
     if ts < best:
@@ -402,7 +449,14 @@ def predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wk
             pcount = counter[j]
             horizon = min(horizon, tc)
     if lo < best:
-        tw, f = _plate_search(pos, vel, tp, rad, box, wkind, wvib, i, g, best)
+        if cached and best <= pcache[i, 3]:
+            tw = pcache[i, 2]
+            f = int(pcache[i, 4])
+        else:
+            tw, f = _plate_search(pos, vel, tp, rad, box, wkind, wvib, i, g, best)
+            pcache[i, 2] = tw
+            pcache[i, 3] = best
+            pcache[i, 4] = f
         if tw < best:
             best = tw
             typ = EV_WALL
