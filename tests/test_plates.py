@@ -78,6 +78,52 @@ def test_plate_search_finds_the_earliest_contact(amp, omega, g):
     assert checked >= 20  # most trials touch within the horizon (the rest are checked to miss)
 
 
+@pytest.mark.parametrize("amp,omega,g", [(0.01, 10.0, 1.0), (0.05, 10.0, 1.0), (0.2, 3.0, 0.0), (0.02, 40.0, -1.0)])
+def test_plate_bounds_bracket_the_earliest_contact(amp, omega, g):
+    # predict() searches only when a plate can come first: the bounds must hold the brute-force
+    # earliest contact on either plate, lo <= contact <= hi. Half the flights start at a plate
+    # moving away from it (just bounced: lo is then the re-entry into the band, _leave_time; some
+    # too slowly to leave it before the plate catches them), the rest within a few amplitudes of it, slow ones grazing
+    rng = np.random.default_rng(int(amp * 1000 + omega) + 7)
+    r, height, horizon = 0.5, 2.0, 3.0
+    box = (4.0, 4.0, height)
+    wkind = np.array([ed.WALL_PERIODIC] * 4 + [ed.WALL_VIBRATING] * 2)
+    checked = departed = 0
+    for trial in range(60):
+        ph = rng.uniform(0.0, 2 * math.pi)
+        wvib = np.zeros((6, 4))
+        wvib[4] = (amp, amp, omega, ph)
+        wvib[5] = (height - amp, amp, omega, ph)
+        t0 = rng.uniform(0.0, 50.0)
+        side = trial % 2
+        sgn = 1.0 if side == 0 else -1.0
+        zw = wvib[4 + side, 0] + amp * math.sin(omega * t0 + ph)
+        u = amp * omega * math.cos(omega * t0 + ph)
+        if trial % 4 == 0:  # at the plate, leaving it
+            x = zw + sgn * r
+            v = u + sgn * abs(rng.normal(0.0, 0.3))
+        elif trial % 4 == 1:  # leaving a little faster than the plate can move, slowed by gravity
+            x = zw + sgn * r
+            aw, room = amp * omega, amp - (zw - wvib[4 + side, 0]) * sgn
+            v = sgn * rng.uniform(aw, math.sqrt(aw * aw + 2 * abs(g) * room))
+        else:
+            x = zw + sgn * (r + rng.uniform(0.0, 4 * amp))
+            v = rng.normal(0.0, 0.3) if trial % 3 else rng.normal(0.0, 0.02)
+        lo, hi = pk._plate_bounds(np.array([[2.0, 2.0, x]]), np.array([[0.0, 0.0, v]]), np.array([t0]),
+                                  np.array([r]), box, wkind, wvib, 0, g)
+        ref = min(naive.plate_contact_time(x, v, t0, r, g, f, wvib[4 + f, 0], amp, omega, ph, horizon)[1]
+                  for f in (0, 1))
+        if not math.isfinite(ref):
+            assert hi - t0 > horizon - 1e-5, trial  # no contact is certain before the horizon
+            continue
+        checked += 1
+        departed += lo > t0
+        # the reference is bisected to round-off; the bounds are exact roots of the flight
+        assert lo - t0 <= ref + 1e-9, (trial, lo - t0, ref)
+        assert ref <= hi - t0 + 1e-9, (trial, hi - t0, ref)
+    assert checked >= 20 and departed >= 3  # most flights touch; some lo come after a departure
+
+
 def test_single_sphere_every_bounce_against_the_bouncing_ball_map():
     # one sphere on the thesis's plate (A = 0.01, omega = 10, alpha_p = 1, g = 1), ceiling far away
     sc = _box(amp=0.01, omega=10.0, height=50.0, pos=[[2.0, 2.0, 1.2]], vel=[[0.0, 0.0, 0.3]])

@@ -180,12 +180,16 @@ def _plate_time(x, v, t0, r, gk, side, z0, amp, om, ph, tol, smax):
     s = 0.0
     if y0 > amp:
         s = _entry_time(y0 - amp, y1, a2)
+        if s > smax:  # (inf included) the band comes too late, or never
+            return INF, True
     # h'' = -sgn gk + sgn amp om^2 sin(th) >= -(sgn gk + amp om^2): a ceiling under gravity has
     # the smaller bound (zero on the thesis's plates, where amp om^2 = g: h is convex there)
     M = max(sgn * gk + amp * om * om, 0.0)
     th0 = om * t0 + ph
     th0 -= 2.0 * math.pi * math.floor(th0 / (2.0 * math.pi))  # reduced once: the steps take sin of small angles
     aw = amp * om
+    J = aw * om * om
+    Mabs = abs(gk) + amp * om * om  # bounds |h''|
     smin = 1e-15 * (1.0 + abs(t0))  # a few ulps of t0: a vanishing flight cannot stall the clock
     for _ in range(PLATE_MAXIT):
         if s > smax or s == INF:
@@ -197,7 +201,8 @@ def _plate_time(x, v, t0, r, gk, side, z0, amp, om, ph, tol, smax):
             s += _entry_time(ys - amp, dys, a2)
             continue
         th = th0 + om * s
-        h = ys - sgn * amp * math.sin(th)
+        sn = math.sin(th)
+        h = ys - sgn * amp * sn
         h1 = dys - sgn * aw * math.cos(th)
         if h <= tol:
             if h1 < 0.0:
@@ -205,7 +210,21 @@ def _plate_time(x, v, t0, r, gk, side, z0, amp, om, ph, tol, smax):
             h = max(h, 0.0)  # touching and separating (just bounced, or grazing)
         disc = math.sqrt(h1 * h1 + 2.0 * M * h)
         if h1 < 0.0:
-            s += 2.0 * h / (disc - h1)  # approaching: converges quadratically on the root
+            u = 2.0 * h / (disc - h1)  # the root of the global bound: safe
+            # over the next U, h'' >= h''(s) - J U (J = amp om^3 bounds the third derivative):
+            # a bound valid up to U and tighter near the root; its root, if below U, is safe
+            # too, and so is U itself (the bound is positive up to U)
+            U = 2.0 * u
+            m_loc = min(M, max(J * U - (2.0 * a2 + sgn * amp * om * om * sn), 0.0))
+            u = 2.0 * h / (math.sqrt(h1 * h1 + 2.0 * m_loc * h) - h1)
+            if u >= U:
+                s += U
+                continue
+            s += u
+            # at the bound's root h + h1 u = m_loc u^2 / 2, so h(s + u) <= (m_loc + Mabs) u^2 / 2:
+            # within the tolerance, and still approaching, it is the contact (one evaluation less)
+            if Mabs * u * u <= tol and h1 + Mabs * u < 0.0:
+                return s, True
         elif M == 0.0:
             return INF, True  # convex and not approaching: it never comes back
         else:
@@ -337,7 +356,9 @@ def _plate_bounds(pos, vel, tp, rad, box, wkind, wvib, i, g):
             s_in = _leave_time(y0, y1, a2, amp, amp * wvib[f, 2])
         if s_in == INF:
             continue  # never enters the band (a ceiling above the flight's apex): nor passes it
-        s_out = _entry_time(y0 + amp, y1, a2) if y0 > -amp else 0.0
+        # (a particle at the band's far side, y0 <= -amp by round-off, is touching the plate at
+        # its lowest: it passes the far side again on the way back, never before s_in)
+        s_out = max(_entry_time(max(y0 + amp, 0.0), y1, a2), s_in)
         lo = min(lo, tp[i] + s_in)
         hi = min(hi, tp[i] + s_out)
     return lo, hi
