@@ -32,6 +32,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 
 from granpost import Scene, load_scene, simulate
 from granpost.engine import Engine
@@ -152,39 +153,49 @@ def loaded_log_cost(n, collisions, repeat):
 
 
 def _plate_scenes():
-    """The thesis's vibrated box with elastic grains, and the same box with fixed hard plates at the
-    plates' mean positions (box[2] less 2 A): the plate's cost with the same dynamics otherwise."""
+    """The thesis's vibrated box with elastic grains, the same box with fixed hard plates at the
+    plates' mean positions (box[2] less 2 A), and the vibrating one with its plates slowed to
+    omega = 1e-3 (A omega^2 ~ 1e-8: the fixed box's dynamics through the plates' code): the
+    plate's cost with the same dynamics otherwise."""
     vib = load_scene("vibrated-box-400").to_dict()
     vib.update(restitution=1.0, initial=dict(kind="disordered", temperature=0.15, seed=1))
     vib.pop("inelasticity", None)
     fixed = dict(vib, name="fixed-plates-400", box=[20.0, 20.0, 1.85],
                  walls=dict(z_low=dict(kind="hard", restitution=1.0), z_high=dict(kind="hard", restitution=1.0)))
-    return Scene.from_dict(vib), Scene.from_dict(fixed)
+    slow = dict(vib, name="slow-plates-400", walls={k: dict(w, omega=1e-3) for k, w in vib["walls"].items()})
+    return Scene.from_dict(vib), Scene.from_dict(fixed), Scene.from_dict(slow)
 
 
-def plate_cost(contacts, repeat):
-    """Pair and wall collisions per second of the engine in the vibrated box, its plates vibrating
-    or fixed (alternated, best of ``repeat``), and the ratio."""
-    best = {}
+def plate_cost(contacts, rounds):
+    """Pair and wall collisions per CPU second of the engine in the vibrated box, its plates
+    vibrating, fixed or slowed, in ``rounds`` interleaved rounds of ``contacts`` collisions each:
+    the median of the rounds' ratios (each round's engines run back to back, so a busy spell of
+    the shared machine slows both) and the best rates."""
     engines = {}
     for sc in _plate_scenes():
         p, v = initial_state(sc)
         e = Engine(sc, p, v)
         e.run_until(5.0, log_on=False)
         engines[sc.name] = e
-    for _ in range(repeat):
+    best, ratios = {}, {"vibrating": [], "slowed": []}
+    for _ in range(rounds):
+        r = {}
         for name, e in engines.items():
             c0 = e.n_collisions + e.n_wall_events
-            t0, w0 = e.time, time.perf_counter()
-            rate0 = (c0 + 1) / max(t0, 1e-9)
-            e.run_until(t0 + contacts / rate0, log_on=False)
-            r = (e.n_collisions + e.n_wall_events - c0) / (time.perf_counter() - w0)
-            best[name] = max(best.get(name, 0.0), r)
-            walls = e.n_wall_events / max(e.n_collisions + e.n_wall_events, 1)
-            best[name + ":walls"] = walls
-    vib, fixed = best["vibrated-box-400"], best["fixed-plates-400"]
-    return dict(n=400, vibrating=vib, fixed=fixed, ratio=vib / fixed,
-                wall_share_vibrating=best["vibrated-box-400:walls"], wall_share_fixed=best["fixed-plates-400:walls"])
+            rate0 = (c0 + 1) / max(e.time, 1e-9)
+            w0 = time.process_time()
+            e.run_until(e.time + contacts / rate0, log_on=False)
+            r[name] = (e.n_collisions + e.n_wall_events - c0) / (time.process_time() - w0)
+            best[name] = max(best.get(name, 0.0), r[name])
+        ratios["vibrating"].append(r["vibrated-box-400"] / r["fixed-plates-400"])
+        ratios["slowed"].append(r["slow-plates-400"] / r["fixed-plates-400"])
+    walls = {name: e.n_wall_events / max(e.n_collisions + e.n_wall_events, 1) for name, e in engines.items()}
+    q = {k: [float(x) for x in np.percentile(v, [25, 50, 75])] for k, v in ratios.items()}
+    return dict(n=400, rounds=rounds, contacts_per_round=contacts, vibrating=best["vibrated-box-400"],
+                fixed=best["fixed-plates-400"], slowed=best["slow-plates-400"],
+                ratio=q["vibrating"][1], ratio_quartiles=q["vibrating"], slowed_ratio=q["slowed"][1],
+                slowed_quartiles=q["slowed"], wall_share_vibrating=walls["vibrated-box-400"],
+                wall_share_fixed=walls["fixed-plates-400"])
 
 
 def main():
@@ -239,10 +250,13 @@ def main():
         print(f"{r['dimension']}D phi={r['phi']:<5}{r['engine']:>11.3e}{r['reference']:>11.2e}"
               f"{r['engine_over_reference']:>9.2f}{r['simulate_log_off']:>13.3e}"
               f"{r['simulate_log_on']:>11.3e}{100 * r['log_cost']:>9.1f}%  {r['phase']}")
-    plates = plate_cost(args.collisions / 3, args.repeat)
-    print(f"\nvibrated box (400 elastic spheres, 20 x 20 x 1.85): {plates['vibrating']:.3e} collisions/s with the "
-          f"plates vibrating ({100 * plates['wall_share_vibrating']:.0f} % at a plate), {plates['fixed']:.3e}/s with "
-          f"them fixed ({100 * plates['wall_share_fixed']:.0f} %): ratio {plates['ratio']:.2f}", flush=True)
+    plates = plate_cost(1e5, 10 * args.repeat)
+    print(f"\nvibrated box (400 elastic spheres, 20 x 20 x 1.85; {plates['rounds']} interleaved rounds): best "
+          f"{plates['vibrating']:.3e} collisions/s with the plates vibrating "
+          f"({100 * plates['wall_share_vibrating']:.0f} % at a plate), {plates['fixed']:.3e}/s with them fixed "
+          f"({100 * plates['wall_share_fixed']:.0f} %), {plates['slowed']:.3e}/s slowed to omega = 1e-3; median "
+          f"ratio to fixed {plates['ratio']:.3f} (quartiles {plates['ratio_quartiles'][0]:.3f}-"
+          f"{plates['ratio_quartiles'][2]:.3f}), slowed {plates['slowed_ratio']:.3f}", flush=True)
     loaded = loaded_log_cost(args.n, args.collisions, args.repeat)
     print(f"\nlog cost with every core busy (3D phi = 0.5, {loaded['loaders']} spinning processes): "
           f"{loaded['simulate_log_off']:.3e}/s without the log, {loaded['simulate_log_on']:.3e}/s with it: "
