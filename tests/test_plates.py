@@ -174,6 +174,31 @@ def test_no_sphere_crosses_a_plate_in_a_million_wall_events():
     assert worst >= -2 * TOL, worst
 
 
+def test_a_resumed_plate_run_repeats_the_uninterrupted_one():
+    # the plates' prediction cache is not in a checkpoint: a rebuild resets it, so a run resumed
+    # from a checkpoint (taken right after a rebuild, as the run driver does) makes the same
+    # events, bit for bit, as the run that went on; ten resumptions, 5 time units each
+    sc = _box(amp=0.05, omega=10.0, height=2.5, top="vibrating", count=16, restitution=0.9,
+              initial=dict(kind="random", temperature=1.0, seed=5))
+    pos, vel = granpost.initial.initial_state(sc)
+    a = Engine(sc, pos, vel, log_capacity=1 << 16)
+    a.advance(5.0, 10**7, False)
+    events = 0
+    for k in range(10):
+        a.rebuild()
+        b = Engine.from_checkpoint(sc, a.checkpoint(), log_capacity=1 << 16)
+        t = a.time + 5.0
+        for e in (a, b):
+            e.log_count[0] = 0
+            e.advance(t, 10**7, True)
+        n = a.n_logged
+        assert b.n_logged == n, k
+        for key in ("time", "i", "j", "velocity_i_after", "position_j"):
+            np.testing.assert_array_equal(a.log[key][:n], b.log[key][:n], err_msg=f"{key}, resumption {k}")
+        events += n
+    assert events > 3000
+
+
 def test_tc_bounds_a_sphere_caught_by_an_inelastic_plate():
     # alpha_p = 0.5 at Gamma = 1: without the TC model the flights shrink to nothing (inelastic
     # collapse onto the plate: a million bounces before t = 10); with t_c every flight lasts
