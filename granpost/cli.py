@@ -45,6 +45,20 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _cmd_lammps(args) -> int:
+    from .lammps import SoftSpheres, run_lammps
+    from .scene import load_scene, parse_set
+
+    scene = load_scene(args.scene)
+    updates = parse_set(args.set or [])
+    if updates:
+        scene = scene.with_updates(updates)
+    out = args.out or f"results/lammps/{scene.name}.h5md"
+    soft = SoftSpheres(contact_time=args.contact_time, steps_per_contact=args.steps_per_contact)
+    print(run_lammps(scene, out, soft=soft, overwrite=args.overwrite, progress=not args.quiet))
+    return 0
+
+
 def _cmd_info(args) -> int:
     from .io import open_run
 
@@ -109,6 +123,17 @@ def main(argv=None) -> int:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_simulate)
 
+    p = sub.add_parser("lammps", help="run a scene as LAMMPS soft spheres (the cross-check; needs granpost[lammps])")
+    p.add_argument("scene", help="embedded scene name or path to a scene YAML file")
+    p.add_argument("--out", help="run file to write (default results/lammps/NAME.h5md)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scene key, e.g. --set time.end=200 (repeatable)")
+    p.add_argument("--contact-time", type=float, default=1e-3, help="duration of a contact t_c (default 1e-3)")
+    p.add_argument("--steps-per-contact", type=int, default=25, help="time steps per contact (default 25)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing run file")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_lammps)
+
     p = sub.add_parser("info", help="describe a run file")
     p.add_argument("run")
     p.set_defaults(func=_cmd_info)
@@ -145,13 +170,15 @@ def main(argv=None) -> int:
     from .coarse import CoarseGrainError
     from .engine import EngineError
     from .io import RunFileError
+    from .lammps import LammpsError
     from .scene import SceneError
 
     # a SIGTERM (a scheduler's kill, `timeout`): temporary files and locks are removed
     previous = signal.signal(signal.SIGTERM, _terminate) if threading.current_thread() is threading.main_thread() else None
     try:
         return args.func(args)
-    except (SceneError, EngineError, RunFileError, CoarseGrainError, OutputError, ResourceError) as exc:
+    except (SceneError, EngineError, RunFileError, CoarseGrainError, OutputError, ResourceError,
+            LammpsError) as exc:
         print(f"granpost: error: {exc}", file=sys.stderr)
         return 2
     finally:

@@ -1,0 +1,269 @@
+"""LAMMPS soft-sphere runs of a scene: the cross-check of the event-driven generator.
+
+A scene (docs/scenes.md) becomes a LAMMPS granular run of the same grains, box, walls and
+gravity, started from the same initial state (:func:`granpost.initial.initial_state`), and its
+snapshots land in a run file of the generator's layout (no event log), so that
+:func:`granpost.coarse_grain` reads it unchanged. docs/lammps.md gives the translation and what
+it cannot reproduce.
+
+* grains: ``pair_style granular`` with ``hooke kn e ... damping coeff_restitution``: a linear
+  spring whose contact lasts ``contact_time`` t_c and whose restitution is the scene's alpha,
+  ``kn = m_eff (pi^2 + ln^2 alpha) / t_c^2`` with ``m_eff = m / 2`` (a pair); time step
+  t_c / 25 (or less, so that the snapshot interval is a whole number of steps);
+* thermal walls: ``fix wall/reflect/stochastic ccl`` with accommodation 1 along the normal and 0
+  along the wall (tangential velocity kept: the thesis's wall) or 1 (``tangential: diffusive``),
+  on the planes the grains' centres reach (a radius inside the box's faces), ``units box``;
+* hard walls: ``fix wall/reflect`` on the same planes when ``restitution`` is 1, else
+  ``fix wall/gran`` with the same spring (``m_eff = m``) at the box's faces;
+* gravity: ``fix gravity`` along minus the last axis.
+
+Not reproduced, and named in a :class:`LammpsWarning` or refused: the TC collapse model (a
+soft sphere has no such model), vibrating plates (not yet translated: LAMMPS's wiggle moves a
+wall as ``A - A cos(w t)``, a phase granpost does not fix), and exact event times (a soft
+contact lasts t_c).
+
+The LAMMPS library from PyPI links MPICH's ``libmpi.so.12``; :func:`import_lammps` loads it from
+the environment first, so a user never sets ``LD_LIBRARY_PATH``. One MPI rank.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import sys
+import time as _time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ._files import check_output, discard, publish, temporary
+from .initial import initial_state
+from .io.writer import RunWriter
+from .scene import AXES, FACES, Scene
+
+__all__ = ["LammpsError", "LammpsWarning", "SoftSpheres", "import_lammps", "lammps_commands", "run_lammps"]
+
+#: time steps per contact: the restitution measured on our machines is 0.98009 for 0.98 at t_c/25
+STEPS_PER_CONTACT = 25
+
+
+class LammpsError(RuntimeError):
+    """LAMMPS is missing, or a scene it cannot run."""
+
+
+class LammpsWarning(UserWarning):
+    """A feature of the scene the LAMMPS run does not reproduce."""
+
+
+def import_lammps():
+    """The ``lammps`` module, with MPICH's ``libmpi.so.12`` loaded first (the PyPI wheels link it)."""
+    for folder in (Path(sys.prefix) / "lib", Path(sys.base_prefix) / "lib"):
+        lib = folder / "libmpi.so.12"
+        if lib.exists():
+            ctypes.CDLL(str(lib), mode=ctypes.RTLD_GLOBAL)
+            break
+    try:
+        import lammps
+    except (ImportError, OSError) as exc:
+        raise LammpsError(f"LAMMPS is not available ({exc}): install it with "
+                          "pip install 'granpost[lammps]' (the lammps and mpich wheels)") from None
+    return lammps
+
+
+@dataclass(frozen=True)
+class SoftSpheres:
+    """The soft-sphere contact of a LAMMPS run: a linear spring of contact time ``contact_time``."""
+
+    #: duration of a contact t_c (time units of the scene); the error of the collision rate and of
+    #: the collisional pressure grows as t_c over the mean free time (docs/lammps.md)
+    contact_time: float = 1e-3
+    steps_per_contact: int = STEPS_PER_CONTACT
+
+    def stiffness(self, restitution: float, m_eff: float) -> float:
+        """``kn = m_eff (pi^2 + ln^2 e) / t_c^2``: a contact of the spring and dashpot lasts t_c."""
+        return m_eff * (math.pi**2 + math.log(restitution) ** 2) / self.contact_time**2
+
+
+def _timestep(scene: Scene, soft: SoftSpheres) -> tuple[float, int]:
+    """The time step (at most t_c / steps_per_contact) and the steps per snapshot interval."""
+    target = soft.contact_time / soft.steps_per_contact
+    per = max(1, math.ceil(scene.snapshot_every / target - 1e-9))
+    return scene.snapshot_every / per, per
+
+
+def _check(scene: Scene, soft: SoftSpheres) -> None:
+    if not (math.isfinite(soft.contact_time) and soft.contact_time > 0):
+        raise LammpsError(f"contact_time: must be a positive number, got {soft.contact_time!r}")
+    if soft.steps_per_contact < 10:
+        raise LammpsError(f"steps_per_contact: {soft.steps_per_contact} steps cannot resolve a contact; "
+                          "give at least 10 (25 keeps the restitution within 1e-4)")
+    if scene.plates:
+        faces = ", ".join(f"walls.{f}" for f in scene.plates)
+        raise LammpsError(f"{faces}: vibrating plates are not translated to LAMMPS yet")
+    if scene.restitution <= 0.0:
+        raise LammpsError(f"restitution: {scene.restitution} cannot be a soft-sphere run (needs > 0)")
+    if scene.tc > 0.0:
+        warnings.warn(f"collapse.tc = {scene.tc:g}: the TC collapse model has no soft-sphere counterpart; "
+                      "the LAMMPS run collides every contact with the scene's restitution", LammpsWarning,
+                      stacklevel=3)
+
+
+def lammps_commands(scene: Scene, soft: SoftSpheres = SoftSpheres(), *, seed: int | None = None) -> list[str]:
+    """The LAMMPS commands that set up ``scene`` (box, grains, walls, gravity) before its atoms
+    are created, and those after; returned as ``setup + ["# atoms"] + rest``."""
+    _check(scene, soft)
+    d, r, m, L = scene.dimension, scene.radius, scene.mass, scene.box
+    seed = int(scene.initial["seed"] if seed is None else seed) % 900_000_000 + 1
+    bounds = " ".join("p" if p else "f" for p in scene.periodic) + (" p" if d == 2 else "")
+    region = " ".join(f"0 {L[k]!r}" for k in range(d)) + (" -0.5 0.5" if d == 2 else "")
+    dt, _ = _timestep(scene, soft)
+    setup = ["units lj", f"dimension {d}", f"boundary {bounds}", "atom_style sphere", "comm_modify vel yes",
+             "newton off", f"region box block {region}", "create_box 1 box"]
+    volume = math.pi * r * r if d == 2 else 4.0 / 3.0 * math.pi * r**3
+    rest = [f"set type 1 diameter {2 * r!r}",
+            f"set type 1 {'density/disc' if d == 2 else 'density'} {m / volume!r}",
+            "pair_style granular",
+            f"pair_coeff * * hooke {soft.stiffness(scene.restitution, m / 2)!r} {scene.restitution!r} "
+            "tangential linear_nohistory 0 0 damping coeff_restitution",
+            f"neighbor {0.2 * r!r} bin", "neigh_modify delay 0 every 1 check yes",
+            f"timestep {dt!r}", f"fix integrate all nve/sphere{' disc' if d == 2 else ''}"]
+    thermal, reflect = [], []
+    for f, face in enumerate(FACES[:2 * d]):
+        w = scene.walls.get(face)
+        if w is None:
+            continue
+        k, side = f // 2, ("lo" if f % 2 == 0 else "hi")
+        plane = r if f % 2 == 0 else L[k] - r  # where the grain's centre meets the wall
+        axis = AXES[k]
+        if w.kind == "thermal":
+            acc = [1 if (j == k or w.tangential == "diffusive") and j < d else 0 for j in range(3)]
+            thermal.append(f"{axis}{side} {plane!r} {w.temperature!r} 0 0 0 {acc[0]} {acc[1]} {acc[2]}")
+        elif w.restitution == 1.0:
+            reflect.append(f"{axis}{side} {plane!r}")
+        else:
+            lo_hi = ("0.0 NULL" if f % 2 == 0 else f"NULL {L[k]!r}")
+            rest.append(f"fix wall_{face} all wall/gran granular hooke {soft.stiffness(w.restitution, m)!r} "
+                        f"{w.restitution!r} tangential linear_nohistory 0 0 damping coeff_restitution "
+                        f"{axis}plane {lo_hi}")
+    if thermal:
+        rest.append(f"fix thermal_walls all wall/reflect/stochastic ccl {seed} {' '.join(thermal)} units box")
+    if reflect:
+        rest.append(f"fix hard_walls all wall/reflect {' '.join(reflect)} units box")
+    if scene.gravity:
+        vec = "0 -1 0" if d == 2 else "0 0 -1"
+        rest.append(f"fix gravity all gravity {scene.gravity!r} vector {vec}")
+    if d == 2:
+        rest.append("fix two_d all enforce2d")
+    # the collisional (virial) part of the pressure tensor, and the number of contacts
+    # the collisional (virial) part of the pressure tensor and the number of contacts, each the
+    # mean over every step of a snapshot interval (fix ave/time), read at the snapshots
+    per = _timestep(scene, soft)[1]
+    rest += ["compute virial all pressure NULL virial", "compute contacts all contact/atom",
+             "compute n_contacts all reduce sum c_contacts",
+             f"fix interval_means all ave/time 1 {per} {per} " + " ".join(f"c_virial[{c}]" for c in range(1, 7))
+             + " c_n_contacts", "thermo_style custom step time", f"thermo {per}"]
+    return setup + ["# atoms"] + rest
+
+
+def _state(lmp, n, d):
+    """Positions (wrapped into the box) and velocities of the atoms, ordered by id."""
+    nlocal = lmp.extract_global("nlocal")
+    ids = np.array(lmp.numpy.extract_atom("id")[:nlocal], dtype=np.int64)
+    if nlocal != n or len(np.unique(ids)) != n:
+        raise LammpsError(f"LAMMPS holds {nlocal} atoms of {n}: grains were lost (check the walls and "
+                          "the contact time)")
+    order = np.argsort(ids)
+    x = np.array(lmp.numpy.extract_atom("x")[:nlocal, :d])[order]
+    v = np.array(lmp.numpy.extract_atom("v")[:nlocal, :d])[order]
+    return x, v
+
+
+def run_lammps(scene: Scene | str, out: str | os.PathLike, *, soft: SoftSpheres = SoftSpheres(),
+               overwrite: bool = False, progress: bool | None = None) -> Path:
+    """Run ``scene`` in LAMMPS and write its snapshots as a run file (no event log) at ``out``.
+
+    The snapshots are those of the generator (``time.equilibrate`` to ``time.end`` every
+    ``time.snapshot_every``), from the same initial state. The file also holds, per snapshot,
+    LAMMPS's collisional (virial) pressure tensor (``observables/collisional_pressure``) and the
+    number of contacts (``observables/contacts``), each the mean over every time step of the
+    interval that ends at the snapshot (nan at the first without equilibration). Written to a
+    temporary beside ``out`` and moved into place when complete.
+    """
+    from tqdm.auto import tqdm
+
+    from .scene import load_scene
+
+    sc = load_scene(scene) if isinstance(scene, str) else scene
+    _check(sc, soft)
+    out = check_output(out, overwrite=overwrite)
+    lammps = import_lammps()
+    d, n = sc.dimension, sc.count
+    dt, per = _timestep(sc, soft)
+    cmds = lammps_commands(sc, soft)
+    cut = cmds.index("# atoms")
+    pos, vel = initial_state(sc)
+    run_scene = sc.with_updates({"log_events": False})
+    lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    tmp = temporary(out)
+    wall0 = _time.perf_counter()
+    try:
+        for c in cmds[:cut]:
+            lmp.command(c)
+        x3 = np.zeros((n, 3))
+        v3 = np.zeros((n, 3))
+        x3[:, :d], v3[:, :d] = pos, vel
+        lmp.create_atoms(n, list(range(1, n + 1)), [1] * n, x3.ravel().tolist(), v3.ravel().tolist())
+        for c in cmds[cut + 1:]:
+            lmp.command(c)
+        if sc.equilibrate > 0:
+            lmp.command(f"run {int(round(sc.equilibrate / dt))}")
+        writer = RunWriter(tmp, run_scene)
+        n_snap = sc.n_snapshots
+        virial = np.zeros((n_snap, d, d))
+        contacts = np.zeros(n_snap)
+        pairs = [(0, 0, 0), (1, 1, 1), (2, 2, 2), (0, 1, 3), (0, 2, 4), (1, 2, 5)]
+        bar = tqdm(total=n_snap - 1, desc=f"{sc.name} (LAMMPS)", unit="snapshot", disable=None if progress
+                   is None else not progress)
+        try:
+            for k in range(n_snap):
+                if k > 0:
+                    lmp.command(f"run {per} pre no post no")
+                    bar.update(1)
+                p, v = _state(lmp, n, d)
+                writer.add_snapshot(sc.snapshot_time(k), p, v, 0)
+                if k == 0 and sc.equilibrate < per * dt:
+                    virial[k], contacts[k] = np.nan, np.nan  # no interval before the first snapshot
+                    continue
+                for a, b, c in pairs:
+                    if a < d and b < d:
+                        virial[k, a, b] = virial[k, b, a] = lmp.extract_fix("interval_means", 0, 1, c)
+                contacts[k] = lmp.extract_fix("interval_means", 0, 1, 6)
+        finally:
+            bar.close()
+        writer.finish(dict(generator=f"LAMMPS {lmp.version()}", contact_time=soft.contact_time, timestep=dt,
+                           steps=int(round((sc.end - sc.equilibrate) / dt)),
+                           wall_time=_time.perf_counter() - wall0))
+        with h5py.File(tmp, "r+") as f:
+            times = np.array([sc.snapshot_time(k) for k in range(n_snap)])
+            for name, value, unit, long in (
+                    ("collisional_pressure", virial, "m sigma-2 tau-2" if d == 2 else "m sigma-1 tau-2",
+                     "LAMMPS's virial pressure tensor (soft contacts, whole box), mean over the interval "
+                     "ending at the snapshot"),
+                    ("contacts", contacts / 2.0, "1", "pairs of grains in contact, mean over the interval "
+                     "ending at the snapshot")):
+                g = f.create_group(f"observables/{name}")
+                g.create_dataset("time", data=times).attrs["unit"] = "ps"
+                g.create_dataset("step", data=np.arange(n_snap))
+                ds = g.create_dataset("value", data=value)
+                ds.attrs["unit"], ds.attrs["long_name"] = unit, long
+        publish(tmp, out)
+    except BaseException:
+        discard(tmp)
+        raise
+    finally:
+        lmp.close()
+    return out

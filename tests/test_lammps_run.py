@@ -1,0 +1,122 @@
+"""The LAMMPS cross-check (granpost/lammps.py, docs/lammps.md): the soft contact's restitution,
+the thesis's thermal wall, a run file that the coarse-graining reads like the generator's, the
+scenes it refuses, and (slow) the collisional pressure of the thesis's system against the
+event-driven generator's."""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+import granpost
+from granpost import Scene, load_scene
+from granpost.lammps import LammpsError, LammpsWarning, import_lammps, run_lammps
+
+
+
+def _two(pos, vel, walls=None, periodic=(True, True), restitution=0.9, end=1.0, every=0.5):
+    return Scene.from_dict(dict(
+        name="lammps-test", dimension=2, box=[10.0, 10.0], periodic=list(periodic),
+        particles=dict(count=len(pos), diameter=1.0), restitution=restitution, walls=walls or {},
+        initial=dict(kind="explicit", positions=pos, velocities=vel),
+        time=dict(equilibrate=0.0, end=end, snapshot_every=every), log_events=False))
+
+
+def _velocities(path):
+    with h5py.File(path) as f:
+        return f["particles/trajectory/velocity/value"][:, :, :2]
+
+
+def test_a_head_on_contact_has_the_scenes_restitution(tmp_path):
+    # two discs approaching at relative speed 2: after the contact (t_c = 1e-3) the relative
+    # speed is alpha times it, to the soft contact's discretisation error. Measured at 25, 50
+    # and 100 steps per contact (docs/lammps.md): at most 2e-3 for alpha >= 0.8 (the thesis's
+    # q <= 0.1), not shrinking with the step (where a contact starts between two steps
+    # dominates); 1.4e-2 at alpha = 0.5, outside the tested range
+    for alpha in (0.8, 0.9, 0.98, 1.0):
+        sc = _two([[3.0, 5.0], [5.0, 5.0]], [[1.0, 0.0], [-1.0, 0.0]], restitution=alpha)
+        v = _velocities(run_lammps(sc, tmp_path / f"pair{alpha}.h5md", progress=False))
+        after = v[-1, 1, 0] - v[-1, 0, 0]
+        assert after / 2.0 == pytest.approx(alpha, abs=3e-3), alpha
+        # momentum is conserved exactly by the pair force
+        assert v[-1, :, 0].sum() == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_thermal_wall_keeps_the_tangential_velocity(tmp_path):
+    # the thesis's wall (tangential kept, normal from the flux Maxwellian): one disc bounced
+    # off the wall many times keeps v_x exactly and leaves each time into the box
+    walls = dict(y_low=dict(kind="thermal", temperature=4.0), y_high=dict(kind="thermal", temperature=9.0))
+    sc = _two([[5.0, 5.0]], [[0.37, 1.5]], walls=walls, periodic=(True, False), end=60.0, every=0.05)
+    out = run_lammps(sc, tmp_path / "wall.h5md", progress=False)
+    v = _velocities(out)
+    with h5py.File(out) as f:
+        y = f["particles/trajectory/position/value"][:, 0, 1]
+    flips = int(np.sum(np.sign(v[1:, 0, 1]) != np.sign(v[:-1, 0, 1])))
+    assert flips >= 10  # it met the walls
+    assert np.all(v[:, 0, 0] == 0.37)
+    assert y.min() >= 0.5 - 0.05 and y.max() <= 9.5 + 0.05  # the centre's planes, within a step's move
+    # diffusive tangential: v_x redrawn
+    walls = {k: dict(w, tangential="diffusive") for k, w in walls.items()}
+    sc = _two([[5.0, 5.0]], [[0.37, 1.5]], walls=walls, periodic=(True, False), end=60.0, every=0.05)
+    assert len(np.unique(_velocities(run_lammps(sc, tmp_path / "diffusive.h5md", progress=False))[:, 0, 0])) > 5
+
+
+def test_a_lammps_run_coarse_grains_like_a_generated_one(tmp_path):
+    sc = load_scene("thermal-walls-300").with_updates(
+        {"time": {"equilibrate": 0.5, "end": 1.5, "snapshot_every": 0.1}})
+    out = run_lammps(sc, tmp_path / "run.h5md", progress=False)
+    run = granpost.open_run(out)
+    assert run.complete and run.n_events == 0
+    ds = granpost.coarse_grain(out, cells=(4, 5), quantities=["fields", "temperature", "pressure"])
+    np.testing.assert_allclose(ds["time"].values, [sc.snapshot_time(k) for k in range(sc.n_snapshots)],
+                               rtol=0, atol=1e-12)
+    # the cells hold every grain's whole area: mass N m in every snapshot (round-off)
+    mass = ds["mass"].sum(("cell_x", "cell_y"))
+    np.testing.assert_allclose(mass.values, sc.count * sc.mass, rtol=1e-12)
+    assert "collisional" in ds.attrs["skipped"]  # no event log: the plan says what it left out
+    with pytest.raises(granpost.CoarseGrainError, match="log_events: false"):
+        granpost.coarse_grain(out, cells=(4, 5), quantities=["balance"])
+    with h5py.File(out) as f:
+        p = f["observables/collisional_pressure/value"]
+        assert p.shape == (sc.n_snapshots, 2, 2) and p.attrs["long_name"]
+        assert np.all(np.isfinite(p[:])) and np.all(np.diagonal(p[:], axis1=1, axis2=2) > 0)
+    # an existing output is never replaced without asking
+    with pytest.raises(granpost.OutputError, match="exists"):
+        run_lammps(sc, out, progress=False)
+
+
+def test_scenes_lammps_cannot_run_are_refused_or_warned(tmp_path):
+    sc = load_scene("vibrated-box-400")
+    with pytest.raises(LammpsError, match=r"walls\.z_low, walls\.z_high: vibrating plates"):
+        run_lammps(sc, tmp_path / "v.h5md", progress=False)
+    assert not (tmp_path / "v.h5md").exists()
+    tc = _two([[3.0, 5.0], [5.0, 5.0]], [[1.0, 0.0], [-1.0, 0.0]]).with_updates({"collapse": {"tc": 1e-4}})
+    with pytest.warns(LammpsWarning, match="collapse.tc"):
+        run_lammps(tc, tmp_path / "tc.h5md", progress=False)
+
+
+def test_a_missing_lammps_names_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "lammps", None)  # import lammps then raises ImportError
+    with pytest.raises(LammpsError, match=r"granpost\[lammps\]"):
+        import_lammps()
+
+
+@pytest.mark.slow
+def test_collisional_pressure_of_the_thesis_system_against_the_generator(tmp_path):
+    # thermal-walls-300 over t in [20, 60] from the same start: LAMMPS's mean virial pressure
+    # against the generator's exact collisional pressure. Two independent trajectories: allowed
+    # 3 block errors (8 blocks of 5 time units) plus the soft contacts' bias, measured
+    # ~30 % x t_c / tau = 0.4 % at t_c = 1e-3 (tau = 0.079, the mean free time)
+    sc = load_scene("thermal-walls-300").with_updates(
+        {"time": {"equilibrate": 20.0, "end": 60.0, "snapshot_every": 0.5}, "log_events": False})
+    s = granpost.simulate(sc, tmp_path / "ed.h5md", progress=False)
+    p_ed = s.pressure_virial - sc.count / sc.box_volume * s.temperature
+    with h5py.File(run_lammps(sc, tmp_path / "lmp.h5md", progress=False)) as f:
+        p = np.trace(f["observables/collisional_pressure/value"][1:], axis1=1, axis2=2) / 2
+    blocks = [b.mean() for b in np.array_split(p, 8)]
+    err = np.std(blocks, ddof=1) / math.sqrt(len(blocks))
+    assert abs(p.mean() - p_ed) <= 3 * err + 0.004 * p_ed, (p.mean(), p_ed, err)
