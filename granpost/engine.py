@@ -98,7 +98,7 @@ class Engine:
         # that the predictions skip the plates with one test
         self.wvib = np.zeros((nf if scene.plates else 0, 4))
         # each particle's last plate prediction, reused while its flight is unchanged (predict)
-        self.pcache = np.full((n if scene.plates else 0, 6), -1.0)
+        self.pcache = np.full((n if scene.plates else 0, ed.PC_WIDTH), -1.0)
         kinds = {"hard": ed.WALL_HARD, "thermal": ed.WALL_THERMAL, "vibrating": ed.WALL_VIBRATING}
         for f, face in enumerate(FACES[:nf]):
             w = scene.walls.get(face)
@@ -212,7 +212,7 @@ class Engine:
         """Synchronise all particles to the current time, rebuild lists, predict all."""
         t = self.time
         ok = ed.rebuild_all(t, self._box, self._periodic, self._state(), self._cells(), self._events(),
-                            self.wkind, self.wvib, self.pcache, self.shell, self.scene.gravity)
+                            self.wkind, self.wvib, self.shell, self.scene.gravity)
         if not ok:
             self._overflow()
 
@@ -225,7 +225,7 @@ class Engine:
                 self.cof)
 
     def _events(self):
-        return (self.ev_time, self.ev_type, self.ev_partner, self.ev_pcount, self.queue)
+        return (self.ev_time, self.ev_type, self.ev_partner, self.ev_pcount, self.queue, self.pcache)
 
     # what the run driver (granpost.generate) sets and reads
     def set_time(self, t: float) -> None:
@@ -273,7 +273,7 @@ class Engine:
         log = (self.log_count, L["time"], L["i"], L["j"], L["position_i"], L["position_j"],
                L["velocity_i_before"], L["velocity_i_after"], L["velocity_j_before"], L["velocity_j_after"])
         st = ed.run_events(float(t_stop), int(max_events), bool(log_on), self._box, self._periodic, self._state(),
-                           self._cells(), self._events(), (self.wkind, self.wtemp, self.walpha, self.wdiffuse, self.wvib, self.pcache),
+                           self._cells(), self._events(), (self.wkind, self.wtemp, self.walpha, self.wdiffuse, self.wvib),
                            (self.rng, self.fpar, self.stats, self.virial, self.wall_impulse, self.work), log)
         if st == ed.ST_NBR_OVERFLOW:
             self._overflow()

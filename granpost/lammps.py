@@ -43,7 +43,7 @@ import numpy as np
 from ._files import check_output, discard, publish, temporary
 from .initial import initial_state
 from .io.writer import RunWriter
-from .scene import AXES, FACES, Scene
+from .scene import AXES, FACES, Scene, load_scene
 
 __all__ = ["LammpsError", "LammpsWarning", "SoftSpheres", "import_lammps", "lammps_commands", "run_lammps"]
 
@@ -112,15 +112,16 @@ def _check(scene: Scene, soft: SoftSpheres) -> None:
                       stacklevel=3)
 
 
-def lammps_commands(scene: Scene, soft: SoftSpheres = SoftSpheres(), *, seed: int | None = None) -> list[str]:
-    """The LAMMPS commands that set up ``scene`` (box, grains, walls, gravity) before its atoms
-    are created, and those after; returned as ``setup + ["# atoms"] + rest``."""
+def lammps_commands(scene: Scene, soft: SoftSpheres = SoftSpheres(), *,
+                    seed: int | None = None) -> tuple[list[str], list[str]]:
+    """The LAMMPS commands of ``scene``: those that make the box, before its atoms are created,
+    and those that set the grains, walls, gravity and outputs, after."""
     _check(scene, soft)
     d, r, m, L = scene.dimension, scene.radius, scene.mass, scene.box
     seed = int(scene.initial["seed"] if seed is None else seed) % 900_000_000 + 1
     bounds = " ".join("p" if p else "f" for p in scene.periodic) + (" p" if d == 2 else "")
     region = " ".join(f"0 {L[k]!r}" for k in range(d)) + (" -0.5 0.5" if d == 2 else "")
-    dt, _ = _timestep(scene, soft)
+    dt, per = _timestep(scene, soft)
     setup = ["units lj", f"dimension {d}", f"boundary {bounds}", "atom_style sphere", "comm_modify vel yes",
              "newton off", f"region box block {region}", "create_box 1 box"]
     volume = math.pi * r * r if d == 2 else 4.0 / 3.0 * math.pi * r**3
@@ -161,12 +162,11 @@ def lammps_commands(scene: Scene, soft: SoftSpheres = SoftSpheres(), *, seed: in
     # the collisional (virial) part of the pressure tensor, and the number of contacts
     # the collisional (virial) part of the pressure tensor and the number of contacts, each the
     # mean over every step of a snapshot interval (fix ave/time), read at the snapshots
-    per = _timestep(scene, soft)[1]
     rest += ["compute virial all pressure NULL virial", "compute contacts all contact/atom",
              "compute n_contacts all reduce sum c_contacts",
              f"fix interval_means all ave/time 1 {per} {per} " + " ".join(f"c_virial[{c}]" for c in range(1, 7))
              + " c_n_contacts", "thermo_style custom step time", f"thermo {per}"]
-    return setup + ["# atoms"] + rest
+    return setup, rest
 
 
 def _state(lmp, n, d):
@@ -195,29 +195,25 @@ def run_lammps(scene: Scene | str, out: str | os.PathLike, *, soft: SoftSpheres 
     """
     from tqdm.auto import tqdm
 
-    from .scene import load_scene
-
     sc = load_scene(scene) if isinstance(scene, str) else scene
-    _check(sc, soft)
+    setup, rest = lammps_commands(sc, soft)  # refuses what LAMMPS cannot run, before any output
     out = check_output(out, overwrite=overwrite)
     lammps = import_lammps()
     d, n = sc.dimension, sc.count
     dt, per = _timestep(sc, soft)
-    cmds = lammps_commands(sc, soft)
-    cut = cmds.index("# atoms")
     pos, vel = initial_state(sc)
     run_scene = sc.with_updates({"log_events": False})
     lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
     tmp = temporary(out)
     wall0 = _time.perf_counter()
     try:
-        for c in cmds[:cut]:
+        for c in setup:
             lmp.command(c)
         x3 = np.zeros((n, 3))
         v3 = np.zeros((n, 3))
         x3[:, :d], v3[:, :d] = pos, vel
         lmp.create_atoms(n, list(range(1, n + 1)), [1] * n, x3.ravel().tolist(), v3.ravel().tolist())
-        for c in cmds[cut + 1:]:
+        for c in rest:
             lmp.command(c)
         if sc.equilibrate > 0:
             lmp.command(f"run {int(round(sc.equilibrate / dt))}")
@@ -253,7 +249,7 @@ def run_lammps(scene: Scene | str, out: str | os.PathLike, *, soft: SoftSpheres 
                     ("collisional_pressure", virial, "m sigma-2 tau-2" if d == 2 else "m sigma-1 tau-2",
                      "LAMMPS's virial pressure tensor (soft contacts, whole box), mean over the interval "
                      "ending at the snapshot"),
-                    ("contacts", contacts / 2.0, "1", "pairs of grains in contact, mean over the interval "
+                    ("contacts", contacts / 2.0, "1",  # contact/atom counts each pair twice "pairs of grains in contact, mean over the interval "
                      "ending at the snapshot")):
                 g = f.create_group(f"observables/{name}")
                 g.create_dataset("time", data=times).attrs["unit"] = "ps"

@@ -31,3 +31,13 @@ S_EVENTS = 4  # all events processed
 S_ERRPART = 5  # particle whose list overflowed
 S_TC = 6  # collisions made elastic by the TC model
 N_STATS = 7
+
+# columns of ``pcache``, each particle's last plate prediction (predict); the row is valid while
+# the particle's collision counter equals its PC_COUNT (-1: predict afresh)
+PC_LO = 0  # no plate contact before this time (band entry)
+PC_HI = 1  # a plate contact by this time (the band's far side)
+PC_TIME = 2  # the search's answer: contact or check-event time (inf: none before PC_HORIZON)
+PC_HORIZON = 3  # the horizon that search went to (-inf: no search yet)
+PC_FACE = 4  # the search's face (f, or f + 2 d for a check event; -1 for none)
+PC_COUNT = 5
+PC_WIDTH = 6

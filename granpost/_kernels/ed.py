@@ -41,8 +41,9 @@ from .calendar import (  # noqa: F401
     Q_CUR, Q_LISTED, Q_SCAN, Q_SIZE, Q_TREE, QUEUE_PER_BUCKET, _list_push, _list_remove, queue_arrays, queue_build,
     queue_top, queue_update)
 from .codes import (  # noqa: F401
-    EV_NONE, EV_PAIR, EV_SHELL, EV_WALL, INF, N_STATS, S_ERRPART, S_EVENTS, S_PAIR, S_SHELL, S_STALE, S_TC, S_WALL,
-    ST_LOG_FULL, ST_MAX_EVENTS, ST_NBR_OVERFLOW, ST_REACHED, WALL_HARD, WALL_PERIODIC, WALL_THERMAL, WALL_VIBRATING)
+    EV_NONE, EV_PAIR, EV_SHELL, EV_WALL, INF, N_STATS, PC_COUNT, PC_WIDTH, S_ERRPART, S_EVENTS, S_PAIR, S_SHELL,
+    S_STALE, S_TC, S_WALL, ST_LOG_FULL, ST_MAX_EVENTS, ST_NBR_OVERFLOW, ST_REACHED, WALL_HARD, WALL_PERIODIC,
+    WALL_THERMAL, WALL_VIBRATING)
 from .neighbours import _largest, _rebuild_one, rebuild_all  # noqa: F401
 from .predict import _advance, _min_image, _pair_time, _plate_motion, _state_at, _wall_time, predict  # noqa: F401
 from .rng import rng_next, rng_normal, rng_uniform  # noqa: F401
@@ -150,12 +151,11 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
       array holding the time of the last processed event;
     * ``cells = (cpos, nbr, nnbr, ncell, clen, cfirst, cnext, cprev, cof)``: neighbour lists
       and the cell grid of the shell centres;
-    * ``events = (ev_time, ev_type, ev_partner, ev_pcount, queue)``: each particle's next
-      event and the calendar;
-    * ``walls = (wkind, wtemp, walpha, wdiffuse, wvib, pcache)``: per face; ``wvib[f] = (z0, A,
-      omega, phase)`` of a vibrating plate at ``z0 + A sin(omega t + phase)``; ``pcache`` (N, 6)
-      each particle's last plate prediction (:func:`~granpost._kernels.predict.predict`), empty
-      (0, 6) like ``wvib`` without plates;
+    * ``events = (ev_time, ev_type, ev_partner, ev_pcount, queue, pcache)``: each particle's
+      next event, the calendar, and each particle's last plate prediction (``PC_*`` columns;
+      :func:`~granpost._kernels.predict.predict`), empty ``(0, PC_WIDTH)`` without plates;
+    * ``walls = (wkind, wtemp, walpha, wdiffuse, wvib)``: per face; ``wvib[f] = (z0, A, omega,
+      phase)`` of a vibrating plate at ``z0 + A sin(omega t + phase)``;
     * ``run = (rng, fpar, stats, virial, wall_impulse, work)``: ``fpar = [alpha, tc, g, shell]``,
       ``work`` (3, 3) scratch space (the loop allocates nothing: it is compiled without
       numba's reference counting);
@@ -165,8 +165,8 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
     """
     tnow, pos, vel, tp, rad, mass, last, counter = state
     cpos, nbr, nnbr, ncell, clen, cfirst, cnext, cprev, cof = cells
-    ev_time, ev_type, ev_partner, ev_pcount, queue = events
-    wkind, wtemp, walpha, wdiffuse, wvib, pcache = walls
+    ev_time, ev_type, ev_partner, ev_pcount, queue, pcache = events
+    wkind, wtemp, walpha, wdiffuse, wvib = walls
     rng, fpar, stats, virial, wall_impulse, work = run
     lc, ltime, li, lj, lri, lrj, lvib, lvia, lvjb, lvja = log
     alpha = fpar[0]
@@ -234,7 +234,7 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
             face = ev_partner[i]
             _advance(pos, vel, tp, i, t, g, d)
             if pcache.shape[0] > 0:
-                pcache[i, 5] = -1.0  # a plate's contact or check event: search again
+                pcache[i, PC_COUNT] = -1.0  # a plate's contact or check event: search again
             if face >= 2 * d:
                 # a plate's check event: no contact came before it; predict again from here
                 stats[S_STALE] += 1

@@ -7,7 +7,7 @@ import math
 
 from .._numba import jit_inline, jit_kernel
 from .calendar import QUEUE_PER_BUCKET, _list_push, _list_remove, queue_build
-from .codes import INF
+from .codes import INF, PC_COUNT
 from .predict import _advance, _cell_index, _min_image, _nbr_remove, predict
 
 # --------------------------------------------------------------------------
@@ -143,16 +143,15 @@ def _rebuild_one(i, pos, rad, cpos, box, periodic, ncell, clen, cfirst, cnext, c
 
 
 @jit_kernel
-def rebuild_all(t, box, periodic, state, cells, events, wkind, wvib, pcache, shell, g):
+def rebuild_all(t, box, periodic, state, cells, events, wkind, wvib, shell, g):
     """Synchronise every particle to time t, rebuild all lists, predict all events.
 
-    ``state``, ``cells``, ``events``: the tuples of :func:`granpost._kernels.ed.run_events`;
-    ``pcache`` the plates' prediction cache (:func:`granpost._kernels.predict.predict`).
+    ``state``, ``cells``, ``events``: the tuples of :func:`granpost._kernels.ed.run_events`.
     Returns False when a neighbour list overflows.
     """
     _tnow, pos, vel, tp, rad, _mass, _last, counter = state
     cpos, nbr, nnbr, ncell, clen, cfirst, cnext, cprev, cof = cells
-    ev_time, ev_type, ev_partner, ev_pcount, queue = events
+    ev_time, ev_type, ev_partner, ev_pcount, queue, pcache = events
     n = pos.shape[0]
     d = len(box)
     for i in range(n):
@@ -167,7 +166,7 @@ def rebuild_all(t, box, periodic, state, cells, events, wkind, wvib, pcache, she
     nnbr[:] = 0
     rmax = _largest(rad)
     for i in range(pcache.shape[0]):
-        pcache[i, 5] = -1.0  # predict every plate contact afresh (a resumed run then repeats this one)
+        pcache[i, PC_COUNT] = -1.0  # predict every plate contact afresh (a resumed run then repeats this one)
     for i in range(n):
         if not _scan_cells(i, cpos, rad, box, periodic, ncell, clen, cfirst, cnext, nbr,
                            nnbr, shell, rmax, True):

@@ -6,7 +6,8 @@ import math
 
 
 from .._numba import jit_inline, jit_kernel
-from .codes import EV_NONE, EV_PAIR, EV_SHELL, EV_WALL, INF, WALL_PERIODIC, WALL_VIBRATING
+from .codes import (EV_NONE, EV_PAIR, EV_SHELL, EV_WALL, INF, PC_COUNT, PC_FACE, PC_HI, PC_HORIZON, PC_LO, PC_TIME,
+                    WALL_PERIODIC, WALL_VIBRATING)
 
 #: steps of the plate-contact search per prediction; past them the particle is predicted
 #: again from where the search stopped (a check event), so a search never loops forever
@@ -427,8 +428,8 @@ def predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wk
     before the particle even enters a plate's band (``lo``).
 
     Both depend on the particle's flight alone, which a stale event (a partner that collided
-    elsewhere) or a shell crossing leaves as it was: ``pcache[i] = (lo, hi, time, horizon,
-    face, counter)`` keeps the last bounds and search while ``counter[i]`` is unchanged; the
+    elsewhere) or a shell crossing leaves as it was: ``pcache[i]`` (the ``PC_*`` columns of
+    codes.py) keeps the last bounds and search while ``counter[i]`` is unchanged; the
     search's answer ``(time, face)`` holds for any new horizon up to the one it searched to.
     The event loop invalidates it (``counter`` -1) at the particle's plate events, and
     ``rebuild_all`` for everyone. Without plates ``pcache`` is empty, like ``wvib``.
@@ -441,16 +442,16 @@ def predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wk
     if wvib.shape[0] == 0:
         lo = INF
         hi = INF
-    elif pcache[i, 5] == counter[i]:
+    elif pcache[i, PC_COUNT] == counter[i]:
         cached = True  # its flight is unchanged since the last prediction
-        lo = pcache[i, 0]
-        hi = pcache[i, 1]
+        lo = pcache[i, PC_LO]
+        hi = pcache[i, PC_HI]
     else:
         lo, hi = _plate_bounds(pos, vel, tp, rad, box, wkind, wvib, i, g)
-        pcache[i, 0] = lo
-        pcache[i, 1] = hi
-        pcache[i, 3] = -INF  # no search yet
-        pcache[i, 5] = counter[i]
+        pcache[i, PC_LO] = lo
+        pcache[i, PC_HI] = hi
+        pcache[i, PC_HORIZON] = -INF  # no search yet
+        pcache[i, PC_COUNT] = counter[i]
     horizon = min(best, hi)
     ts = _shell_time(pos, vel, tp, cpos, i, shell, g, len(box))
     if ts < best:
@@ -470,14 +471,14 @@ def predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wk
             pcount = counter[j]
             horizon = min(horizon, tc)
     if lo < best:
-        if cached and best <= pcache[i, 3]:
-            tw = pcache[i, 2]
-            f = int(pcache[i, 4])
+        if cached and best <= pcache[i, PC_HORIZON]:
+            tw = pcache[i, PC_TIME]
+            f = int(pcache[i, PC_FACE])
         else:
             tw, f = _plate_search(pos, vel, tp, rad, box, wkind, wvib, i, g, best)
-            pcache[i, 2] = tw
-            pcache[i, 3] = best
-            pcache[i, 4] = f
+            pcache[i, PC_TIME] = tw
+            pcache[i, PC_HORIZON] = best
+            pcache[i, PC_FACE] = f
         if tw < best:
             best = tw
             typ = EV_WALL
