@@ -83,7 +83,8 @@ def test_plate_bounds_bracket_the_earliest_contact(amp, omega, g):
     # predict() searches only when a plate can come first: the bounds must hold the brute-force
     # earliest contact on either plate, lo <= contact <= hi. Half the flights start at a plate
     # moving away from it (just bounced: lo is then the re-entry into the band, _leave_time; some
-    # too slowly to leave it before the plate catches them), the rest within a few amplitudes of it, slow ones grazing
+    # too slowly to leave it before the plate catches them), the rest within a few amplitudes of
+    # it, slow ones grazing
     rng = np.random.default_rng(int(amp * 1000 + omega) + 7)
     r, height, horizon = 0.5, 2.0, 3.0
     box = (4.0, 4.0, height)
