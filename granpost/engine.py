@@ -140,7 +140,7 @@ class Engine:
         self.ev_pcount = np.zeros(n, np.int64)
         self.queue = ed.queue_arrays(n)
         self.rng = _seed_rng(scene.initial["seed"])
-        self.fpar = np.array([scene.restitution, scene.tc, scene.gravity, shell])
+        self.fpar = np.array([scene.restitution, scene.tc, scene.gravity, shell, scene.elastic_below])
         self.stats = np.zeros(ed.N_STATS, np.int64)
         self.virial = np.zeros((d, d))
         self.wall_impulse = np.zeros(nf)
@@ -151,7 +151,11 @@ class Engine:
         self._new_log_buffers()
         if state is not None:  # a checkpoint: restore counters, RNG, statistics
             for k in _STATE_ARRAYS:
-                getattr(self, k)[...] = state[k]
+                a = np.asarray(state[k])
+                if k == "stats":  # a checkpoint from before a slot was added: the new ones start at 0
+                    self.stats[:a.shape[0]] = a
+                else:
+                    getattr(self, k)[...] = a
         self.rebuild()
 
     # ------------------------------------------------------------------ state
@@ -254,6 +258,11 @@ class Engine:
         return int(self.stats[ed.S_TC])
 
     @property
+    def n_slow_elastic(self) -> int:
+        """Collisions made elastic by ``collapse.elastic_below`` since the counters were last reset."""
+        return int(self.stats[ed.S_SLOW])
+
+    @property
     def n_logged(self) -> int:
         """Events waiting in the log buffer."""
         return int(self.log_count[0])
@@ -342,16 +351,23 @@ class Engine:
         floor_face = ("y_low", "z_low")[sc.dimension - 2]
         floor = sc.walls.get(floor_face)
         if sc.gravity and floor is not None and floor.kind == "hard" and floor.restitution < 1.0:
+            v = 0.1 * math.sqrt(sc.gravity * sc.diameter)
+            if sc.elastic_below > 0:
+                return (f"the grains have settled onto the floor and collapse.elastic_below = {sc.elastic_below:g} "
+                        f"still lets them bounce this fast: raise it (e.g. to {2 * sc.elastic_below:g}): a settled "
+                        "bed's rate falls as it grows (docs/generator.md)")
             return (f"the grains have settled onto the floor: a grain at rest on an inelastic floor "
-                    f"(walls.{floor_face}.restitution = {floor.restitution:g}) bounces ever faster, and "
-                    f"collapse.tc alone only bounds that at one bounce every t_c; drive the bed instead, with a "
-                    f"thermal floor (walls.{floor_face}.kind: thermal, and a temperature) together with "
-                    f"collapse.tc > 0 (e.g. 1e-4), or make the grains and the walls elastic (restitution: 1)")
-        if sc.tc > 0:
-            return (f"collapse.tc = {sc.tc:g} is in force and the rate is still this high: raise collapse.tc "
-                    "(a collision within t_c of a grain's previous one is elastic) or the restitution")
-        return ("set collapse.tc > 0 (the TC model, e.g. 1e-5 to 1e-3 of the mean free time) or raise the "
-                "restitution")
+                    f"(walls.{floor_face}.restitution = {floor.restitution:g}) and on its neighbours bounces ever "
+                    f"faster, and collapse.tc only bounds that at one bounce every t_c; set "
+                    f"collapse.elastic_below: {v:.3g} (0.1 sqrt(g d): a contact slower than it is elastic, and the "
+                    f"settled bed rattles at a bounded rate), or drive the bed with a thermal floor "
+                    f"(walls.{floor_face}.kind: thermal, and a temperature) and collapse.tc > 0 (e.g. 1e-4)")
+        if sc.tc > 0 or sc.elastic_below > 0:
+            return (f"collapse.tc = {sc.tc:g} and collapse.elastic_below = {sc.elastic_below:g} are in force and "
+                    "the rate is still this high: raise one of them (a collision within t_c of a grain's previous "
+                    "one, or one slower than elastic_below, is elastic) or the restitution")
+        return ("set collapse.tc > 0 (the TC model, e.g. 1e-5 to 1e-3 of the mean free time) or "
+                "collapse.elastic_below > 0 (contacts slower than it are elastic), or raise the restitution")
 
     def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Positions (wrapped) and velocities at time ``t`` (no event may lie before t)."""

@@ -29,8 +29,9 @@ class Summary:
     ----------
     scene, path : str
         The scene's name and the run file.
-    n_collisions, n_wall_events, n_events_logged, n_snapshots, n_rebuilds, n_tc_elastic : int
-        Counts over the recorded window.
+    n_collisions, n_wall_events, n_events_logged, n_snapshots, n_rebuilds, n_tc_elastic, n_slow_elastic : int
+        Counts over the recorded window (``n_slow_elastic``: collisions made elastic by
+        ``collapse.elastic_below``).
     wall_time, engine_time : float
         Seconds in all and in the event loop.
     collisions_per_second : float
@@ -48,6 +49,7 @@ class Summary:
     n_snapshots: int
     n_rebuilds: int
     n_tc_elastic: int
+    n_slow_elastic: int
     wall_time: float
     #: seconds spent in the event loop over the recorded window (the rest of the
     #: recording is snapshots, checkpoints and waiting for the writer)
@@ -323,7 +325,7 @@ def _simulate(sc: Scene, out: Path, ck_path: Path, *, resume: bool, progress: bo
         scene=sc.name, path=str(out), n_collisions=eng.n_collisions,
         n_wall_events=eng.n_wall_events, n_events_logged=writer.n_events,
         n_snapshots=writer.n_frames, n_rebuilds=eng.n_rebuilds,
-        n_tc_elastic=eng.n_tc_elastic, wall_time=wall_time, engine_time=engine_time,
+        n_tc_elastic=eng.n_tc_elastic, n_slow_elastic=eng.n_slow_elastic, wall_time=wall_time, engine_time=engine_time,
         collisions_per_second=eng.n_collisions / recording if recording > 0 else math.nan,
         temperature=temperature, pressure_virial=pressure,
         compressibility=pressure / p_kin if p_kin > 0 else math.nan,

@@ -14,7 +14,7 @@ A scene is a small YAML document (see ``docs/scenes.md``)::
     initial: {kind: lattice, temperature: 1.0, seed: 1}
     time: {equilibrate: 100.0, end: 1100.0, snapshot_every: 0.1}
     log_events: true
-    collapse: {tc: 0.0}               # max_events_per_particle_per_time: default from the predicted rate
+    collapse: {tc: 0.0, elastic_below: 0.0}  # max_events_per_particle_per_time: default from the predicted rate
 
 Every key is checked when the scene is loaded; an error names the key
 (dotted path) and says what is wrong.
@@ -200,6 +200,9 @@ class Scene:
         stored (the event log is always float64).
     tc : float
         The TC collapse model's ``t_c``.
+    elastic_below : float
+        ``collapse.elastic_below``: a pair or hard-wall collision whose normal speed (relative
+        to the partner or the plate) is below it is elastic (0: never; docs/generator.md).
     max_event_rate : float or None
         The runaway guard's events per particle per unit time (None: :attr:`event_rate_limit`
         from the rate the scene predicts).
@@ -227,6 +230,7 @@ class Scene:
     checkpoint_every: float
     log_events: bool
     tc: float
+    elastic_below: float
     max_event_rate: float | None
     shell: float | None
     snapshot_precision: str = "float64"
@@ -478,8 +482,9 @@ class Scene:
         if precision not in ("float64", "float32"):
             raise _err("snapshot_precision", f"must be float64 or float32, got {precision!r}")
         col = _check_keys(d.get("collapse", {}) or {}, "collapse", set(),
-                          {"tc", "max_events_per_particle_per_time"})
+                          {"tc", "elastic_below", "max_events_per_particle_per_time"})
         tc = _number(col, "tc", "collapse", default=0.0, nonneg=True)
+        elastic_below = _number(col, "elastic_below", "collapse", default=0.0, nonneg=True)
         max_rate = (_number(col, "max_events_per_particle_per_time", "collapse", positive=True)
                     if "max_events_per_particle_per_time" in col else None)
         eng = _check_keys(d.get("engine", {}) or {}, "engine", set(), {"shell"})
@@ -495,7 +500,7 @@ class Scene:
             name=name, dimension=dim, box=tuple(box_t), periodic=periodic, count=count,
             diameter=diameter, mass=mass, restitution=alpha, walls=walls, gravity=gravity,
             initial=initial, equilibrate=equilibrate, end=end, snapshot_every=dt,
-            checkpoint_every=checkpoint_every, log_events=log_events, tc=tc,
+            checkpoint_every=checkpoint_every, log_events=log_events, tc=tc, elastic_below=elastic_below,
             max_event_rate=max_rate, shell=shell, snapshot_precision=precision, description=description, raw=d,
         )
         scene._check_fits()

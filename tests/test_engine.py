@@ -70,11 +70,27 @@ def test_collision_rule_general_masses(mi, mj, alpha):
     periodic = (False, False, False)
     virial = np.zeros((3, 3))
     v0 = vel.copy()
-    assert ed._collide_pair(0, 1, pos, vel, mass, box, periodic, alpha, virial, np.empty(3))
+    assert ed._collide_pair(0, 1, pos, vel, mass, box, periodic, alpha, virial, np.empty(3), 0.0) == 1
     ref_i, ref_j = naive.collide(v0[0], v0[1], pos[0], pos[1], mi, mj, alpha)
     np.testing.assert_allclose(vel[0], ref_i, atol=1e-14)
     np.testing.assert_allclose(vel[1], ref_j, atol=1e-14)
     np.testing.assert_allclose(mi * vel[0] + mj * vel[1], mi * v0[0] + mj * v0[1], atol=1e-14)
+
+
+@pytest.mark.parametrize("below, elastic", [(1.95, False), (2.0, True)])
+def test_a_contact_slower_than_elastic_below_is_elastic(below, elastic):
+    """collapse.elastic_below compares the normal speed |(v_j - v_i).e|, here
+    |(-1.3, -1.5, 0.6).(0.72, 0.96, 0)| / 1.2 = 1.98: thresholds just below and above it."""
+    pos = np.array([[0.0, 0.0, 0.0], [0.72, 0.96, 0.0]])
+    vel = np.array([[1.0, 0.5, -0.2], [-0.3, -1.0, 0.4]])
+    mass = np.array([1.0, 3.0])
+    v0 = vel.copy()
+    done = ed._collide_pair(0, 1, pos, vel, mass, (100.0,) * 3, (False,) * 3, 0.8, np.zeros((3, 3)), np.empty(3),
+                            below * below)
+    assert done == (2 if elastic else 1)
+    ref_i, ref_j = naive.collide(v0[0], v0[1], pos[0], pos[1], 1.0, 3.0, 1.0 if elastic else 0.8)
+    np.testing.assert_allclose(vel[0], ref_i, atol=1e-14)
+    np.testing.assert_allclose(vel[1], ref_j, atol=1e-14)
 
 
 @pytest.mark.parametrize("d", [2, 3])

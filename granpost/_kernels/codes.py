@@ -30,7 +30,8 @@ S_STALE = 3  # stale events dropped
 S_EVENTS = 4  # all events processed
 S_ERRPART = 5  # particle whose list overflowed
 S_TC = 6  # collisions made elastic by the TC model
-N_STATS = 7
+S_SLOW = 7  # collisions made elastic by collapse.elastic_below (slower than it)
+N_STATS = 8
 
 # columns of ``pcache``, each particle's last plate prediction (predict); the row is valid while
 # the particle's collision counter equals its PC_COUNT (-1: predict afresh)

@@ -42,7 +42,7 @@ from .calendar import (  # noqa: F401
     queue_top, queue_update)
 from .codes import (  # noqa: F401
     EV_NONE, EV_PAIR, EV_SHELL, EV_WALL, INF, N_STATS, PC_COUNT, PC_WIDTH, S_ERRPART, S_EVENTS, S_PAIR, S_SHELL,
-    S_STALE, S_TC, S_WALL, ST_LOG_FULL, ST_MAX_EVENTS, ST_NBR_OVERFLOW, ST_REACHED, WALL_HARD, WALL_PERIODIC,
+    S_SLOW, S_STALE, S_TC, S_WALL, ST_LOG_FULL, ST_MAX_EVENTS, ST_NBR_OVERFLOW, ST_REACHED, WALL_HARD, WALL_PERIODIC,
     WALL_THERMAL, WALL_VIBRATING)
 from .neighbours import _largest, _rebuild_one, rebuild_all  # noqa: F401
 from .predict import _advance, _min_image, _pair_time, _plate_motion, _state_at, _wall_time, predict  # noqa: F401
@@ -51,8 +51,10 @@ from .rng import rng_next, rng_normal, rng_uniform  # noqa: F401
 # collision rules
 # --------------------------------------------------------------------------
 @jit_inline
-def _collide_pair(i, j, pos, vel, mass, box, periodic, alpha, virial, dx):
-    """Smooth inelastic collision (docs/physics.md §9). Returns False if receding.
+def _collide_pair(i, j, pos, vel, mass, box, periodic, alpha, virial, dx, slow2):
+    """Smooth inelastic collision (docs/physics.md §9). Returns 0 if receding, 1 after a
+    collision, 2 after one made elastic because its normal speed is below ``sqrt(slow2)``
+    (``collapse.elastic_below``; docs/generator.md).
 
     ``dx`` is scratch space of length 3.
     """
@@ -65,7 +67,11 @@ def _collide_pair(i, j, pos, vel, mass, box, periodic, alpha, virial, dx):
     for k in range(d):
         b += (vel[j, k] - vel[i, k]) * dx[k]
     if b >= 0.0:
-        return False
+        return 0
+    done = 1
+    if b * b < slow2 * r2 and alpha != 1.0:  # normal speed |b|/|r| below the threshold
+        alpha = 1.0
+        done = 2
     # Delta v_i = (1 + alpha) m_j/(m_i + m_j) ((v_j - v_i).e) e, e = (r_j - r_i)/|r_j - r_i|
     f = (1.0 + alpha) * b / r2 / (mass[i] + mass[j])
     for k in range(d):
@@ -75,7 +81,7 @@ def _collide_pair(i, j, pos, vel, mass, box, periodic, alpha, virial, dx):
         # collisional virial: m_i Delta v_i (x) r_ij, r_ij = r_i - r_j = -dx
         for l in range(d):
             virial[k, l] -= mass[i] * dvi * dx[l]
-    return True
+    return done
 
 
 @jit_inline
@@ -156,7 +162,8 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
       :func:`~granpost._kernels.predict.predict`), empty ``(0, PC_WIDTH)`` without plates;
     * ``walls = (wkind, wtemp, walpha, wdiffuse, wvib)``: per face; ``wvib[f] = (z0, A, omega,
       phase)`` of a vibrating plate at ``z0 + A sin(omega t + phase)``;
-    * ``run = (rng, fpar, stats, virial, wall_impulse, work)``: ``fpar = [alpha, tc, g, shell]``,
+    * ``run = (rng, fpar, stats, virial, wall_impulse, work)``: ``fpar = [alpha, tc, g, shell,
+      elastic_below]``,
       ``work`` (3, 3) scratch space (the loop allocates nothing: it is compiled without
       numba's reference counting);
     * ``log = (lc, ltime, li, lj, lri, lrj, lvib, lvia, lvjb, lvja)``: the event-log buffer.
@@ -173,6 +180,8 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
     tc = fpar[1]
     g = fpar[2]
     shell = fpar[3]
+    slow = fpar[4]  # collapse.elastic_below: slower contacts are elastic
+    slow2 = slow * slow
     rmax = _largest(rad)
     d = len(box)
     cap_log = ltime.shape[0]
@@ -213,8 +222,11 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
             if tc > 0.0 and (t - last[i] < tc or t - last[j] < tc):
                 a = 1.0
                 stats[S_TC] += 1
-            if _collide_pair(i, j, pos, vel, mass, box, periodic, a, virial, scratch):
+            hit = _collide_pair(i, j, pos, vel, mass, box, periodic, a, virial, scratch, slow2)
+            if hit:
                 stats[S_PAIR] += 1
+                if hit == 2:
+                    stats[S_SLOW] += 1
                 counter[i] += 1
                 counter[j] += 1
                 last[i] = t
@@ -254,6 +266,9 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
                 elastic = tc > 0.0 and t - last[i] < tc
                 if elastic:
                     stats[S_TC] += 1
+                elif slow > 0.0 and wkind[face] != WALL_THERMAL and abs(vel[i, k] - u) < slow:
+                    elastic = True
+                    stats[S_SLOW] += 1
                 wmin = 0.0
                 if tc > 0.0 and wkind[face] == WALL_VIBRATING:
                     # the relative speed whose flight lasts t_c: |h''| <= g + A omega^2
