@@ -298,14 +298,18 @@ def test_check_passes_a_good_run_and_names_the_damage_of_a_bad_one(run_file, tmp
 
 
 # ------------------------------------------------------------ the settled bed
-def _bed(floor, tc, end, elastic_below=0.0, log_events=True):
+def _bed(floor, tc, end, elastic_below=0.0, log_events=True, dimension=2):
+    """400 discs (or spheres) at phi = 0.5 in a closed box of inelastic hard walls, under gravity,
+    with ``floor`` as the bottom wall."""
     import math
 
-    L = math.sqrt(400 * math.pi / 4 / 0.5)  # 400 discs at phi = 0.5
-    walls = {f: dict(kind="hard", restitution=0.5) for f in ("x_low", "x_high", "y_high")}
-    walls["y_low"] = floor
+    d = dimension
+    L = (400 * (math.pi / 4 if d == 2 else math.pi / 6) / 0.5) ** (1 / d)
+    faces = ("x_low", "x_high", "y_low", "y_high", "z_low", "z_high")[:2 * d]
+    walls = {f: dict(kind="hard", restitution=0.5) for f in faces[:-2] + faces[-1:]}
+    walls[faces[-2]] = floor
     return granpost.Scene.from_dict(dict(
-        name="bed", dimension=2, box=[L, L], periodic=[False, False], gravity=1.0, restitution=0.5,
+        name="bed", dimension=d, box=[L] * d, periodic=[False] * d, gravity=1.0, restitution=0.5,
         particles=dict(count=400, diameter=1.0), walls=walls, initial=dict(kind="lattice", temperature=1.0, seed=1),
         time=dict(equilibrate=0.0, end=end, snapshot_every=0.5), log_events=log_events,
         collapse=dict(tc=tc, elastic_below=elastic_below)))
@@ -325,11 +329,12 @@ def test_a_bed_settling_on_an_inelastic_floor_stops_with_advice_that_helps(tmp_p
 
 
 @pytest.mark.timeout(120)
-def test_the_settled_bed_runs_50_time_units_with_the_advised_threshold(tmp_path):
+@pytest.mark.parametrize("d", [2, 3])
+def test_the_settled_bed_runs_50_time_units_with_the_advised_threshold(tmp_path, d):
     """The same bed with what the advice above says (collapse.elastic_below = 0.1 sqrt(g d)):
     it settles and rattles at a bounded rate through t = 50. The total energy (kinetic plus
     m g z) never grows, as no collision gains energy; it falls to the settled bed's."""
-    sc = _bed(dict(kind="hard", restitution=0.5), 0.0, 50.0, elastic_below=0.1, log_events=False)
+    sc = _bed(dict(kind="hard", restitution=0.5), 0.0, 50.0, elastic_below=0.1, log_events=False, dimension=d)
     out = tmp_path / "settled.h5md"
     s = granpost.simulate(sc, out, progress=False)
     run = granpost.open_run(out)
@@ -338,11 +343,11 @@ def test_the_settled_bed_runs_50_time_units_with_the_advised_threshold(tmp_path)
     # bounded: below the guard (100 x the rate the scene predicts), ~700 per disc and unit time measured
     assert events < sc.event_rate_limit * sc.count * sc.end
     pos, v = run.snapshots.position.values, run.snapshots.velocity.values
-    energy = 0.5 * (v ** 2).sum((1, 2)) + sc.gravity * pos[:, :, 1].sum(1)
+    energy = 0.5 * (v ** 2).sum((1, 2)) + sc.gravity * pos[:, :, d - 1].sum(1)
     # each snapshot's energy is a sum of 400 terms of ~10: round-off 1e-12 of it
     assert np.all(np.diff(energy) <= 1e-12 * energy[0])
     kinetic = 0.5 * (v[-1] ** 2).sum()
-    assert kinetic < 0.01 * sc.count * sc.gravity * sc.diameter  # settled: 1 % of m g d per disc
+    assert kinetic < 0.01 * sc.count * sc.gravity * sc.diameter  # settled: 1 % of m g d per grain
     final = pos[-1]
     r = np.sqrt(((final[:, None] - final[None]) ** 2).sum(-1)) + 10 * np.eye(len(final))
     assert r.min() > 1.0 - 1e-9  # no overlap
