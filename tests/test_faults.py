@@ -244,7 +244,7 @@ def _damaged(run_file, tmp_path, how):
 
 @pytest.mark.parametrize("how, match", [
     ("deleted-dataset", "is damaged: .*(doesn't exist|not found|velocity)"),
-    ("bad-scene", "is damaged"),
+    ("bad-scene", r"is damaged: its scene attribute .* is not valid YAML \(expected ',' or '\]', .* at line 1, column"),
     ("flipped-snapshot-bytes", r"is damaged: snapshot 0 cannot be read"),
 ])
 def test_damaged_files_name_the_damage(run_file, tmp_path, how, match):

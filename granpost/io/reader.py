@@ -79,7 +79,13 @@ class Run:
                                "(a dataset or attribute is missing)") from None
         except SceneError as exc:
             raise RunFileError(f"run file {self.path} is damaged: its scene attribute does not validate ({exc})") from None
-        except (OSError, ValueError, yaml.YAMLError) as exc:
+        except yaml.YAMLError as exc:
+            where = getattr(exc, "problem_mark", None)
+            at = f" at line {where.line + 1}, column {where.column + 1}" if where is not None else ""
+            what = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+            raise RunFileError(f"run file {self.path} is damaged: its scene attribute (/granpost attrs['scene']) "
+                               f"is not valid YAML ({what}{at})") from None
+        except (OSError, ValueError) as exc:
             raise RunFileError(f"run file {self.path} is damaged: {exc}") from None
         self.complete = bool(self.attrs.get("complete", False))
 
