@@ -36,6 +36,13 @@ runs:
     set: {time.equilibrate: 10.0, time.end: 60.0}
     cells: [3, 3]
 
+# the LAMMPS soft-sphere cross-check (docs/lammps.md): the run's scene and window in LAMMPS at
+# each contact time t_c (one job each; ~0.04-0.14 s per time unit for 300 discs at these t_c)
+crosscheck:
+  run: main
+  contact_times: [0.01, 0.005, 0.0025]
+  blocks: 8
+
 # cells of the coarse-graining (per run `cells` overrides it)
 cells: [19, 19]
 # what each run is coarse-grained into (per run `quantities` overrides it)

@@ -67,3 +67,34 @@ def check_config(config: dict, needed_runs: Iterable[tuple[str, str]] = ()) -> N
         run, figures = next(iter(missing.items()))
         raise ConfigError(f"runs.{run}: missing; {', '.join(sorted(figures)[:5])}"
                           + (" and others" if len(figures) > 5 else "") + " read it (add it under runs:)")
+    _check_crosscheck(config)
+
+
+def _check_crosscheck(config: dict) -> None:
+    """``crosscheck``: its run exists, LAMMPS can run its scene at every contact time."""
+    import warnings
+
+    from .lammps import LammpsError, LammpsWarning, SoftSpheres, lammps_commands
+
+    cc = config.get("crosscheck")
+    if not cc:
+        return
+    runs = config.get("runs", {})
+    name = cc.get("run", "main")
+    if name not in runs:
+        raise ConfigError(f"crosscheck.run: no run named {name!r} under runs (have {', '.join(runs)})")
+    run = runs[name]
+    scene = load_scene(run["scene"])
+    if run.get("set"):
+        scene = scene.with_updates(dict(run["set"]))
+    if scene.n_snapshots < 2 * int(cc.get("blocks", 8)):
+        raise ConfigError(f"crosscheck.blocks: {cc.get('blocks', 8)} blocks need at least {2 * int(cc.get('blocks', 8))} "
+                          f"snapshots; run {name!r} has {scene.n_snapshots}")
+    for tc in cc.get("contact_times", []):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", LammpsWarning)
+                lammps_commands(scene, SoftSpheres(contact_time=float(tc),
+                                                   steps_per_contact=int(cc.get("steps_per_contact", 25))))
+        except LammpsError as exc:
+            raise ConfigError(f"crosscheck: run {name!r} cannot be a LAMMPS run: {exc}") from None

@@ -110,6 +110,10 @@ def _check(scene: Scene, soft: SoftSpheres) -> None:
         warnings.warn(f"collapse.tc = {scene.tc:g}: the TC collapse model has no soft-sphere counterpart; "
                       "the LAMMPS run collides every contact with the scene's restitution", LammpsWarning,
                       stacklevel=3)
+    if scene.elastic_below > 0.0:
+        warnings.warn(f"collapse.elastic_below = {scene.elastic_below:g} has no soft-sphere counterpart here; "
+                      "the LAMMPS run collides every contact with the scene's restitution", LammpsWarning,
+                      stacklevel=3)
 
 
 def lammps_commands(scene: Scene, soft: SoftSpheres = SoftSpheres(), *,

@@ -37,6 +37,10 @@ def test_the_shipped_configurations_pass():
     (lambda c: c["runs"]["few"].update(cells=[3, 3, 3]), r"runs\.few\.cells: run 'few' is 2-D"),
     (lambda c: c["runs"].update({"../../escape": {"scene": "few-discs-12"}}), r"runs\.\.\./\.\./escape: a run name"),
     (lambda c: c["runs"].pop("main"), r"runs\.main: missing; fig_4_27 read it"),
+    (lambda c: c["crosscheck"].update(run="mian"), r"crosscheck\.run: no run named 'mian'"),
+    (lambda c: c["crosscheck"].update(run="vibrated"), r"crosscheck: run 'vibrated' cannot be a LAMMPS run: "
+                                                       r"walls\.z_low, walls\.z_high: vibrating plates"),
+    (lambda c: c["crosscheck"].update(blocks=40), r"crosscheck\.blocks: 40 blocks need at least 80 snapshots"),
 ])
 def test_bad_configurations_name_the_key(change, match):
     with pytest.raises(ConfigError, match=match):

@@ -40,5 +40,20 @@ properties:
     type: array
     items: {type: integer, minimum: 1}
     minItems: 2
+  crosscheck:
+    type: object
+    description: the LAMMPS soft-sphere cross-check of one run (docs/lammps.md)
+    properties:
+      run: {type: string, description: the configured run whose scene and window LAMMPS repeats, default: main}
+      contact_times:
+        type: array
+        description: LAMMPS contact times t_c, one LAMMPS run each
+        items: {type: number, exclusiveMinimum: 0}
+        minItems: 1
+      steps_per_contact: {type: integer, minimum: 10, default: 25}
+      rows: {type: integer, minimum: 1, default: 19}
+      blocks: {type: integer, minimum: 2, default: 8}
+    required: [contact_times]
+    additionalProperties: false
 required: [runs, cells]
 additionalProperties: false
