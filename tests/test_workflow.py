@@ -127,6 +127,10 @@ def test_end_to_end_every_figure(tiny):
                 assert names <= set(data.data_vars), (name, set(data.data_vars))
             assert len(data.data_vars) >= 1
     assert (tiny / "results/report.html").stat().st_size > 100_000
+    # the LAMMPS cross-check: its figure and its table (.test/config.yaml: two contact times)
+    assert (tiny / "results/figures/fig_crosscheck.png").stat().st_size > 20_000
+    table = (tiny / "results/crosscheck/crosscheck.csv").read_text().splitlines()
+    assert len(table) == 4 and table[1].startswith("generator (ED)") and "LAMMPS t_c = 0.005" in table[3]
     # logs per stage, and the time chunks joined (2 chunks in .test/config.yaml)
     assert (tiny / "logs/coarse_grain/main_1.log").exists()
     assert not list((tiny / "results/coarse_grain/chunks").glob("*.nc"))  # temp() chunks removed
