@@ -418,3 +418,43 @@ def bouncing_ball_map(t, v, amp, omega, g, alpha=1.0, phase=0.0, z0=0.0, dt=1e-5
     u = amp * omega * math.cos(omega * t1 + phase)
     v_in = v - g * s
     return t1, u - alpha * (v_in - u)
+
+
+# ------------------------------------------------------------ structure factor (appendix C)
+def structure_factor_pairs(pos, k):
+    """S^δ(k) of one configuration as the double sum (1/N) Σ_ij cos(k·(r_i - r_j))."""
+    n = len(pos)
+    s = 0.0
+    for i in range(n):
+        for j in range(n):
+            s += math.cos(float(np.dot(k, pos[i] - pos[j])))
+    return s / n
+
+
+def smeared_amplitude(pos, radius, k, n_r=24, n_a=64):
+    """Σ_j (1/V_j) ∫_{grain j} exp(-i k·r) dr by quadrature over each disc or ball: Gauss-Legendre
+    in the radius (and in cos θ in 3D), the trapezoid rule in the azimuth (exact for its
+    trigonometric integrand once n_a exceeds k R by a margin). Independent of G's closed form."""
+    d = pos.shape[1]
+    xr_, wr = np.polynomial.legendre.leggauss(n_r)
+    phi = 2 * math.pi * np.arange(n_a) / n_a
+    total = 0.0 + 0.0j
+    for j in range(len(pos)):
+        R = float(radius[j])
+        r = 0.5 * R * (xr_ + 1)
+        w = 0.5 * R * wr
+        acc = 0.0 + 0.0j
+        if d == 2:
+            for rr, ww in zip(r, w):
+                pts = pos[j] + rr * np.stack([np.cos(phi), np.sin(phi)], 1)
+                acc += ww * rr * (2 * math.pi / n_a) * np.exp(-1j * pts @ k).sum()
+            total += acc / (math.pi * R * R)
+        else:
+            xc, wc = np.polynomial.legendre.leggauss(n_r)
+            for rr, ww in zip(r, w):
+                for c, wcc in zip(xc, wc):
+                    s = math.sqrt(1 - c * c)
+                    pts = pos[j] + rr * np.stack([s * np.cos(phi), s * np.sin(phi), np.full(n_a, c)], 1)
+                    acc += ww * rr * rr * wcc * (2 * math.pi / n_a) * np.exp(-1j * pts @ k).sum()
+            total += acc / (4.0 / 3.0 * math.pi * R ** 3)
+    return total
