@@ -18,6 +18,7 @@ include: "workflow/rules/simulate.smk"
 include: "workflow/rules/coarse_grain.smk"
 include: "workflow/rules/figures.smk"
 include: "workflow/rules/crosscheck.smk"
+include: "workflow/rules/structure.smk"
 include: "workflow/rules/benchmarks.smk"
 
 
@@ -27,3 +28,4 @@ rule all:
         expand("results/figures/{name}.png", name=FIGURES),
         expand("results/coarse_grain/{run}.nc", run=RUNS),
         ["results/figures/fig_crosscheck.png", "results/crosscheck/crosscheck.csv"] if CROSSCHECK else [],
+        ["results/figures/fig_structure.png"] if ST_RUNS else [],

@@ -17,6 +17,7 @@ runs:
     scene: few-discs-12
     set: {time.equilibrate: 1.0, time.end: 2.0}
     cells: [3, 3]
+structure: {runs: [main, vibrated], kmax: 4.0}
 crosscheck: {run: main, contact_times: [0.01, 0.005], blocks: 4, rows: 5}
 cells: [5, 5]
 quantities: fields,balance,temperature,pressure,heat_flux,viscosity

@@ -43,6 +43,11 @@ crosscheck:
   contact_times: [0.01, 0.005, 0.0025]
   blocks: 8
 
+# the static structure factor (thesis appendix C) of these runs, up to |k| = kmax, one panel each
+structure:
+  runs: [main, vibrated]
+  kmax: 10.0
+
 # cells of the coarse-graining (per run `cells` overrides it)
 cells: [19, 19]
 # what each run is coarse-grained into (per run `quantities` overrides it)

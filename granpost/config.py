@@ -68,6 +68,9 @@ def check_config(config: dict, needed_runs: Iterable[tuple[str, str]] = ()) -> N
         raise ConfigError(f"runs.{run}: missing; {', '.join(sorted(figures)[:5])}"
                           + (" and others" if len(figures) > 5 else "") + " read it (add it under runs:)")
     _check_crosscheck(config)
+    for name in (config.get("structure") or {}).get("runs", []):
+        if name not in runs:
+            raise ConfigError(f"structure.runs: no run named {name!r} under runs (have {', '.join(runs)})")
 
 
 def _check_crosscheck(config: dict) -> None:

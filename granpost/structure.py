@@ -21,7 +21,7 @@ import math
 import numpy as np
 import xarray as xr
 
-__all__ = ["kernel_transform", "wavevector_axes", "structure_factor", "StructureError"]
+__all__ = ["kernel_transform", "wavevector_axes", "structure_factor", "draw_structure", "StructureError"]
 
 
 class StructureError(ValueError):
@@ -209,3 +209,36 @@ def structure_factor(run, kmax: float = 2 * math.pi, *, snapshots: slice | None 
                     references="thesis appendix C (C.5, C.15, C.21); docs/physics.md §8",
                     units="reduced: diameter, grain mass, k_B T_ref")
     return ds
+
+
+def draw_structure(datasets: dict, png):
+    """One panel per system (``{title: dataset of structure_factor}``): the connected S(k) shell
+    averages with the point and the volume kernel, and ``G(kR)² S^δ`` for equal radii."""
+    from pathlib import Path
+
+    from .figures.draw import _save, _subplots
+
+    n = len(datasets)
+    fig, axes = _subplots(1, n, figsize=(5.5 * n, 4), squeeze=False)
+    joined = {}
+    for ax, (tag, (title, ds)) in zip(axes[0], zip("abcdef", datasets.items())):
+        k = ds.k_mean.values
+        ok = np.isfinite(k)
+        ax.plot(k[ok], ds.S_point_connected_shell.values[ok], label="S^delta (point kernel)")
+        ax.plot(k[ok], ds.S_volume_connected_shell.values[ok], label="S^Theta (volume kernel)")
+        ax.plot(k[ok], (ds.G.values ** 2 * ds.S_point_connected_shell.values)[ok], ":", color="k", lw=0.9,
+                label="G(kR)^2 S^delta")
+        ax.axhline(1.0, color="0.6", lw=0.6)
+        # log scale: the volume kernel's G(kR)^2 takes S two decades down past the first peak
+        ax.set_yscale("log", nonpositive="mask")
+        ax.set(xlabel="|k| (1/diameter)", ylabel="S(k), connected", title=f"({tag}) {title}")
+        ax.legend(fontsize=7)
+        for name in ("S_point_connected_shell", "S_volume_connected_shell", "k_mean", "G", "vectors"):
+            joined[f"{name}_{tag}"] = (f"k_{tag}", ds[name].values, ds[name].attrs)
+    data = xr.Dataset(joined)
+    data.attrs["systems"] = "; ".join(f"({t}) {title}" for t, title in zip("abcdef", datasets))
+    caption = ("Static structure factor, connected part, averaged over shells of |k| on the allowed wave vectors "
+               "(2 pi n/L along periodic axes, pi m/L across walls, C.21), with the point and the volume kernel: "
+               + data.attrs["systems"] + ".")
+    _save(fig, Path(png), data, caption, "Structure factor, point and volume kernel")
+    return Path(png)

@@ -41,6 +41,7 @@ def test_the_shipped_configurations_pass():
     (lambda c: c["crosscheck"].update(run="vibrated"), r"crosscheck: run 'vibrated' cannot be a LAMMPS run: "
                                                        r"walls\.z_low, walls\.z_high: vibrating plates"),
     (lambda c: c["crosscheck"].update(blocks=40), r"crosscheck\.blocks: 40 blocks need at least 80 snapshots"),
+    (lambda c: c["structure"]["runs"].append("nope"), r"structure\.runs: no run named 'nope'"),
 ])
 def test_bad_configurations_name_the_key(change, match):
     with pytest.raises(ConfigError, match=match):

@@ -75,6 +75,7 @@ EXPECT = {
     "eos": (2, {"p_thesis", "p_ik", "eos_thesis", "eos_ik", "eos_reference"}), "eta_profile": (1, None),
     "maps": (None, None), "balance_panels": (4, None), "side_view": (1, {"position"}),
     "balance_split": (None, None), "eta_components": (None, None), "split_profiles": (None, None),
+    "kernel_transform": (1, {"G", "G_squared"}),
 }
 
 

@@ -677,6 +677,30 @@ def _split_profiles(spec, inputs):
     return fig, xr.Dataset(data)
 
 
+def _kernel_transform(spec, _inputs):
+    from scipy import integrate
+
+    from ..structure import kernel_transform
+
+    d = spec["dimension"]
+    x = np.linspace(0.0, 20.0, 801)
+    g = kernel_transform(x, d)
+    # the integrals of C.7 (and their 3D twins), on unit pieces to kR = 2000
+    pieces = np.arange(0.0, 2000.0, 1.0)
+    one = sum(integrate.quad(lambda u: float(kernel_transform(u, d)), a, a + 1)[0] for a in pieces)
+    two = sum(integrate.quad(lambda u: float(kernel_transform(u, d)) ** 2, a, a + 1)[0] for a in pieces)
+    fig, ax = _subplots(figsize=(6, 4))
+    ax.plot(x, g, label=f"G_{d}D(kR)")
+    ax.plot(x, g * g, "--", label=f"G_{d}D(kR)^2")
+    ax.axhline(0.0, color="0.6", lw=0.6)
+    ax.set_xlabel("kR")
+    ax.set_ylabel(f"G_{d}D")
+    ax.legend(fontsize=8, title=f"integral {one:.4f}, of the square {two:.4f}", title_fontsize=7)
+    data = xr.Dataset({"G": ("kR", g), "G_squared": ("kR", g * g)}, coords={"kR": x})
+    data.attrs.update(integral=one, integral_of_square=two)
+    return fig, data
+
+
 _KINDS = {
     "exact_crossing": _exact_crossing, "exact_single": _exact_single, "exact_two_disc": _exact_two_disc,
     "snapshot": _snapshot, "com": _com, "cell_series": _cell_series, "profile_stats": _profile_stats,
@@ -685,6 +709,7 @@ _KINDS = {
     "pressure_grids": _pressure_grids, "pressure_components": _pressure_components, "eos": _eos,
     "eta_profile": _eta_profile, "maps": _maps, "balance_panels": _balance_panels, "side_view": _side_view,
     "balance_split": _balance_split, "eta_components": _eta_components, "split_profiles": _split_profiles,
+    "kernel_transform": _kernel_transform,
 }
 
 

@@ -252,6 +252,14 @@ SPECS: dict[str, dict] = {
                     caption="Time means per row of the elastic and inelastic pressure tensors P^elas and P^inel "
                             "(thesis's collisional stress) in the vibrated box: (a) xx, (b) yy, (c) xy, (d) yx, "
                             "(e) zx, (f) zy."),
+    # ---------------------------------------------------------------- appendix C: the structure factor
+    "fig_C_1": dict(kind="kernel_transform", inputs=[], dimension=2,
+                    caption="G_2D(kR) = 2 J_1(kR)/kR, the delta - Theta scaling in two dimensions: S^Theta(k) = "
+                            "G_2D(kR)^2 S^delta(k) (C.5); its integral over kR is 2 and that of its square 16/(3 pi) "
+                            "(C.7)."),
+    "fig_C_2": dict(kind="kernel_transform", inputs=[], dimension=3,
+                    caption="G_3D(kR) = 3 (sin kR - kR cos kR)/(kR)^3, the delta - Theta scaling in three dimensions "
+                            "(C.15); its integral over kR is 3 pi/4 and that of its square 3 pi/5."),
 }
 
 

@@ -55,5 +55,13 @@ properties:
       blocks: {type: integer, minimum: 2, default: 8}
     required: [contact_times]
     additionalProperties: false
+  structure:
+    type: object
+    description: the static structure factor (appendix C) of configured runs
+    properties:
+      runs: {type: array, items: {type: string}, minItems: 1}
+      kmax: {type: number, exclusiveMinimum: 0, default: 10.0}
+    required: [runs]
+    additionalProperties: false
 required: [runs, cells]
 additionalProperties: false
