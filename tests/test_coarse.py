@@ -394,3 +394,19 @@ def test_error_measures():
     assert float(e.Er_mean) == 0.5 and e.Er.attrs["units"] == "u"
     with pytest.raises(CoarseGrainError, match="dim: both series need"):
         error_measures(a, b, dim="time")
+
+
+def test_kinetic_pressure_about_the_time_mean_flow_from_snapshots_alone(walls_run):
+    """pressure_kinetic_flow_mean needs no event log: with trapezoid weights over the snapshots it
+    is the interval mean of the log's pressure_kinetic_flow (the same linear combination of the
+    same snapshot sums, round-off only); a Universe of the same run gets it too."""
+    ds = coarse_grain(walls_run, (5, 5), "fields,temperature,pressure")
+    a = ds.pressure_kinetic_flow.mean("interval")
+    np.testing.assert_allclose(ds.pressure_kinetic_flow_mean.values, a.values, rtol=0, atol=1e-12)
+    u = walls_run.to_universe()
+    du = coarse_grain(u, (5, 5), "fields,temperature,pressure", dimension=2, periodic=walls_run.scene.periodic,
+                      box=walls_run.scene.box, diameter=1.0)
+    assert "pressure_kinetic_flow" not in du  # per interval: the log's
+    # MDAnalysis's float32 positions: 1e-6 relative (as the fields above)
+    np.testing.assert_allclose(du.pressure_kinetic_flow_mean.values, a.values, rtol=1e-5, atol=1e-5)
+    assert float(du.p_kinetic_flow_mean.mean()) == pytest.approx(float(ds.p_kinetic_flow_mean.mean()), rel=1e-5)

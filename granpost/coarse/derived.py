@@ -36,6 +36,27 @@ def _gradient(u, axis_dim, h, periodic):
     return u.copy(data=np.gradient(u.values, h, axis=ax))
 
 
+def _snapshot_kinetic_pressure(ds, d, Ac, out, meta):
+    """``<Σ δ (v - U)(v - U) I>/A_c`` from the snapshots alone (any trajectory): the trapezoid
+    time means of the lab-frame flux, the mass and the momentum densities, about the cell's
+    time-mean velocity ``U`` (the same trapezoid weights make it the interval mean of
+    ``pressure_kinetic_flow`` where the event log gives that)."""
+    F = ds.sizes["time"]
+    if F < 2:
+        return
+    w = np.ones(F)
+    w[0] = w[-1] = 0.5
+    w = xr.DataArray(w / w.sum(), dims="time")
+    flux = (ds["momentum_flux_kinetic_snapshot"] * w).sum("time")
+    g = (ds["momentum"] * w).sum("time") / Ac
+    rho = (ds["mass"] * w).sum("time") / Ac
+    U = ds["velocity_time_mean"]
+    U2, g2 = U.rename(component="component2"), g.rename(component="component2")
+    kin = (flux - U * g2 - g * U2 + rho * U * U2).transpose(*[x for x in flux.dims])
+    out["pressure_kinetic_flow_mean"] = kin.assign_attrs(meta("pressure_kinetic_flow_mean"))
+    out["p_kinetic_flow_mean"] = (_diag(kin, d) / d).assign_attrs(meta("p_kinetic_flow_mean"))
+
+
 def _pressures(ds, d, Ac, Vg, out, meta):
     n = None
     if "number_time_mean" in ds:
@@ -174,6 +195,8 @@ def derived(ds: xr.Dataset, only_new: bool = False) -> xr.Dataset:
     out = {}
     if "pressure_kinetic_mean" in ds:
         _pressures(ds, d, Ac, Vg, out, meta)
+    if all(k in ds for k in ("momentum_flux_kinetic_snapshot", "mass", "momentum", "velocity_time_mean")):
+        _snapshot_kinetic_pressure(ds, d, Ac, out, meta)
     if "energy_flux_kinetic" in ds and "velocity_time_mean" in ds:
         _heat_flux(ds, out, meta)
     if "viscosity" in q and "velocity_time_mean" in ds:

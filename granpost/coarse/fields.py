@@ -359,6 +359,8 @@ def frame_variables(frame: Frame, plan: Plan, cell_volume: float) -> dict[str, n
     if vol is not None and vol.pressure_kinetic is not None:
         out["pressure_kinetic"] = vol.pressure_kinetic / cell_volume
         out["heat_flux_kinetic"] = vol.heat_flux_kinetic / cell_volume
+        if plan.pressure and vol.lab_momentum_flux is not None:
+            out["momentum_flux_kinetic_snapshot"] = vol.lab_momentum_flux / cell_volume
     if not plan.fields:
         return out
     for sfx in plan.suffixes:

@@ -159,8 +159,10 @@ def resolve_plan(quantities: Iterable[str] | str, estimator: str, kernel: str, s
     g = bool(source.gravity)
     skipped = []
     if (pressure or heat) and not has_log:
-        skipped.append("collisional pressure and heat flux, wall pressure, eta_box: the trajectory has no "
-                       "event log (kinetic parts only)")
+        skipped.append("collisional pressure and heat flux, wall pressure, eta_box, and the interval means "
+                       "pressure_kinetic_mean, pressure_kinetic_flow, p_kinetic: the trajectory has no event log "
+                       "(given: the kinetic parts per snapshot, and pressure_kinetic_flow_mean / p_kinetic_flow_mean, "
+                       "about the time-mean flow, from the snapshots)")
     if "viscosity" in has and not has_log:
         skipped.append("eta_d1, eta_d2, eta_gk_*: the viscosities need the collisional stress, which needs the event "
                        "log (eta_theory only)")

@@ -110,6 +110,8 @@ VARIABLES: dict[str, Variable] = {
                            "3.16, 6.40", "pressure"),
     "heat_flux_kinetic": _v("kinetic heat flux density (3.15): Σ δ (C²/2) C I / A_c", "time", 1, HEAT, "3.15",
                             "heat_flux"),
+    "momentum_flux_kinetic_snapshot": _v("kinetic momentum flux density Σ δ v v I / A_c (lab frame) at the snapshot",
+                                         "time", 2, PRESSURE, "docs/pressure.md", "pressure"),
     # ------------------------------------------------------------ balance (per interval)
     "mass_change": _v("change of the cell mass over the interval", "interval", 0, MASS, "2.12", "balance"),
     "mass_flux": _v("mass advected into the cell over the interval", "interval", 0, MASS, "2.12, 4.11", "balance"),
@@ -196,6 +198,11 @@ VARIABLES: dict[str, Variable] = {
     "eos_reference": _v("{eos} at the cell's mean packing fraction", "cells", 0, ONE, "4.19-4.20", "pressure", "static"),
     "pressure_kinetic_flow": _v("kinetic pressure tensor about the cell's time-mean velocity", "interval", 2,
                                 PRESSURE, "docs/pressure.md", "pressure", "static"),
+    "pressure_kinetic_flow_mean": _v("time mean of the kinetic pressure tensor about the cell's time-mean velocity, "
+                                     "from the snapshots (trapezoid weights; no event log needed)", "cells", 2,
+                                     PRESSURE, "docs/pressure.md", "pressure", "static"),
+    "p_kinetic_flow_mean": _v("scalar of pressure_kinetic_flow_mean, Tr/d", "cells", 0, PRESSURE, "docs/pressure.md",
+                              "pressure", "static"),
     "pressure_total": _v("kinetic (about the time-mean flow) + collisional ({name}) pressure tensor", "interval", 2,
                          PRESSURE, "3.5-3.18", "pressure", "static"),
     "p": _v("scalar pressure Tr(P)/d, collisional part {name}", "interval", 0, PRESSURE, "3.5-3.18", "pressure",
