@@ -17,9 +17,17 @@ it cannot reproduce.
   ``fix wall/gran`` with the same spring (``m_eff = m``) at the box's faces;
 * gravity: ``fix gravity`` along minus the last axis.
 
-Not reproduced, and named in a :class:`LammpsWarning` or refused: the TC collapse model (a
-soft sphere has no such model), vibrating plates (not yet translated: LAMMPS's wiggle moves a
-wall as ``A - A cos(w t)``, a phase granpost does not fix), and exact event times (a soft
+* vibrating plates: a ``region ... plane`` at the plate's mean position moved by
+  ``A sin(omega t + phase)`` (an equal-style variable of LAMMPS's ``time``, the scene's), with
+  ``fix wall/gran/region`` and the same spring (``m_eff = m``), which takes the plate's velocity
+  from the region's motion.
+
+Soft grains overlap a wall in contact by up to ``v t_c / pi``; the snapshots put them back at
+contact (the largest shift is the attribute ``wall_overlap_max``), so that the cells hold every
+grain's whole mass.
+
+Not reproduced, and named in a :class:`LammpsWarning` or refused: the TC collapse model and
+``collapse.elastic_below`` (a soft sphere has no such model), and exact event times (a soft
 contact lasts t_c).
 
 The LAMMPS library from PyPI links MPICH's ``libmpi.so.12``; :func:`import_lammps` loads it from
@@ -101,9 +109,6 @@ def _check(scene: Scene, soft: SoftSpheres) -> None:
     if soft.steps_per_contact < 10:
         raise LammpsError(f"steps_per_contact: {soft.steps_per_contact} steps cannot resolve a contact; "
                           "give at least 10 (25 keeps the restitution within 1e-4)")
-    if scene.plates:
-        faces = ", ".join(f"walls.{f}" for f in scene.plates)
-        raise LammpsError(f"{faces}: vibrating plates are not translated to LAMMPS yet")
     if scene.restitution <= 0.0:
         raise LammpsError(f"restitution: {scene.restitution} cannot be a soft-sphere run (needs > 0)")
     if scene.tc > 0.0:
@@ -144,7 +149,21 @@ def lammps_commands(scene: Scene, soft: SoftSpheres = SoftSpheres(), *,
         k, side = f // 2, ("lo" if f % 2 == 0 else "hi")
         plane = r if f % 2 == 0 else L[k] - r  # where the grain's centre meets the wall
         axis = AXES[k]
-        if w.kind == "thermal":
+        if w.kind == "vibrating":
+            # a plane region at the plate's mean position, facing into the box, displaced by
+            # A sin(omega t + phase) along its axis (LAMMPS's `time` is the scene's: both start at
+            # 0); fix wall/gran/region takes the wall's velocity from the region's motion
+            normal = ["0", "0", "0"]
+            normal[k] = "1" if f % 2 == 0 else "-1"
+            point = ["0", "0", "0"]
+            point[k] = repr(scene.plate_centre(face))
+            move = ["NULL", "NULL", "NULL"]
+            move[k] = f"v_plate_{face}"
+            rest += [f"variable plate_{face} equal {w.amplitude!r}*sin({w.omega!r}*time+{w.phase!r})",
+                     f"region plate_{face} plane {' '.join(point)} {' '.join(normal)} move {' '.join(move)} units box",
+                     f"fix wall_{face} all wall/gran/region granular hooke {soft.stiffness(w.restitution, m)!r} "
+                     f"{w.restitution!r} tangential linear_nohistory 0 0 damping coeff_restitution region plate_{face}"]
+        elif w.kind == "thermal":
             acc = [1 if (j == k or w.tangential == "diffusive") and j < d else 0 for j in range(3)]
             thermal.append(f"{axis}{side} {plane!r} {w.temperature!r} 0 0 0 {acc[0]} {acc[1]} {acc[2]}")
         elif w.restitution == 1.0:
@@ -225,6 +244,7 @@ def run_lammps(scene: Scene | str, out: str | os.PathLike, *, soft: SoftSpheres 
         n_snap = sc.n_snapshots
         virial = np.zeros((n_snap, d, d))
         contacts = np.zeros(n_snap)
+        shift = 0.0
         pairs = [(0, 0, 0), (1, 1, 1), (2, 2, 2), (0, 1, 3), (0, 2, 4), (1, 2, 5)]
         bar = tqdm(total=n_snap - 1, desc=f"{sc.name} (LAMMPS)", unit="snapshot", disable=None if progress
                    is None else not progress)
@@ -234,6 +254,13 @@ def run_lammps(scene: Scene | str, out: str | os.PathLike, *, soft: SoftSpheres 
                     lmp.command(f"run {per} pre no post no")
                     bar.update(1)
                 p, v = _state(lmp, n, d)
+                # a soft contact with a wall overlaps it by up to v t_c / pi: such a grain is put back
+                # at contact, so that the cells hold its whole mass (the largest shift is recorded)
+                for a in range(d):
+                    if not sc.periodic[a]:
+                        clipped = np.clip(p[:, a], sc.radius, sc.box[a] - sc.radius)
+                        shift = max(shift, float(np.abs(clipped - p[:, a]).max()))
+                        p[:, a] = clipped
                 writer.add_snapshot(sc.snapshot_time(k), p, v, 0)
                 if k == 0 and sc.equilibrate < per * dt:
                     virial[k], contacts[k] = np.nan, np.nan  # no interval before the first snapshot
@@ -246,7 +273,7 @@ def run_lammps(scene: Scene | str, out: str | os.PathLike, *, soft: SoftSpheres 
             bar.close()
         writer.finish(dict(generator=f"LAMMPS {lmp.version()}", contact_time=soft.contact_time, timestep=dt,
                            steps=int(round((sc.end - sc.equilibrate) / dt)),
-                           wall_time=_time.perf_counter() - wall0))
+                           wall_time=_time.perf_counter() - wall0, wall_overlap_max=shift))
         with h5py.File(tmp, "r+") as f:
             times = np.array([sc.snapshot_time(k) for k in range(n_snap)])
             for name, value, unit, long in (

@@ -38,8 +38,8 @@ def test_the_shipped_configurations_pass():
     (lambda c: c["runs"].update({"../../escape": {"scene": "few-discs-12"}}), r"runs\.\.\./\.\./escape: a run name"),
     (lambda c: c["runs"].pop("main"), r"runs\.main: missing; fig_4_27 read it"),
     (lambda c: c["crosscheck"].update(run="mian"), r"crosscheck\.run: no run named 'mian'"),
-    (lambda c: c["crosscheck"].update(run="vibrated"), r"crosscheck: run 'vibrated' cannot be a LAMMPS run: "
-                                                       r"walls\.z_low, walls\.z_high: vibrating plates"),
+    (lambda c: c["crosscheck"].update(steps_per_contact=5), r"crosscheck: run 'main' cannot be a LAMMPS run: "
+                                                            r"steps_per_contact: 5 steps"),
     (lambda c: c["crosscheck"].update(blocks=40), r"crosscheck\.blocks: 40 blocks need at least 80 snapshots"),
     (lambda c: c["structure"]["runs"].append("nope"), r"structure\.runs: no run named 'nope'"),
 ])

@@ -14,7 +14,7 @@ import pytest
 
 import granpost
 from granpost import Scene, load_scene
-from granpost.lammps import LammpsError, LammpsWarning, import_lammps, run_lammps
+from granpost.lammps import LammpsError, LammpsWarning, SoftSpheres, import_lammps, run_lammps
 
 
 
@@ -90,10 +90,12 @@ def test_a_lammps_run_coarse_grains_like_a_generated_one(tmp_path):
 
 
 def test_scenes_lammps_cannot_run_are_refused_or_warned(tmp_path):
-    sc = load_scene("vibrated-box-400")
-    with pytest.raises(LammpsError, match=r"walls\.z_low, walls\.z_high: vibrating plates"):
-        run_lammps(sc, tmp_path / "v.h5md", progress=False)
-    assert not (tmp_path / "v.h5md").exists()
+    bad = _two([[3.0, 5.0], [5.0, 5.0]], [[1.0, 0.0], [-1.0, 0.0]], restitution=1.0)
+    with pytest.raises(LammpsError, match=r"steps_per_contact: 5 steps cannot resolve a contact"):
+        run_lammps(bad, tmp_path / "b.h5md", soft=SoftSpheres(steps_per_contact=5), progress=False)
+    assert not (tmp_path / "b.h5md").exists()
+    with pytest.warns(LammpsWarning, match="collapse.elastic_below"):
+        run_lammps(bad.with_updates({"collapse": {"elastic_below": 0.1}}), tmp_path / "e.h5md", progress=False)
     tc = _two([[3.0, 5.0], [5.0, 5.0]], [[1.0, 0.0], [-1.0, 0.0]]).with_updates({"collapse": {"tc": 1e-4}})
     with pytest.warns(LammpsWarning, match="collapse.tc"):
         run_lammps(tc, tmp_path / "tc.h5md", progress=False)
@@ -120,3 +122,30 @@ def test_collisional_pressure_of_the_thesis_system_against_the_generator(tmp_pat
     blocks = [b.mean() for b in np.array_split(p, 8)]
     err = np.std(blocks, ddof=1) / math.sqrt(len(blocks))
     assert abs(p.mean() - p_ed) <= 3 * err + 0.004 * p_ed, (p.mean(), p_ed, err)
+
+
+@pytest.mark.parametrize("phase", [0.0, 0.3])
+def test_a_sphere_bounces_off_the_vibrating_plates_as_in_the_generator(tmp_path, phase):
+    """One sphere under gravity between the thesis's plates (A = 0.01, omega = 10, elastic, a free
+    phase), dropped at 1: its velocity after each bounce against the generator's exact v' = 2u - v.
+    The soft contact lasts t_c = 1e-3, over which the plate's velocity changes by up to
+    A w^2 t_c = 1e-3 and gravity adds g t_c = 1e-3; allowed 4e-3 (the measured gap is ~1e-3)."""
+    walls = {f: dict(kind="vibrating", amplitude=0.01, omega=10.0, phase=phase, restitution=1.0)
+             for f in ("z_low", "z_high")}
+    sc = Scene.from_dict(dict(
+        name="plate-bounce", dimension=3, box=[10.0, 10.0, 1.85], periodic=[True, True, False], gravity=1.0,
+        particles=dict(count=1, diameter=1.0), restitution=1.0, walls=walls,
+        initial=dict(kind="explicit", positions=[[5.0, 5.0, 0.92]], velocities=[[0.0, 0.0, -1.0]]),
+        time=dict(equilibrate=0.0, end=3.0, snapshot_every=0.01), log_events=False))
+    granpost.simulate(sc, tmp_path / "ed.h5md", progress=False)
+    run_lammps(sc, tmp_path / "lmp.h5md", soft=SoftSpheres(contact_time=1e-3), progress=False)
+    with h5py.File(tmp_path / "ed.h5md") as f:
+        v_ed = f["particles/trajectory/velocity/value"][:, 0, 2]
+    with h5py.File(tmp_path / "lmp.h5md") as f:
+        v_lmp = f["particles/trajectory/velocity/value"][:, 0, 2]
+    bounces = np.flatnonzero(np.diff(np.sign(v_ed)) != 0)
+    assert len(bounces) >= 3  # floor, ceiling, floor...
+    # compare two snapshots after each bounce, away from the soft contact's t_c
+    after = bounces[np.diff(np.append(bounces, len(v_ed))) > 3] + 2
+    assert len(after) >= 2
+    np.testing.assert_allclose(v_lmp[after], v_ed[after], rtol=0, atol=4e-3)
