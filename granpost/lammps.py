@@ -188,7 +188,12 @@ def lammps_commands(scene: Scene, soft: SoftSpheres = SoftSpheres(), *,
     rest += ["compute virial all pressure NULL virial", "compute contacts all contact/atom",
              "compute n_contacts all reduce sum c_contacts",
              f"fix interval_means all ave/time 1 {per} {per} " + " ".join(f"c_virial[{c}]" for c in range(1, 7))
-             + " c_n_contacts", "thermo_style custom step time", f"thermo {per}"]
+             + " c_n_contacts",
+             # each grain's share of the contacts' virial (half of every r_ij (x) F_ij, damping included):
+             # stress/atom is minus it; the same interval means, per grain
+             "compute grain_stress all stress/atom NULL pair",
+             f"fix grain_means all ave/atom 1 {per} {per} " + " ".join(f"c_grain_stress[{c}]" for c in range(1, 7)),
+             "thermo_style custom step time", f"thermo {per}"]
     return setup, rest
 
 
@@ -244,6 +249,7 @@ def run_lammps(scene: Scene | str, out: str | os.PathLike, *, soft: SoftSpheres 
         n_snap = sc.n_snapshots
         virial = np.zeros((n_snap, d, d))
         contacts = np.zeros(n_snap)
+        grain_virial = np.zeros((n_snap, n, d, d))
         shift = 0.0
         pairs = [(0, 0, 0), (1, 1, 1), (2, 2, 2), (0, 1, 3), (0, 2, 4), (1, 2, 5)]
         bar = tqdm(total=n_snap - 1, desc=f"{sc.name} (LAMMPS)", unit="snapshot", disable=None if progress
@@ -263,11 +269,14 @@ def run_lammps(scene: Scene | str, out: str | os.PathLike, *, soft: SoftSpheres 
                         p[:, a] = clipped
                 writer.add_snapshot(sc.snapshot_time(k), p, v, 0)
                 if k == 0 and sc.equilibrate < per * dt:
-                    virial[k], contacts[k] = np.nan, np.nan  # no interval before the first snapshot
+                    virial[k], contacts[k], grain_virial[k] = np.nan, np.nan, np.nan  # no interval before it
                     continue
+                order = np.argsort(np.array(lmp.numpy.extract_atom("id")[:n], dtype=np.int64))
+                per_grain = -np.array(lmp.numpy.extract_fix("grain_means", 1, 2))[:n][order]
                 for a, b, c in pairs:
                     if a < d and b < d:
                         virial[k, a, b] = virial[k, b, a] = lmp.extract_fix("interval_means", 0, 1, c)
+                        grain_virial[k, :, a, b] = grain_virial[k, :, b, a] = per_grain[:, c]
                 contacts[k] = lmp.extract_fix("interval_means", 0, 1, 6)
         finally:
             bar.close()
@@ -280,8 +289,13 @@ def run_lammps(scene: Scene | str, out: str | os.PathLike, *, soft: SoftSpheres 
                     ("collisional_pressure", virial, "m sigma-2 tau-2" if d == 2 else "m sigma-1 tau-2",
                      "LAMMPS's virial pressure tensor (soft contacts, whole box), mean over the interval "
                      "ending at the snapshot"),
-                    ("contacts", contacts / 2.0, "1",  # contact/atom counts each pair twice "pairs of grains in contact, mean over the interval "
-                     "ending at the snapshot")):
+                    # contact/atom counts each pair twice
+                    ("contacts", contacts / 2.0, "1", "pairs of grains in contact, mean over the interval "
+                     "ending at the snapshot"),
+                    ("grain_virial", grain_virial, "m sigma2 tau-2",
+                     "each grain's share of the contacts' virial, sum over j of r_ij (x) F_ij / 2 (damping "
+                     "included; minus LAMMPS's stress/atom NULL pair), mean over the interval ending at the "
+                     "snapshot; its sum over the grains is the collisional pressure times the box volume")):
                 g = f.create_group(f"observables/{name}")
                 g.create_dataset("time", data=times).attrs["unit"] = "ps"
                 g.create_dataset("step", data=np.arange(n_snap))
@@ -294,3 +308,69 @@ def run_lammps(scene: Scene | str, out: str | os.PathLike, *, soft: SoftSpheres 
     finally:
         lmp.close()
     return out
+
+
+def collisional_stress(run, cells) -> "xr.Dataset":
+    """The collisional stress per cell and interval of a LAMMPS run (:func:`run_lammps`).
+
+    Each grain's share of its contacts' virial, ``W_i = Σ_j r_ij ⊗ F_ij / 2`` (the run file's
+    ``observables/grain_virial``, LAMMPS's per-atom virial, damping included, as an interval mean),
+    spread over the grain's own area or volume with the exact cell overlaps, the mean of those at
+    the interval's two ends: ``P_c = Σ_i W_i (I_c(a) + I_c(b)) / (2 V_i A_c)``. The overlaps of a
+    grain sum to its volume, so ``Σ_c P_c A_c / V`` is LAMMPS's virial pressure of the interval
+    (``observables/collisional_pressure``) to round-off. (Per-contact forces would allow the line of
+    centres; LAMMPS's ``compute pair/local`` recomputes them without the damping's share.)
+
+    Parameters
+    ----------
+    run : path
+        A run file written by :func:`run_lammps`.
+    cells : sequence of int
+        Cells per axis covering the box.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``pressure_collisional_grain`` over ``interval``, ``cell_*``, ``component``,
+        ``component2`` (interval ``k`` ends at snapshot ``k + 1``).
+    """
+    import xarray as xr
+
+    from .coarse.dataset import grid_coords
+    from .geometry import Grid, grid_overlaps
+    from .io import open_run
+
+    r = open_run(run)
+    sc = r.scene
+    d, n = sc.dimension, sc.count
+    with h5py.File(run, "r") as f:
+        if "observables/grain_virial" not in f:
+            raise LammpsError(f"run: {run} has no observables/grain_virial (not a run of granpost.lammps, or an "
+                              "older one)")
+        W = f["observables/grain_virial/value"][:]
+    grid = Grid.from_box(sc.box, [int(c) for c in cells], sc.periodic)
+    nc = int(np.prod(grid.shape))
+    Ac = float(np.prod(sc.box)) / nc
+    volume = sc.particle_volume
+    pos = r.snapshots.position.values[:, :, :d]
+    out = np.zeros((r.n_snapshots - 1, nc, d, d))
+    prev = None
+    for k in range(r.n_snapshots):
+        ov = grid_overlaps(pos[k], sc.radius, grid, what="volume")
+        here = (ov.particle, ov.cell, ov.volume / volume)
+        if k > 0:
+            for part, cell, frac in (prev, here):
+                np.add.at(out[k - 1], cell, 0.5 * frac[:, None, None] * W[k][part])
+        prev = here
+    out /= Ac
+    times = r.snapshots.time.values
+    coords = grid_coords(grid)
+    coords["interval_start"] = ("interval", times[:-1])
+    coords["interval_end"] = ("interval", times[1:])
+    shape = (r.n_snapshots - 1, *grid.shape, d, d)
+    dims = ("interval", *[f"cell_{a}" for a in "xyz"[:d]], "component", "component2")
+    ds = xr.Dataset({"pressure_collisional_grain": (dims, out.reshape(shape), {
+        "long_name": "collisional stress: each grain's share of its contacts' virial spread over its own area "
+                     "or volume (LAMMPS, soft contacts)", "units": "m sigma-d+2 tau-2"})}, coords=coords)
+    ds.attrs.update(title=f"granpost collisional stress of the LAMMPS run {Path(run).name}", cells=list(grid.shape))
+    return ds

@@ -149,3 +149,24 @@ def test_a_sphere_bounces_off_the_vibrating_plates_as_in_the_generator(tmp_path,
     after = bounces[np.diff(np.append(bounces, len(v_ed))) > 3] + 2
     assert len(after) >= 2
     np.testing.assert_allclose(v_lmp[after], v_ed[after], rtol=0, atol=4e-3)
+
+
+def test_the_per_cell_collisional_stress_sums_to_lammps_virial(tmp_path):
+    """Each grain's share of its contacts' virial spread over its area with the exact overlaps: the
+    cells' stresses times their area, summed, are LAMMPS's own virial pressure times the box area,
+    interval by interval (sums of ~300 terms of order 1: round-off 1e-13; asked 1e-12)."""
+    from granpost.lammps import collisional_stress
+
+    sc = load_scene("thermal-walls-300").with_updates(
+        {"time": {"equilibrate": 1.0, "end": 3.0, "snapshot_every": 0.1}})
+    path = run_lammps(sc, tmp_path / "l.h5md", soft=SoftSpheres(contact_time=5e-3), progress=False)
+    ds = collisional_stress(path, (7, 5))
+    cell_area = sc.box_volume / 35
+    total = ds.pressure_collisional_grain.sum(["cell_x", "cell_y"]).values * cell_area / sc.box_volume
+    with h5py.File(path) as f:
+        virial = f["observables/collisional_pressure/value"][1:]
+    assert np.abs(virial).max() > 1.0  # a dense gas: p_col ~ 4
+    np.testing.assert_allclose(total, virial, rtol=0, atol=1e-12 * np.abs(virial).max())
+    ed = granpost.simulate(sc, tmp_path / "ed.h5md", progress=False).path
+    with pytest.raises(LammpsError, match="has no observables/grain_virial"):
+        collisional_stress(ed, (7, 5))
