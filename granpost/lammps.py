@@ -310,7 +310,7 @@ def run_lammps(scene: Scene | str, out: str | os.PathLike, *, soft: SoftSpheres 
     return out
 
 
-def collisional_stress(run, cells) -> "xr.Dataset":
+def collisional_stress(run, cells):
     """The collisional stress per cell and interval of a LAMMPS run (:func:`run_lammps`).
 
     Each grain's share of its contacts' virial, ``W_i = Σ_j r_ij ⊗ F_ij / 2`` (the run file's
@@ -342,7 +342,7 @@ def collisional_stress(run, cells) -> "xr.Dataset":
 
     r = open_run(run)
     sc = r.scene
-    d, n = sc.dimension, sc.count
+    d = sc.dimension
     with h5py.File(run, "r") as f:
         if "observables/grain_virial" not in f:
             raise LammpsError(f"run: {run} has no observables/grain_virial (not a run of granpost.lammps, or an "
