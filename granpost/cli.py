@@ -55,7 +55,7 @@ def _cmd_lammps(args) -> int:
         scene = scene.with_updates(updates)
     out = args.out or f"results/lammps/{scene.name}.h5md"
     soft = SoftSpheres(contact_time=args.contact_time, steps_per_contact=args.steps_per_contact)
-    print(run_lammps(scene, out, soft=soft, overwrite=args.overwrite, progress=not args.quiet))
+    print(run_lammps(scene, out, soft=soft, ranks=args.ranks, overwrite=args.overwrite, progress=not args.quiet))
     return 0
 
 
@@ -130,6 +130,7 @@ def main(argv=None) -> int:
                    help="override a scene key, e.g. --set time.end=200 (repeatable)")
     p.add_argument("--contact-time", type=float, default=1e-3, help="duration of a contact t_c (default 1e-3)")
     p.add_argument("--steps-per-contact", type=int, default=25, help="time steps per contact (default 25)")
+    p.add_argument("--ranks", type=int, default=1, help="MPI ranks (default 1; more run under MPICH's mpiexec)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_lammps)

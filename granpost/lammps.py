@@ -31,7 +31,8 @@ Not reproduced, and named in a :class:`LammpsWarning` or refused: the TC collaps
 contact lasts t_c).
 
 The LAMMPS library from PyPI links MPICH's ``libmpi.so.12``; :func:`import_lammps` loads it from
-the environment first, so a user never sets ``LD_LIBRARY_PATH``. One MPI rank.
+the environment first, so a user never sets ``LD_LIBRARY_PATH``. One MPI rank by default;
+``run_lammps(..., ranks=N)`` runs ``mpiexec -n N`` of MPICH's wheel.
 """
 
 from __future__ import annotations
@@ -198,116 +199,184 @@ def lammps_commands(scene: Scene, soft: SoftSpheres = SoftSpheres(), *,
 
 
 def _state(lmp, n, d):
-    """Positions (wrapped into the box) and velocities of the atoms, ordered by id."""
-    nlocal = lmp.extract_global("nlocal")
-    ids = np.array(lmp.numpy.extract_atom("id")[:nlocal], dtype=np.int64)
-    if nlocal != n or len(np.unique(ids)) != n:
-        raise LammpsError(f"LAMMPS holds {nlocal} atoms of {n}: grains were lost (check the walls and "
+    """Positions (wrapped into the box) and velocities of the atoms, ordered by id, gathered from
+    every rank (a collective call: every rank makes it)."""
+    natoms = int(lmp.get_natoms())
+    if natoms != n:
+        raise LammpsError(f"LAMMPS holds {natoms} atoms of {n}: grains were lost (check the walls and "
                           "the contact time)")
-    order = np.argsort(ids)
-    x = np.array(lmp.numpy.extract_atom("x")[:nlocal, :d])[order]
-    v = np.array(lmp.numpy.extract_atom("v")[:nlocal, :d])[order]
+    x = np.ctypeslib.as_array(lmp.gather_atoms("x", 1, 3), shape=(3 * n,)).reshape(n, 3)[:, :d].copy()
+    v = np.ctypeslib.as_array(lmp.gather_atoms("v", 1, 3), shape=(3 * n,)).reshape(n, 3)[:, :d].copy()
     return x, v
 
 
-def run_lammps(scene: Scene | str, out: str | os.PathLike, *, soft: SoftSpheres = SoftSpheres(),
+def run_lammps(scene: Scene | str, out: str | os.PathLike, *, soft: SoftSpheres = SoftSpheres(), ranks: int = 1,
                overwrite: bool = False, progress: bool | None = None) -> Path:
     """Run ``scene`` in LAMMPS and write its snapshots as a run file (no event log) at ``out``.
 
     The snapshots are those of the generator (``time.equilibrate`` to ``time.end`` every
     ``time.snapshot_every``), from the same initial state. The file also holds, per snapshot,
-    LAMMPS's collisional (virial) pressure tensor (``observables/collisional_pressure``) and the
-    number of contacts (``observables/contacts``), each the mean over every time step of the
-    interval that ends at the snapshot (nan at the first without equilibration). Written to a
-    temporary beside ``out`` and moved into place when complete.
-    """
-    from tqdm.auto import tqdm
+    LAMMPS's collisional (virial) pressure tensor (``observables/collisional_pressure``), the
+    number of contacts (``observables/contacts``) and each grain's share of the contacts' virial
+    (``observables/grain_virial``), each the mean over every time step of the interval that ends
+    at the snapshot (nan at the first without equilibration). Written to a temporary beside
+    ``out`` and moved into place when complete.
 
+    Parameters
+    ----------
+    scene : Scene or str
+    out : path
+    soft : SoftSpheres
+        The contact time and the steps per contact.
+    ranks : int
+        MPI ranks (1: in this process; more: ``mpiexec -n ranks`` of MPICH's wheel runs the same
+        commands, rank 0 writes). The thermal walls' random numbers depend on the rank count.
+    overwrite : bool
+    progress : bool, optional
+        A progress bar (default: on a terminal).
+    """
     sc = load_scene(scene) if isinstance(scene, str) else scene
-    setup, rest = lammps_commands(sc, soft)  # refuses what LAMMPS cannot run, before any output
+    lammps_commands(sc, soft)  # refuses what LAMMPS cannot run, before any output
+    if not (isinstance(ranks, (int, np.integer)) and not isinstance(ranks, bool) and ranks >= 1):
+        raise LammpsError(f"ranks: must be a whole number >= 1, got {ranks!r}")
     out = check_output(out, overwrite=overwrite)
-    lammps = import_lammps()
-    d, n = sc.dimension, sc.count
-    dt, per = _timestep(sc, soft)
-    pos, vel = initial_state(sc)
-    run_scene = sc.with_updates({"log_events": False})
-    lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
     tmp = temporary(out)
-    wall0 = _time.perf_counter()
     try:
-        for c in setup:
-            lmp.command(c)
-        x3 = np.zeros((n, 3))
-        v3 = np.zeros((n, 3))
-        x3[:, :d], v3[:, :d] = pos, vel
-        lmp.create_atoms(n, list(range(1, n + 1)), [1] * n, x3.ravel().tolist(), v3.ravel().tolist())
-        for c in rest:
-            lmp.command(c)
-        if sc.equilibrate > 0:
-            lmp.command(f"run {int(round(sc.equilibrate / dt))}")
-        writer = RunWriter(tmp, run_scene)
-        n_snap = sc.n_snapshots
-        virial = np.zeros((n_snap, d, d))
-        contacts = np.zeros(n_snap)
-        grain_virial = np.zeros((n_snap, n, d, d))
-        shift = 0.0
-        pairs = [(0, 0, 0), (1, 1, 1), (2, 2, 2), (0, 1, 3), (0, 2, 4), (1, 2, 5)]
-        bar = tqdm(total=n_snap - 1, desc=f"{sc.name} (LAMMPS)", unit="snapshot", disable=None if progress
-                   is None else not progress)
-        try:
-            for k in range(n_snap):
-                if k > 0:
-                    lmp.command(f"run {per} pre no post no")
-                    bar.update(1)
-                p, v = _state(lmp, n, d)
-                # a soft contact with a wall overlaps it by up to v t_c / pi: such a grain is put back
-                # at contact, so that the cells hold its whole mass (the largest shift is recorded)
-                for a in range(d):
-                    if not sc.periodic[a]:
-                        clipped = np.clip(p[:, a], sc.radius, sc.box[a] - sc.radius)
-                        shift = max(shift, float(np.abs(clipped - p[:, a]).max()))
-                        p[:, a] = clipped
-                writer.add_snapshot(sc.snapshot_time(k), p, v, 0)
-                if k == 0 and sc.equilibrate < per * dt:
-                    virial[k], contacts[k], grain_virial[k] = np.nan, np.nan, np.nan  # no interval before it
-                    continue
-                order = np.argsort(np.array(lmp.numpy.extract_atom("id")[:n], dtype=np.int64))
-                per_grain = -np.array(lmp.numpy.extract_fix("grain_means", 1, 2))[:n][order]
-                for a, b, c in pairs:
-                    if a < d and b < d:
-                        virial[k, a, b] = virial[k, b, a] = lmp.extract_fix("interval_means", 0, 1, c)
-                        grain_virial[k, :, a, b] = grain_virial[k, :, b, a] = per_grain[:, c]
-                contacts[k] = lmp.extract_fix("interval_means", 0, 1, 6)
-        finally:
-            bar.close()
-        writer.finish(dict(generator=f"LAMMPS {lmp.version()}", contact_time=soft.contact_time, timestep=dt,
-                           steps=int(round((sc.end - sc.equilibrate) / dt)),
-                           wall_time=_time.perf_counter() - wall0, wall_overlap_max=shift))
-        with h5py.File(tmp, "r+") as f:
-            times = np.array([sc.snapshot_time(k) for k in range(n_snap)])
-            for name, value, unit, long in (
-                    ("collisional_pressure", virial, "m sigma-2 tau-2" if d == 2 else "m sigma-1 tau-2",
-                     "LAMMPS's virial pressure tensor (soft contacts, whole box), mean over the interval "
-                     "ending at the snapshot"),
-                    # contact/atom counts each pair twice
-                    ("contacts", contacts / 2.0, "1", "pairs of grains in contact, mean over the interval "
-                     "ending at the snapshot"),
-                    ("grain_virial", grain_virial, "m sigma2 tau-2",
-                     "each grain's share of the contacts' virial, sum over j of r_ij (x) F_ij / 2 (damping "
-                     "included; minus LAMMPS's stress/atom NULL pair), mean over the interval ending at the "
-                     "snapshot; its sum over the grains is the collisional pressure times the box volume")):
-                g = f.create_group(f"observables/{name}")
-                g.create_dataset("time", data=times).attrs["unit"] = "ps"
-                g.create_dataset("step", data=np.arange(n_snap))
-                ds = g.create_dataset("value", data=value)
-                ds.attrs["unit"], ds.attrs["long_name"] = unit, long
+        if ranks == 1:
+            lammps = import_lammps()
+            lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+            try:
+                _simulate(lmp, sc, soft, tmp, progress, writes=True)
+            finally:
+                lmp.close()
+        else:
+            _simulate_ranks(sc, soft, tmp, int(ranks), progress)
         publish(tmp, out)
     except BaseException:
         discard(tmp)
         raise
+    return out
+
+
+def _simulate_ranks(sc: Scene, soft: SoftSpheres, tmp: Path, ranks: int, progress) -> None:
+    """``mpiexec -n ranks python -m granpost.lammps ...``: the same run on several ranks."""
+    import shutil
+    import subprocess
+
+    mpiexec = Path(sys.prefix) / "bin" / "mpiexec"
+    launcher = str(mpiexec) if mpiexec.exists() else shutil.which("mpiexec")
+    if launcher is None:
+        raise LammpsError("ranks: no mpiexec found (pip install mpich, which 'granpost[lammps]' installs)")
+    scene_file = tmp.with_name(tmp.name + ".scene.yaml")
+    scene_file.write_text(sc.to_yaml())
+    try:
+        cmd = [launcher, "-n", str(ranks), sys.executable, "-m", "granpost.lammps", str(scene_file), str(tmp),
+               repr(soft.contact_time), str(soft.steps_per_contact), "1" if progress else "0"]
+        res = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=None if progress else subprocess.PIPE, text=True)
+        if res.returncode != 0:
+            tail = (res.stderr or "").strip().splitlines()[-3:]
+            raise LammpsError(f"ranks: the run on {ranks} MPI ranks failed (exit {res.returncode}): "
+                              + " | ".join(tail))
+    finally:
+        scene_file.unlink(missing_ok=True)
+
+
+def _simulate(lmp, sc: Scene, soft: SoftSpheres, tmp: Path, progress, writes: bool) -> None:
+    """Run the scene in ``lmp`` (on every rank alike); the rank that ``writes`` writes ``tmp``."""
+    from tqdm.auto import tqdm
+
+    setup, rest = lammps_commands(sc, soft)
+    d, n = sc.dimension, sc.count
+    dt, per = _timestep(sc, soft)
+    pos, vel = initial_state(sc)
+    run_scene = sc.with_updates({"log_events": False})
+    wall0 = _time.perf_counter()
+    for c in setup:
+        lmp.command(c)
+    x3 = np.zeros((n, 3))
+    v3 = np.zeros((n, 3))
+    x3[:, :d], v3[:, :d] = pos, vel
+    lmp.create_atoms(n, list(range(1, n + 1)), [1] * n, x3.ravel().tolist(), v3.ravel().tolist())
+    for c in rest:
+        lmp.command(c)
+    if sc.equilibrate > 0:
+        lmp.command(f"run {int(round(sc.equilibrate / dt))}")
+    writer = RunWriter(tmp, run_scene) if writes else None
+    n_snap = sc.n_snapshots
+    virial = np.zeros((n_snap, d, d))
+    contacts = np.zeros(n_snap)
+    grain_virial = np.zeros((n_snap, n, d, d))
+    shift = 0.0
+    pairs = [(0, 0, 0), (1, 1, 1), (2, 2, 2), (0, 1, 3), (0, 2, 4), (1, 2, 5)]
+    bar = tqdm(total=n_snap - 1, desc=f"{sc.name} (LAMMPS)", unit="snapshot",
+               disable=(not writes) or (None if progress is None else not progress))
+    try:
+        for k in range(n_snap):
+            if k > 0:
+                lmp.command(f"run {per} pre no post no")
+                bar.update(1)
+            p, v = _state(lmp, n, d)
+            # a soft contact with a wall overlaps it by up to v t_c / pi: such a grain is put back
+            # at contact, so that the cells hold its whole mass (the largest shift is recorded)
+            for a in range(d):
+                if not sc.periodic[a]:
+                    clipped = np.clip(p[:, a], sc.radius, sc.box[a] - sc.radius)
+                    shift = max(shift, float(np.abs(clipped - p[:, a]).max()))
+                    p[:, a] = clipped
+            if writer is not None:
+                writer.add_snapshot(sc.snapshot_time(k), p, v, 0)
+            if k == 0 and sc.equilibrate < per * dt:
+                virial[k], contacts[k], grain_virial[k] = np.nan, np.nan, np.nan  # no interval before it
+                continue
+            per_grain = -np.ctypeslib.as_array(lmp.gather("f_grain_means", 1, 6), shape=(6 * n,)).reshape(n, 6)
+            for a, b, c in pairs:
+                if a < d and b < d:
+                    virial[k, a, b] = virial[k, b, a] = lmp.extract_fix("interval_means", 0, 1, c)
+                    grain_virial[k, :, a, b] = grain_virial[k, :, b, a] = per_grain[:, c]
+            contacts[k] = lmp.extract_fix("interval_means", 0, 1, 6)
+    finally:
+        bar.close()
+    if writer is None:
+        return
+    ranks = int(lmp.extract_setting("world_size"))
+    writer.finish(dict(generator=f"LAMMPS {lmp.version()}", contact_time=soft.contact_time, timestep=dt,
+                       steps=int(round((sc.end - sc.equilibrate) / dt)), ranks=ranks,
+                       wall_time=_time.perf_counter() - wall0, wall_overlap_max=shift))
+    with h5py.File(tmp, "r+") as f:
+        times = np.array([sc.snapshot_time(k) for k in range(n_snap)])
+        for name, value, unit, long in (
+                ("collisional_pressure", virial, "m sigma-2 tau-2" if d == 2 else "m sigma-1 tau-2",
+                 "LAMMPS's virial pressure tensor (soft contacts, whole box), mean over the interval "
+                 "ending at the snapshot"),
+                # contact/atom counts each pair twice
+                ("contacts", contacts / 2.0, "1", "pairs of grains in contact, mean over the interval "
+                 "ending at the snapshot"),
+                ("grain_virial", grain_virial, "m sigma2 tau-2",
+                 "each grain's share of the contacts' virial, sum over j of r_ij (x) F_ij / 2 (damping "
+                 "included; minus LAMMPS's stress/atom NULL pair), mean over the interval ending at the "
+                 "snapshot; its sum over the grains is the collisional pressure times the box volume")):
+            g = f.create_group(f"observables/{name}")
+            g.create_dataset("time", data=times).attrs["unit"] = "ps"
+            g.create_dataset("step", data=np.arange(n_snap))
+            ds = g.create_dataset("value", data=value)
+            ds.attrs["unit"], ds.attrs["long_name"] = unit, long
+
+
+def _worker(argv: list[str]) -> int:
+    """One MPI rank of :func:`run_lammps` with ``ranks > 1`` (``python -m granpost.lammps``)."""
+    scene_file, tmp, contact_time, steps, progress = argv
+    sc = load_scene(scene_file)
+    soft = SoftSpheres(contact_time=float(contact_time), steps_per_contact=int(steps))
+    lammps = import_lammps()
+    lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    try:
+        rank = int(lmp.extract_setting("world_rank"))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", LammpsWarning)  # the parent warned
+            _simulate(lmp, sc, soft, Path(tmp), progress == "1", writes=rank == 0)
     finally:
         lmp.close()
-    return out
+    return 0
 
 
 def collisional_stress(run, cells):
@@ -374,3 +443,7 @@ def collisional_stress(run, cells):
                      "or volume (LAMMPS, soft contacts)", "units": "m sigma-d+2 tau-2"})}, coords=coords)
     ds.attrs.update(title=f"granpost collisional stress of the LAMMPS run {Path(run).name}", cells=list(grid.shape))
     return ds
+
+
+if __name__ == "__main__":
+    sys.exit(_worker(sys.argv[1:]))

@@ -170,3 +170,24 @@ def test_the_per_cell_collisional_stress_sums_to_lammps_virial(tmp_path):
     ed = granpost.simulate(sc, tmp_path / "ed.h5md", progress=False).path
     with pytest.raises(LammpsError, match="has no observables/grain_virial"):
         collisional_stress(ed, (7, 5))
+
+
+def test_a_run_on_two_mpi_ranks_gathers_every_grain(tmp_path):
+    """ranks=2: mpiexec runs the same commands on two ranks and rank 0 writes the file; the grains'
+    virial shares, gathered from both ranks, still sum to LAMMPS's global virial (a grain missing
+    or doubled in the gather would break it)."""
+    from granpost.lammps import collisional_stress
+
+    sc = load_scene("thermal-walls-300").with_updates(
+        {"time": {"equilibrate": 1.0, "end": 2.0, "snapshot_every": 0.1}})
+    path = run_lammps(sc, tmp_path / "r2.h5md", soft=SoftSpheres(contact_time=5e-3), ranks=2, progress=False)
+    run = granpost.open_run(path)
+    assert run.complete and run.n_snapshots == 11 and run.attrs["ranks"] == 2
+    assert not list(tmp_path.glob("*.tmp*"))
+    ds = collisional_stress(path, (4, 4))
+    total = ds.pressure_collisional_grain.sum(["cell_x", "cell_y"]).values / 16
+    with h5py.File(path) as f:
+        virial = f["observables/collisional_pressure/value"][1:]
+    np.testing.assert_allclose(total, virial, rtol=0, atol=1e-12 * np.abs(virial).max())
+    with pytest.raises(LammpsError, match="ranks: must be a whole number >= 1"):
+        run_lammps(sc, tmp_path / "r0.h5md", ranks=0, progress=False)

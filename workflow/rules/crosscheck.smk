@@ -19,7 +19,7 @@ rule lammps:
         updates=lambda wc: run_config(wc.run).get("set", {}),
         contact_time=lambda wc: float(wc.tc),
         steps_per_contact=CROSSCHECK.get("steps_per_contact", 25),
-    threads: 1
+    threads: CROSSCHECK.get("ranks", 1)
     conda:
         "../envs/lammps.yaml"
     resources:

@@ -51,6 +51,7 @@ properties:
         items: {type: number, exclusiveMinimum: 0}
         minItems: 1
       steps_per_contact: {type: integer, minimum: 10, default: 25}
+      ranks: {type: integer, minimum: 1, default: 1, description: MPI ranks of each LAMMPS run (the rule's threads)}
       rows: {type: integer, minimum: 1, default: 19}
       blocks: {type: integer, minimum: 2, default: 8}
     required: [contact_times]

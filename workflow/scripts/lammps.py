@@ -11,4 +11,4 @@ with open(sm.log[0], "w") as log, contextlib.redirect_stderr(log):
     if sm.params.updates:
         scene = scene.with_updates(dict(sm.params.updates))
     soft = SoftSpheres(contact_time=sm.params.contact_time, steps_per_contact=sm.params.steps_per_contact)
-    print(run_lammps(scene, sm.output[0], soft=soft, progress=True, overwrite=True), file=log)
+    print(run_lammps(scene, sm.output[0], soft=soft, ranks=sm.threads, progress=True, overwrite=True), file=log)
