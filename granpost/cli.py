@@ -90,6 +90,16 @@ def _slice(text: str | None):
     return slice(*parts)
 
 
+def _flag(text: str) -> bool:
+    if text.lower() in ("1", "true", "yes", "p"):
+        return True
+    if text.lower() in ("0", "false", "no", "f"):
+        return False
+    from .coarse import CoarseGrainError
+
+    raise CoarseGrainError(f"--periodic: expected 1 or 0 per axis, got {text!r}")
+
+
 def _cmd_coarse_grain(args) -> int:
     from .coarse import coarse_grain_to_netcdf
 
@@ -97,7 +107,9 @@ def _cmd_coarse_grain(args) -> int:
     path = coarse_grain_to_netcdf(args.run, out, args.cells, args.quantities, estimator=args.estimator,
                                   kernel=args.kernel, snapshots=_slice(args.snapshots), chunk=args.chunk,
                                   progress=not args.quiet, threads=args.threads, overwrite=args.overwrite,
-                                  dt=args.dt, dimension=args.dimension, diameter=args.diameter)
+                                  dt=args.dt, dimension=args.dimension, diameter=args.diameter,
+                                  format=args.format, topology=args.topology, box=args.box,
+                                  periodic=None if args.periodic is None else [_flag(x) for x in args.periodic])
     print(f"wrote {path}")
     return 0
 
@@ -145,7 +157,12 @@ def main(argv=None) -> int:
     p.set_defaults(func=_cmd_check)
 
     p = sub.add_parser("coarse-grain", help="coarse-grain a run into a netCDF file of cell fields")
-    p.add_argument("run", help="run file (RUN.h5md) or LAMMPS text dump")
+    p.add_argument("run", help="run file (RUN.h5md), LAMMPS text dump, or any trajectory MDAnalysis reads")
+    p.add_argument("--format", help="MDAnalysis's format of the trajectory (e.g. XYZ, H5MD, GSD)")
+    p.add_argument("--topology", help="MDAnalysis's topology file for the trajectory")
+    p.add_argument("--box", type=float, nargs="+", metavar="L", help="box lengths, where the trajectory has none")
+    p.add_argument("--periodic", nargs="+", metavar="0|1", help="periodic axes, e.g. --periodic 1 0 (default: "
+                   "a dump's boundary flags, else every axis)")
     p.add_argument("--dt", type=float, help="a LAMMPS dump's timestep (time = timestep x dt)")
     p.add_argument("--dimension", help="a LAMMPS dump's dimension, 2 or 3 (default: 2 if every z is equal)")
     p.add_argument("--diameter", type=float, help="grain diameter, for a dump without a radius/diameter column")

@@ -307,7 +307,7 @@ def test_universe_without_velocities_or_balance(walls_run, tmp_path):
         coarse_grain(u, (4, 4), "fields", dimension=2, diameter=1.0)
     dump2 = tmp_path / "v.lammpstrj"
     _write_lammps_dump(dump2, walls_run, [0, 1])
-    u2 = mda.Universe(str(dump2), format="LAMMPSDUMP")
+    u2 = mda.Universe(str(dump2), format="LAMMPSDUMP", dt=1.0)
     with pytest.raises(CoarseGrainError, match="'balance' needs the event log"):
         coarse_grain(u2, (4, 4), "balance", dimension=2, diameter=1.0)
 

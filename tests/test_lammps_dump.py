@@ -159,3 +159,51 @@ def test_a_dump_lists_what_it_cannot_give(walls_run, tmp_path):
         assert what in skipped, what
     assert "pressure_kinetic" in ds and "heat_flux_kinetic" in ds and "T2" in ds
     assert not any(v.startswith(("pressure_collisional", "eta_gk")) for v in ds.data_vars)
+
+
+def test_a_universe_of_a_dump_takes_its_boundary_flags_and_warns_of_its_times(walls_run, tmp_path):
+    """MDAnalysis's reader keeps neither the dump's boundary flags nor a time without dt=: granpost
+    reads the flags from the dump behind the Universe and says what the times are."""
+    import MDAnalysis as mda
+
+    path = tmp_path / "d.lammpstrj"
+    write_dump(path, walls_run, lo=(0.0, 0.0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # MDAnalysis's own "Reader has no dt information"
+        u = mda.Universe(str(path), format="LAMMPSDUMP")
+    with pytest.warns(UserWarning, match=r"without a dt, so its times are the timesteps x 1 ps; pass dt="):
+        ds = coarse_grain(u, (4, 4), "fields", dimension=2, diameter=1.0)
+    assert list(ds.attrs["periodic"]) == [1, 0]  # pp ff, not MDAnalysis's all-periodic
+    u = mda.Universe(str(path), format="LAMMPSDUMP", dt=DT)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        ds = coarse_grain(u, (4, 4), "fields", dimension=2, diameter=1.0)
+    np.testing.assert_allclose(ds.time.values, walls_run.snapshots.time.values, rtol=1e-9)
+
+
+def test_another_programs_h5md_is_read_through_mdanalysis(walls_run, tmp_path):
+    """An H5MD file that is not a granpost run (here: one with its /granpost group removed) goes to
+    MDAnalysis, by itself or with format=; the fields are the run's to MDAnalysis's float32
+    positions (1e-6 in a coordinate of 10 moves a cell's mass by ~2e-6: allowed 2e-5)."""
+    import shutil
+
+    import h5py
+
+    other = tmp_path / "other.h5md"
+    shutil.copy(walls_run.path, other)
+    with h5py.File(other, "r+") as f:
+        del f["granpost"]
+    opts = dict(dimension=2, diameter=1.0, periodic=(True, False), box=walls_run.scene.box)
+    want = coarse_grain(walls_run.path, (4, 4), "fields")
+    for fmt in (None, "H5MD"):
+        ds = coarse_grain(other, (4, 4), "fields", format=fmt, **opts)
+        np.testing.assert_allclose(ds.mass.values, want.mass.values, rtol=0, atol=2e-5)
+    with pytest.raises(CoarseGrainError, match=r"format: MDAnalysis cannot read .* as XYZ"):
+        coarse_grain(other, (4, 4), "fields", format="XYZ", **opts)
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-m", "granpost", "coarse-grain", str(other), "--format", "H5MD",
+                          "--dimension", "2", "--diameter", "1", "--periodic", "1", "0", "--box", "10", "8",
+                          "--cells", "4", "4", "--out", str(tmp_path / "o.nc"), "--quiet"], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr

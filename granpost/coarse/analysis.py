@@ -437,7 +437,8 @@ def coarse_grain(run, cells: Sequence[int], quantities: Iterable[str] | str = ("
                  kernel: str = "volume", *, snapshots: slice | None = None, progress: bool = False,
                  threads: int | None = None, dimension: int | None = None, box: Sequence[float] | None = None,
                  periodic: Sequence[bool] | None = None, diameter=None, mass=None,
-                 gravity: float = 0.0, dt: float | None = None) -> xr.Dataset:
+                 gravity: float = 0.0, dt: float | None = None, format: str | None = None,
+                 topology=None) -> xr.Dataset:
     """Coarse-grain a run on a regular grid of ``cells`` (the whole result in memory).
 
     Parameters
@@ -481,6 +482,10 @@ def coarse_grain(run, cells: Sequence[int], quantities: Iterable[str] | str = ("
     dt : float, optional
         Dump only: the LAMMPS timestep (time = timestep x dt), required unless the dump
         has ``ITEM: TIME`` (``dump_modify time yes``).
+    format, topology : optional
+        A path MDAnalysis reads: its ``format`` and ``topology`` as ``MDAnalysis.Universe``
+        takes them (a path that is neither a granpost run nor a LAMMPS dump is tried with
+        MDAnalysis even without them).
 
     Returns
     -------
@@ -495,7 +500,8 @@ def coarse_grain(run, cells: Sequence[int], quantities: Iterable[str] | str = ("
         Naming the argument that is wrong; :class:`EventLogError` for a log that does
         not match the snapshots.
     """
-    opts = dict(dimension=dimension, box=box, periodic=periodic, diameter=diameter, mass=mass, gravity=gravity, dt=dt)
+    opts = dict(dimension=dimension, box=box, periodic=periodic, diameter=diameter, mass=mass, gravity=gravity, dt=dt,
+                format=format, topology=topology)
     cg = CoarseGrain(run, cells, quantities, estimator=estimator, kernel=kernel, **opts)
     start, stop, step = _selection(snapshots)
     return cg.run(start, stop, step, progress=progress, threads=threads).results
@@ -506,7 +512,8 @@ def coarse_grain_to_netcdf(run, out: str | Path, cells: Sequence[int], quantitie
                            snapshots: slice | None = None, progress: bool = False, threads: int | None = None,
                            overwrite: bool = False, dimension: int | None = None,
                            box: Sequence[float] | None = None, periodic: Sequence[bool] | None = None,
-                           diameter=None, mass=None, gravity: float = 0.0, dt: float | None = None) -> Path:
+                           diameter=None, mass=None, gravity: float = 0.0, dt: float | None = None,
+                           format: str | None = None, topology=None) -> Path:
     """Coarse-grain and write ``out`` (netCDF4, compressed) in time chunks: bounded memory.
 
     The file is written under a temporary name and renamed when complete, so an
@@ -523,15 +530,16 @@ def coarse_grain_to_netcdf(run, out: str | Path, cells: Sequence[int], quantitie
     overwrite : bool
         Replace an existing ``out`` (never the run itself; by default an existing ``out``
         is refused before any work).
-    dimension, box, periodic, diameter, mass, gravity, dt
-        As :func:`coarse_grain` (a Universe only).
+    dimension, box, periodic, diameter, mass, gravity, dt, format, topology
+        As :func:`coarse_grain` (third-party trajectories only).
 
     Returns
     -------
     pathlib.Path
         ``out``.
     """
-    opts = dict(dimension=dimension, box=box, periodic=periodic, diameter=diameter, mass=mass, gravity=gravity, dt=dt)
+    opts = dict(dimension=dimension, box=box, periodic=periodic, diameter=diameter, mass=mass, gravity=gravity, dt=dt,
+                format=format, topology=topology)
     cg = CoarseGrain(run, cells, quantities, estimator=estimator, kernel=kernel, **opts)
     start, stop, step = _selection(snapshots)
     return cg.to_netcdf(out, start, stop, step, chunk=chunk, progress=progress, threads=threads, overwrite=overwrite)

@@ -13,6 +13,7 @@ branch of :func:`open_source` that recognises it (docs/architecture.md).
 from __future__ import annotations
 
 import math
+import warnings
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -313,6 +314,39 @@ def from_lammps_dump(path, dt=None, dimension=None, box=None, periodic=None, dia
                   read_frame=read_frame, run=None)
 
 
+def _lammps_dump_behind(u):
+    """The :class:`~granpost.io.lammps.DumpIndex` of the LAMMPS text dump a Universe reads, or None."""
+    from ..io.lammps import index_dump, is_lammps_dump
+
+    name = getattr(u.trajectory, "filename", None)
+    if not isinstance(name, (str, os.PathLike)) or not os.path.isfile(name):
+        return None
+    try:
+        return index_dump(name) if is_lammps_dump(name) else None
+    except Exception:  # an unreadable header: MDAnalysis's reading stands
+        return None
+
+
+def _dt_given(traj) -> bool:
+    """Whether the reader's dt came from the user (MDAnalysis falls back to 1 ps for dumps)."""
+    kw = getattr(traj, "_ts_kwargs", None) or {}
+    return "dt" in kw or "time_offset" in kw
+
+
+def from_path_mdanalysis(path, format=None, topology=None, **options) -> Source:
+    """A :class:`Source` from a file MDAnalysis reads (``format=``, ``topology=`` as MDAnalysis's)."""
+    try:
+        import MDAnalysis as mda
+
+        u = mda.Universe(topology, str(path), format=format) if topology is not None else \
+            mda.Universe(str(path), format=format)
+    except Exception as exc:  # MDAnalysis raises many kinds
+        what = "format" if format is not None else "topology" if topology is not None else "run"
+        raise CoarseGrainError(f"{what}: MDAnalysis cannot read {path}"
+                               + (f" as {format}" if format else "") + f" ({type(exc).__name__}: {exc})") from None
+    return from_universe(u, **options)
+
+
 def from_universe(u, dimension=None, box=None, periodic=None, diameter=None, mass=None, gravity=0.0) -> Source:
     """The :class:`Source` of an MDAnalysis ``Universe`` with positions and velocities."""
     n = u.atoms.n_atoms
@@ -329,6 +363,13 @@ def from_universe(u, dimension=None, box=None, periodic=None, diameter=None, mas
     box = np.asarray(box, float)
     if box.shape != (d,) or not np.all(box > 0):
         raise CoarseGrainError(f"box: expected {d} positive lengths, got {box.tolist()}")
+    dump = _lammps_dump_behind(u)
+    if periodic is None and dump is not None:
+        periodic = tuple(f == "pp" for f in dump.flags[:d])  # the dump's boundary flags
+    if dump is not None and not _dt_given(traj):
+        warnings.warn(f"run: MDAnalysis read {Path(dump.path).name} without a dt, so its times are the "
+                      "timesteps x 1 ps; pass dt=<LAMMPS timestep> to MDAnalysis.Universe, or give granpost the "
+                      "dump's path itself (with dt=)", UserWarning, stacklevel=3)
     periodic = tuple(bool(p) for p in periodic) if periodic is not None else (True,) * d
     if len(periodic) != d:
         raise CoarseGrainError(f"periodic: expected {d} flags, got {len(periodic)}")
@@ -373,13 +414,27 @@ def open_source(run, **options) -> Source:
         return run
     if isinstance(run, Run):
         return from_run(run)
+    fmt, top = options.pop("format", None), options.pop("topology", None)
     if isinstance(run, (str, os.PathLike)):
         from ..io.lammps import is_lammps_dump
 
+        if fmt is not None or top is not None:
+            options.pop("dt", None)
+            return from_path_mdanalysis(run, format=fmt, topology=top, **options)
         if is_lammps_dump(run):
             return from_lammps_dump(run, **options)
         options.pop("dt", None)
-        return from_run(open_run(run))
+        try:
+            return from_run(open_run(run))
+        except RunFileError as exc:
+            # not a granpost run (another program's H5MD, an XYZ, a GSD ...): MDAnalysis may read it
+            if "is not a granpost run file" not in str(exc) and "cannot be opened as an HDF5" not in str(exc):
+                raise
+            try:
+                return from_path_mdanalysis(run, **options)
+            except CoarseGrainError as mda_exc:
+                raise CoarseGrainError(f"run: {exc}; nor can MDAnalysis read it without format= "
+                                       f"({str(mda_exc).split(' (', 1)[-1]}") from None
     if hasattr(run, "trajectory") and hasattr(run, "atoms"):
         options.pop("dt", None)
         return from_universe(run, **options)
