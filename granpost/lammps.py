@@ -281,6 +281,15 @@ def _simulate_ranks(sc: Scene, soft: SoftSpheres, tmp: Path, ranks: int, progres
         scene_file.unlink(missing_ok=True)
 
 
+def _command(lmp, command: str) -> None:
+    """One LAMMPS command; LAMMPS's error (its first line, and the input line) as a LammpsError."""
+    try:
+        lmp.command(command)
+    except Exception as exc:  # the lammps module raises a bare Exception with LAMMPS's message
+        lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip() and set(ln.strip()) != {"^"}]
+        raise LammpsError(f"LAMMPS failed on `{command}`: " + " | ".join(lines[:2])) from None
+
+
 def _simulate(lmp, sc: Scene, soft: SoftSpheres, tmp: Path, progress, writes: bool) -> None:
     """Run the scene in ``lmp`` (on every rank alike); the rank that ``writes`` writes ``tmp``."""
     from tqdm.auto import tqdm
@@ -292,15 +301,15 @@ def _simulate(lmp, sc: Scene, soft: SoftSpheres, tmp: Path, progress, writes: bo
     run_scene = sc.with_updates({"log_events": False})
     wall0 = _time.perf_counter()
     for c in setup:
-        lmp.command(c)
+        _command(lmp, c)
     x3 = np.zeros((n, 3))
     v3 = np.zeros((n, 3))
     x3[:, :d], v3[:, :d] = pos, vel
     lmp.create_atoms(n, list(range(1, n + 1)), [1] * n, x3.ravel().tolist(), v3.ravel().tolist())
     for c in rest:
-        lmp.command(c)
+        _command(lmp, c)
     if sc.equilibrate > 0:
-        lmp.command(f"run {int(round(sc.equilibrate / dt))}")
+        _command(lmp, f"run {int(round(sc.equilibrate / dt))}")
     writer = RunWriter(tmp, run_scene) if writes else None
     n_snap = sc.n_snapshots
     virial = np.zeros((n_snap, d, d))
@@ -313,7 +322,7 @@ def _simulate(lmp, sc: Scene, soft: SoftSpheres, tmp: Path, progress, writes: bo
     try:
         for k in range(n_snap):
             if k > 0:
-                lmp.command(f"run {per} pre no post no")
+                _command(lmp, f"run {per} pre no post no")
                 bar.update(1)
             p, v = _state(lmp, n, d)
             # a soft contact with a wall overlaps it by up to v t_c / pi: such a grain is put back

@@ -191,3 +191,19 @@ def test_a_run_on_two_mpi_ranks_gathers_every_grain(tmp_path):
     np.testing.assert_allclose(total, virial, rtol=0, atol=1e-12 * np.abs(virial).max())
     with pytest.raises(LammpsError, match="ranks: must be a whole number >= 1"):
         run_lammps(sc, tmp_path / "r0.h5md", ranks=0, progress=False)
+
+
+def test_a_lammps_command_that_fails_shows_lammps_error_and_leaves_nothing(tmp_path, monkeypatch):
+    import granpost.lammps as gl
+
+    real = gl.lammps_commands
+
+    def broken(scene, soft=SoftSpheres(), **kw):
+        setup, rest = real(scene, soft, **kw)
+        return setup, rest + ["fix bad all no-such-style"]
+
+    monkeypatch.setattr(gl, "lammps_commands", broken)
+    sc = _two([[3.0, 5.0], [5.0, 5.0]], [[1.0, 0.0], [-1.0, 0.0]])
+    with pytest.raises(LammpsError, match=r"LAMMPS failed on `fix bad all no-such-style`: ERROR: .*no-such-style"):
+        run_lammps(sc, tmp_path / "x.h5md", progress=False)
+    assert not list(tmp_path.iterdir())
