@@ -198,8 +198,8 @@ def test_a_lammps_command_that_fails_shows_lammps_error_and_leaves_nothing(tmp_p
 
     real = gl.lammps_commands
 
-    def broken(scene, soft=SoftSpheres(), **kw):
-        setup, rest = real(scene, soft, **kw)
+    def broken(scene, *args, **kw):
+        setup, rest = real(scene, *args, **kw)
         return setup, rest + ["fix bad all no-such-style"]
 
     monkeypatch.setattr(gl, "lammps_commands", broken)
