@@ -318,7 +318,7 @@ def _simulate(lmp, sc: Scene, soft: SoftSpheres, tmp: Path, progress, writes: bo
     shift = 0.0
     pairs = [(0, 0, 0), (1, 1, 1), (2, 2, 2), (0, 1, 3), (0, 2, 4), (1, 2, 5)]
     bar = tqdm(total=n_snap - 1, desc=f"{sc.name} (LAMMPS)", unit="snapshot",
-               disable=(not writes) or (None if progress is None else not progress))
+               disable=True if (not writes or progress is False) else None)  # None: only on a terminal
     try:
         for k in range(n_snap):
             if k > 0:
