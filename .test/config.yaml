@@ -8,7 +8,7 @@ runs:
     scene: thermal-walls-4800
     set: {time.equilibrate: 0.5, time.end: 1.0, time.snapshot_every: 0.25}
     quantities: fields,temperature
-  equal: {scene: thermal-walls-300-equal, set: {time.equilibrate: 2.0, time.end: 4.0}, quantities: "fields,balance,temperature,pressure"}
+  equal: {scene: thermal-walls-300-equal, set: {time.equilibrate: 2.0, time.end: 4.0}}
   vibrated:
     scene: vibrated-box-400
     set: {time.equilibrate: 2.0, time.end: 4.0}

@@ -13,7 +13,7 @@ runs:
   elastic:         # fig. 4.21a: q = 0
     scene: thermal-walls-300-elastic
     set: {time.equilibrate: 50.0, time.end: 150.0}
-  equal_elastic:   # fig. 4.21b: T1 = T2 = 1, q = 0
+  equal_elastic:   # figs. 4.12-4.20 (the balances), 4.21b: T1 = T2 = 1, q = 0
     scene: thermal-walls-300-equal-elastic
     set: {time.equilibrate: 50.0, time.end: 150.0}
   q010:            # fig. 4.23: q = 0.1
@@ -23,10 +23,9 @@ runs:
     scene: thermal-walls-4800
     set: {time.equilibrate: 20.0, time.end: 40.0, time.snapshot_every: 0.5}
     quantities: fields,temperature
-  equal:           # fig. 4.23 and appendix B (B.1, B.2): walls T1 = T2 = 1, q = 0.01
+  equal:           # figs. 4.23, 4.25-4.31 and appendix B (B.1, B.2): walls T1 = T2 = 1, q = 0.01
     scene: thermal-walls-300-equal
     set: {time.equilibrate: 50.0, time.end: 150.0}
-    quantities: fields,balance,temperature,pressure
   vibrated:        # thesis ch. 7, appendix B: 400 spheres, plates vibrating, g = 1 (steady from t ~ 30)
     scene: vibrated-box-400
     set: {time.equilibrate: 50.0, time.end: 150.0}
@@ -54,7 +53,7 @@ cells: [19, 19]
 quantities: fields,balance,temperature,pressure,heat_flux,viscosity
 # independent time chunks per coarse-graining (one job each, joined by granpost.combine)
 chunks: 1
-# fig. 4.25: the main run on n x n cells
+# fig. 4.25: the run equal on n x n cells
 pressure_grids: [3, 6, 9, 12, 18]
-# figs. 4.17, 4.20: the main run coarse-grained every k-th snapshot (dt = k x 0.1)
+# figs. 4.13, 4.17, 4.20: the run equal_elastic coarse-grained every k-th snapshot (dt = k x 0.1)
 dt_steps: [1, 2, 4, 8]

@@ -11,7 +11,6 @@ runs:
     quantities: fields,temperature
   equal:
     scene: thermal-walls-300-equal
-    quantities: fields,balance,temperature,pressure
   vibrated:
     scene: vibrated-box-400
     set: {time.end: 1099.9}  # 9 999 intervals from t = 100, as the thesis

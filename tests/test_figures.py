@@ -72,7 +72,7 @@ def test_analytic_figures_draw(name, tmp_path):
 def test_unknown_figure_and_missing_inputs(tmp_path):
     with pytest.raises(ValueError, match="no figure 'fig_9_9'"):
         draw("fig_9_9", {}, tmp_path / "x.png")
-    with pytest.raises(ValueError, match="fig_4_27 needs main"):
+    with pytest.raises(ValueError, match="fig_4_27 needs equal"):
         draw("fig_4_27", {}, tmp_path / "x.png")
 
 

@@ -13,8 +13,15 @@ __all__ = ["SPECS", "caption_text", "write_captions", "figure_number"]
 
 #: inputs: "main" = thermal-walls-300 on the thesis grid; "elastic", "equal", "q010";
 #: "vibrated" = vibrated-box-400 on 19 x 19 x 1 cells;
-#: "large" = thermal-walls-4800; "few" = few-discs-12; "grids" = main on 3..18 cells;
-#: "dt" = main coarse-grained every k-th snapshot; "run_main"/"run_few" = run files
+#: "large" = thermal-walls-4800; "few" = few-discs-12; "grids" = GRIDS_RUN on 3..18 cells;
+#: "dt" = DT_RUN coarse-grained every k-th snapshot; "run_main"/"run_few" = run files
+#: the thesis's systems of the balance figures (4.12-4.20: walls T1 = T2 = 1, q = 0) and of the
+#: pressure and viscosity figures (4.25-4.31: T1 = T2 = 1, q = 0.01), as the workflow's run names
+DT_RUN = "equal_elastic"
+GRIDS_RUN = "equal"
+_BAL = "the thesis's system of 4.12-4.20: thermal walls T1 = T2 = 1, q = 0 (run equal_elastic)"
+_EQ = "thermal walls T1 = T2 = 1, q = 0.01 (run equal)"
+
 SPECS: dict[str, dict] = {
     "fig_2_4": dict(kind="exact_crossing", inputs=[], split=2,
                     caption="Portion of a disc while it passes from one cell to another (split between two cells only)."),
@@ -51,28 +58,28 @@ SPECS: dict[str, dict] = {
                      caption="Kinetic energy in a cell over time: (a) central cell, (b) upper cell."),
     "fig_4_11": dict(kind="profile_stats", inputs=["main"], var="kinetic_energy",
                      caption="Statistics of the energy per cell: (a) time mean, (b) standard deviation."),
-    "fig_4_12": dict(kind="balance_error_series", inputs=["main"], balance="mass",
+    "fig_4_12": dict(kind="balance_error_series", inputs=["equal_elastic"], balance="mass",
                      caption="Error of the mass balance at different times in a cell at mid height: Euler "
-                             "estimator (the thesis's) and the exact free-flight estimator (round-off)."),
+                             "estimator (the thesis's) and the exact free-flight estimator (round-off); " + _BAL + "."),
     "fig_4_13": dict(kind="error_dt", inputs=["dt"], balance="mass",
                      caption="Errors of the mass balance against the interval dt, averaged over every cell: Er, "
                              "|Er2| and ECM of the Euler estimator (the thesis's; its list of figures calls this "
-                             "one 'mass balance term by term', its text describes Er ~ dt) and Er of the exact one."),
-    "fig_4_14": dict(kind="balance_terms", inputs=["main"], balance="momentum", component="x", row="mid",
-                     caption="x-momentum balance term by term, cell at mid height."),
-    "fig_4_15": dict(kind="balance_terms", inputs=["main"], balance="momentum", component="y", row="mid",
-                     caption="y-momentum balance term by term, cell at mid height."),
-    "fig_4_16": dict(kind="balance_terms", inputs=["main"], balance="momentum", component="y", row="bottom",
-                     caption="y-momentum balance term by term, cell next to the bottom thermal wall."),
+                             "one 'mass balance term by term', its text describes Er ~ dt) and Er of the exact one; " + _BAL + "."),
+    "fig_4_14": dict(kind="balance_terms", inputs=["equal_elastic"], balance="momentum", component="x", row="mid",
+                     caption="x-momentum balance term by term, cell at mid height; " + _BAL + "."),
+    "fig_4_15": dict(kind="balance_terms", inputs=["equal_elastic"], balance="momentum", component="y", row="mid",
+                     caption="y-momentum balance term by term, cell at mid height; " + _BAL + "."),
+    "fig_4_16": dict(kind="balance_terms", inputs=["equal_elastic"], balance="momentum", component="y", row="bottom",
+                     caption="y-momentum balance term by term, cell next to the bottom thermal wall; " + _BAL + "."),
     "fig_4_17": dict(kind="error_dt", inputs=["dt"], balance="momentum",
                      caption="Error of the momentum balance, averaged over every cell, against the interval dt: "
-                             "Euler (the thesis's, ~dt) and exact (round-off)."),
-    "fig_4_18": dict(kind="balance_terms", inputs=["main"], balance="energy", row="mid",
-                     caption="Terms of the energy balance in a cell at mid height."),
-    "fig_4_19": dict(kind="balance_terms", inputs=["main"], balance="energy", row="bottom",
-                     caption="Terms of the energy balance in a cell next to the bottom wall."),
+                             "Euler (the thesis's, ~dt) and exact (round-off); " + _BAL + "."),
+    "fig_4_18": dict(kind="balance_terms", inputs=["equal_elastic"], balance="energy", row="mid",
+                     caption="Terms of the energy balance in a cell at mid height; " + _BAL + "."),
+    "fig_4_19": dict(kind="balance_terms", inputs=["equal_elastic"], balance="energy", row="bottom",
+                     caption="Terms of the energy balance in a cell next to the bottom wall; " + _BAL + "."),
     "fig_4_20": dict(kind="error_dt", inputs=["dt"], balance="energy",
-                     caption="Error of the energy balance against dt, averaged over every cell."),
+                     caption="Error of the energy balance against dt, averaged over every cell; " + _BAL + "."),
     "fig_4_21": dict(kind="temperature_profile", inputs=["equal_elastic", "elastic"],
                      titles=["(a) walls T1 = T2 = 1", "(b) walls T1 = 1, T2 = 5"],
                      caption="Granular temperature for two systems with elastic collisions, q = 0; bottom and top "
@@ -89,23 +96,23 @@ SPECS: dict[str, dict] = {
     "fig_4_25": dict(kind="pressure_grids", inputs=["grids"],
                      caption="Time-mean P_xx per cell for different cell sizes (3 x 3 to 18 x 18) in one simulation, "
                              "kinetic + collisional with the thesis's definition (3.13) and with the line-of-centres "
-                             "stress (granpost)."),
-    "fig_4_26": dict(kind="pressure_components", inputs=["main"],
+                             "stress (granpost); " + _EQ + "."),
+    "fig_4_26": dict(kind="pressure_components", inputs=["equal"],
                      caption="Time-mean P_kin and P_col per cell, components (a) xx, (b) xy, (c) yx, (d) yy; P_col "
-                             "with the thesis's definition and with the line-of-centres stress (granpost)."),
-    "fig_4_27": dict(kind="eos", inputs=["main"],
+                             "with the thesis's definition and with the line-of-centres stress (granpost); " + _EQ + "."),
+    "fig_4_27": dict(kind="eos", inputs=["equal"],
                      caption="Numerical pressure against theory: (a) scalar pressure against n T2, (b) p/(n T2) against "
                              "Henderson's H(phi). The thesis's collisional pressure misses it; the line-of-centres "
-                             "stress (granpost) recovers it."),
-    "fig_4_28": dict(kind="eta_profile", inputs=["main"], var=["eta_d1", "eta_d2"],
-                     caption="eta_D1 and eta_D2 from the time-mean total pressure tensor."),
-    "fig_4_29": dict(kind="eta_profile", inputs=["main"], var=["eta_gk_biased"],
-                     caption="eta_GK with the thesis's biased estimator (3.28), thesis and line-of-centres stress."),
-    "fig_4_30": dict(kind="eta_profile", inputs=["main"], var=["eta_gk_unbiased", "eta_gk_covariance"],
+                             "stress (granpost) recovers it; " + _EQ + "."),
+    "fig_4_28": dict(kind="eta_profile", inputs=["equal"], var=["eta_d1", "eta_d2"],
+                     caption="eta_D1 and eta_D2 from the time-mean total pressure tensor; " + _EQ + "."),
+    "fig_4_29": dict(kind="eta_profile", inputs=["equal"], var=["eta_gk_biased"],
+                     caption="eta_GK with the thesis's biased estimator (3.28), thesis and line-of-centres stress; " + _EQ + "."),
+    "fig_4_30": dict(kind="eta_profile", inputs=["equal"], var=["eta_gk_unbiased", "eta_gk_covariance"],
                      caption="eta_GK with the thesis's unbiased estimator (3.27) and, beside it, the mean-subtracted "
-                             "covariance (granpost), thesis and line-of-centres stress."),
-    "fig_4_31": dict(kind="eta_profile", inputs=["main"], var=["eta_gk_covariance", "eta_theory"],
-                     caption="Estimate of eta against the dilute theory with the local temperature (4.21)."),
+                             "covariance (granpost), thesis and line-of-centres stress; " + _EQ + "."),
+    "fig_4_31": dict(kind="eta_profile", inputs=["equal"], var=["eta_gk_covariance", "eta_theory"],
+                     caption="Estimate of eta against the dilute theory with the local temperature (4.21); " + _EQ + "."),
     "fig_5_1": dict(kind="snapshot", inputs=["run_few"], grid="few", arrows=True,
                     caption="The few-disc system at one instant; arrows: velocities; dotted lines: the cells."),
     "fig_5_2": dict(kind="maps", inputs=["few"], var=["mass", "kinetic_energy", "momentum:x", "momentum:y"],
