@@ -87,6 +87,17 @@ def _save(fig, png: Path, data: xr.Dataset, caption: str, title: str) -> None:
     publish(tmp, nc)
 
 
+def _map(ax, xe, ye, values):
+    """A cell map: a diverging, symmetric colour scale for signed data (0 in white), a sequential one
+    otherwise."""
+    v = np.asarray(values, dtype=float)
+    lo, hi = (float(np.nanmin(v)), float(np.nanmax(v))) if np.isfinite(v).any() else (0.0, 1.0)
+    if lo < 0 < hi:
+        top = max(-lo, hi)
+        return ax.pcolormesh(xe, ye, v, cmap="RdBu_r", vmin=-top, vmax=top)
+    return ax.pcolormesh(xe, ye, v, cmap="viridis")
+
+
 def _open(inputs, key):
     """A coarse-grained dataset; a 3D one with a single layer of cells in z (the vibrated box,
     measured on cells spanning its height) loses its ``cell_z`` axis, so that it draws as a
@@ -262,10 +273,13 @@ def _com(spec, inputs):
     fig, axs = _subplots(1, 2, figsize=(9, 3.5), sharey=True)
     for ax, v, title in ((axs[0], "center_of_mass_point", "(a) point particles (4.5)"),
                          (axs[1], "center_of_mass", "(b) discs with a mass density (4.6)")):
-        ax.plot(ds.time, ds[v].sel(component="x"), lw=0.7)
+        for c, style in (("x", "-"), ("y", "--")):
+            ax.plot(ds.time, ds[v].sel(component=c), style, lw=0.7, label=f"{c} (periodic)" if c == "x" else
+                    f"{c} (between walls)")
         ax.set_title(title, fontsize=8)
         ax.set_xlabel("t")
-    axs[0].set_ylabel("x of the centre of mass")
+    axs[0].legend(fontsize=7)
+    axs[0].set_ylabel("centre of mass")
     return fig, ds[["center_of_mass", "center_of_mass_point"]]
 
 
@@ -288,6 +302,15 @@ def _cell_series(spec, inputs):
             data[f"{name}{sfx}"] = da.drop_vars([c for c in da.coords if c != "time"])
         ax.set_title(f"{tag} {name} cell", fontsize=8)
         ax.set_xlabel("t")
+    if spec["var"] == "mass" and int(ds.attrs.get("dimension", 2)) == 2:
+        # the thesis's M_Δ: the most mass a cell can hold, at the density of a triangular packing
+        # of the discs (phi = pi / (2 sqrt 3)): 1.279 on the 19 x 19 cells of 4.3
+        area = float(np.prod(ds.attrs["cell_size"]))
+        m_delta = area * float(ds.attrs["mean_grain_mass"]) / float(ds.attrs["grain_volume"]) * math.pi / (2 * math.sqrt(3))
+        for ax in axs:
+            ax.axhline(m_delta, color="k", ls="--", lw=0.8, label=f"M_Δ = {m_delta:.3f} (triangular packing)")
+        data["M_delta"] = xr.DataArray(m_delta, attrs={"long_name": "mass of a cell at the density of a "
+                                                        "triangular packing"})
     axs[0].legend(fontsize=7)
     axs[0].set_ylabel(spec["var"] + (f" ({spec['component']})" if spec.get("component") else ""))
     return fig, xr.Dataset(data)
@@ -320,19 +343,32 @@ def _quiver(spec, inputs):
     fig, axs = _subplots(1, len(vs), figsize=(4.5 * len(vs), 4), squeeze=False)
     X, Y = np.meshgrid(ds.cell_x, ds.cell_y, indexing="ij")
     data = {}
-    for ax, v in zip(axs[0], vs):
+    xe = ds.cell_x_bounds[:, 0].values.tolist() + [float(ds.cell_x_bounds[-1, 1])]
+    ye = ds.cell_y_bounds[:, 0].values.tolist() + [float(ds.cell_y_bounds[-1, 1])]
+    titles = spec.get("titles", vs)
+    for ax, v, title in zip(axs[0], vs, titles):
         da = ds[v]
         if "time" in da.dims:
             da = da.mean("time")
         if "interval" in da.dims:
             da = da.mean("interval")
         if "component" in da.dims:
-            ax.quiver(X, Y, da.sel(component="x"), da.sel(component="y"), angles="xy")
+            u, w = da.sel(component="x").values, da.sel(component="y").values
+            q = ax.quiver(X, Y, u, w, angles="xy")
+            # the key: an arrow of the largest magnitude, rounded to one significant digit
+            top = float(np.nanmax(np.hypot(u, w))) if np.isfinite(u).any() else 0.0
+            key = float(f"{top:.0e}") if top > 0 else 1.0
+            ax.quiverkey(q, 0.80, 1.03, key, f"{key:g}", labelpos="E", coordinates="axes", fontproperties={"size": 7})
+            # the cell lines, as the thesis's quiver plots
+            for x in xe:
+                ax.axvline(x, color="0.85", lw=0.4, zorder=0)
+            for y in ye:
+                ax.axhline(y, color="0.85", lw=0.4, zorder=0)
+            ax.set(xlim=(xe[0], xe[-1]), ylim=(ye[0], ye[-1]))
         else:
-            m = ax.pcolormesh(ds.cell_x_bounds[:, 0].values.tolist() + [float(ds.cell_x_bounds[-1, 1])],
-                              ds.cell_y_bounds[:, 0].values.tolist() + [float(ds.cell_y_bounds[-1, 1])], da.values.T)
+            m = _map(ax, xe, ye, da.values.T)
             fig.colorbar(m, ax=ax)
-        ax.set_title(v, fontsize=8)
+        ax.set_title(title, fontsize=8)
         ax.set_aspect("equal")
         data[v] = da
     return fig, xr.Dataset(data)
@@ -445,8 +481,8 @@ def _temperature_profile(spec, inputs):
 def _temperature_map(spec, inputs):
     ds = _open(inputs, _key(spec))
     fig, ax = _subplots(figsize=(5, 4.5))
-    m = ax.pcolormesh(np.r_[ds.cell_x_bounds[:, 0], ds.cell_x_bounds[-1, 1]],
-                      np.r_[ds.cell_y_bounds[:, 0], ds.cell_y_bounds[-1, 1]], ds.T2.values.T)
+    m = _map(ax, np.r_[ds.cell_x_bounds[:, 0], ds.cell_x_bounds[-1, 1]],
+             np.r_[ds.cell_y_bounds[:, 0], ds.cell_y_bounds[-1, 1]], ds.T2.values.T)
     fig.colorbar(m, ax=ax, label=_human("T2"))
     ax.set_aspect("equal")
     return fig, ds[["T2"]]
@@ -541,14 +577,15 @@ def _maps(spec, inputs):
     vs = spec["var"]
     fig, axs = _subplots(1, len(vs), figsize=(3.6 * len(vs), 3.4), squeeze=False)
     data = {}
-    for ax, v in zip(axs[0], vs):
+    for ax, v, tag in zip(axs[0], vs, "abcdef"):
         da = _sel_var(ds, v)
         if "time" in da.dims:
             da = da.mean("time")
-        m = ax.pcolormesh(np.r_[ds.cell_x_bounds[:, 0], ds.cell_x_bounds[-1, 1]],
-                          np.r_[ds.cell_y_bounds[:, 0], ds.cell_y_bounds[-1, 1]], da.values.T)
+        m = _map(ax, np.r_[ds.cell_x_bounds[:, 0], ds.cell_x_bounds[-1, 1]],
+                 np.r_[ds.cell_y_bounds[:, 0], ds.cell_y_bounds[-1, 1]], da.values.T)
         fig.colorbar(m, ax=ax)
-        ax.set_title(v, fontsize=8)
+        name, _, comp = v.partition(":")
+        ax.set_title(f"({tag}) {_human(name)}" + (f", {comp}" if comp else ""), fontsize=8)
         ax.set_aspect("equal")
         data[v.replace(":", "_")] = da.drop_vars([c for c in da.coords if c == "component"], errors="ignore")
     return fig, xr.Dataset(data)

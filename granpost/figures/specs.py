@@ -38,9 +38,12 @@ SPECS: dict[str, dict] = {
                             "circles: the discs' outlines, dots: their centres."),
     "fig_4_2": dict(kind="com", inputs=["main"],
                     caption="Centre of mass at different times: (a) point particles (4.5), (b) discs with a mass "
-                            "density (4.6); the point one jumps when a disc crosses the periodic wall."),
+                            "density (4.6); x (periodic) and y (between the walls): the point x jumps when a disc crosses the "
+                            "periodic wall."),
     "fig_4_3": dict(kind="cell_series", inputs=["main"], var="mass",
-                    caption="Mass in a cell over time, (a) a cell at mid height y = Ly/2, (b) a cell near the top wall."),
+                    caption="Mass in a cell over time, (a) a cell at mid height y = Ly/2, (b) a cell near the top wall; "
+                            "dashed: M_Δ, the mass of the cell at the density of a triangular packing, the most "
+                            "it can hold (1.279 on 19 x 19 cells)."),
     "fig_4_4": dict(kind="profile_stats", inputs=["main"], var="mass",
                     caption="Statistics of the mass per cell: (a) time mean, (b) standard deviation; bars span the "
                             "minimum and maximum over the cells at one height."),
@@ -53,6 +56,7 @@ SPECS: dict[str, dict] = {
     "fig_4_8": dict(kind="profile_stats", inputs=["main"], var="momentum", component="y",
                     caption="Statistics of the y momentum per cell: (a) time mean, (b) standard deviation."),
     "fig_4_9": dict(kind="quiver", inputs=["main"], var=["momentum", "velocity"],
+                    titles=["(a) time-mean momentum", "(b) time-mean velocity"],
                     caption="Time-mean fields per cell: (a) momentum, (b) velocity."),
     "fig_4_10": dict(kind="cell_series", inputs=["main"], var="kinetic_energy",
                      caption="Kinetic energy in a cell over time: (a) central cell, (b) upper cell."),
@@ -90,9 +94,11 @@ SPECS: dict[str, dict] = {
     "fig_4_23": dict(kind="temperature_profile", inputs=["equal", "q010"], titles=["q = 0.01", "q = 0.1"],
                      caption="Temperature per cell in systems of the same size with different inelasticities, both "
                              "between thermal walls at T1 = T2 = 1: q = 0.01 and q = 0.1."),
-    "fig_4_24": dict(kind="quiver", inputs=["main"], var=["T2", "heat_flux_total"],
-                     caption="Heat flux: (a) local temperature, for reference; (b) the heat flux per cell (kinetic "
-                             "about the mean flow + line-of-centres collisional; the thesis drew the kinetic part 3.15 only)."),
+    "fig_4_24": dict(kind="quiver", inputs=["main"], var=["T2", "heat_flux_kinetic", "heat_flux_total"],
+                     titles=["(a) T2", "(b) kinetic heat flux (3.15)", "(b') total heat flux (granpost)"],
+                     caption="Heat flux: (a) local temperature, for reference; (b) the thesis's heat flux per cell, "
+                             "the kinetic part (3.15), and beside it (b') granpost's total, kinetic about the mean "
+                             "flow + line-of-centres collisional, which carries most of it at this density."),
     "fig_4_25": dict(kind="pressure_grids", inputs=["grids"],
                      caption="Time-mean P_xx per cell for different cell sizes (3 x 3 to 18 x 18) in one simulation, "
                              "kinetic + collisional with the thesis's definition (3.13) and with the line-of-centres "
@@ -117,7 +123,7 @@ SPECS: dict[str, dict] = {
                     caption="The few-disc system at one instant; arrows: velocities; dotted lines: the cells."),
     "fig_5_2": dict(kind="maps", inputs=["few"], var=["mass", "kinetic_energy", "momentum:x", "momentum:y"],
                     caption="Time-mean fields per cell: (a) mass, (b) energy, (c) x momentum, (d) y momentum."),
-    "fig_5_3": dict(kind="quiver", inputs=["few"], var=["velocity"],
+    "fig_5_3": dict(kind="quiver", inputs=["few"], var=["velocity"], titles=["time-mean velocity"],
                     caption="Velocity field per measurement cell."),
     "fig_5_4": dict(kind="balance_panels", inputs=["few"],
                     caption="Balances term by term in the central cell: (a) mass, (b) energy, (c) x momentum, "
