@@ -374,27 +374,64 @@ def _quiver(spec, inputs):
     return fig, xr.Dataset(data)
 
 
+#: a balance's terms, in the thesis's order, with the words of the legend
+_BALANCE_TERMS = (("flux", "flux (advection through the cell's faces)"), ("collision", "collisions"),
+                  ("wall", "walls"), ("gravity", "gravity"))
+
+
+def _window(ds, spec, default=5.0):
+    """The intervals of the figure's window: ``spec["window"]`` time units (default 5, a few as the
+    thesis draws) from the first interval."""
+    t = ds.interval_start.values
+    span = float(spec.get("window", default))
+    return np.flatnonzero(t < t[0] + span)
+
+
+def _terms(ds, b, comp, cell, sel, euler=False):
+    """``{words: series}`` of balance ``b``'s terms in ``cell`` over the intervals ``sel`` (one flux
+    estimator: the exact one, or Euler's), the terms that are zero throughout left out, and their
+    sum; the change apart."""
+    out = {}
+    for key, words in _BALANCE_TERMS:
+        name = f"{b}_{key}" + ("_euler" if euler and key in ("flux", "gravity") else "")
+        if name not in ds:
+            continue
+        da = _sel_var(ds, name, comp).isel(**cell).isel(interval=sel)
+        if np.any(da.values != 0):
+            out[words] = da
+    total = sum(out.values()) if out else None
+    return out, total
+
+
 def _balance_terms(spec, inputs):
     ds = _open(inputs, _key(spec))
     cell = _cells_of_interest(ds)[spec["row"]]
     b = spec["balance"]
     comp = spec.get("component")
-    terms = [v for v in ds.data_vars if v.startswith(b + "_") and ds[v].dims[0] == "interval"
-             and not v.endswith(("_residual", "_residual_euler", "_elastic", "_inelastic")) and v != f"{b}_change"]
-    fig, ax = _subplots(figsize=(8, 4))
+    sel = _window(ds, spec)
+    t = ds.interval_start.values[sel]
+    panels = [("exact estimator (free flights)", False)]
+    if f"{b}_flux_euler" in ds:
+        panels.append(("Euler estimator (the thesis's)", True))
+    fig, axs = _subplots(1, len(panels), figsize=(6 * len(panels), 4), squeeze=False, sharey=True)
     data = {}
-    t = ds.interval_start.values
-    ch = _sel_var(ds, f"{b}_change", comp).isel(**cell)
-    ax.plot(t, ch, "k", lw=1.2, label="change")
+    ch = _sel_var(ds, f"{b}_change", comp).isel(**cell).isel(interval=sel)
     data["change"] = ch
-    for v in terms:
-        da = _sel_var(ds, v, comp).isel(**cell)
-        ax.plot(t, da, lw=0.6, label=v.replace(b + "_", ""))
-        data[v] = da
-    ax.set_xlabel("t")
-    ax.set_ylabel(b + (f" ({comp})" if comp else ""))
-    ax.legend(fontsize=6, ncol=3)
-    return fig, xr.Dataset({k: v.drop_vars([c for c in v.coords if c not in ("interval",)]) for k, v in data.items()})
+    for ax, (title, euler) in zip(axs[0], panels):
+        ax.plot(t, ch, "k", lw=1.4, label="change")
+        terms, total = _terms(ds, b, comp, cell, sel, euler)
+        for words, da in terms.items():
+            ax.plot(t, da, lw=0.8, label=words)
+            data[("euler " if euler else "") + words] = da
+        if total is not None:
+            ax.plot(t, total, "--", color="C3", lw=1.0, label="sum of the terms")
+            data[("euler " if euler else "") + "sum of the terms"] = total
+        ax.set_title(title, fontsize=8)
+        ax.set_xlabel("t (interval start)")
+    axs[0, 0].set_ylabel(f"{b}" + (f", {comp} component" if comp else "") + " per interval")
+    axs[0, 0].legend(fontsize=7)
+    return fig, xr.Dataset({k.replace(" ", "_"): v.drop_vars([c for c in v.coords if c not in ("interval",)])
+                            for k, v in data.items()})
 
 
 def _balance_error_series(spec, inputs):
@@ -596,17 +633,24 @@ def _balance_panels(spec, inputs):
     cell = _cells_of_interest(ds)["mid"]
     fig, axs = _subplots(2, 2, figsize=(10, 7))
     data = {}
-    t = ds.interval_start.values
+    sel = _window(ds, spec, default=0.5)  # 5.4: t in [200, 200.5]
+    t = ds.interval_start.values[sel]
     for ax, (b, comp, tag) in zip(axs.ravel(), (("mass", None, "(a) mass"), ("energy", None, "(b) energy"),
                                                 ("momentum", "x", "(c) x momentum"), ("momentum", "y", "(d) y momentum"))):
-        ch = _sel_var(ds, f"{b}_change", comp).isel(**cell)
-        res = _sel_var(ds, f"{b}_residual", comp).isel(**cell)
-        ax.plot(t, ch, "k", lw=1, label="change")
-        ax.plot(t, ch - res, "C1--", lw=0.8, label="sum of terms (exact)")
+        ch = _sel_var(ds, f"{b}_change", comp).isel(**cell).isel(interval=sel)
+        ax.plot(t, ch, "k", lw=1.4, label="change")
+        terms, total = _terms(ds, b, comp, cell, sel)
+        for words, da in terms.items():
+            ax.plot(t, da, lw=0.8, label=words)
+        if total is not None:
+            ax.plot(t, total, "--", color="C3", lw=1.0, label="sum of the terms")
         ax.set_title(tag, fontsize=8)
-        data[f"{b}{comp or ''}_change"] = ch.drop_vars([c for c in ch.coords if c != "interval"])
-        data[f"{b}{comp or ''}_terms"] = (ch - res).drop_vars([c for c in ch.coords if c != "interval"])
-    axs[0, 0].legend(fontsize=6)
+        ax.set_xlabel("t (interval start)")
+        ax.legend(fontsize=6)
+        key = f"{b}{comp or ''}"
+        data[f"{key}_change"] = ch.drop_vars([c for c in ch.coords if c != "interval"])
+        if total is not None:
+            data[f"{key}_terms"] = total.drop_vars([c for c in total.coords if c != "interval"])
     return fig, xr.Dataset(data)
 
 
