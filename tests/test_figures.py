@@ -19,8 +19,7 @@ with open(ROOT / "tests/data/thesis_figures.tsv", newline="") as fh:
     THESIS = {row["number"]: row["caption"] for row in csv.DictReader(fh, delimiter="\t")}
 
 #: figures whose panels still differ from the thesis's (each is an item of the issue `figures`)
-PANELS_DIFFER = {"4.17": "x and y momentum errors in one panel; the thesis has (a) x, (b) y",
-                 "7.25": "two panels, as 4.27 (p against n T2; p/(n T2) against Carnahan-Starling); the thesis has one"}
+PANELS_DIFFER = {"7.25": "two panels, as 4.27 (p against n T2; p/(n T2) against Carnahan-Starling); the thesis has one"}
 
 
 def _tags(text):

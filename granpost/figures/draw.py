@@ -435,51 +435,76 @@ def _balance_terms(spec, inputs):
 
 
 def _balance_error_series(spec, inputs):
+    """4.12: the thesis's two curves in a cell at mid height, the change of the mass and the flux term
+    (Euler's and the exact one), over a window; below, their differences (the errors)."""
     ds = _open(inputs, _key(spec))
     cell = _cells_of_interest(ds)["mid"]
     b = spec["balance"]
-    fig, ax = _subplots(figsize=(8, 4))
-    t = ds.interval_start.values
-    e = ds[f"{b}_residual_euler"].isel(**cell)
-    x = ds[f"{b}_residual"].isel(**cell)
-    ax.plot(t, e, lw=0.7, label="Euler (thesis)")
-    ax.plot(t, x, lw=0.7, label="exact (granpost)")
-    ax.set_xlabel("t")
-    ax.set_ylabel(f"{b}: change - sum of terms")
+    sel = _window(ds, spec)
+    fig, (ax, ax2) = _subplots(2, 1, figsize=(8, 5.5), sharex=True, height_ratios=[2, 1])
+    t = ds.interval_start.values[sel]
+    ch = ds[f"{b}_change"].isel(**cell).isel(interval=sel)
+    ax.plot(t, ch, "k", lw=1.4, label="change of the mass in the cell")
+    ax.plot(t, ds[f"{b}_flux_euler"].isel(**cell).isel(interval=sel), "C1", lw=0.9, label="flux term, Euler (thesis)")
+    ax.plot(t, ds[f"{b}_flux"].isel(**cell).isel(interval=sel), "C0--", lw=0.9, label="flux term, exact (granpost)")
+    ax.set_ylabel(b + " per interval")
     ax.legend(fontsize=7)
-    return fig, xr.Dataset({"euler": e, "exact": x})
+    e = ds[f"{b}_residual_euler"].isel(**cell).isel(interval=sel)
+    x = ds[f"{b}_residual"].isel(**cell).isel(interval=sel)
+    ax2.plot(t, e, "C1", lw=0.8, label="Euler (thesis)")
+    ax2.plot(t, x, "C0--", lw=0.8, label="exact (granpost)")
+    ax2.set_xlabel("t (interval start)")
+    ax2.set_ylabel("change - flux")
+    ax2.legend(fontsize=7)
+    drop = lambda da: da.drop_vars([c for c in da.coords if c != "interval"])  # noqa: E731
+    return fig, xr.Dataset({"euler": drop(e), "exact": drop(x), "change": drop(ch)})
+
+
+def _slope(x, y) -> float:
+    """The slope of log y against log x (a least-squares line), NaN where it cannot be fitted."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if len(x) < 2 or not np.all(y > 0):
+        return math.nan
+    return float(np.polyfit(np.log(x), np.log(y), 1)[0])
 
 
 def _error_dt(spec, inputs):
     paths = inputs["dt"] if isinstance(inputs["dt"], (list, tuple)) else [inputs["dt"]]
     b = spec["balance"]
-    rows = []
+    comps = ["x", "y"] if b == "momentum" else [None]
+    rows = {c: [] for c in comps}
     for p in paths:
         ds = xr.open_dataset(p)
         dt = float((ds.interval_end - ds.interval_start).mean())
-        ch = ds[f"{b}_change"]
-        # A = change (left side), B = sum of the terms = change - residual (4.7-4.9), per cell,
-        # then averaged over the cells
-        eul = error_measures(ch, ch - ds[f"{b}_residual_euler"])
-        exa = error_measures(ch, ch - ds[f"{b}_residual"])
-        rows.append((dt, float(eul.Er_mean), float(eul.ECM_mean), float(eul.Er2_mean), float(exa.Er_mean)))
+        for c in comps:
+            ch = _sel_var(ds, f"{b}_change", c)
+            # A = change (left side), B = sum of the terms = change - residual (4.7-4.9), per cell,
+            # then averaged over the cells
+            eul = error_measures(ch, ch - _sel_var(ds, f"{b}_residual_euler", c))
+            exa = error_measures(ch, ch - _sel_var(ds, f"{b}_residual", c))
+            rows[c].append((dt, float(eul.Er_mean), float(eul.ECM_mean), float(eul.Er2_mean), float(exa.Er_mean)))
         ds.close()
-    rows.sort()
-    dt, eu, ecm, er2, ex = (np.array(c) for c in zip(*rows))
-    fig, ax = _subplots(figsize=(5, 4))
-    ax.loglog(dt, eu, "o-", label="Er, Euler (thesis)")
-    ax.loglog(dt, np.abs(er2), "^-", label="|Er2|, Euler")
-    ax.loglog(dt, ecm, "v-", label="ECM, Euler")
-    floor = 1e-16 * float(eu.max())  # an exact zero is drawn at round-off level
-    ax.loglog(dt, np.maximum(ex, floor), "s-", label="Er, exact (granpost; 0 drawn at 1e-16 max Er)")
-    ax.loglog(dt, eu[0] * dt / dt[0], "k:", label="~ dt")
-    ax.set_xlabel("dt")
-    ax.set_xticks(dt, [f"{x:g}" for x in dt])  # the intervals drawn (log minor labels ran together)
-    ax.xaxis.set_minor_formatter(NullFormatter())
-    ax.set_ylabel(f"error of the {b} balance (mean over cells)")
-    ax.legend(fontsize=7)
-    return fig, xr.Dataset({"Er_euler": ("dt", eu), "Er2_euler": ("dt", er2), "ECM_euler": ("dt", ecm),
-                            "Er_exact": ("dt", ex)}, coords={"dt": dt})
+    fig, axs = _subplots(1, len(comps), figsize=(5 * len(comps), 4), squeeze=False)
+    data = {}
+    for ax, c, tag in zip(axs[0], comps, ("(a) ", "(b) ")):
+        dt, eu, ecm, er2, ex = (np.array(v) for v in zip(*sorted(rows[c])))
+        ax.loglog(dt, eu, "o-", label=f"Er, Euler (thesis): slope {_slope(dt, eu):.2f}")
+        ax.loglog(dt, np.abs(er2), "^-", label="|Er2|, Euler")
+        ax.loglog(dt, ecm, "v-", label=f"ECM, Euler: slope {_slope(dt, ecm):.2f}")
+        floor = 1e-16 * float(eu.max())  # an exact zero is drawn at round-off level
+        ax.loglog(dt, np.maximum(ex, floor), "s-", label="Er, exact (granpost; 0 drawn at 1e-16 max Er)")
+        ax.loglog(dt, eu[0] * dt / dt[0], "k:", label="~ dt")
+        ax.set_xlabel("dt")
+        ax.set_xticks(dt, [f"{x:g}" for x in dt])  # the intervals drawn (log minor labels ran together)
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.set_ylabel(f"error of the {b} balance" + (f", {c}" if c else "") + " (mean over cells)")
+        if c is not None:
+            ax.set_title(f"{tag}{c} momentum", fontsize=8)
+        ax.legend(fontsize=7)
+        sfx = f"_{c}" if c else ""
+        data.update({f"Er_euler{sfx}": ("dt", eu), f"Er2_euler{sfx}": ("dt", er2), f"ECM_euler{sfx}": ("dt", ecm),
+                     f"Er_exact{sfx}": ("dt", ex)})
+    return fig, xr.Dataset(data, coords={"dt": dt})
 
 
 def _wall_line(ds):

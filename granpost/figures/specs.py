@@ -63,12 +63,16 @@ SPECS: dict[str, dict] = {
     "fig_4_11": dict(kind="profile_stats", inputs=["main"], var="kinetic_energy",
                      caption="Statistics of the energy per cell: (a) time mean, (b) standard deviation."),
     "fig_4_12": dict(kind="balance_error_series", inputs=["equal_elastic"], balance="mass",
-                     caption="Error of the mass balance at different times in a cell at mid height: Euler "
-                             "estimator (the thesis's) and the exact free-flight estimator (round-off); " + _BAL + "."),
+                     caption="Error of the mass balance at different times in a cell at mid height: the change of the "
+                             "mass and the flux term, Euler's (the thesis's) and the exact free-flight one, and their "
+                             "differences below (the exact one at round-off); " + _BAL + "."),
     "fig_4_13": dict(kind="error_dt", inputs=["dt"], balance="mass",
                      caption="Errors of the mass balance against the interval dt, averaged over every cell: Er, "
                              "|Er2| and ECM of the Euler estimator (the thesis's; its list of figures calls this "
-                             "one 'mass balance term by term', its text describes Er ~ dt) and Er of the exact one; " + _BAL + "."),
+                             "one 'mass balance term by term', its text describes Er ~ dt) and Er of the exact one; "
+                             "the legend gives the fitted slopes. ECM grows like dt, not dt^2 as the thesis says: "
+                             "Euler's error comes from discs crossing a cell face within an interval, each an O(1) "
+                             "error with a chance ~ dt, so its mean square is ~ dt too; " + _BAL + "."),
     "fig_4_14": dict(kind="balance_terms", inputs=["equal_elastic"], balance="momentum", component="x", row="mid",
                      caption="x-momentum balance term by term, cell at mid height; " + _BAL + "."),
     "fig_4_15": dict(kind="balance_terms", inputs=["equal_elastic"], balance="momentum", component="y", row="mid",
@@ -77,7 +81,8 @@ SPECS: dict[str, dict] = {
                      caption="y-momentum balance term by term, cell next to the bottom thermal wall; " + _BAL + "."),
     "fig_4_17": dict(kind="error_dt", inputs=["dt"], balance="momentum",
                      caption="Error of the momentum balance, averaged over every cell, against the interval dt: "
-                             "Euler (the thesis's, ~dt) and exact (round-off); " + _BAL + "."),
+                             "Euler (the thesis's, ~dt) and exact (round-off), (a) x momentum, (b) y momentum; "
+                             + _BAL + "."),
     "fig_4_18": dict(kind="balance_terms", inputs=["equal_elastic"], balance="energy", row="mid",
                      caption="Terms of the energy balance in a cell at mid height; " + _BAL + "."),
     "fig_4_19": dict(kind="balance_terms", inputs=["equal_elastic"], balance="energy", row="bottom",
