@@ -630,8 +630,26 @@ def _eta_profile(spec, inputs):
             data[name] = ds[name]
     ax.set_xlabel("y")
     ax.set_ylabel("eta")
+    _clip_outliers(ax, [da.values for da in data.values()])
     ax.legend(fontsize=6)
     return fig, xr.Dataset(data)
+
+
+def _clip_outliers(ax, arrays, factor=3.0):
+    """Limit the y axis to the bulk of the data when a few cells lie far outside it (4.28: the
+    xx - yy estimator divides by a near-zero shear rate in some cells, ±1000), and say so."""
+    v = np.concatenate([np.ravel(a) for a in arrays])
+    v = v[np.isfinite(v)]
+    if v.size < 10:
+        return
+    lo, hi = np.percentile(v, [5, 95])
+    pad = factor * max(hi - lo, 1e-12)
+    inside = (v >= lo - pad) & (v <= hi + pad)
+    if inside.all():
+        return
+    ax.set_ylim(lo - pad, hi + pad)
+    ax.text(0.01, 0.02, f"{int((~inside).sum())} of {v.size} cell values beyond the axis (clipped)",
+            transform=ax.transAxes, fontsize=6, color="0.4")
 
 
 def _maps(spec, inputs):
