@@ -24,11 +24,14 @@ def test_datasets_match_the_reference_to_round_off(name):
         warnings.simplefilter("ignore", RuntimeWarning)  # empty cells: NaN temperatures by design
         ds = granpost.coarse_grain(HERE / f"{name}.h5md", CELLS[name], ALL, estimator="both", kernel="both")
     # nothing lost; what came after the reference is named here (3D: the viscosity of each
-    # off-diagonal component, thesis 7.26, and the dilute hard-sphere viscosity)
+    # off-diagonal component, thesis 7.26, and the dilute hard-sphere viscosity; any dimension: the
+    # kinetic pressure about the time-mean flow from the snapshots alone)
     new = set(ds.data_vars) - set(ref.files)
     assert set(ref.files) <= set(ds.data_vars)
-    added = {v for v in new if v.startswith("eta_gk_component_")} | ({"eta_theory"} & new)
-    assert new == added and (not new or ds.attrs["dimension"] == 3), sorted(new - added)
+    added3d = {v for v in new if v.startswith("eta_gk_component_")} | ({"eta_theory"} & new)
+    later = {"momentum_flux_kinetic_snapshot", "pressure_kinetic_flow_mean", "p_kinetic_flow_mean"}
+    assert new == added3d | (later & new), sorted(new - added3d - later)
+    assert not added3d or ds.attrs["dimension"] == 3
     for v in ref.files:
         a, b = ds[v].values, ref[v]
         assert a.shape == b.shape, v
