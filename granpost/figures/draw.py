@@ -358,7 +358,9 @@ def _quiver(spec, inputs):
             # the key: an arrow of the largest magnitude, rounded to one significant digit
             top = float(np.nanmax(np.hypot(u, w))) if np.isfinite(u).any() else 0.0
             key = float(f"{top:.0e}") if top > 0 else 1.0
-            ax.quiverkey(q, 0.80, 1.03, key, f"{key:g}", labelpos="E", coordinates="axes", fontproperties={"size": 7})
+            # above the axes' right end, the title going to the left end
+            ax.quiverkey(q, 0.86, 1.035, key, f"{key:g}", labelpos="E", coordinates="axes",
+                         fontproperties={"size": 7})
             # the cell lines, as the thesis's quiver plots
             for x in xe:
                 ax.axvline(x, color="0.85", lw=0.4, zorder=0)
@@ -368,7 +370,7 @@ def _quiver(spec, inputs):
         else:
             m = _map(ax, xe, ye, da.values.T)
             fig.colorbar(m, ax=ax)
-        ax.set_title(title, fontsize=8)
+        ax.set_title(title, fontsize=8, loc="left")
         ax.set_aspect("equal")
         data[v] = da
     return fig, xr.Dataset(data)

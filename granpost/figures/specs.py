@@ -100,7 +100,7 @@ SPECS: dict[str, dict] = {
                      caption="Temperature per cell in systems of the same size with different inelasticities, both "
                              "between thermal walls at T1 = T2 = 1: q = 0.01 and q = 0.1."),
     "fig_4_24": dict(kind="quiver", inputs=["main"], var=["T2", "heat_flux_kinetic", "heat_flux_total"],
-                     titles=["(a) T2", "(b) kinetic heat flux (3.15)", "(b') total heat flux (granpost)"],
+                     titles=["(a) temperature T⁽²⁾", "(b) kinetic heat flux (3.15)", "(b') total (granpost)"],
                      caption="Heat flux: (a) local temperature, for reference; (b) the thesis's heat flux per cell, "
                              "the kinetic part (3.15), and beside it (b') granpost's total, kinetic about the mean "
                              "flow + line-of-centres collisional, which carries most of it at this density."),
