@@ -26,6 +26,16 @@ runs:
   equal:           # figs. 4.23, 4.25-4.31 and appendix B (B.1, B.2): walls T1 = T2 = 1, q = 0.01
     scene: thermal-walls-300-equal
     set: {time.equilibrate: 50.0, time.end: 150.0}
+  equal_long:      # fig. 4.31: the transverse-current viscosity of the channel (snapshots only, rows)
+    scene: thermal-walls-300-equal
+    set: {time.equilibrate: 50.0, time.end: 1050.0, time.snapshot_every: 0.2, log_events: false}
+    cells: [1, 19]
+    quantities: fields,temperature
+  periodic:        # fig. 4.31 b: 250 elastic discs, phi = 0.5, fully periodic (per-cell Green-Kubo against cell size)
+    scene: periodic-elastic-2d
+    set: {time.equilibrate: 20.0, time.end: 420.0, particles.count: 250, box: [19.8166, 19.8166], time.snapshot_every: 0.1}
+    cells: [1, 1]
+    quantities: fields
   vibrated:        # thesis ch. 7, appendix B: 400 spheres, plates vibrating, g = 1 (steady from t ~ 30)
     scene: vibrated-box-400
     set: {time.equilibrate: 50.0, time.end: 150.0}
@@ -56,4 +66,6 @@ chunks: 1
 # fig. 4.25: the run equal on n x n cells
 pressure_grids: [3, 6, 9, 12, 18]
 # figs. 4.13, 4.17, 4.20: the run equal_elastic coarse-grained every k-th snapshot (dt = k x 0.1)
+# fig. 4.31 b: the run periodic on n x n cells
+gk_grids: [1, 2, 4, 8, 19]
 dt_steps: [1, 2, 4, 8]

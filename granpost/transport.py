@@ -12,7 +12,8 @@ import math
 import numpy as np
 
 __all__ = ["autocov_fft", "autocorr_thesis_unbiased", "autocorr_thesis_biased", "green_kubo",
-           "einstein_helfand", "henderson", "carnahan_starling"]
+           "einstein_helfand", "henderson", "carnahan_starling", "enskog_viscosity",
+           "running_green_kubo"]
 
 
 def _lagged_sums(y):
@@ -118,6 +119,39 @@ def green_kubo(c, dt: float, kappa: float = 0.5, half_first: bool = False) -> np
     return s * dt
 
 
+def running_green_kubo(series, dt: float, volume: float, T: float) -> np.ndarray:
+    """The Green–Kubo viscosity integrated up to each lag, averaged over independent series.
+
+    For interval means ``σ_n`` of a stress over a volume ``V`` (one series per cell),
+    ``η(τ_m) = (V Δt / T) [C(0)/2 + Σ_{τ=1}^{m} C(τ)]`` with ``C`` the mean-subtracted
+    autocovariance (:func:`autocov_fft`): the exact discrete form of the integral
+    (docs/pressure.md), up to the lag ``τ_m = m Δt``. It rises to the viscosity over the stress's
+    correlation time; where momentum leaves the volume (a cell smaller than the box) it then
+    falls, and the mean subtraction alone takes the sum over every lag to zero.
+
+    Parameters
+    ----------
+    series : array_like, shape (n,) or (n, k)
+        Interval means, time along axis 0 (``k`` independent series, averaged).
+    dt : float
+        Interval length.
+    volume : float
+        The volume each series is the mean over.
+    T : float
+        Temperature (``k_B T``).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        ``η`` at lags ``0, Δt, 2Δt, ...``.
+    """
+    x = np.asarray(series, float)
+    if x.ndim == 1:
+        x = x[:, None]
+    c = autocov_fft(x.reshape(x.shape[0], -1)).mean(axis=1)
+    return volume * dt / T * (np.cumsum(c) - 0.5 * c[0])
+
+
 def einstein_helfand(A, dt: float, volume: float, T: float, window) -> tuple[float, np.ndarray, np.ndarray]:
     """Shear viscosity of the whole box from the exactly integrated stress (docs/pressure.md).
 
@@ -199,3 +233,41 @@ def carnahan_starling(phi):
         The compressibility factor, like ``phi``.
     """
     return (1 + phi + phi**2 - phi**3) / (1 - phi) ** 3
+
+
+def enskog_viscosity(phi, T, mass: float = 1.0, diameter: float = 1.0, dimension: int = 2):
+    """Enskog's shear viscosity of elastic hard discs or spheres (docs/pressure.md, "Viscosity").
+
+    2D (Gass, J. Chem. Phys. 54, 1898 (1971)): ``η_0 [1/χ + 2φ + (1 + 8/π) φ² χ]`` with
+    ``η_0 = (1/(2σ)) sqrt(m T/π)`` and Henderson's contact value ``χ = (1 - 7φ/16)/(1 - φ)²``;
+    3D (Chapman & Cowling, §16.41): ``η_0 [1/χ + (4/5)(4φ) + 0.7614 (4φ)² χ]`` with
+    ``η_0 = (5/(16σ²)) sqrt(m T/π)`` and Carnahan–Starling's ``χ = (1 - φ/2)/(1 - φ)³``; both
+    in the first Sonine approximation (the higher ones add 1.6 % in 3D).
+
+    Parameters
+    ----------
+    phi, T : float, array_like or xarray.DataArray
+        Packing fraction and temperature (``k_B T``), broadcast together.
+    mass, diameter : float
+    dimension : int
+
+    Returns
+    -------
+    float, numpy.ndarray or xarray.DataArray
+    """
+    labelled = hasattr(phi, "dims") or hasattr(T, "dims")  # xarray objects keep their coordinates
+    if not labelled:
+        phi = np.asarray(phi, float)
+        T = np.asarray(T, float)
+    if dimension == 2:
+        eta0 = 1.0 / (2.0 * diameter) * np.sqrt(mass * T / math.pi)
+        chi = (1 - 7 * phi / 16) / (1 - phi) ** 2
+        out = eta0 * (1 / chi + 2 * phi + (1 + 8 / math.pi) * phi**2 * chi)
+    elif dimension == 3:
+        eta0 = 5.0 / (16.0 * diameter**2) * np.sqrt(mass * T / math.pi)
+        chi = (1 - phi / 2) / (1 - phi) ** 3
+        b = 4 * phi
+        out = eta0 * (1 / chi + 0.8 * b + 0.7614 * b * b * chi)
+    else:
+        raise ValueError(f"dimension: must be 2 or 3, got {dimension!r}")
+    return out if labelled or out.ndim else out[()]

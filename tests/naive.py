@@ -314,6 +314,33 @@ def helfand_msd(series, max_lag):
     return np.array(out)
 
 
+def transverse_currents(pos, vel, mass, L, n, a, b, periodic=True):
+    """j_b(k_n, t) = Σ_i m v_{i,b} φ_n(r_{i,a}) grain by grain, snapshot by snapshot
+    (φ_n = exp(-i 2π n r / L) along a periodic axis, cos(π n r / L) across walls)."""
+    out = []
+    for t in range(pos.shape[0]):
+        s = 0j
+        for i in range(pos.shape[1]):
+            r = pos[t, i, a]
+            phase = complex(math.cos(2 * math.pi * n * r / L), -math.sin(2 * math.pi * n * r / L)) if periodic \
+                else math.cos(math.pi * n * r / L)
+            s += mass * vel[t, i, b] * phase
+        out.append(s)
+    return np.array(out)
+
+
+def lagged_correlation_by_origin(j, start, stop, max_lag):
+    """Σ_{start <= t < stop, t + τ < N} Re[j(t + τ) conj(j(t))] for τ < max_lag, and the number of
+    terms: the correlation sums whose time origin lies in [start, stop), by loops."""
+    n = len(j)
+    sums, counts = [], []
+    for tau in range(max_lag):
+        terms = [(j[t + tau] * np.conj(j[t])).real for t in range(start, stop) if t + tau < n]
+        sums.append(sum(terms))
+        counts.append(len(terms))
+    return np.array(sums), np.array(counts)
+
+
 def enskog_viscosity_3d(phi, T=1.0, m=1.0, sigma=1.0):
     """Enskog shear viscosity of hard spheres (Chapman & Cowling, 3rd ed., section 16.41).
 

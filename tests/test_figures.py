@@ -28,11 +28,15 @@ def _tags(text):
 
 def test_every_figure_is_one_of_the_thesis():
     assert len(THESIS) == 94
-    missing = [name for name in SPECS if figure_number(name) not in THESIS]
+    missing = [name for name in SPECS if "title" not in SPECS[name] and figure_number(name) not in THESIS]
     assert not missing
+    # granpost's own figures (a title of their own) stand beside one of the thesis's and say so
+    for name in (n for n in SPECS if "title" in SPECS[n]):
+        base = ".".join(figure_number(name).split(".")[:2])
+        assert base in THESIS and SPECS[name]["title"].startswith(f"Beside figure {base} (granpost)"), name
 
 
-@pytest.mark.parametrize("name", sorted(SPECS))
+@pytest.mark.parametrize("name", sorted(n for n in SPECS if "title" not in SPECS[n]))
 def test_panel_tags_are_the_thesis(name):
     number = figure_number(name)
     thesis, ours = _tags(THESIS[number]), _tags(SPECS[name]["caption"])

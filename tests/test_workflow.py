@@ -77,6 +77,7 @@ EXPECT = {
     "maps": (None, None), "balance_panels": (4, None), "side_view": (1, {"position"}),
     "balance_split": (None, None), "eta_components": (None, None), "split_profiles": (None, None),
     "kernel_transform": (1, {"G", "G_squared"}),
+    "gk_cells": (2, {"cell_side", "eta_gk_plateau", "eta_gk_half_series", "eta_box", "eta_transverse"}),
 }
 
 

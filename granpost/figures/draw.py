@@ -21,6 +21,8 @@ from matplotlib.ticker import NullFormatter
 from .. import geometry as G
 from .._files import publish, temporary
 from ..coarse.derived import error_measures
+from .. import transport
+from ..current import transverse_current_viscosity
 from ..transport import carnahan_starling, henderson
 from .specs import SPECS, figure_number
 
@@ -574,6 +576,75 @@ def _pressure_grids(_spec, inputs):
     return fig, xr.Dataset(data)
 
 
+def _gk_cells(spec, inputs):
+    """Per-cell Green–Kubo against cell size (a periodic system on n x n cells): the running
+    integral of each cell's stress autocorrelation, and its short-time plateau and the thesis's
+    value (summed to half the series) against the cell size, beside the box's viscosities."""
+    paths = inputs["gk_grids"] if isinstance(inputs["gk_grids"], (list, tuple)) else [inputs["gk_grids"]]
+    fig, axs = _subplots(1, 2, figsize=(10, 4))
+    data, rows = {}, []
+    eta_box = None
+    for p in paths:
+        with xr.open_dataset(p) as ds:
+            n = ds.sizes["cell_x"]
+            P = ds["pressure_total_ik"]
+            series = 0.5 * (P.sel(component="x", component2="y") + P.sel(component="y", component2="x"))
+            x = series.transpose("interval", ...).values.reshape(ds.sizes["interval"], -1)
+            dt = float((ds.interval_end - ds.interval_start).mean())
+            T = float(ds.attrs["kinetic_temperature"])
+            Vc = float(np.prod(ds.attrs["cell_size"]))
+            run = transport.running_green_kubo(x, dt, Vc, T)
+            lag = np.arange(run.size) * dt
+            tau = float(ds.eta_box.attrs["mean_free_time"]) if "eta_box" in ds else 0.1
+            if "eta_box" in ds:
+                eta_box = float(ds.eta_box)
+            h = float(ds.attrs["cell_size"][0])
+        keep = (lag > 0) & (lag <= 0.25 * lag[-1])
+        axs[0].plot(lag[keep], run[keep], lw=1, label=f"{n} x {n} cells (side {h:.2g})")
+        # the plateau: the largest running integral within 20 mean free times; the thesis's
+        # value: the sum to half the series (kappa = 0.5)
+        short = lag <= 20 * tau
+        plateau = float(run[short].max())
+        thesis = float(run[run.size // 2])
+        rows.append((h, n, plateau, thesis))
+        data[f"running_gk_{n}"] = xr.DataArray(run[keep], dims=(f"lag_{n}",),
+                                               coords={f"lag_{n}": lag[keep]},
+                                               attrs={"long_name": f"running Green-Kubo integral, {n} x {n} cells"})
+    rows.sort()
+    h, n, plateau, thesis = (np.array(c) for c in zip(*rows))
+    axs[1].plot(h, plateau, "o-", label="plateau of the running integral (within 20 mean free times)")
+    axs[1].plot(h, thesis, "s--", label="summed to half the series (the thesis's κ = 0.5)")
+    run_key = spec.get("transverse")
+    lines = []
+    if eta_box is not None:
+        lines.append((eta_box, "η of the box (Einstein–Helfand)", "k"))
+    if run_key:
+        tc = transverse_current_viscosity(inputs[run_key])
+        lines.append((float(tc.eta_transverse), "η from the transverse current", "C3"))
+        data["eta_transverse"] = tc.eta_transverse
+    for v, label, color in lines:
+        for ax in axs:
+            ax.axhline(v, color=color, ls=":", lw=1, label=label if ax is axs[1] else None)
+    values = np.r_[plateau, thesis, [v for v, _, _ in lines]]
+    axs[1].set_ylim(min(0.0, 1.1 * values.min()), 1.15 * values.max())
+    axs[0].set_xscale("log")
+    axs[0].set_xlabel("lag")
+    axs[0].set_ylabel("η(lag), per cell")
+    axs[0].set_title("(a) running Green–Kubo integral, line of centres", fontsize=8)
+    axs[1].set_xscale("log")
+    axs[1].set_xlabel("cell side")
+    axs[1].set_title("(b) per-cell Green–Kubo against cell size", fontsize=8)
+    axs[0].legend(fontsize=6)
+    axs[1].legend(fontsize=6)
+    data["cell_side"] = xr.DataArray(h, dims=("grid",), attrs={"units": "diameter"})
+    data["cells_per_side"] = xr.DataArray(n, dims=("grid",))
+    data["eta_gk_plateau"] = xr.DataArray(plateau, dims=("grid",))
+    data["eta_gk_half_series"] = xr.DataArray(thesis, dims=("grid",))
+    if eta_box is not None:
+        data["eta_box"] = xr.DataArray(eta_box)
+    return fig, xr.Dataset(data)
+
+
 def _pressure_components(spec, inputs):
     ds = _open(inputs, spec["inputs"][0])
     comps = spec.get("components", ["xx", "xy", "yx", "yy"])
@@ -623,17 +694,50 @@ def _eos(spec, inputs):
 
 def _eta_profile(spec, inputs):
     ds = _open(inputs, spec["inputs"][0])
-    fig, ax = _subplots(figsize=(7, 4))
+    fig, ax = _subplots(figsize=(10, 4) if spec.get("transverse") else (7, 4))
     data = {}
     for v in spec["var"]:
         names = [v] if v in ds else [f"{v}_{d}" for d in ("thesis", "ik") if f"{v}_{d}" in ds]
         for name in names:
             _profile(ax, ds[name], _human(name))
             data[name] = ds[name]
+    clip = [da.values for da in data.values()]
+    if spec.get("enskog"):
+        # Enskog's viscosity at each cell's time-mean packing fraction and T(2)
+        d = int(ds.attrs["dimension"])
+        phi = ds["number_time_mean"] * float(ds.attrs["grain_volume"]) / float(np.prod(ds.attrs["cell_size"]))
+        eta_e = transport.enskog_viscosity(phi, ds["T2"], float(ds.attrs["mean_grain_mass"]),
+                                           float(ds.attrs["grain_diameter"]), d)
+        eta_e = eta_e.assign_attrs(long_name="Enskog shear viscosity at the local packing fraction and T2")
+        _profile(ax, eta_e, "η of Enskog at the local φ and T⁽²⁾", color="0.3")
+        data["eta_enskog"] = eta_e
+    run = spec.get("transverse")
+    if run:
+        # the transverse-current viscosity of the channel (granpost.current): one number, the
+        # average over its profile, drawn as a band over the channel's rows
+        tc = transverse_current_viscosity(inputs[run], modes=spec.get("modes", (1, 2, 3, 4)))
+        if spec.get("transverse_mode"):
+            # a box too small for hydrodynamics: the apparent viscosity of its longest wave, not a k -> 0 limit
+            m = tc.sel(mode=spec["transverse_mode"])
+            eta, err = float(m.eta_k), float(m.eta_k_error)
+            what = f"η(k = {float(m.k):.2f}) from the transverse current, whole channel (granpost)"
+        else:
+            eta, err = float(tc.eta_transverse), float(tc.eta_transverse_error)
+            what = "η from the transverse current, whole channel (granpost)"
+        y = ds.cell_y.values
+        ax.fill_between([y[0], y[-1]], eta - err, eta + err, color="C3", alpha=0.25, lw=0)
+        ax.plot([y[0], y[-1]], [eta, eta], color="C3", lw=1.5, label=f"{what}:\n{eta:.2f} ± {err:.2f}")
+        data["eta_transverse"] = tc.eta_transverse
+        data["eta_transverse_error"] = tc.eta_transverse_error
+        data["eta_k"] = tc.eta_k
+        clip.append(np.array([eta - err, eta + err]))
     ax.set_xlabel("y")
-    ax.set_ylabel("eta")
-    _clip_outliers(ax, [da.values for da in data.values()])
-    ax.legend(fontsize=6)
+    ax.set_ylabel("η")
+    _clip_outliers(ax, clip)
+    if run:  # many curves: the legend beside the axes
+        ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    else:
+        ax.legend(fontsize=6)
     return fig, xr.Dataset(data)
 
 
@@ -835,7 +939,7 @@ _KINDS = {
     "pressure_grids": _pressure_grids, "pressure_components": _pressure_components, "eos": _eos,
     "eta_profile": _eta_profile, "maps": _maps, "balance_panels": _balance_panels, "side_view": _side_view,
     "balance_split": _balance_split, "eta_components": _eta_components, "split_profiles": _split_profiles,
-    "kernel_transform": _kernel_transform,
+    "kernel_transform": _kernel_transform, "gk_cells": _gk_cells,
 }
 
 
@@ -848,5 +952,5 @@ def draw(name: str, inputs: dict, png: str | Path, **overrides) -> Path:
     if missing:
         raise ValueError(f"inputs: figure {name} needs {', '.join(missing)}")
     fig, data = _KINDS[spec["kind"]](spec, inputs)
-    _save(fig, Path(png), data, spec["caption"], f"Figure {figure_number(name)} of the thesis")
+    _save(fig, Path(png), data, spec["caption"], spec.get("title") or f"Figure {figure_number(name)} of the thesis")
     return Path(png)

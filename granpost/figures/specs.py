@@ -13,11 +13,13 @@ __all__ = ["SPECS", "caption_text", "write_captions", "figure_number"]
 
 #: inputs: "main" = thermal-walls-300 on the thesis grid; "elastic", "equal", "q010";
 #: "vibrated" = vibrated-box-400 on 19 x 19 x 1 cells;
-#: "large" = thermal-walls-4800; "few" = few-discs-12; "grids" = GRIDS_RUN on 3..18 cells;
-#: "dt" = DT_RUN coarse-grained every k-th snapshot; "run_main"/"run_few" = run files
+#: "large" = thermal-walls-4800; "few" = few-discs-12; "equal_long" = equal for 1000 time units (snapshots only); "grids" = GRIDS_RUN on 3..18 cells;
+#: "dt" = DT_RUN coarse-grained every k-th snapshot; "run_main"/"run_few"/"run_equal_long" = run files
 #: the thesis's systems of the balance figures (4.12-4.20: walls T1 = T2 = 1, q = 0) and of the
 #: pressure and viscosity figures (4.25-4.31: T1 = T2 = 1, q = 0.01), as the workflow's run names
 DT_RUN = "equal_elastic"
+#: the periodic elastic system of fig_4_31_b, coarse-grained on the grids `gk_grids`
+GK_RUN = "periodic"
 GRIDS_RUN = "equal"
 _BAL = "the thesis's system of 4.12-4.20: thermal walls T1 = T2 = 1, q = 0 (run equal_elastic)"
 _EQ = "thermal walls T1 = T2 = 1, q = 0.01 (run equal)"
@@ -122,8 +124,27 @@ SPECS: dict[str, dict] = {
     "fig_4_30": dict(kind="eta_profile", inputs=["equal"], var=["eta_gk_unbiased", "eta_gk_covariance"],
                      caption="eta_GK with the thesis's unbiased estimator (3.27) and, beside it, the mean-subtracted "
                              "covariance (granpost), thesis and line-of-centres stress; " + _EQ + "."),
-    "fig_4_31": dict(kind="eta_profile", inputs=["equal"], var=["eta_gk_covariance", "eta_theory"],
-                     caption="Estimate of eta against the dilute theory with the local temperature (4.21); " + _EQ + "."),
+    "fig_4_31": dict(kind="eta_profile", inputs=["equal", "run_equal_long"], var=["eta_gk_covariance", "eta_theory"],
+                     enskog=True, transverse="run_equal_long",
+                     caption="Estimate of eta against the dilute theory with the local temperature (4.21), with "
+                             "granpost's two better answers: Enskog's viscosity at each cell's packing fraction and "
+                             "temperature, and the viscosity of the whole channel from the decay of its transverse "
+                             "momentum currents (band: block error). The per-cell Green-Kubo estimates are near "
+                             "zero, as the thesis's: momentum conservation drives the integral of a cell's stress "
+                             "autocorrelation to about (V_c / V) eta (docs/pressure.md); " + _EQ + "."),
+    "fig_4_31_b": dict(kind="gk_cells", inputs=["gk_grids", "run_periodic"], transverse="run_periodic",
+                       title="Beside figure 4.31 (granpost): per-cell Green-Kubo against cell size",
+                       caption="Why a per-cell Green-Kubo viscosity comes out near zero, measured on 250 elastic "
+                               "discs at phi = 0.5, fully periodic (run periodic), on n x n cells: (a) the "
+                               "integral of a cell's shear-stress autocorrelation up to each lag (line-of-centres "
+                               "stress, mean over the cells); (b) its plateau within 20 mean free times and its "
+                               "value summed to half the series, as the thesis sums, against the cell side, beside "
+                               "the box's viscosity (Einstein-Helfand) and the transverse-current viscosity. The "
+                               "whole box (1 x 1) reaches the viscosity; smaller cells reach less, because a cell's "
+                               "own stress misses its correlations with the neighbouring cells, and then lose it as "
+                               "momentum diffuses out of the cell. Summed to half the series (the thesis's kappa = "
+                               "0.5) it falls to about zero in cells smaller than the box, and in the box itself it "
+                               "is mostly noise: beyond a lag of 10 the running integral of (a) wanders by +- 0.4."),
     "fig_5_1": dict(kind="snapshot", inputs=["run_few"], grid="few", arrows=True,
                     caption="The few-disc system at one instant; arrows: velocities; dotted lines: the cells."),
     "fig_5_2": dict(kind="maps", inputs=["few"], var=["mass", "kinetic_energy", "momentum:x", "momentum:y"],
@@ -139,8 +160,13 @@ SPECS: dict[str, dict] = {
                     caption="Time-mean P_col and P_kin per cell, components (a) xx, (b) xy, (c) yx, (d) yy."),
     "fig_5_7": dict(kind="eos", inputs=["few"],
                     caption="Scalar pressure per cell: (a) p against n T, (b) p/(nT) against H."),
-    "fig_5_8": dict(kind="eta_profile", inputs=["few"], var=["eta_gk_unbiased", "eta_gk_covariance", "eta_theory"],
-                    caption="eta_GK with the unbiased estimator (3.27), the covariance estimator and the theory."),
+    "fig_5_8": dict(kind="eta_profile", inputs=["few", "run_few"], var=["eta_gk_unbiased", "eta_gk_covariance", "eta_theory"],
+                    enskog=True, transverse="run_few", modes=(1, 2), transverse_mode=1,
+                    caption="eta_GK with the unbiased estimator (3.27), the covariance estimator and the dilute "
+                            "theory, with Enskog's viscosity at each cell's packing fraction and temperature and the "
+                            "apparent viscosity of the channel's longest transverse momentum wave (band: jackknife "
+                            "error). In a 4 x 4 box that wave is 8 diameters long (k = 0.79): the response of "
+                            "three layers of discs at that scale, not a hydrodynamic viscosity."),
     # ---------------------------------------------------------------- chapter 6: a sphere between cells
     "fig_6_1": dict(kind="exact_crossing", inputs=[], split=2, dimension=3,
                     caption="Portion of a sphere in each cell over time as it passes, at constant height and speed "
@@ -296,7 +322,8 @@ def _rst_escape(text: str) -> str:
 
 def caption_text(name: str) -> str:
     """The report caption of figure ``name`` (reStructuredText, the caption's text escaped)."""
-    return f"Figure {figure_number(name)} of the thesis. {_rst_escape(SPECS[name]['caption'])}\n"
+    head = SPECS[name].get("title") or f"Figure {figure_number(name)} of the thesis"
+    return f"{head}. {_rst_escape(SPECS[name]['caption'])}\n"
 
 
 def write_captions(directory: str | Path) -> dict[str, Path]:

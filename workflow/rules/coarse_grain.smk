@@ -39,7 +39,7 @@ rule coarse_grain:
 
 
 rule coarse_grain_grid:
-    """Fig. 4.25: a run's stresses on n x n cells."""
+    """Fig. 4.25: a run's stresses on n x n cells; fig. 4.31 b: the periodic run's, with its box viscosity."""
     input:
         "results/simulate/{run}.h5md",
     output:
@@ -48,7 +48,7 @@ rule coarse_grain_grid:
         "logs/coarse_grain/grids_{run}_{n}.log",
     params:
         cells=lambda wc: [int(wc.n)] * len(cells_of(wc.run)),
-        quantities="pressure",
+        quantities=lambda wc: "pressure,viscosity" if wc.run == RUN_ALIAS.get(GK_RUN) else "pressure",
     threads: 2
     conda:
         "../envs/granpost.yaml"

@@ -3,7 +3,7 @@ from pathlib import Path
 from snakemake.utils import validate
 
 from granpost.config import check_config
-from granpost.figures.specs import DT_RUN, GRIDS_RUN, SPECS as FIGURE_SPECS, write_captions
+from granpost.figures.specs import DT_RUN, GK_RUN, GRIDS_RUN, SPECS as FIGURE_SPECS, write_captions
 
 
 validate(config, schema="../schemas/config.schema.yaml")
@@ -13,7 +13,7 @@ def _figure_runs():
     """(run, figure) for every run a figure reads."""
     for name, spec in FIGURE_SPECS.items():
         for key in spec["inputs"]:
-            yield ({"grids": GRIDS_RUN, "dt": DT_RUN}.get(key) or (key[4:] if key.startswith("run_") else key)), name
+            yield ({"grids": GRIDS_RUN, "dt": DT_RUN, "gk_grids": GK_RUN}.get(key) or (key[4:] if key.startswith("run_") else key)), name
 
 
 # scenes, `set:` keys, cells against the dimension, run names: at load time (snakemake -n)
@@ -73,6 +73,9 @@ def figure_inputs(name):
         if key == "grids":
             out[key] = expand("results/coarse_grain/grids/{run}_{n}.nc", run=RUN_ALIAS[GRIDS_RUN],
                               n=config["pressure_grids"])
+        elif key == "gk_grids":
+            out[key] = expand("results/coarse_grain/grids/{run}_{n}.nc", run=RUN_ALIAS[GK_RUN],
+                              n=config["gk_grids"])
         elif key == "dt":
             out[key] = expand("results/coarse_grain/dt/{run}_step{k}.nc", run=RUN_ALIAS[DT_RUN],
                               k=config["dt_steps"])

@@ -36,6 +36,11 @@ properties:
     type: array
     items: {type: integer, minimum: 1}
     minItems: 1
+  gk_grids:
+    type: array
+    description: fig. 4.31 b, the run periodic on n x n cells for each n
+    items: {type: integer, minimum: 1}
+    minItems: 1
   dt_steps:
     type: array
     items: {type: integer, minimum: 1}
