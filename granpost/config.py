@@ -14,7 +14,7 @@ from collections.abc import Iterable
 
 from .scene import SceneError, load_scene
 
-__all__ = ["ConfigError", "check_config"]
+__all__ = ["ConfigError", "check_config", "scene_summary", "run_note"]
 
 _SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
@@ -101,3 +101,53 @@ def _check_crosscheck(config: dict) -> None:
                                                    steps_per_contact=int(cc.get("steps_per_contact", 25))))
         except LammpsError as exc:
             raise ConfigError(f"crosscheck: run {name!r} cannot be a LAMMPS run: {exc}") from None
+
+
+def scene_summary(scene) -> str:
+    """A scene in the words of a caption: grains, packing, walls, gravity and inelasticity
+    (``"300 discs, phi = 0.589, thermal walls T1 = 1 (bottom), T2 = 5 (top), periodic in x, q = 0.01"``)."""
+    grains = "discs" if scene.dimension == 2 else "spheres"
+    parts = [f"{scene.count} {grains}, phi = {scene.packing_fraction:.3g}"]
+    axes = "xyz"[: scene.dimension]
+    low, high = ("y_low", "y_high") if scene.dimension == 2 else ("z_low", "z_high")
+    w = scene.walls
+    if w.get(low) is not None and w.get(high) is not None and w[low].kind == w[high].kind == "thermal":
+        parts.append(f"thermal walls T1 = {w[low].temperature:g} (bottom), T2 = {w[high].temperature:g} (top)")
+    elif w:
+        kinds = sorted({wall.kind for wall in w.values()})
+        parts.append(" and ".join(kinds) + " walls" if kinds != ["vibrating"] else "vibrating plates")
+    periodic = [a for a, p in zip(axes, scene.periodic) if p]
+    if len(periodic) == scene.dimension:
+        parts.append("fully periodic")
+    elif periodic:
+        parts.append("periodic in " + " and ".join(periodic))
+    if scene.gravity:
+        parts.append(f"g = {scene.gravity:g}")
+    parts.append(f"q = {scene.inelasticity:g}" if scene.inelasticity else "elastic")
+    return ", ".join(parts)
+
+
+def run_note(config: dict, run: str, cells: str | None = None) -> str:
+    """What a figure's caption says of the run it reads: its system, cells and time window, and
+    the thesis's window where the configuration's differs (a scene's own times are the thesis's).
+
+    Parameters
+    ----------
+    config : dict
+        The workflow configuration.
+    run : str
+        A run under ``runs:`` (a seeded entry's first run reads as the entry).
+    cells : str, optional
+        The cells in words; default the run's ``cells`` (or the configuration's).
+    """
+    entry = config["runs"][run]
+    base = load_scene(entry["scene"])
+    updates = dict(entry.get("set", {}))
+    scene = base.with_updates(updates) if updates else base
+    if cells is None:
+        cells = " x ".join(str(int(c)) for c in entry.get("cells", config.get("cells", ()))) + " cells"
+    window = f"t in [{scene.equilibrate:g}, {scene.end:g}]"
+    thesis = base.description.lower().startswith("thesis")
+    if thesis and (scene.equilibrate, scene.end) != (base.equilibrate, base.end):
+        window += f" (the thesis's: [{base.equilibrate:g}, {base.end:g}])"
+    return f"Run {run}: {scene_summary(scene)}; {cells}; {window}."

@@ -57,3 +57,20 @@ def test_dry_run_fails_with_the_key(tmp_path):
     assert res.returncode != 0
     out = res.stdout + res.stderr
     assert "ConfigError" in out and "runs.main.set" in out and "time.edn" in out
+
+
+def test_run_notes_give_system_cells_and_window():
+    from granpost.config import run_note
+
+    config = {"cells": [19, 19], "runs": {
+        "main": {"scene": "thermal-walls-300", "set": {"time.equilibrate": 50.0, "time.end": 150.0}},
+        "vib": {"scene": "vibrated-box-400", "cells": [19, 19, 1]},
+        "per": {"scene": "periodic-elastic-2d", "set": {"time.end": 50.0}}}}
+    assert run_note(config, "main") == (
+        "Run main: 300 discs, phi = 0.589, thermal walls T1 = 1 (bottom), T2 = 5 (top), periodic in x, "
+        "q = 0.01; 19 x 19 cells; t in [50, 150] (the thesis's: [100, 1100]).")
+    # the thesis's own window: nothing to add; plates, gravity, 3D cells
+    assert run_note(config, "vib").endswith("vibrating plates, periodic in x and y, g = 1, q = 0.02; "
+                                            "19 x 19 x 1 cells; t in [100, 1100].")
+    # a scene that is not the thesis's has no thesis window to quote
+    assert run_note(config, "per", cells="snapshots").endswith("fully periodic, elastic; snapshots; t in [10, 50].")

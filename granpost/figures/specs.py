@@ -129,9 +129,11 @@ SPECS: dict[str, dict] = {
                      caption="Estimate of eta against the dilute theory with the local temperature (4.21), with "
                              "granpost's two better answers: Enskog's viscosity at each cell's packing fraction and "
                              "temperature, and the viscosity of the whole channel from the decay of its transverse "
-                             "momentum currents (band: block error). The per-cell Green-Kubo estimates are near "
-                             "zero, as the thesis's: momentum conservation drives the integral of a cell's stress "
-                             "autocorrelation to about (V_c / V) eta (docs/pressure.md); " + _EQ + "."),
+                             "momentum currents (band: jackknife error; run equal_long, the same system over 1000 time "
+                             "units). The per-cell Green-Kubo estimates are near zero, as the thesis's: summed to half "
+                             "the series, a cell's stress autocorrelation integrates to about zero, the box's too, and "
+                             "a cell smaller than the box loses its momentum to its neighbours (fig_4_31_b shows it "
+                             "cell size by cell size; docs/pressure.md); " + _EQ + "."),
     "fig_4_31_b": dict(kind="gk_cells", inputs=["gk_grids", "run_periodic"], transverse="run_periodic",
                        title="Beside figure 4.31 (granpost): per-cell Green-Kubo against cell size",
                        caption="Why a per-cell Green-Kubo viscosity comes out near zero, measured on 250 elastic "
@@ -320,14 +322,17 @@ def _rst_escape(text: str) -> str:
     return text
 
 
-def caption_text(name: str) -> str:
-    """The report caption of figure ``name`` (reStructuredText, the caption's text escaped)."""
+def caption_text(name: str, note: str = "") -> str:
+    """The report caption of figure ``name`` (reStructuredText, the caption's text escaped), with
+    ``note`` (what the workflow ran: system, cells, time window) after it."""
     head = SPECS[name].get("title") or f"Figure {figure_number(name)} of the thesis"
-    return f"{head}. {_rst_escape(SPECS[name]['caption'])}\n"
+    tail = f" {_rst_escape(note)}" if note else ""
+    return f"{head}. {_rst_escape(SPECS[name]['caption'])}{tail}\n"
 
 
-def write_captions(directory: str | Path) -> dict[str, Path]:
-    """Write each figure's caption to ``directory``/NAME.rst (only where it changed).
+def write_captions(directory: str | Path, notes: dict[str, str] | None = None) -> dict[str, Path]:
+    """Write each figure's caption to ``directory``/NAME.rst (only where it changed), with
+    ``notes[NAME]`` after it where given.
 
     Returns
     -------
@@ -339,7 +344,7 @@ def write_captions(directory: str | Path) -> dict[str, Path]:
     out = {}
     for name in SPECS:
         path = directory / f"{name}.rst"
-        text = caption_text(name)
+        text = caption_text(name, (notes or {}).get(name, ""))
         if not path.exists() or path.read_text() != text:
             path.write_text(text)
         out[name] = path

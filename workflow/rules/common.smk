@@ -2,7 +2,7 @@ from pathlib import Path
 
 from snakemake.utils import validate
 
-from granpost.config import check_config
+from granpost.config import check_config, run_note
 from granpost.figures.specs import DT_RUN, GK_RUN, GRIDS_RUN, SPECS as FIGURE_SPECS, write_captions
 
 
@@ -21,8 +21,6 @@ check_config(config, _figure_runs())
 
 # in the thesis's order: chapters by number, then the appendices (fig_B_1 after fig_7_26)
 FIGURES = sorted(FIGURE_SPECS, key=lambda n: tuple(int(x) if x.isdigit() else 100 + ord(x) for x in n.split("_")[1:]))
-# the report's captions come from granpost.figures.specs, the one place they are written
-CAPTIONS = write_captions(Path(workflow.basedir) / "results" / "report" / "captions")
 CHUNKS = int(config.get("chunks", 1))
 
 
@@ -44,6 +42,33 @@ def _expand_runs(runs):
 
 
 RUNS, RUN_ALIAS = _expand_runs(config["runs"])
+
+
+def _figure_note(name):
+    """The caption's sentence on what this configuration ran for figure ``name``: each run's
+    system, cells and time window (granpost.config.run_note)."""
+    notes = []
+    for key in FIGURE_SPECS[name]["inputs"]:
+        if key == "grids":
+            run, cells = GRIDS_RUN, "n x n cells, n in " + ", ".join(map(str, config["pressure_grids"]))
+        elif key == "gk_grids":
+            run, cells = GK_RUN, "n x n cells, n in " + ", ".join(map(str, config["gk_grids"]))
+        elif key == "dt":
+            run, cells = DT_RUN, None
+        elif key.startswith("run_"):
+            run, cells = key[4:], "snapshots"
+        else:
+            run, cells = key, None
+        note = run_note(config, run, cells)
+        if note not in notes:
+            notes.append(note)
+    return " ".join(notes)
+
+
+# the report's captions come from granpost.figures.specs, the one place they are written, with
+# what this configuration ran
+CAPTIONS = write_captions(Path(workflow.basedir) / "results" / "report" / "captions",
+                          {name: _figure_note(name) for name in FIGURE_SPECS})
 
 
 def run_config(run):
