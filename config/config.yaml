@@ -19,9 +19,9 @@ runs:
   q010:            # fig. 4.23: q = 0.1
     scene: thermal-walls-300-q010
     set: {time.equilibrate: 50.0, time.end: 150.0}
-  large:           # fig. 4.22: 4800 discs in 80 x 80
+  large:           # fig. 4.22: 4800 discs in 80 x 80 (the profile is steady within 2 % from t ~ 300)
     scene: thermal-walls-4800
-    set: {time.equilibrate: 20.0, time.end: 40.0, time.snapshot_every: 0.5}
+    set: {time.equilibrate: 300.0, time.end: 400.0, time.snapshot_every: 0.5, log_events: false}
     quantities: fields,temperature
   equal:           # figs. 4.23, 4.25-4.31 and appendix B (B.1, B.2): walls T1 = T2 = 1, q = 0.01
     scene: thermal-walls-300-equal

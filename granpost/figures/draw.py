@@ -538,6 +538,15 @@ def _temperature_profile(spec, inputs):
         line = _wall_line(ds)
         if line is not None:
             ax.plot(*line, "k:", label="linear profile between the walls")
+        if spec.get("row_error"):
+            # the error of a row's mean: its cells' spread over sqrt(cells in the row), relative
+            rel = {v: (ds[v].std("cell_x") / np.sqrt(ds.sizes["cell_x"]) / ds[v].mean("cell_x")) for v in
+                   spec.get("var", ["T1", "T2"])}
+            for v, r in rel.items():
+                data[f"{v}_row_error_{key}"] = r.assign_attrs(long_name=f"relative error of the row mean of {v}")
+            worst = max(float(r.max()) for r in rel.values())
+            ax.text(0.98, 0.03, f"rows' means within ± {100 * worst:.1f} %", transform=ax.transAxes,
+                    ha="right", fontsize=7, color="0.3")
         ax.set_title(title, fontsize=8)
         ax.set_xlabel("y")
         ax.legend(fontsize=7)

@@ -96,8 +96,14 @@ SPECS: dict[str, dict] = {
                      caption="Granular temperature for two systems with elastic collisions, q = 0; bottom and top "
                              "walls at T1 and T2: (a) T1 = T2 = 1, (b) T1 = 1, T2 = 5; dotted: the linear profile "
                              "between the wall temperatures."),
-    "fig_4_22": dict(kind="temperature_map", inputs=["large"],
-                     caption="Time-mean temperature T2 per cell, 80 x 80 diameters, 4800 discs, q = 0."),
+    "fig_4_22": dict(kind="temperature_profile", inputs=["large"], titles=["walls T1 = 1, T2 = 5; 80 x 80, 4800 discs"],
+                     row_error=True,
+                     caption="Time-mean temperatures T(1) and T(2) per cell against height in the larger system, "
+                             "80 x 80 diameters, 4800 discs between thermal walls T1 = 1 (bottom) and T2 = 5 (top), "
+                             "q = 0, on the same 19 x 19 cells as 4.21; bars: the spread over the cells of a row, "
+                             "and the largest error of a row's mean (its cells' spread over sqrt(19)) in the panel; "
+                             "dotted: the linear profile between the wall temperatures. With some thirteen discs "
+                             "per cell the two definitions nearly agree, unlike in 4.21 where a cell holds about one."),
     "fig_4_23": dict(kind="temperature_profile", inputs=["equal", "q010"], titles=["q = 0.01", "q = 0.1"],
                      caption="Temperature per cell in systems of the same size with different inelasticities, both "
                              "between thermal walls at T1 = T2 = 1: q = 0.01 and q = 0.1."),
