@@ -264,7 +264,12 @@ def test_netcdf_streaming_matches_memory(walls_run, tmp_path):
     with xr.open_dataset(out) as f:
         assert set(f.data_vars) == set(ds.data_vars)
         for v in ds.data_vars:
-            np.testing.assert_array_equal(f[v].values, ds[v].values, err_msg=v)
+            # cell fields per snapshot are stored in float32, balance terms, time means and system
+            # series in float64
+            # (docs/file-format.md): the file holds the value rounded once to its type
+            single = ds[v].dims[:1] == ("time",) and "cell_x" in ds[v].dims
+            assert f[v].dtype == (np.float32 if single and ds[v].dtype.kind == "f" else ds[v].dtype), v
+            np.testing.assert_array_equal(f[v].values, ds[v].values.astype(f[v].dtype), err_msg=v)
             assert f[v].attrs.get("units") and f[v].attrs.get("long_name"), v
         assert f.attrs["estimator"] == "exact" and f.attrs["granpost_version"] == granpost.__version__
         assert f.cell_x.attrs["bounds"] == "cell_x_bounds"

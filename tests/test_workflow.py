@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import xarray as xr
 import yaml
@@ -115,6 +116,7 @@ def tiny(tmp_path_factory):
     return work
 
 
+@pytest.mark.slow  # about 200 s: every figure of the tiny configuration (.ci/run runs it)
 def test_end_to_end_every_figure(tiny):
     for name, spec in SPECS.items():
         png = tiny / "results/figures" / f"{name}.png"
@@ -146,11 +148,18 @@ def test_end_to_end_every_figure(tiny):
     assert (tiny / "results/coarse_grain/elastic_s2.nc").exists()
 
 
+@pytest.mark.slow  # reads the tiny workflow's outputs
 def test_chunked_coarse_graining_matches_one_piece(tiny):
     import granpost
 
     run = tiny / "results/simulate/main.h5md"
     with xr.open_dataset(tiny / "results/coarse_grain/main.nc") as joined:
         whole = granpost.coarse_grain(run, (5, 5), joined.attrs["quantities"], estimator="both", kernel="both")
-        for v in ("mass", "momentum_residual", "pressure_collisional_ik", "T2", "eos_ik"):
-            xr.testing.assert_allclose(joined[v], whole[v], rtol=1e-10, atol=1e-12)
+        # balance terms and accumulators are stored in float64 and join to round-off; cell fields
+        # and stresses per snapshot or interval in float32 (relative rounding 6e-8), and the
+        # equation of state is a time mean of those
+        for v, rtol in (("momentum_residual", 1e-10), ("T2", 1e-10), ("mass", 1e-6),
+                        ("pressure_collisional_ik", 1e-6), ("eos_ik", 1e-6)):
+            if v != "eos_ik":  # stored as computed, not rounded by the encoding
+                assert (joined[v].dtype == np.float32) == (rtol > 1e-10), v
+            xr.testing.assert_allclose(joined[v].astype(float), whole[v], rtol=rtol, atol=1e-12)

@@ -8,12 +8,26 @@ from pathlib import Path
 import xarray as xr
 
 from .._files import discard, publish, temporary
+from . import registry
 
 __all__ = ["encoding", "to_netcdf", "write_chunks"]
 
 
+def _single_precision(name: str) -> bool:
+    """Whether a variable is stored as float32: a field per snapshot or a stress or heat flux per
+    interval (their rounding, 6e-8 relative, is far below their statistical error); balance terms,
+    time means, per-cell accumulators and box integrals stay float64, so that the exact balances
+    close to round-off from the file too (docs/file-format.md)."""
+    try:
+        var, _, _ = registry.lookup(name)
+    except KeyError:
+        return False
+    return var.dims in ("time", "interval") and var.quantity != "balance"
+
+
 def encoding(ds: xr.Dataset) -> dict:
-    """netCDF encoding: zlib-compressed data variables, coordinates without a fill value."""
+    """netCDF encoding: zlib-compressed data variables (fields and stresses per snapshot or
+    interval in float32), coordinates without a fill value."""
     enc = {}
     for name, var in ds.variables.items():
         if name in ds.coords:
@@ -21,6 +35,8 @@ def encoding(ds: xr.Dataset) -> dict:
                 enc[name] = {"_FillValue": None}
         elif var.dtype.kind in "fiu" and var.ndim >= 1:
             enc[name] = {"zlib": True, "complevel": 4, "shuffle": True}
+            if var.dtype == "float64" and _single_precision(str(name)):
+                enc[name]["dtype"] = "float32"
     return enc
 
 
