@@ -104,8 +104,18 @@ def _check_crosscheck(config: dict) -> None:
 
 
 def scene_summary(scene) -> str:
-    """A scene in the words of a caption: grains, packing, walls, gravity and inelasticity
-    (``"300 discs, phi = 0.589, thermal walls T1 = 1 (bottom), T2 = 5 (top), periodic in x, q = 0.01"``)."""
+    """A scene in the words of a caption: grains, packing, walls, gravity and inelasticity.
+
+    Parameters
+    ----------
+    scene : granpost.Scene
+
+    Returns
+    -------
+    str
+        E.g. ``"300 discs, phi = 0.589, thermal walls T1 = 1 (bottom), T2 = 5 (top), periodic in x,
+        q = 0.01"``.
+    """
     grains = "discs" if scene.dimension == 2 else "spheres"
     parts = [f"{scene.count} {grains}, phi = {scene.packing_fraction:.3g}"]
     axes = "xyz"[: scene.dimension]

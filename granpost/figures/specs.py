@@ -337,8 +337,14 @@ def caption_text(name: str, note: str = "") -> str:
 
 
 def write_captions(directory: str | Path, notes: dict[str, str] | None = None) -> dict[str, Path]:
-    """Write each figure's caption to ``directory``/NAME.rst (only where it changed), with
-    ``notes[NAME]`` after it where given.
+    """Write each figure's caption to ``directory``/NAME.rst (only where it changed).
+
+    Parameters
+    ----------
+    directory : str or pathlib.Path
+        Where the ``.rst`` files go.
+    notes : dict, optional
+        Figure name -> a sentence put after its caption (what the workflow ran for it).
 
     Returns
     -------
