@@ -43,15 +43,6 @@ class CurrentError(ValueError):
     """A bad argument to :func:`transverse_current_viscosity` (the message names it)."""
 
 
-def _acf(j: np.ndarray) -> np.ndarray:
-    """``Re <j(t + τ) j*(t)>`` over time origins, time along axis 0 (complex series, by FFT)."""
-    n = j.shape[0]
-    m = 1 << int(math.ceil(math.log2(2 * n)))
-    f = np.fft.fft(j, n=m, axis=0)
-    c = np.fft.ifft(f * np.conj(f), axis=0)[:n].real
-    return c / (n - np.arange(n)).reshape((n,) + (1,) * (j.ndim - 1))
-
-
 def _rate(c: np.ndarray, dt: float, cut: float) -> float:
     """Decay rate of one normalised autocorrelation: its integral to the first lag below
     ``cut`` (trapezoids), with the exponential tail beyond it."""
@@ -102,8 +93,8 @@ def transverse_current_viscosity(run, *, modes=(1, 2, 3, 4), blocks: int = 8, cu
         What :func:`granpost.coarse_grain` reads (``options`` as there). Snapshots should be
         closer than a tenth of the slowest mode's decay time ``ρ L² / (4π² η)``.
     modes : sequence of int
-        The wave numbers ``n`` (``k_n = 2π n / L``) measured and extrapolated to ``k → 0``:
-        at least 2.
+        The wave numbers ``n`` (``k_n = 2π n / L`` along a periodic axis, ``π n / L`` across
+        walls) measured and extrapolated to ``k → 0``: at least 2.
     blocks : int
         The time origins are cut into this many blocks; the estimate is from the correlations
         of the whole series, its error the jackknife over the blocks (each left out in turn).
@@ -115,9 +106,11 @@ def transverse_current_viscosity(run, *, modes=(1, 2, 3, 4), blocks: int = 8, cu
     Returns
     -------
     xarray.Dataset
-        ``eta_transverse`` (the ``k → 0`` viscosity) and ``eta_transverse_error``, per mode ``eta_k`` and ``decay_rate`` with their ``*_error``, and
-        ``correlation``, each mode's ``C_n(τ)/C_n(0)`` (dims ``mode``, ``lag``).
+        ``eta_transverse`` (the ``k → 0`` viscosity) and ``eta_transverse_error``, per mode
+        ``eta_k`` and ``decay_rate`` with their ``*_error``, and ``correlation``, each mode's
+        ``C_n(τ)/C_n(0)`` (dims ``mode``, ``lag``).
     """
+    from .coarse import registry
     from .coarse.source import open_source
 
     src = open_source(run, **options)
@@ -126,8 +119,8 @@ def transverse_current_viscosity(run, *, modes=(1, 2, 3, 4), blocks: int = 8, cu
     if modes.ndim != 1 or modes.size < 2 or not np.all(modes == np.round(modes)) or np.any(modes < 1):
         raise CurrentError(f"modes: must be at least two positive whole numbers, got {modes.tolist()!r}")
     modes = np.unique(modes.astype(int))
-    if not (isinstance(blocks, (int, np.integer)) and blocks >= 1):
-        raise CurrentError(f"blocks: must be a positive whole number, got {blocks!r}")
+    if not (isinstance(blocks, (int, np.integer)) and blocks >= 2):
+        raise CurrentError(f"blocks: must be a whole number of at least 2, got {blocks!r}")
     if not (0.0 < cut < 1.0):
         raise CurrentError(f"cut: must lie between 0 and 1, got {cut!r}")
     # momentum components b along periodic axes (conserved); waves along any other axis that is
@@ -152,8 +145,8 @@ def transverse_current_viscosity(run, *, modes=(1, 2, 3, 4), blocks: int = 8, cu
     pairs = [(a, b) for a, b in pairs if span[a] == longest]
     k = 2.0 * math.pi * modes / longest
     ks = np.arange(len(src.times))[snapshots if snapshots is not None else slice(None)]
-    if blocks < 2 or ks.size // blocks < 8:
-        raise CurrentError(f"blocks: need at least 2 blocks of 8 snapshots, got {blocks} blocks of {ks.size} snapshots")
+    if ks.size // blocks < 8:
+        raise CurrentError(f"blocks: need blocks of at least 8 snapshots, got {blocks} blocks of {ks.size} snapshots")
     times = np.asarray(src.times)[ks]
     dt = float(np.diff(times).mean())
     if not np.allclose(np.diff(times), dt, rtol=1e-6, atol=1e-12):
@@ -203,9 +196,7 @@ def transverse_current_viscosity(run, *, modes=(1, 2, 3, 4), blocks: int = 8, cu
         slow = modes[np.isnan(rate)].tolist()
         warnings.warn(f"{src.name}: the correlation of mode(s) {slow} does not fall below cut = {cut} within "
                       f"{lag[-1]:.3g} time units (half the run); use a longer run", stacklevel=2)
-    used = ks.size
-    c_mean = c_all
-    unit_eta = "mass/time" if d == 2 else "mass/(diameter*time)"
+    unit_eta = registry.units(registry.VARIABLES["eta_box"], d)
     mode_c = {"mode": ("mode", modes, {"long_name": "wave number index n (k = 2 pi n / L)"}),
               "k": ("mode", k, {"units": "1/diameter", "long_name": "wave number"}),
               "lag": ("lag", lag, {"units": "time", "long_name": "lag"})}
@@ -214,8 +205,7 @@ def transverse_current_viscosity(run, *, modes=(1, 2, 3, 4), blocks: int = 8, cu
     return xr.Dataset(
         {
             "eta_transverse": xr.DataArray(eta0, attrs={
-                "units": unit_eta, "long_name": "shear viscosity, transverse current extrapolated to k = 0",
-                "error": eta0_err}),
+                "units": unit_eta, "long_name": "shear viscosity, transverse current extrapolated to k = 0"}),
             "eta_transverse_error": xr.DataArray(eta0_err, attrs={
                 "units": unit_eta, "long_name": "jackknife error of eta_transverse (blocks of time origins)"}),
             "eta_k": xr.DataArray(eta_k, dims=("mode",), attrs={
@@ -226,11 +216,11 @@ def transverse_current_viscosity(run, *, modes=(1, 2, 3, 4), blocks: int = 8, cu
                 "units": "1/time", "long_name": "decay rate Gamma_n of the current's autocorrelation"}),
             "decay_rate_error": xr.DataArray(rate_err, dims=("mode",), attrs={
                 "units": "1/time", "long_name": "jackknife error of decay_rate"}),
-            "correlation": xr.DataArray(c_mean.T / c_mean[0][:, None], dims=("mode", "lag"), attrs={
+            "correlation": xr.DataArray(c_all.T / c_all[0][:, None], dims=("mode", "lag"), attrs={
                 "units": "1", "long_name": "normalised autocorrelation C_n(lag)/C_n(0)"}),
         },
         coords=mode_c,
         attrs={"currents": pairs_s, "mass_density": rho, "blocks": blocks, "cut": cut,
-               "snapshots_used": used, "snapshot_interval": dt,
+               "snapshots_used": ks.size, "snapshot_interval": dt,
                "method": "docs/pressure.md, Transverse-current viscosity"},
     )

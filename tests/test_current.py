@@ -105,8 +105,10 @@ def test_bad_arguments(tmp_path):
         transverse_current_viscosity(path, modes=(1, 2.5))
     with pytest.raises(CurrentError, match="cut: must lie between 0 and 1"):
         transverse_current_viscosity(path, cut=1.5)
-    with pytest.raises(CurrentError, match="blocks: need at least 2 blocks of 8 snapshots"):
+    with pytest.raises(CurrentError, match="blocks: need blocks of at least 8 snapshots"):
         transverse_current_viscosity(path, blocks=5)
+    with pytest.raises(CurrentError, match="blocks: must be a whole number of at least 2"):
+        transverse_current_viscosity(path, blocks=1)
     walls = sc.with_updates({"periodic": [False, False], "walls": {f: {"kind": "hard"} for f in
                                                                    ("x_low", "x_high", "y_low", "y_high")}})
     path2 = tmp_path / "w.h5md"

@@ -232,7 +232,9 @@ def test_viscosity_fields_2d(tmp_path):
     granpost.simulate("thermal-walls-300", path, progress=False, updates={"time.equilibrate": 20.0, "time.end": 40.0})
     ds = coarse_grain(path, (5, 5), "viscosity")
     for v in ("eta_d1_ik", "eta_d2_ik", "eta_gk_unbiased_ik", "eta_gk_biased_ik", "eta_gk_covariance_ik",
-              "eta_gk_covariance_thesis", "eta_theory"):
+              "eta_gk_covariance_thesis", "eta_theory", "eta_enskog"):
         assert v in ds and ds[v].dims == ("cell_x", "cell_y") and ds[v].attrs["units"], v
     assert "eta_box" not in ds  # walls: no box viscosity
     assert np.all(ds.eta_theory > 0)
+    # at phi ~ 0.6 Enskog's collisional transfer makes the viscosity several times the dilute gas's
+    assert np.all(ds.eta_enskog > 2 * ds.eta_theory)

@@ -25,11 +25,12 @@ def test_datasets_match_the_reference_to_round_off(name):
         ds = granpost.coarse_grain(HERE / f"{name}.h5md", CELLS[name], ALL, estimator="both", kernel="both")
     # nothing lost; what came after the reference is named here (3D: the viscosity of each
     # off-diagonal component, thesis 7.26, and the dilute hard-sphere viscosity; any dimension: the
-    # kinetic pressure about the time-mean flow from the snapshots alone)
+    # kinetic pressure about the time-mean flow from the snapshots alone; Enskog's viscosity per cell)
     new = set(ds.data_vars) - set(ref.files)
     assert set(ref.files) <= set(ds.data_vars)
     added3d = {v for v in new if v.startswith("eta_gk_component_")} | ({"eta_theory"} & new)
-    later = {"momentum_flux_kinetic_snapshot", "pressure_kinetic_flow_mean", "p_kinetic_flow_mean"}
+    later = {"momentum_flux_kinetic_snapshot", "pressure_kinetic_flow_mean", "p_kinetic_flow_mean",
+             "eta_enskog"}
     assert new == added3d | (later & new), sorted(new - added3d - later)
     assert not added3d or ds.attrs["dimension"] == 3
     for v in ref.files:

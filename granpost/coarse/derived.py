@@ -112,7 +112,7 @@ def _heat_flux(ds, out, meta):
             meta("heat_flux_total"))
 
 
-def _viscosities(ds, d, h, periodic, Ac, m, D, out, meta):
+def _viscosities(ds, d, h, periodic, Ac, Vg, m, D, out, meta):
     cdims = [f"cell_{AXES[a]}" for a in range(d)]
     u = ds["velocity_time_mean"]
     grad = {}
@@ -152,6 +152,9 @@ def _viscosities(ds, d, h, periodic, Ac, m, D, out, meta):
         out["eta_theory"] = (1.0 / (2.0 * D) * np.sqrt(m * T / math.pi)).assign_attrs(meta("eta_theory"))
     else:  # Chapman-Enskog, first order, hard spheres
         out["eta_theory"] = (5.0 / (16.0 * D * D) * np.sqrt(m * T / math.pi)).assign_attrs(meta("eta_theory"))
+    if "number_time_mean" in ds:  # Enskog at each cell's time-mean packing fraction and T2
+        phi = ds["number_time_mean"] * Vg / Ac
+        out["eta_enskog"] = transport.enskog_viscosity(phi, T, m, D, d).assign_attrs(meta("eta_enskog"))
     if "box_stress_integral" in ds and all(periodic):
         A = ds["box_stress_integral"].values
         Tk = float(ds.attrs["kinetic_temperature"])
@@ -200,7 +203,7 @@ def derived(ds: xr.Dataset, only_new: bool = False) -> xr.Dataset:
     if "energy_flux_kinetic" in ds and "velocity_time_mean" in ds:
         _heat_flux(ds, out, meta)
     if "viscosity" in q and "velocity_time_mean" in ds:
-        _viscosities(ds, d, h, periodic, Ac, m, D, out, meta)
+        _viscosities(ds, d, h, periodic, Ac, Vg, m, D, out, meta)
     new = xr.Dataset(out)
     if only_new:
         return new

@@ -227,6 +227,9 @@ VARIABLES: dict[str, Variable] = {
                            "{name} stress alone, kappa = 0.5 (3D)", "cells", 0, VISC, "7.26", "viscosity", "static"),
     "eta_theory": _v("dilute-gas viscosity at the local T2: discs (1/(2D)) sqrt(m T/pi) (4.21), spheres "
                      "(5/(16 D^2)) sqrt(m T/pi)", "cells", 0, VISC, "4.21", "viscosity", "static"),
+    "eta_enskog": _v("Enskog's shear viscosity at the cell's time-mean packing fraction and T2: discs (Gass 1971), "
+                     "spheres (Chapman-Cowling), first Sonine approximation", "cells", 0, VISC,
+                     "docs/pressure.md (Enskog)", "viscosity", "static"),
     "eta_box": _v("shear viscosity of the periodic box, Einstein-Helfand from the exactly integrated stress, slope of "
                   "the mean square integrated stress over lags of 5-20 mean free times", "scalar", 0, VISC,
                   "docs/pressure.md (Einstein-Helfand)", "viscosity", "static"),

@@ -141,6 +141,8 @@ def _human(name: str) -> str:
         return _TEMPERATURE[name]
     if name == "eta_theory":  # derived.py: (1 / 2σ) sqrt(m T⁽²⁾ / π), discs
         return "η of the dilute gas (Chapman–Enskog) at the local T⁽²⁾"
+    if name == "eta_enskog":  # derived.py: transport.enskog_viscosity at the cell's φ and T⁽²⁾
+        return "η of Enskog at the local φ and T⁽²⁾"
     for prefix, words in (("eta_d1_", "η from P_xx − P_yy"), ("eta_d2_", "η from P_xy"),
                           ("eta_gk_unbiased_", "η Green–Kubo"), ("eta_gk_biased_", "η Green–Kubo (biased)"),
                           ("eta_gk_covariance_", "η Green–Kubo (covariance)")):
@@ -592,7 +594,6 @@ def _gk_cells(spec, inputs):
     paths = inputs["gk_grids"] if isinstance(inputs["gk_grids"], (list, tuple)) else [inputs["gk_grids"]]
     fig, axs = _subplots(1, 2, figsize=(10, 4))
     data, rows = {}, []
-    eta_box = None
     for p in paths:
         with xr.open_dataset(p) as ds:
             n = ds.sizes["cell_x"]
@@ -604,9 +605,11 @@ def _gk_cells(spec, inputs):
             Vc = float(np.prod(ds.attrs["cell_size"]))
             run = transport.running_green_kubo(x, dt, Vc, T)
             lag = np.arange(run.size) * dt
-            tau = float(ds.eta_box.attrs["mean_free_time"]) if "eta_box" in ds else 0.1
-            if "eta_box" in ds:
-                eta_box = float(ds.eta_box)
+            if "eta_box" not in ds:
+                raise ValueError(f"inputs: {p} has no eta_box: gk_cells needs a fully periodic run "
+                                 "coarse-grained with viscosity")
+            tau = float(ds.eta_box.attrs["mean_free_time"])
+            eta_box = float(ds.eta_box)
             h = float(ds.attrs["cell_size"][0])
         keep = (lag > 0) & (lag <= 0.25 * lag[-1])
         axs[0].plot(lag[keep], run[keep], lw=1, label=f"{n} x {n} cells (side {h:.2g})")
@@ -624,9 +627,7 @@ def _gk_cells(spec, inputs):
     axs[1].plot(h, plateau, "o-", label="plateau of the running integral (within 20 mean free times)")
     axs[1].plot(h, thesis, "s--", label="summed to half the series (the thesis's κ = 0.5)")
     run_key = spec.get("transverse")
-    lines = []
-    if eta_box is not None:
-        lines.append((eta_box, "η of the box (Einstein–Helfand)", "k"))
+    lines = [(eta_box, "η of the box (Einstein–Helfand)", "k")]
     if run_key:
         tc = transverse_current_viscosity(inputs[run_key])
         lines.append((float(tc.eta_transverse), "η from the transverse current", "C3"))
@@ -649,8 +650,7 @@ def _gk_cells(spec, inputs):
     data["cells_per_side"] = xr.DataArray(n, dims=("grid",))
     data["eta_gk_plateau"] = xr.DataArray(plateau, dims=("grid",))
     data["eta_gk_half_series"] = xr.DataArray(thesis, dims=("grid",))
-    if eta_box is not None:
-        data["eta_box"] = xr.DataArray(eta_box)
+    data["eta_box"] = xr.DataArray(eta_box)
     return fig, xr.Dataset(data)
 
 
@@ -711,15 +711,6 @@ def _eta_profile(spec, inputs):
             _profile(ax, ds[name], _human(name))
             data[name] = ds[name]
     clip = [da.values for da in data.values()]
-    if spec.get("enskog"):
-        # Enskog's viscosity at each cell's time-mean packing fraction and T(2)
-        d = int(ds.attrs["dimension"])
-        phi = ds["number_time_mean"] * float(ds.attrs["grain_volume"]) / float(np.prod(ds.attrs["cell_size"]))
-        eta_e = transport.enskog_viscosity(phi, ds["T2"], float(ds.attrs["mean_grain_mass"]),
-                                           float(ds.attrs["grain_diameter"]), d)
-        eta_e = eta_e.assign_attrs(long_name="Enskog shear viscosity at the local packing fraction and T2")
-        _profile(ax, eta_e, "η of Enskog at the local φ and T⁽²⁾", color="0.3")
-        data["eta_enskog"] = eta_e
     run = spec.get("transverse")
     if run:
         # the transverse-current viscosity of the channel (granpost.current): one number, the
@@ -728,17 +719,18 @@ def _eta_profile(spec, inputs):
         if spec.get("transverse_mode"):
             # a box too small for hydrodynamics: the apparent viscosity of its longest wave, not a k -> 0 limit
             m = tc.sel(mode=spec["transverse_mode"])
-            eta, err = float(m.eta_k), float(m.eta_k_error)
+            eta, err = m.eta_k.reset_coords(drop=True), m.eta_k_error.reset_coords(drop=True)
             what = f"η(k = {float(m.k):.2f}) from the transverse current, whole channel (granpost)"
         else:
-            eta, err = float(tc.eta_transverse), float(tc.eta_transverse_error)
+            eta, err = tc.eta_transverse, tc.eta_transverse_error
             what = "η from the transverse current, whole channel (granpost)"
+        # what is drawn is what is stored
+        data["eta_transverse"], data["eta_transverse_error"] = eta, err
+        data["eta_k"] = tc.eta_k
+        eta, err = float(eta), float(err)
         y = ds.cell_y.values
         ax.fill_between([y[0], y[-1]], eta - err, eta + err, color="C3", alpha=0.25, lw=0)
         ax.plot([y[0], y[-1]], [eta, eta], color="C3", lw=1.5, label=f"{what}:\n{eta:.2f} ± {err:.2f}")
-        data["eta_transverse"] = tc.eta_transverse
-        data["eta_transverse_error"] = tc.eta_transverse_error
-        data["eta_k"] = tc.eta_k
         clip.append(np.array([eta - err, eta + err]))
     ax.set_xlabel("y")
     ax.set_ylabel("η")

@@ -130,8 +130,8 @@ SPECS: dict[str, dict] = {
     "fig_4_30": dict(kind="eta_profile", inputs=["equal"], var=["eta_gk_unbiased", "eta_gk_covariance"],
                      caption="eta_GK with the thesis's unbiased estimator (3.27) and, beside it, the mean-subtracted "
                              "covariance (granpost), thesis and line-of-centres stress; " + _EQ + "."),
-    "fig_4_31": dict(kind="eta_profile", inputs=["equal", "run_equal_long"], var=["eta_gk_covariance", "eta_theory"],
-                     enskog=True, transverse="run_equal_long",
+    "fig_4_31": dict(kind="eta_profile", inputs=["equal", "run_equal_long"], var=["eta_gk_covariance", "eta_theory", "eta_enskog"],
+                     transverse="run_equal_long",
                      caption="Estimate of eta against the dilute theory with the local temperature (4.21), with "
                              "granpost's two better answers: Enskog's viscosity at each cell's packing fraction and "
                              "temperature, and the viscosity of the whole channel from the decay of its transverse "
@@ -168,8 +168,9 @@ SPECS: dict[str, dict] = {
                     caption="Time-mean P_col and P_kin per cell, components (a) xx, (b) xy, (c) yx, (d) yy."),
     "fig_5_7": dict(kind="eos", inputs=["few"],
                     caption="Scalar pressure per cell: (a) p against n T, (b) p/(nT) against H."),
-    "fig_5_8": dict(kind="eta_profile", inputs=["few", "run_few"], var=["eta_gk_unbiased", "eta_gk_covariance", "eta_theory"],
-                    enskog=True, transverse="run_few", modes=(1, 2), transverse_mode=1,
+    "fig_5_8": dict(kind="eta_profile", inputs=["few", "run_few"], var=["eta_gk_unbiased", "eta_gk_covariance", "eta_theory",
+                                                                      "eta_enskog"],
+                    transverse="run_few", modes=(1, 2), transverse_mode=1,
                     caption="eta_GK with the unbiased estimator (3.27), the covariance estimator and the dilute "
                             "theory, with Enskog's viscosity at each cell's packing fraction and temperature and the "
                             "apparent viscosity of the channel's longest transverse momentum wave (band: jackknife "

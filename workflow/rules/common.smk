@@ -9,11 +9,16 @@ from granpost.figures.specs import DT_RUN, GK_RUN, GRIDS_RUN, SPECS as FIGURE_SP
 validate(config, schema="../schemas/config.schema.yaml")
 
 
+def _input_run(key):
+    """The configured run behind a figure's input key (a run, run_NAME, or a series of one run)."""
+    return {"grids": GRIDS_RUN, "dt": DT_RUN, "gk_grids": GK_RUN}.get(key) or (key[4:] if key.startswith("run_") else key)
+
+
 def _figure_runs():
     """(run, figure) for every run a figure reads."""
     for name, spec in FIGURE_SPECS.items():
         for key in spec["inputs"]:
-            yield ({"grids": GRIDS_RUN, "dt": DT_RUN, "gk_grids": GK_RUN}.get(key) or (key[4:] if key.startswith("run_") else key)), name
+            yield _input_run(key), name
 
 
 # scenes, `set:` keys, cells against the dimension, run names: at load time (snakemake -n)
@@ -44,24 +49,24 @@ def _expand_runs(runs):
 RUNS, RUN_ALIAS = _expand_runs(config["runs"])
 
 
+_NOTES = {}
+
+
 def _figure_note(name):
     """The caption's sentence on what this configuration ran for figure ``name``: each run's
-    system, cells and time window (granpost.config.run_note)."""
+    system, cells and time window (granpost.config.run_note, once per run and cells)."""
+    series = {"grids": "pressure_grids", "gk_grids": "gk_grids"}
     notes = []
     for key in FIGURE_SPECS[name]["inputs"]:
-        if key == "grids":
-            run, cells = GRIDS_RUN, "n x n cells, n in " + ", ".join(map(str, config["pressure_grids"]))
-        elif key == "gk_grids":
-            run, cells = GK_RUN, "n x n cells, n in " + ", ".join(map(str, config["gk_grids"]))
-        elif key == "dt":
-            run, cells = DT_RUN, None
-        elif key.startswith("run_"):
-            run, cells = key[4:], "snapshots"
+        if key in series:
+            cells = "n x n cells, n in " + ", ".join(map(str, config[series[key]]))
         else:
-            run, cells = key, None
-        note = run_note(config, run, cells)
-        if note not in notes:
-            notes.append(note)
+            cells = "snapshots" if key.startswith("run_") else None
+        run = _input_run(key)
+        if (run, cells) not in _NOTES:
+            _NOTES[run, cells] = run_note(config, run, cells)
+        if _NOTES[run, cells] not in notes:
+            notes.append(_NOTES[run, cells])
     return " ".join(notes)
 
 
