@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import threading
 import types
 
 # read by the OpenMP runtime when numba first loads it: must precede the first parallel call
@@ -109,6 +110,15 @@ def jit_kernel(func):
 #: 1000 discs 1.2, 3000 discs 1.7, 10^4 discs 1.9 (so about 1000 is the crossover)
 PARALLEL_MIN_ITEMS = int(os.environ.get("GRANPOST_PARALLEL_MIN_ITEMS", "1000"))
 
+#: per thread: whether this thread runs the parallel kernels' serial builds only (the worker
+#: threads of a coarse-graining split in time, one core each: :func:`serial_only`)
+_LOCAL = threading.local()
+
+
+def serial_only() -> None:
+    """Run every parallel kernel's serial build from now on, in the calling thread."""
+    _LOCAL.serial = True
+
 
 class ParallelKernel:
     """A ``prange`` kernel compiled twice, parallel and serial; a call picks one by size.
@@ -131,8 +141,9 @@ class ParallelKernel:
         self.__name__ = func.__name__
 
     def __call__(self, n_items: int, *args):
-        kernel = self.parallel if n_items >= PARALLEL_MIN_ITEMS else self.serial
-        return kernel(*args)
+        if n_items < PARALLEL_MIN_ITEMS or getattr(_LOCAL, "serial", False):
+            return self.serial(*args)
+        return self.parallel(*args)
 
 
 def jit_parallel(func) -> ParallelKernel:
@@ -181,7 +192,7 @@ def jit(func=None, **overrides):
 @contextlib.contextmanager
 def threads(n: int | None):
     """Run the enclosed kernels on at most ``n`` threads (None: leave the setting alone)."""
-    if n is None:
+    if n is None or getattr(_LOCAL, "serial", False):
         yield
         return
     before = numba.get_num_threads()

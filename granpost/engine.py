@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 
@@ -38,7 +39,31 @@ class CollapseError(EngineError):
 
 
 _STATE_ARRAYS = ("pos", "vel", "tp", "last", "counter", "rng", "stats", "virial",
-                 "wall_impulse", "tnow")
+                 "wall_impulse", "tnow", "ident")
+
+#: from this many particles on, every rebuild (the start, and each time.checkpoint_every)
+#: renumbers the particles along a Morton curve of diameter-sized cells, so that neighbours
+#: lie near each other in memory.  A system this large no longer fits in the processor's
+#: caches and the grains diffuse out of any order they start in; 2D phi = 0.5, N = 256 000,
+#: equilibrated fluid: 2.10e5 collisions/s as numbered, 2.14e5 in random order, 2.86e5 in
+#: row-major cell order, 3.29e5 along the Morton curve (docs/generator.md).  Below it the
+#: numbering (and so every event, bit for bit) is the one the particles start with.
+#: ``GRANPOST_RENUMBER_MIN`` sets it (a huge value never renumbers).
+RENUMBER_MIN = int(os.environ.get("GRANPOST_RENUMBER_MIN", "20000"))
+
+
+def morton_order(pos: np.ndarray, box, cell: float) -> np.ndarray:
+    """The permutation that sorts points ``pos`` ``(n, d)`` in ``box`` along a Morton (Z-order)
+    curve of cells of side ``cell`` (stable: points of one cell keep their order)."""
+    n, d = pos.shape
+    key = np.zeros(n, np.uint64)
+    bits = 63 // d
+    for k in range(d):
+        m = max(1, int(math.ceil(float(box[k]) / cell)))
+        c = np.clip(np.floor(pos[:, k] / cell), 0, m - 1).astype(np.uint64)
+        for b in range(min(bits, max(1, m.bit_length()))):
+            key |= ((c >> np.uint64(b)) & np.uint64(1)) << np.uint64(d * b + k)
+    return np.argsort(key, kind="stable")
 
 
 def _seed_rng(seed: int) -> np.ndarray:
@@ -83,6 +108,9 @@ class Engine:
         self.mass = np.full(n, scene.mass)
         self.last = np.full(n, -np.inf)
         self.counter = np.zeros(n, np.int64)
+        #: the particle held in each slot of the state arrays (the numbering of the log and
+        #: snapshots); the identity unless the engine renumbers (RENUMBER_MIN)
+        self.ident = np.arange(n, dtype=np.int64)
         self.box = np.array(scene.box, dtype=np.float64)
         self.periodic = np.array(scene.periodic, dtype=np.bool_)
         # the kernels take box and periodic flags as tuples: their length (the
@@ -151,12 +179,15 @@ class Engine:
         self._new_log_buffers()
         if state is not None:  # a checkpoint: restore counters, RNG, statistics
             for k in _STATE_ARRAYS:
+                if k == "ident" and k not in state:  # a checkpoint from before renumbering
+                    continue
                 a = np.asarray(state[k])
                 if k == "stats":  # a checkpoint from before a slot was added: the new ones start at 0
                     self.stats[:a.shape[0]] = a
                 else:
                     getattr(self, k)[...] = a
-        self.rebuild()
+        # a checkpoint holds a state renumbered at its own rebuild: continue with that numbering
+        self.rebuild(renumber=state is None)
 
     # ------------------------------------------------------------------ state
     @property
@@ -174,6 +205,7 @@ class Engine:
     def _new_log_buffers(self):
         """Start an empty log buffer, reusing one given back by :meth:`recycle_log`."""
         self.log_count = np.zeros(1, np.int64)
+        self._log_mapped = 0  # the first entries already in particle numbers (:meth:`_map_log`)
         if self._log_pool:
             self.log = self._log_pool.pop()
             return
@@ -185,8 +217,20 @@ class Engine:
             "velocity_j_before": np.zeros((c, d)), "velocity_j_after": np.zeros((c, d)),
         }
 
+    def _map_log(self) -> None:
+        """Turn the slots of the logged events not yet mapped into particle numbers."""
+        n = int(self.log_count[0])
+        if n > self._log_mapped and self._renumbered:
+            a = self._log_mapped
+            i, j = self.log["i"][a:n], self.log["j"][a:n]
+            i[:] = self.ident[i]
+            pair = j >= 0  # a wall event's j is the wall's id
+            j[pair] = self.ident[j[pair]]
+        self._log_mapped = n
+
     def log_view(self) -> dict[str, np.ndarray]:
         """The filled part of the log buffer (views; the engine goes on appending)."""
+        self._map_log()
         n = int(self.log_count[0])
         return {k: v[:n] for k, v in self.log.items()}
 
@@ -211,10 +255,28 @@ class Engine:
         for k, v in self.log.items():
             v[:n] = buf[k]
         self.log_count[0] = n
+        self._log_mapped = n  # in particle numbers already
 
-    def rebuild(self) -> None:
-        """Synchronise all particles to the current time, rebuild lists, predict all."""
+    @property
+    def _renumbered(self) -> bool:
+        return self.n >= RENUMBER_MIN
+
+    def rebuild(self, renumber: bool = True) -> None:
+        """Synchronise all particles to the current time, rebuild lists, predict all.
+
+        With ``renumber`` (and at least :data:`RENUMBER_MIN` particles) the particles are first
+        renumbered along a Morton curve of their positions now; the log and the snapshots keep
+        the particles' own numbers (:attr:`ident`).
+        """
         t = self.time
+        if renumber and self._renumbered:
+            self._map_log()
+            p, _ = self._slots_at(t)
+            order = morton_order(p, self.box, 2.0 * float(self.rad.max()))
+            for name in ("pos", "vel", "tp", "rad", "mass", "last", "counter", "ident"):
+                setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+            if self.pcache.shape[0]:
+                self.pcache = np.ascontiguousarray(self.pcache[order])
         ok = ed.rebuild_all(t, self._box, self._periodic, self._state(), self._cells(), self._events(),
                             self.wkind, self.wvib, self.shell, self.scene.gravity)
         if not ok:
@@ -369,13 +431,24 @@ class Engine:
         return ("set collapse.tc > 0 (the TC model, e.g. 1e-5 to 1e-3 of the mean free time) or "
                 "collapse.elastic_below > 0 (contacts slower than it are elastic), or raise the restitution")
 
-    def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Positions (wrapped) and velocities at time ``t`` (no event may lie before t)."""
+    def _slots_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (wrapped) and velocities at time ``t``, in slot order."""
         p = np.empty_like(self.pos)
         v = np.empty_like(self.vel)
         ed.positions_at(float(t), self.pos, self.vel, self.tp, self._box, self._periodic,
                         self.scene.gravity, p, v)
         return p, v
+
+    def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (wrapped) and velocities at time ``t`` (no event may lie before t), by
+        particle number."""
+        p, v = self._slots_at(t)
+        if not self._renumbered:
+            return p, v
+        P, V = np.empty_like(p), np.empty_like(v)
+        P[self.ident] = p
+        V[self.ident] = v
+        return P, V
 
     # ------------------------------------------------------------ checkpoints
     def checkpoint(self) -> dict[str, np.ndarray]:

@@ -257,6 +257,43 @@ def test_time_chunks_combine_to_the_whole(walls_run):
         np.testing.assert_allclose(joined[v].values, whole[v].values, rtol=1e-12, atol=1e-12, err_msg=v)
 
 
+def _assert_same(a, b, single=()):
+    """Equal to round-off: a split run sums the temperatures' accumulators and the kinetic
+    energy chunk by chunk, a reordering of the same additions (relative 1e-16 per term, so
+    1e-12 is a wide margin); a float32 variable in a file may then round to the neighbouring
+    float32 (one ulp, 1.2e-7 relative)."""
+    assert set(a.data_vars) == set(b.data_vars)
+    for v in a.data_vars:
+        x, y = a[v].values, b[v].values
+        assert x.shape == y.shape, v
+        if x.dtype.kind != "f":
+            np.testing.assert_array_equal(x, y, err_msg=v)
+            continue
+        rtol = 2.4e-7 if v in single else 1e-12
+        scale = float(np.nanmax(np.abs(x))) if np.isfinite(x).any() else 0.0
+        np.testing.assert_allclose(y, x, rtol=rtol, atol=rtol * scale, equal_nan=True, err_msg=v)
+
+
+def test_threads_split_the_run_in_time_and_give_the_one_thread_result(walls_run, tmp_path):
+    from granpost import CoarseGrain
+
+    q = "fields,balance,temperature,pressure,heat_flux,viscosity"
+    cg = CoarseGrain(walls_run, (7, 7), q)
+    sel = range(len(cg.source.times))
+    assert len(cg._pieces(sel, 2, len(sel))) == 2 and len(cg._pieces(sel, 2, 30)) == 7
+    one = cg.run(threads=1).results
+    two = CoarseGrain(walls_run, (7, 7), q).run(threads=2).results
+    _assert_same(one, two)
+    assert two.attrs["snapshots"] == one.attrs["snapshots"] == f"0:{len(sel)}"
+    np.testing.assert_allclose(two.attrs["kinetic_temperature"], one.attrs["kinetic_temperature"], rtol=1e-12)
+    f1 = coarse_grain_to_netcdf(walls_run, tmp_path / "one.nc", (7, 7), q, chunk=30, threads=1)
+    f2 = coarse_grain_to_netcdf(walls_run, tmp_path / "two.nc", (7, 7), q, chunk=30, threads=2)
+    with xr.open_dataset(f1) as a, xr.open_dataset(f2) as b:
+        _assert_same(a, b, single=[v for v in a.data_vars if a[v].dtype == np.float32])
+        assert a.attrs["snapshots"] == b.attrs["snapshots"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["one.nc", "two.nc"]
+
+
 def test_netcdf_streaming_matches_memory(walls_run, tmp_path):
     q = ["fields", "balance", "temperature"]
     ds = coarse_grain(walls_run, (9, 9), q, snapshots=slice(0, 60))
@@ -273,7 +310,7 @@ def test_netcdf_streaming_matches_memory(walls_run, tmp_path):
             assert f[v].attrs.get("units") and f[v].attrs.get("long_name"), v
         assert f.attrs["estimator"] == "exact" and f.attrs["granpost_version"] == granpost.__version__
         assert f.cell_x.attrs["bounds"] == "cell_x_bounds"
-        assert f.mass.encoding.get("zlib")
+        assert f.mass_residual.encoding.get("zlib")  # mostly zeros: compressed (netcdf.COMPRESS_MIN_RATIO)
     assert [p.name for p in tmp_path.iterdir()] == ["f.nc"]
 
 

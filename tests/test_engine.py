@@ -94,8 +94,11 @@ def test_a_contact_slower_than_elastic_below_is_elastic(below, elastic):
 
 
 @pytest.mark.parametrize("d", [2, 3])
-def test_event_sequence_matches_brute_force(d):
-    """The neighbour-list engine finds the same events as checking every pair."""
+@pytest.mark.parametrize("renumber", [False, True])
+def test_event_sequence_matches_brute_force(d, renumber, monkeypatch):
+    """The neighbour-list engine finds the same events as checking every pair (also when it
+    renumbers the particles along a Morton curve: the log keeps their own numbers)."""
+    monkeypatch.setattr(granpost.engine, "RENUMBER_MIN", 0 if renumber else 10**9)
     n = 30 if d == 2 else 40
     sc = Scene.from_dict(dict(
         name="bf", dimension=d, box=[7.0] * d, periodic=[True] + [False] * (d - 1),
@@ -108,6 +111,7 @@ def test_event_sequence_matches_brute_force(d):
     # of a particle, so compare ~5 collisions per particle at a 1e-8 relative tolerance
     ref = naive.brute_force_events(pos, vel, sc.box, sc.periodic, 1.0, 5 * n)
     eng = Engine(sc, pos, vel)
+    assert (np.any(eng.ident != np.arange(n)) == renumber) and sorted(eng.ident) == list(range(n))
     eng.run_until(ref[-1][0] * (1 - 1e-9), log_on=True)
     log = eng.take_log()
     got = [(t, min(i, j) if j >= 0 else i, max(i, j) if j >= 0 else j)
@@ -144,19 +148,46 @@ def test_elastic_energy_drift_and_no_overlap(d, phi):
     assert min_gap >= 1.0 - 1e-10
 
 
-def test_restart_state_is_exact():
+@pytest.mark.parametrize("renumber", [False, True])
+def test_restart_state_is_exact(renumber, monkeypatch):
+    monkeypatch.setattr(granpost.engine, "RENUMBER_MIN", 0 if renumber else 10**9)
     sc = periodic_scene(2, 200, 0.5)
     pos, vel = initial_state(sc)
     a = Engine(sc, pos, vel)
     a.run_until(3.0, log_on=False)
     a.tnow[0] = 3.0
+    before = a.state_at(3.0)
     a.rebuild()
+    # renumbering moves the particles between slots, not in space
+    for x, y in zip(before, a.state_at(3.0)):
+        np.testing.assert_array_equal(x, y)
     b = Engine.from_checkpoint(sc, a.checkpoint())
+    np.testing.assert_array_equal(a.ident, b.ident)
     a.run_until(6.0, log_on=True)
     b.run_until(6.0, log_on=True)
     la, lb = a.take_log(), b.take_log()
+    assert len(la["time"]) > 1000
     for k in la:
         np.testing.assert_array_equal(la[k], lb[k])
+    for x, y in zip(a.state_at(6.0), b.state_at(6.0)):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_morton_order_sorts_along_the_z_curve():
+    from granpost.engine import morton_order
+
+    # cells of side 1 in a 4 x 4 box: the Z curve visits (0,0) (1,0) (0,1) (1,1) (2,0) ...
+    pts = np.array([[2.5, 0.5], [0.5, 1.5], [1.5, 1.5], [0.5, 0.5], [1.5, 0.5], [0.2, 0.3], [3.5, 3.5]])
+    order = morton_order(pts, (4.0, 4.0), 1.0)
+    np.testing.assert_array_equal(order, [3, 5, 4, 1, 2, 0, 6])  # (0,0) twice, in their order
+    rng = np.random.default_rng(1)
+    p = rng.uniform(0, 20, (20000, 3))  # 2.5 points per cell, as in a dense fluid
+    o = morton_order(p, (20.0,) * 3, 1.0)
+    assert sorted(o) == list(range(20000))
+    # consecutive points along the curve are neighbours in space: a mean step of about a
+    # cell (the curve's rare long jumps included), against 0.66 L = 13 between random points
+    step = np.linalg.norm(np.diff(p[o], axis=0), axis=1).mean()
+    assert step < 2.0
 
 
 def thermal_box(tangential, n=40, d=2):

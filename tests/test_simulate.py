@@ -169,3 +169,35 @@ def test_checkpoints_by_wall_clock_do_not_change_the_run(tmp_path, monkeypatch):
     monkeypatch.setenv("GRANPOST_CHECKPOINT_SECONDS", "soon")
     with pytest.raises(ValueError, match="GRANPOST_CHECKPOINT_SECONDS: expected a number"):
         granpost.simulate(sc, tmp_path / "bad.h5md", updates=upd, progress=False)
+
+
+def test_a_renumbering_run_logs_the_particles_own_numbers(tmp_path, monkeypatch):
+    """Renumbered at every rebuild (forced here: RENUMBER_MIN = 0), a run's log and snapshots
+    still speak of each particle by its own number: every logged velocity is the one the next
+    snapshot holds, and the event log rebuilds every snapshot from the one before (the
+    coarse-graining's chain check) with an exact balance that closes."""
+    import granpost.engine
+
+    monkeypatch.setattr(granpost.engine, "RENUMBER_MIN", 0)
+    monkeypatch.setenv("GRANPOST_CHECKPOINT_SECONDS", "0")  # a checkpoint, with its partial log, at each
+    out = tmp_path / "renumbered.h5md"
+    granpost.simulate("thermal-walls-300", out, progress=False,
+                      updates={"time.equilibrate": 2.0, "time.end": 6.0,
+                               "time.checkpoint_every": 0.5})
+    run = open_run(out)
+    ev = run.events.load()
+    snap = run.snapshots
+    assert ev.time.size > 2000
+    k = snap.sizes["time"] - 1
+    last_v = {}
+    for i, j, va, vb in zip(ev.i.values, ev.j.values, ev.velocity_i_after.values, ev.velocity_j_after.values):
+        last_v[i] = va
+        if j >= 0:
+            last_v[j] = vb
+    v_snap = snap.velocity.isel(time=k).values
+    assert len(last_v) == 300
+    for i, v in last_v.items():
+        np.testing.assert_array_equal(v_snap[i], v)
+    ds = granpost.coarse_grain(out, (5, 5), "fields,balance")
+    # the exact balance closes to round-off of the masses moved (docs/fields.md)
+    assert float(np.abs(ds.mass_residual).max()) < 1e-10

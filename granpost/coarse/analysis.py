@@ -11,8 +11,10 @@ whole run and chunks run in parallel agree by construction.
 
 from __future__ import annotations
 
+import copy
 import warnings
 from collections.abc import Iterable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -20,15 +22,16 @@ import xarray as xr
 
 from .._files import check_output
 from ..limits import check_grid
+from .._numba import serial_only
 from .._numba import threads as _threads
 from ..geometry import Grid
 from .balance import COLLISIONS, ELASTIC, EXACT_FLUX, THESIS_STRESS, event_overlaps, interval_balance, row_terms
-from .dataset import AXES, chunk_dataset, final_dataset, grid_coords
+from .dataset import AXES, chunk_dataset, combine, final_dataset, grid_coords
 from .derived import derived
 from .errors import CoarseGrainError
 from .eventlog import EventReader, chain, check_event_count, pair_collisions, participants
 from .fields import Frame, frame_variables, snapshot_fields_block, stack_frames
-from .netcdf import write_chunks
+from .netcdf import join_chunks, write_chunks
 from .plan import Plan, resolve_plan
 from .registry import lookup
 from .source import Source, open_source
@@ -157,7 +160,7 @@ class CoarseGrain:
             self._reader = EventReader(src.run, src.n, src.dimension)
         nc, d = self.grid.n_cells, src.dimension
         self._sums = {sfx: TemperatureSums.zeros(nc, d) for sfx in plan.suffixes} if plan.temperature else {}
-        self._ke_sum, self._ke_count = 0.0, 0
+        self._ke_sum, self._ke_count, self._ke_shared = 0.0, 0, 0.0
         self._prev: Frame | None = None
         self._prev_k = -1
 
@@ -177,11 +180,13 @@ class CoarseGrain:
         ke = 0.5 * np.sum(src.mass[None, :, None] * vel * vel, axis=(1, 2))
         pairs, closes = [], []
         for f, (k, fr) in enumerate(zip(ks, frames)):
-            self._ke_sum += float(ke[f])
-            self._ke_count += 1
             # a chunk that starts after snapshot 0 shares its first snapshot with the
             # previous chunk, which already counted it in the time averages
-            if not (first and f == 0 and k > 0):
+            if first and f == 0 and k > 0:
+                self._ke_shared = float(ke[f])
+            else:
+                self._ke_sum += float(ke[f])
+                self._ke_count += 1
                 for sfx, acc in self._sums.items():
                     acc.add(fr.kernel(sfx))
             closes.append(self._reader is not None and self._prev is not None)
@@ -302,8 +307,12 @@ class CoarseGrain:
         return out
 
     def _conclude(self, frames) -> xr.Dataset:
-        kt = 2.0 * self._ke_sum / max(self._ke_count, 1) / (self.source.dimension * self.source.n)
-        return final_dataset(self.plan, self.source, self.grid, self._sums, frames, kt)
+        # a lone shared snapshot (counted by the previous chunk) still gives its own value
+        ke = self._ke_sum / self._ke_count if self._ke_count else self._ke_shared
+        kt = 2.0 * ke / (self.source.dimension * self.source.n)
+        ds = final_dataset(self.plan, self.source, self.grid, self._sums, frames, kt)
+        ds.attrs["kinetic_temperature_snapshots"] = self._ke_count
+        return ds
 
     def iter_chunks(self, frames: Sequence[int], chunk: int, progress: bool = False) -> Iterator[xr.Dataset]:
         """Datasets of ``chunk`` consecutive snapshots of ``frames`` and the intervals they close
@@ -370,7 +379,11 @@ class CoarseGrain:
         progress : bool
             A progress bar (silent when not on a terminal).
         threads : int, optional
-            Threads of the parallel kernels (default: numba's setting, the cores).
+            Cores to use.  With 2 or more (and at least :data:`MIN_SNAPSHOTS_PER_WORKER`
+            snapshots per core, from a run file) the snapshots are cut into time chunks,
+            coarse-grained side by side by that many threads on one core each, and joined
+            by :func:`granpost.combine` (the same result to round-off); otherwise the
+            threads of the parallel kernels (default: numba's setting, the cores).
 
         Returns
         -------
@@ -379,13 +392,42 @@ class CoarseGrain:
         """
         sel = self._frames(start, stop, step, frames)
         self._check_memory(len(sel))
+        pieces = self._pieces(sel, threads, len(sel))
+        if len(pieces) > 1:
+            self._results = combine(list(_in_threads(self, pieces, len(pieces), progress)))
+            self._results.attrs["snapshots"] = _describe(sel)
+            return self
         with _threads(threads):
-            parts = list(self.iter_chunks(sel, chunk=1 << 62, progress=progress))
+            self._results = derived(self._assemble(sel, progress))
+        return self
+
+    def _assemble(self, sel: Sequence[int], progress: bool) -> xr.Dataset:
+        """The Dataset of the snapshots ``sel``, without the derived variables."""
+        parts = list(self.iter_chunks(sel, chunk=1 << 62, progress=progress))
         final = self._conclude(sel)
         ds = xr.merge(parts + [final], combine_attrs="override") if parts else final
         ds.attrs = dict(final.attrs)
-        self._results = derived(ds)
-        return self
+        return ds
+
+    def _workers(self, sel: Sequence[int], threads: int | None) -> int:
+        """Worker threads for a split in time: ``threads``, at most one per
+        :data:`MIN_SNAPSHOTS_PER_WORKER` snapshots; 1 for a source read one snapshot at a time
+        (an MDAnalysis Universe has one cursor)."""
+        if threads is None or int(threads) <= 1 or self.source.read_block is None:
+            return 1
+        return max(1, min(int(threads), (len(sel) - 1) // MIN_SNAPSHOTS_PER_WORKER))
+
+    def _pieces(self, sel: Sequence[int], threads: int | None, size: int) -> list[list[int]]:
+        """``sel`` cut into consecutive time chunks of about ``size`` snapshots (and at least one
+        per worker), each sharing its first snapshot with the end of the one before; one piece
+        when the run is not split (:meth:`_workers`)."""
+        sel = list(sel)
+        w = self._workers(sel, threads)
+        if w == 1:
+            return [sel]
+        n = max(w, -(-(len(sel) - 1) // max(int(size), 1)))
+        cut = [round(i * (len(sel) - 1) / n) for i in range(n + 1)]
+        return [sel[a : b + 1] for a, b in zip(cut, cut[1:])]
 
     def to_netcdf(self, out: str | Path, start=None, stop=None, step=None, frames=None, *, chunk: int = 256,
                   progress: bool = True, threads: int | None = None, overwrite: bool = False) -> Path:
@@ -418,11 +460,67 @@ class CoarseGrain:
         run_path = self.source.run.path if self.source.run is not None else None
         check_output(out, [run_path], overwrite=overwrite)
         sel = self._frames(start, stop, step, frames)
-        self._check_memory(min(len(sel), max(int(chunk), 2)))
-        chunks = self.iter_chunks(sel, chunk=max(int(chunk), 2), progress=progress)
+        chunk = max(int(chunk), 2)
+        pieces = self._pieces(sel, threads, chunk)
+        workers = self._workers(sel, threads)
+        self._check_memory(min(len(sel), chunk) * (2 * workers if len(pieces) > 1 else 1))
+        if len(pieces) > 1:
+            return join_chunks(out, _in_threads(self, pieces, workers, progress), grid_coords(self.grid),
+                               _describe(sel))
         with _threads(threads):
-            return write_chunks(out, chunks, grid_coords(self.grid),
-                                lambda: (self._conclude(sel), lambda ds: derived(ds, only_new=True)))
+            return self._write(out, sel, max(int(chunk), 2), progress, derive=True)
+
+    def _write(self, out, sel: Sequence[int], chunk: int, progress: bool, derive: bool) -> Path:
+        """:meth:`to_netcdf` of the snapshots ``sel`` (``derive``: with the derived variables)."""
+        chunks = self.iter_chunks(sel, chunk=chunk, progress=progress)
+        extra = (lambda ds: derived(ds, only_new=True)) if derive else None
+        return write_chunks(out, chunks, grid_coords(self.grid), lambda: (self._conclude(sel), extra))
+
+
+#: the fewest snapshots a worker thread of a split run gets (below it the pieces' shared
+#: boundary snapshots and the joining cost more than the second core gives)
+MIN_SNAPSHOTS_PER_WORKER = 64
+
+
+def _describe(sel: Sequence[int]) -> str:
+    return f"{sel[0]}:{sel[-1] + 1}"
+
+
+def _in_threads(cg: CoarseGrain, pieces: list, workers: int, progress: bool) -> Iterator[xr.Dataset]:
+    """The Datasets (without derived variables) of consecutive time chunks ``pieces`` of ``cg``,
+    in order, computed by ``workers`` threads.
+
+    Each thread coarse-grains its piece with a copy of ``cg`` (its own accumulators and event
+    reader) and the kernels' serial builds: the kernels release the GIL, so the threads run
+    side by side on one core each, never more threads than asked, and none spins waiting.  At
+    most ``2 workers`` pieces are in flight, so memory stays bounded by them.
+    """
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=sum(len(p) for p in pieces), desc=f"coarse-grain {cg.source.name} ({workers} threads)",
+                   unit="snapshot", disable=None)
+
+    def work(frames):
+        serial_only()
+        return copy.copy(cg)._assemble(frames, progress=False)
+
+    try:
+        with ThreadPoolExecutor(workers) as pool:
+            ahead = 2 * workers
+            futures = [pool.submit(work, p) for p in pieces[:ahead]]
+            for i in range(len(pieces)):
+                ds = futures[i].result()
+                futures[i] = None
+                if i + ahead < len(pieces):
+                    futures.append(pool.submit(work, pieces[i + ahead]))
+                if bar is not None:
+                    bar.update(len(pieces[i]))
+                yield ds
+    finally:
+        if bar is not None:
+            bar.close()
 
 
 def _selection(snapshots):

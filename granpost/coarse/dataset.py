@@ -181,6 +181,25 @@ def combine(parts: Sequence[xr.Dataset]) -> xr.Dataset:
         b = xr.concat(bal, "interval", coords="minimal", compat="override")
         b = b.assign_coords(interval=np.arange(b.sizes["interval"]))
         ds = xr.merge([ds, b])
+    for name, val in join_summaries(parts).items():
+        ds[name] = val
+    # grid coordinates (cell bounds, components) that the per-variable subsets dropped
+    keep = {c: first.coords[c] for c in first.coords
+            if c not in ds.coords and not ({"time", "interval"} & set(first.coords[c].dims))}
+    ds = ds.assign_coords(keep)
+    ds.attrs = dict(first.attrs)
+    ds.attrs.update(join_attrs(parts))
+    return derived(ds)
+
+
+def join_summaries(parts: Sequence[xr.Dataset]) -> dict[str, xr.DataArray]:
+    """The variables of time chunks ``parts`` (in time order) that join by summed accumulators
+    (``recompute``: the temperatures and their sums) or by a mean weighted by snapshots."""
+    first = parts[0]
+    by = {}
+    for v in first.data_vars:
+        by.setdefault(_aggregation(v), []).append(v)
+    ds = {}
     d = int(first.attrs.get("dimension", first.sizes.get("component", 2)))
     m = float(first.attrs.get("mean_grain_mass", 1.0))
     for tn in [v for v in by.get("recompute", []) if v.startswith("temperature_samples")]:
@@ -200,12 +219,14 @@ def combine(parts: Sequence[xr.Dataset]) -> xr.Dataset:
         cnt = [int(p[name].attrs.get("snapshots", 0)) for p in parts]
         ds[name] = sum(p[name] * c for p, c in zip(parts, cnt)) / max(sum(cnt), 1)
         ds[name].attrs = dict(first[name].attrs, snapshots=sum(cnt))
-    # grid coordinates (cell bounds, components) that the per-variable subsets dropped
-    keep = {c: first.coords[c] for c in first.coords
-            if c not in ds.coords and not ({"time", "interval"} & set(first.coords[c].dims))}
-    ds = ds.assign_coords(keep)
-    ds.attrs = dict(first.attrs)
-    ds.attrs["snapshots"] = ",".join(p.attrs.get("snapshots", "?") for p in parts)
-    w = [p.sizes.get("time", 0) for p in parts]
-    ds.attrs["kinetic_temperature"] = float(np.average([p.attrs["kinetic_temperature"] for p in parts], weights=w))
-    return derived(ds)
+    return ds
+
+
+def join_attrs(parts: Sequence[xr.Dataset]) -> dict:
+    """The attributes of time chunks ``parts`` joined: the selections, and the mean kinetic
+    temperature weighted by the snapshots each chunk counted (a chunk after the first does not
+    count the snapshot it shares with the previous one)."""
+    w = [p.attrs.get("kinetic_temperature_snapshots", p.sizes.get("time", 0)) for p in parts]
+    return {"snapshots": ",".join(p.attrs.get("snapshots", "?") for p in parts),
+            "kinetic_temperature": float(np.average([p.attrs["kinetic_temperature"] for p in parts], weights=w)),
+            "kinetic_temperature_snapshots": int(sum(w))}

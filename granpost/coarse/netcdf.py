@@ -1,16 +1,18 @@
-"""Writing coarse-grained Datasets: compressed netCDF4, atomically, in time chunks."""
+"""Writing coarse-grained Datasets: netCDF4 (compressed where it pays), atomically, in time chunks."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
+import zlib
 from pathlib import Path
 
+import numpy as np
 import xarray as xr
 
 from .._files import discard, publish, temporary
 from . import registry
 
-__all__ = ["encoding", "to_netcdf", "write_chunks"]
+__all__ = ["encoding", "join_chunks", "to_netcdf", "write_chunks"]
 
 
 def _single_precision(name: str) -> bool:
@@ -25,18 +27,41 @@ def _single_precision(name: str) -> bool:
     return var.dims in ("time", "interval") and var.quantity != "balance"
 
 
+#: a variable is stored zlib-compressed when a sample of it shrinks at least this much: most
+#: fields and stresses shrink by 1.1-1.6x only (their low bits are noise), at ten times the
+#: cost of writing them raw; residuals and wall terms, mostly zeros, shrink by 8-230x
+#: (docs/file-format.md)
+COMPRESS_MIN_RATIO = 2.0
+_SAMPLE_BYTES = 1 << 16
+
+
+def _compresses(values: np.ndarray) -> bool:
+    """Whether zlib (level 1, bytes shuffled as HDF5's filter does) shrinks a sample of
+    ``values`` by :data:`COMPRESS_MIN_RATIO`."""
+    flat = np.ascontiguousarray(values).reshape(-1)
+    sample = flat[: max(1, _SAMPLE_BYTES // max(flat.itemsize, 1))]
+    raw = sample.view(np.uint8).reshape(-1, sample.itemsize).T.tobytes()
+    return len(raw) >= COMPRESS_MIN_RATIO * len(zlib.compress(raw, 1))
+
+
 def encoding(ds: xr.Dataset) -> dict:
-    """netCDF encoding: zlib-compressed data variables (fields and stresses per snapshot or
-    interval in float32), coordinates without a fill value."""
+    """netCDF encoding: fields and stresses per snapshot or interval in float32, and zlib
+    compression (level 1, shuffled) for the data variables that it shrinks by at least
+    :data:`COMPRESS_MIN_RATIO`; coordinates without a fill value."""
     enc = {}
     for name, var in ds.variables.items():
         if name in ds.coords:
             if var.dtype.kind == "f":
                 enc[name] = {"_FillValue": None}
         elif var.dtype.kind in "fiu" and var.ndim >= 1:
-            enc[name] = {"zlib": True, "complevel": 4, "shuffle": True}
+            enc[name] = {}
+            stored = var.values
             if var.dtype == "float64" and _single_precision(str(name)):
                 enc[name]["dtype"] = "float32"
+                stored = stored[: max(1, _SAMPLE_BYTES // 4 // max(stored[0].size, 1))].astype(np.float32) \
+                    if stored.ndim else stored
+            if stored.size and _compresses(stored):
+                enc[name].update(zlib=True, complevel=1, shuffle=True)
     return enc
 
 
@@ -84,7 +109,7 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
     finish : callable
         Called after the last chunk; returns ``(final, derive)``: the Dataset of the time
         means and attributes, and a function from the whole written Dataset to the
-        variables derived from it.
+        variables derived from it (or None).
 
     Returns
     -------
@@ -121,8 +146,10 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
         with netCDF4.Dataset(tmp, "a") as nc:
             for k, v in attrs.items():
                 nc.setncattr(k, v)
-        with xr.open_dataset(tmp) as written:
-            extra = derive(written.load())
+        extra = xr.Dataset()
+        if derive is not None:
+            with xr.open_dataset(tmp) as written:
+                extra = derive(written.load())
         if extra.data_vars:
             extra = extra.drop_vars(_static_coords(extra), errors="ignore")
             extra.to_netcdf(tmp, mode="a", engine="netcdf4", encoding=encoding(extra))
@@ -131,3 +158,55 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
         discard(tmp)
         raise
     return out
+
+
+def join_chunks(out: str | Path, parts: Iterable[xr.Dataset], coords: dict, snapshots: str) -> Path:
+    """Write consecutive time chunks of one run, arriving as Datasets, into ``out`` as one file.
+
+    Each of ``parts`` is the Dataset of a chunk (without derived variables), and each after
+    the first starts with the snapshot that ends the one before it.  Per-snapshot and
+    per-interval variables are appended as they arrive (the shared snapshots once, the
+    intervals renumbered), the time means recomputed at the end from the chunks' accumulators
+    (:func:`granpost.coarse.dataset.join_summaries`, as :func:`granpost.combine` does), and
+    the derived variables from the joined file, as :func:`write_chunks` does for one chunked
+    pass: the file is the one a single pass writes.
+
+    Parameters
+    ----------
+    out : str or pathlib.Path
+    parts : iterable of xarray.Dataset
+        The chunks, in time order.
+    coords : dict
+        The grid coordinates.
+    snapshots : str
+        The whole selection (the ``snapshots`` attribute).
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    from .dataset import _aggregation, join_attrs, join_summaries
+    from .derived import derived
+
+    summaries = []
+
+    def chunks():
+        n_interval = 0
+        for i, p in enumerate(parts):
+            kind = {v: _aggregation(str(v)) for v in p.data_vars}
+            summaries.append(p[[v for v, k in kind.items() if k in ("recompute", "weighted_mean")]])
+            stream = p[[v for v, k in kind.items() if k in ("time", "interval")]]
+            if i and "time" in stream.dims:
+                stream = stream.isel(time=slice(1, None))  # the snapshot shared with the previous chunk
+            if "interval" in stream.dims:
+                stream = stream.assign_coords(interval=stream.interval.values + n_interval)
+                n_interval += stream.sizes["interval"]
+            yield stream
+
+    def finish():
+        final = xr.Dataset(join_summaries(summaries))
+        final.attrs = dict(summaries[0].attrs)
+        final.attrs.update(join_attrs(summaries), snapshots=snapshots)
+        return final, lambda ds: derived(ds, only_new=True)
+
+    return write_chunks(out, chunks(), coords, finish)
