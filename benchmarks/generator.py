@@ -112,7 +112,11 @@ def scene_rates():
 
 
 def scaling(sizes, collisions, repeat):
-    """Engine rate against N at phi = 0.5 (cache locality)."""
+    """Engine rate against N at phi = 0.5 (cache locality).  Each timed span starts with a
+    rebuild, as a run does at every time.checkpoint_every: from ``granpost.engine.RENUMBER_MIN``
+    particles on it renumbers them along a Morton curve (the ``renumbered`` column)."""
+    from granpost.engine import RENUMBER_MIN
+
     rows = []
     for d in (2, 3):
         for n in sizes:
@@ -120,11 +124,14 @@ def scaling(sizes, collisions, repeat):
             span = collisions / rate
             best = 0.0
             for _ in range(repeat):
+                eng.rebuild()
                 t0, c0, w0 = eng.time, eng.n_collisions, time.perf_counter()
                 eng.run_until(t0 + span, log_on=False)
                 best = max(best, (eng.n_collisions - c0) / (time.perf_counter() - w0))
-            rows.append(dict(dimension=d, phi=0.5, n=n, engine=best, over_enskog=enskog, phase=_phase(enskog)))
-            print(f"{d}D phi=0.5 N={n}: engine {best:.3e}/s ({_phase(enskog)})", flush=True)
+            rows.append(dict(dimension=d, phi=0.5, n=n, engine=best, over_enskog=enskog, phase=_phase(enskog),
+                             renumbered=n >= RENUMBER_MIN))
+            print(f"{d}D phi=0.5 N={n}: engine {best:.3e}/s ({_phase(enskog)}"
+                  f"{', renumbered' if n >= RENUMBER_MIN else ''})", flush=True)
     return rows
 
 
