@@ -14,13 +14,17 @@ Systems:
 * ``p3d``: 32 000 elastic spheres, fully periodic, phi = 0.3, ``--time / 50`` time units with
   snapshots every 0.1, on 16^3 cells;
 
-then a threads row: the full set on the thesis system with 1 and with ``--threads`` threads.
+then the threads rows: the full set on the thesis system's long run (``--threads-time`` time
+units, 1000 as the thesis's runs), written to netCDF as the workflow and the CLI do, with 1
+and with ``--threads`` threads (the run cut into time chunks coarse-grained side by side), on
+an idle machine and with a second process spinning on one core ("loaded").
 
 Every timing is the best of ``--repeat`` runs in this process (the first also compiles or
 loads the cached kernels, and noise only ever slows a run down); compare ratios, not times:
 the machines are shared.
 
     .venv/bin/python benchmarks/pipeline.py [--time 100] [--repeat 2] [--systems tw300,tw4800,p3d]
+                                            [--threads 2] [--threads-time 1000]
                                             [--out benchmarks/results/pipeline.json]
 """
 
@@ -36,7 +40,7 @@ import warnings
 from pathlib import Path
 
 import granpost
-from granpost import Scene, coarse_grain, load_scene, simulate
+from granpost import Scene, coarse_grain, coarse_grain_to_netcdf, load_scene, simulate
 from granpost.limits import snapshot_bytes
 from _report import write_json  # noqa: E402  (benchmarks/ is on sys.path)
 
@@ -67,12 +71,56 @@ def best(f, repeat):
     return t
 
 
+def _spin():
+    while True:
+        pass
+
+
+def threads_table(tmp: Path, args) -> list[dict]:
+    """The full set on the thesis system's long run, to netCDF, 1 against ``args.threads``
+    threads, idle and with one spinning process."""
+    import multiprocessing
+
+    sc, upd, cells = systems(args.threads_time)["tw300"]
+    run_path, out = tmp / "long.h5md", tmp / "long.nc"
+    t_sim = best(lambda: simulate(sc, run_path, updates=upd, progress=False, overwrite=True), 1)
+    n_snap = granpost.open_run(run_path).n_snapshots
+    print(f"\nthreads: thermal-walls-300, {args.threads_time:g} time units ({n_snap} snapshots, simulated in "
+          f"{t_sim:.2f} s), every quantity to netCDF")
+    rows = []
+    for load in ("idle", "loaded"):
+        spinner = None
+        if load == "loaded":
+            spinner = multiprocessing.get_context("spawn").Process(target=_spin, daemon=True)
+            spinner.start()
+        try:
+            t = {}
+            for th in (1, args.threads):
+                t[th] = best(lambda th=th: coarse_grain_to_netcdf(run_path, out, cells, ALL, threads=th,
+                                                                  overwrite=True), args.repeat)
+        finally:
+            if spinner is not None:
+                spinner.terminate()
+                spinner.join()
+        tn = t[args.threads]
+        rows.append(dict(system="tw300", time=args.threads_time, snapshots=n_snap, load=load,
+                         threads=args.threads, one_thread=t[1], seconds=tn, speedup=t[1] / tn,
+                         per_core=t[1] / tn / args.threads, simulate_seconds=t_sim))
+        print(f"{load}: 1 thread {t[1]:.2f} s, {args.threads} threads {tn:.2f} s: speed-up {t[1] / tn:.2f} "
+              f"({t[1] / tn / args.threads:.2f} per core); analysis / simulation {tn / t_sim:.1f}", flush=True)
+    out.unlink(missing_ok=True)
+    run_path.unlink(missing_ok=True)
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--time", type=float, default=100.0, help="time units of the thesis system")
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--systems", default="tw300,tw4800,p3d")
-    ap.add_argument("--threads", type=int, default=os.cpu_count() or 1, help="threads of the threads row")
+    ap.add_argument("--threads", type=int, default=os.cpu_count() or 1, help="threads of the threads rows")
+    ap.add_argument("--threads-time", type=float, default=1000.0,
+                    help="time units of the threads rows' run (0: no threads rows)")
     ap.add_argument("--out", default="benchmarks/results/pipeline.json")
     args = ap.parse_args()
     warnings.simplefilter("ignore")  # empty cells give NaN temperatures by design
@@ -104,15 +152,9 @@ def main() -> None:
                          bytes_per_snapshot=snap_bytes, bytes_per_million_events=per_mevent)
                 rows.append(r)
                 print(f"{q:<58} {t:9.3f} {r['ratio']:7.2f} {r['us_per_event']:9.2f}")
-            if key == "tw300" and args.threads > 1:
-                t1 = best(lambda run=run, cells=cells: coarse_grain(run, cells, ALL, threads=1), args.repeat)
-                tn = best(lambda run=run, cells=cells: coarse_grain(run, cells, ALL, threads=args.threads),
-                          args.repeat)
-                threads_rows.append(dict(system=key, threads=args.threads, one_thread=t1, seconds=tn,
-                                         speedup=t1 / tn, per_core=t1 / tn / args.threads))
-                print(f"all quantities, 1 thread {t1:.3f} s, {args.threads} threads {tn:.3f} s: "
-                      f"speed-up {t1 / tn:.2f} ({t1 / tn / args.threads:.2f} per core)")
             run_path.unlink()
+        if args.threads > 1 and args.threads_time > 0:
+            threads_rows = threads_table(tmp, args)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     load = os.getloadavg()

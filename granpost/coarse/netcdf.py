@@ -148,8 +148,10 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
                 nc.setncattr(k, v)
         extra = xr.Dataset()
         if derive is not None:
+            # read lazily: each variable the derived ones use is read once, when first used
+            # (about half of a full set; a full read of a long run took longer than deriving)
             with xr.open_dataset(tmp) as written:
-                extra = derive(written.load())
+                extra = derive(written).load()
         if extra.data_vars:
             extra = extra.drop_vars(_static_coords(extra), errors="ignore")
             extra.to_netcdf(tmp, mode="a", engine="netcdf4", encoding=encoding(extra))
