@@ -127,7 +127,7 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix="granpost-pipeline-"))
     rows, threads_rows = [], []
     try:
-        for key in args.systems.split(","):
+        for key in [k for k in args.systems.split(",") if k]:
             sc, upd, cells = systems(args.time)[key]
             run_path = tmp / f"{key}.h5md"
 

@@ -33,6 +33,8 @@ def _single_precision(name: str) -> bool:
 #: (docs/file-format.md)
 COMPRESS_MIN_RATIO = 2.0
 _SAMPLE_BYTES = 1 << 16
+#: bytes of a stored chunk of a per-snapshot or per-interval variable
+CHUNK_BYTES = 1 << 20
 
 
 def _compresses(values: np.ndarray) -> bool:
@@ -62,6 +64,13 @@ def encoding(ds: xr.Dataset) -> dict:
                     if stored.ndim else stored
             if stored.size and _compresses(stored):
                 enc[name].update(zlib=True, complevel=1, shuffle=True)
+            if var.dims[0] in ("time", "interval") and var.shape[0] > 0:
+                # chunks of many snapshots (about 1 MB): netCDF's default for a record
+                # dimension is one snapshot per chunk, thousands of 1-6 kB chunks that made
+                # writing and reading a long run slow
+                item = 4 if enc[name].get("dtype") == "float32" else var.dtype.itemsize
+                rec = max(1, item * int(np.prod(var.shape[1:])))
+                enc[name]["chunksizes"] = (min(var.shape[0], max(1, CHUNK_BYTES // rec)), *var.shape[1:])
     return enc
 
 
