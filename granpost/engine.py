@@ -46,10 +46,12 @@ _STATE_ARRAYS = ("pos", "vel", "tp", "last", "counter", "rng", "stats", "virial"
 #: lie near each other in memory.  A system this large no longer fits in the processor's
 #: caches and the grains diffuse out of any order they start in; 2D phi = 0.5, N = 256 000,
 #: equilibrated fluid: 2.10e5 collisions/s as numbered, 2.14e5 in random order, 2.86e5 in
-#: row-major cell order, 3.29e5 along the Morton curve (docs/generator.md).  Below it the
+#: row-major cell order, 3.29e5 along the Morton curve (docs/generator.md).  At 32 000 the
+#: gain is within the noise (+5 % in benchmarks/generator.py) and a 2-unit run of 32 000
+#: spheres straight from its start (numbered by cell) ran 15 % slower renumbered.  Below it the
 #: numbering (and so every event, bit for bit) is the one the particles start with.
 #: ``GRANPOST_RENUMBER_MIN`` sets it (a huge value never renumbers).
-RENUMBER_MIN = int(os.environ.get("GRANPOST_RENUMBER_MIN", "20000"))
+RENUMBER_MIN = int(os.environ.get("GRANPOST_RENUMBER_MIN", "100000"))
 
 
 def morton_order(pos: np.ndarray, box, cell: float) -> np.ndarray:
