@@ -176,7 +176,8 @@ def main(argv=None) -> int:
                    help="how a grain is spread over cells (default volume)")
     p.add_argument("--snapshots", help="START:STOP[:STEP] of the snapshots (a time chunk, or every k-th)")
     p.add_argument("--chunk", type=int, default=256, help="snapshots held in memory at a time")
-    p.add_argument("--threads", type=int, help="threads of the parallel kernels (default: the cores)")
+    p.add_argument("--threads", type=int, help="cores: 2 or more coarse-grain time chunks side by side, one "
+                   "thread each (default: the parallel kernels' threads, the cores)")
     p.add_argument("--out", help="netCDF file to write (default results/coarse_grain/RUN.nc)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing netCDF file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
