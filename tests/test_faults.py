@@ -123,6 +123,23 @@ def test_a_grain_beyond_a_wall_is_refused_in_a_run_file(run_file, tmp_path):
         granpost.coarse_grain(bad, (4, 4), "fields")
 
 
+def test_an_error_in_a_time_chunk_of_a_split_run_reaches_the_caller(tmp_path):
+    """With threads=2 the run is cut in time chunks; a bad snapshot in the last chunk still
+    stops the call with its own message, and the netCDF output is not left behind."""
+    bad = tmp_path / "late.h5md"
+    granpost.simulate("thermal-walls-300", bad, progress=False, updates=dict(UPDATES, **{"time.end": 22.0}))
+    sel = range(granpost.open_run(bad).n_snapshots)
+    assert len(granpost.CoarseGrain(bad, (4, 4), "fields")._pieces(sel, 2, len(sel))) == 2
+    with h5py.File(bad, "r+") as f:
+        k = f["particles/trajectory/position/value"].shape[0] - 2
+        f["particles/trajectory/position/value"][k, 7, 1] = -2.0
+    with pytest.raises(CoarseGrainError, match=rf"snapshot {k}: 1 grain\(s\) reach beyond the walls"):
+        granpost.coarse_grain(bad, (4, 4), "fields", threads=2)
+    with pytest.raises(CoarseGrainError, match=rf"snapshot {k}: "):
+        granpost.coarse_grain_to_netcdf(bad, tmp_path / "late.nc", (4, 4), "fields", threads=2, chunk=16)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["late.h5md"]
+
+
 def test_a_trajectory_with_grains_outside_warns_with_count_and_distance(run_file):
     u = granpost.open_run(run_file).to_universe()
     with pytest.warns(UserWarning, match=r"grain\(s\) reach beyond the walls of axis y .* beyond the box \[0, 15\]"):

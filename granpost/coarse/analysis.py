@@ -506,19 +506,21 @@ def _in_threads(cg: CoarseGrain, pieces: list, workers: int, progress: bool) -> 
         serial_only()
         return copy.copy(cg)._assemble(frames, progress=False)
 
+    pool = ThreadPoolExecutor(workers)
     try:
-        with ThreadPoolExecutor(workers) as pool:
-            ahead = 2 * workers
-            futures = [pool.submit(work, p) for p in pieces[:ahead]]
-            for i in range(len(pieces)):
-                ds = futures[i].result()
-                futures[i] = None
-                if i + ahead < len(pieces):
-                    futures.append(pool.submit(work, pieces[i + ahead]))
-                if bar is not None:
-                    bar.update(len(pieces[i]))
-                yield ds
+        ahead = 2 * workers
+        futures = [pool.submit(work, p) for p in pieces[:ahead]]
+        for i in range(len(pieces)):
+            ds = futures[i].result()
+            futures[i] = None
+            if i + ahead < len(pieces):
+                futures.append(pool.submit(work, pieces[i + ahead]))
+            if bar is not None:
+                bar.update(len(pieces[i]))
+            yield ds
     finally:
+        # on an error (or an abandoned write) the chunks not yet started are dropped
+        pool.shutdown(wait=True, cancel_futures=True)
         if bar is not None:
             bar.close()
 
