@@ -69,22 +69,30 @@ def texts_outside(fig) -> list[str]:
     return out
 
 
+#: resolution of the PNG figures
+DPI = 110
+
+
 def _save(fig, png: Path, data: xr.Dataset, caption: str, title: str) -> None:
     png = Path(png)
     panels = sum(1 for a in fig.axes if a.get_label() != "<colorbar>")
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.suptitle(title, fontsize=9)  # short, never cut: the caption is in the report and the .nc
+    # laid out at the resolution it is saved at: at another dpi the tick locators may choose
+    # other ticks (fig. B.5 at 100 dpi has a "22.5" that the 110-dpi PNG does not draw)
+    fig.set_dpi(DPI)
     outside = texts_outside(fig)
     if outside:
         warnings.warn(f"{png.name}: text outside the canvas: {'; '.join(outside)}", UserWarning, stacklevel=2)
     tmp = temporary(png, suffix=".png")
-    fig.savefig(tmp, dpi=110)
+    fig.savefig(tmp, dpi=DPI)
     publish(tmp, png)
     nc = png.with_suffix(".nc")
     data.attrs["caption"] = caption
     data.attrs["panels"] = panels
     data.attrs["text_outside_canvas"] = len(outside)
     tmp = temporary(nc, suffix=".nc")
+    data.encoding = {}  # not the unlimited dimensions of the coarse-grained file it was cut from
     data.to_netcdf(tmp)
     publish(tmp, nc)
 
@@ -159,7 +167,8 @@ def _profile(ax, da, label, **kw):
     lo = da.min("cell_x").values
     hi = da.max("cell_x").values
     kw.setdefault("ms", 3)
-    ax.errorbar(y, mean, yerr=[mean - lo, hi - mean], fmt="o-", capsize=2, label=label, **kw)
+    kw.setdefault("ls", "-")
+    ax.errorbar(y, mean, yerr=[mean - lo, hi - mean], fmt="o", capsize=2, label=label, **kw)
 
 
 # ------------------------------------------------------------------- kinds
