@@ -113,6 +113,7 @@ class Engine:
         #: the particle held in each slot of the state arrays (the numbering of the log and
         #: snapshots); the identity unless the engine renumbers (RENUMBER_MIN)
         self.ident = np.arange(n, dtype=np.int64)
+        self._permuted = False  # whether ident is not the identity (the log and snapshots are mapped)
         self.box = np.array(scene.box, dtype=np.float64)
         self.periodic = np.array(scene.periodic, dtype=np.bool_)
         # the kernels take box and periodic flags as tuples: their length (the
@@ -188,6 +189,8 @@ class Engine:
                     self.stats[:a.shape[0]] = a
                 else:
                     getattr(self, k)[...] = a
+            # renumbered or not by its own run, whatever RENUMBER_MIN says now
+            self._permuted = bool(np.any(self.ident != np.arange(n)))
         # a checkpoint holds a state renumbered at its own rebuild: continue with that numbering
         self.rebuild(renumber=state is None)
 
@@ -222,7 +225,7 @@ class Engine:
     def _map_log(self) -> None:
         """Turn the slots of the logged events not yet mapped into particle numbers."""
         n = int(self.log_count[0])
-        if n > self._log_mapped and self._renumbered:
+        if n > self._log_mapped and self._permuted:
             a = self._log_mapped
             i, j = self.log["i"][a:n], self.log["j"][a:n]
             i[:] = self.ident[i]
@@ -259,10 +262,6 @@ class Engine:
         self.log_count[0] = n
         self._log_mapped = n  # in particle numbers already
 
-    @property
-    def _renumbered(self) -> bool:
-        return self.n >= RENUMBER_MIN
-
     def rebuild(self, renumber: bool = True) -> None:
         """Synchronise all particles to the current time, rebuild lists, predict all.
 
@@ -271,7 +270,7 @@ class Engine:
         the particles' own numbers (:attr:`ident`).
         """
         t = self.time
-        if renumber and self._renumbered:
+        if renumber and self.n >= RENUMBER_MIN:
             self._map_log()
             p, _ = self._slots_at(t)
             order = morton_order(p, self.box, 2.0 * float(self.rad.max()))
@@ -279,6 +278,7 @@ class Engine:
                 setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
             if self.pcache.shape[0]:
                 self.pcache = np.ascontiguousarray(self.pcache[order])
+            self._permuted = True
         ok = ed.rebuild_all(t, self._box, self._periodic, self._state(), self._cells(), self._events(),
                             self.wkind, self.wvib, self.shell, self.scene.gravity)
         if not ok:
@@ -445,7 +445,7 @@ class Engine:
         """Positions (wrapped) and velocities at time ``t`` (no event may lie before t), by
         particle number."""
         p, v = self._slots_at(t)
-        if not self._renumbered:
+        if not self._permuted:
             return p, v
         P, V = np.empty_like(p), np.empty_like(v)
         P[self.ident] = p

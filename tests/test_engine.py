@@ -161,7 +161,10 @@ def test_restart_state_is_exact(renumber, monkeypatch):
     # renumbering moves the particles between slots, not in space
     for x, y in zip(before, a.state_at(3.0)):
         np.testing.assert_array_equal(x, y)
-    b = Engine.from_checkpoint(sc, a.checkpoint())
+    ck = a.checkpoint()
+    # a resumed run keeps its checkpoint's numbering whatever the threshold is now
+    monkeypatch.setattr(granpost.engine, "RENUMBER_MIN", 10**9)
+    b = Engine.from_checkpoint(sc, ck)
     np.testing.assert_array_equal(a.ident, b.ident)
     a.run_until(6.0, log_on=True)
     b.run_until(6.0, log_on=True)

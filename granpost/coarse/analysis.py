@@ -26,7 +26,7 @@ from .._numba import serial_only
 from .._numba import threads as _threads
 from ..geometry import Grid
 from .balance import COLLISIONS, ELASTIC, EXACT_FLUX, THESIS_STRESS, event_overlaps, interval_balance, row_terms
-from .dataset import AXES, chunk_dataset, combine, final_dataset, grid_coords
+from .dataset import AXES, chunk_dataset, combine, describe_selection, final_dataset, grid_coords
 from .derived import derived
 from .errors import CoarseGrainError
 from .eventlog import EventReader, chain, check_event_count, pair_collisions, participants
@@ -395,7 +395,7 @@ class CoarseGrain:
         pieces = self._pieces(sel, threads, len(sel))
         if len(pieces) > 1:
             self._results = combine(list(_in_threads(self, pieces, len(pieces), progress)))
-            self._results.attrs["snapshots"] = _describe(sel)
+            self._results.attrs["snapshots"] = describe_selection(sel)
             return self
         with _threads(threads):
             self._results = derived(self._assemble(sel, progress))
@@ -466,7 +466,7 @@ class CoarseGrain:
         self._check_memory(min(len(sel), chunk) * (2 * workers if len(pieces) > 1 else 1))
         if len(pieces) > 1:
             return join_chunks(out, _in_threads(self, pieces, workers, progress), grid_coords(self.grid),
-                               _describe(sel))
+                               describe_selection(sel))
         with _threads(threads):
             return self._write(out, sel, max(int(chunk), 2), progress, derive=True)
 
@@ -480,10 +480,6 @@ class CoarseGrain:
 #: the fewest snapshots a worker thread of a split run gets (below it the pieces' shared
 #: boundary snapshots and the joining cost more than the second core gives)
 MIN_SNAPSHOTS_PER_WORKER = 64
-
-
-def _describe(sel: Sequence[int]) -> str:
-    return f"{sel[0]}:{sel[-1] + 1}"
 
 
 def _in_threads(cg: CoarseGrain, pieces: list, workers: int, progress: bool) -> Iterator[xr.Dataset]:

@@ -86,6 +86,11 @@ def chunk_dataset(grid: Grid, field_series: dict, interval_series: dict, times, 
     return xr.Dataset(data, coords=coords)
 
 
+def describe_selection(frames: Sequence[int]) -> str:
+    """The ``snapshots`` attribute of a selection: ``"first:last+1"``."""
+    return f"{frames[0]}:{frames[-1] + 1}"
+
+
 def final_dataset(plan: Plan, src: Source, grid: Grid, sums: dict[str, TemperatureSums], frames: range,
                   kinetic_temperature: float) -> xr.Dataset:
     """Temperatures (time averages), grid coordinates and provenance attributes."""
@@ -118,7 +123,7 @@ def final_dataset(plan: Plan, src: Source, grid: Grid, sums: dict[str, Temperatu
         "box": src.box.tolist(),
         "periodic": [int(p) for p in src.periodic],
         "dimension": d,
-        "snapshots": f"{frames[0]}:{frames[-1] + 1}",
+        "snapshots": describe_selection(frames),
         "mean_grain_mass": mean_mass,
         "grain_volume": float(src.volume.mean()),
         "grain_diameter": float(2 * src.radius.mean()),

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
 import zlib
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -37,12 +37,13 @@ _SAMPLE_BYTES = 1 << 16
 CHUNK_BYTES = 1 << 20
 
 
-def _compresses(values: np.ndarray) -> bool:
-    """Whether zlib (level 1, bytes shuffled as HDF5's filter does) shrinks a sample of
-    ``values`` by :data:`COMPRESS_MIN_RATIO`."""
-    flat = np.ascontiguousarray(values).reshape(-1)
-    sample = flat[: max(1, _SAMPLE_BYTES // max(flat.itemsize, 1))]
-    raw = sample.view(np.uint8).reshape(-1, sample.itemsize).T.tobytes()
+def _compresses(values: np.ndarray, dtype) -> bool:
+    """Whether zlib (level 1, bytes shuffled as HDF5's filter does) shrinks the first
+    :data:`_SAMPLE_BYTES` of ``values``, stored as ``dtype``, by :data:`COMPRESS_MIN_RATIO`."""
+    item = np.dtype(dtype).itemsize
+    per_row = item * max(1, int(np.prod(values.shape[1:])))
+    sample = np.ascontiguousarray(values[: max(1, _SAMPLE_BYTES // per_row)], dtype=dtype).reshape(-1)
+    raw = sample.view(np.uint8).reshape(-1, item).T.tobytes()
     return len(raw) >= COMPRESS_MIN_RATIO * len(zlib.compress(raw, 1))
 
 
@@ -57,19 +58,17 @@ def encoding(ds: xr.Dataset) -> dict:
                 enc[name] = {"_FillValue": None}
         elif var.dtype.kind in "fiu" and var.ndim >= 1:
             enc[name] = {}
-            stored = var.values
+            stored = var.dtype
             if var.dtype == "float64" and _single_precision(str(name)):
                 enc[name]["dtype"] = "float32"
-                stored = stored[: max(1, _SAMPLE_BYTES // 4 // max(stored[0].size, 1))].astype(np.float32) \
-                    if stored.ndim else stored
-            if stored.size and _compresses(stored):
+                stored = np.dtype("float32")
+            if var.size and _compresses(var.values, stored):
                 enc[name].update(zlib=True, complevel=1, shuffle=True)
             if var.dims[0] in ("time", "interval") and var.shape[0] > 0:
                 # chunks of many snapshots (about 1 MB): netCDF's default for a record
                 # dimension is one snapshot per chunk, thousands of 1-6 kB chunks that made
                 # writing and reading a long run slow
-                item = 4 if enc[name].get("dtype") == "float32" else var.dtype.itemsize
-                rec = max(1, item * int(np.prod(var.shape[1:])))
+                rec = max(1, stored.itemsize * int(np.prod(var.shape[1:])))
                 enc[name]["chunksizes"] = (min(var.shape[0], max(1, CHUNK_BYTES // rec)), *var.shape[1:])
     return enc
 

@@ -17,5 +17,4 @@ with open(sm.log[0], "w") as log, contextlib.redirect_stderr(log):
         publish(tmp, sm.output[0])
     else:
         to_netcdf(combine([xr.open_dataset(p).load() for p in sm.input]), sm.output[0])
-    parts = sm.input
-    print(f"joined {len(parts)} chunk(s) into {sm.output[0]}", file=log)
+    print(f"joined {len(sm.input)} chunk(s) into {sm.output[0]}", file=log)
