@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import platform
+import subprocess
+import sys
 from pathlib import Path
 
 import numba
@@ -21,3 +24,16 @@ def write_json(path: str | Path, **sections) -> Path:
                               indent=1))
     print(f"\nwrote {out}")
     return out
+
+
+@contextlib.contextmanager
+def spinning(count: int = 1):
+    """Load the machine with ``count`` processes that spin on a core each (0: none), for the
+    "loaded" rows; they are killed on exit."""
+    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(count)]
+    try:
+        yield procs
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()

@@ -35,7 +35,7 @@ import numpy as np
 
 import granpost
 from granpost import Scene, coarse_grain, coarse_grain_to_netcdf
-from _report import write_json  # noqa: E402  (benchmarks/ is on sys.path)
+from _report import spinning, write_json  # noqa: E402  (benchmarks/ is on sys.path)
 
 
 def timed(f):
@@ -66,8 +66,7 @@ def thread_rows(run_path):
                 ("one thread", {"NUMBA_NUM_THREADS": "1"})]
     rows = []
     for load in (False, True):
-        busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if load else None
-        try:
+        with spinning(1 if load else 0):
             for name, env in settings:
                 e = {k: v for k, v in os.environ.items()
                      if k not in ("OMP_WAIT_POLICY", "NUMBA_NUM_THREADS", "GRANPOST_PARALLEL_MIN_ITEMS")}
@@ -75,10 +74,6 @@ def thread_rows(run_path):
                 out = subprocess.run([sys.executable, "-c", _TIMED, str(run_path)], env=e, check=True,
                                      capture_output=True, text=True)
                 rows.append(dict(setting=name, loaded=load, t_s=float(out.stdout.split()[-1])))
-        finally:
-            if busy is not None:
-                busy.kill()
-                busy.wait()
     print("\nthreads: fields + exact balance, best of 3, a fresh process per row; 'loaded': a second "
           "process spins on one core")
     head = f"{'setting':<32} {'idle s':>8} {'loaded s':>9} {'loaded/idle':>12}"

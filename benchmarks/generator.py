@@ -140,21 +140,16 @@ def loaded_log_cost(n, collisions, repeat):
     alternated, while one spinning process per core loads the machine (the writer thread then
     competes for a core instead of taking the idle one)."""
     import os
-    import subprocess
-    import sys
+
+    from _report import spinning
 
     rate, _eng, _ = collision_rate(3, n, 0.5)
     span = collisions / rate
-    loaders = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(os.cpu_count() or 1)]
-    try:
+    with spinning(os.cpu_count() or 1) as loaders:
         off = on = 0.0
         for _ in range(repeat):
             off = max(off, simulate_rate(3, n, 0.5, span, False))
             on = max(on, simulate_rate(3, n, 0.5, span, True))
-    finally:
-        for p in loaders:
-            p.kill()
-            p.wait()
     return dict(dimension=3, phi=0.5, n=n, loaders=len(loaders), simulate_log_off=off, simulate_log_on=on,
                 log_cost=1 - on / off)
 

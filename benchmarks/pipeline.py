@@ -42,7 +42,7 @@ from pathlib import Path
 import granpost
 from granpost import Scene, coarse_grain, coarse_grain_to_netcdf, load_scene, simulate
 from granpost.limits import snapshot_bytes
-from _report import write_json  # noqa: E402  (benchmarks/ is on sys.path)
+from _report import spinning, write_json  # noqa: E402  (benchmarks/ is on sys.path)
 
 GROUPS = ["fields", "balance", "temperature", "pressure", "heat_flux", "viscosity"]
 ALL = ",".join(GROUPS)
@@ -71,16 +71,9 @@ def best(f, repeat):
     return t
 
 
-def _spin():
-    while True:
-        pass
-
-
 def threads_table(tmp: Path, args) -> list[dict]:
     """The full set on the thesis system's long run, to netCDF, 1 against ``args.threads``
     threads, idle and with one spinning process."""
-    import multiprocessing
-
     sc, upd, cells = systems(args.threads_time)["tw300"]
     run_path, out = tmp / "long.h5md", tmp / "long.nc"
     t_sim = best(lambda: simulate(sc, run_path, updates=upd, progress=False, overwrite=True), 1)
@@ -89,19 +82,11 @@ def threads_table(tmp: Path, args) -> list[dict]:
           f"{t_sim:.2f} s), every quantity to netCDF")
     rows = []
     for load in ("idle", "loaded"):
-        spinner = None
-        if load == "loaded":
-            spinner = multiprocessing.get_context("spawn").Process(target=_spin, daemon=True)
-            spinner.start()
-        try:
+        with spinning(1 if load == "loaded" else 0):
             t = {}
             for th in (1, args.threads):
                 t[th] = best(lambda th=th: coarse_grain_to_netcdf(run_path, out, cells, ALL, threads=th,
                                                                   overwrite=True), args.repeat)
-        finally:
-            if spinner is not None:
-                spinner.terminate()
-                spinner.join()
         tn = t[args.threads]
         rows.append(dict(system="tw300", time=args.threads_time, snapshots=n_snap, load=load,
                          threads=args.threads, one_thread=t[1], seconds=tn, speedup=t[1] / tn,
