@@ -34,13 +34,14 @@ import warnings
 import numpy as np
 import xarray as xr
 
-__all__ = ["transverse_current_viscosity", "CurrentError"]
+__all__ = ["transverse_current_viscosity", "viscosity_profile", "CurrentError"]
 
 AXES = "xyz"
 
 
 class CurrentError(ValueError):
-    """A bad argument to :func:`transverse_current_viscosity` (the message names it)."""
+    """A bad argument to :func:`transverse_current_viscosity` or :func:`viscosity_profile` (the
+    message names it)."""
 
 
 def _rate(c: np.ndarray, dt: float, cut: float) -> float:
@@ -72,15 +73,20 @@ def _origin_blocks(j: np.ndarray, blocks: int, nlag: int) -> tuple[np.ndarray, n
     return np.stack(sums), np.stack(counts)
 
 
-def _fit(k2: np.ndarray, eta_k: np.ndarray, error: np.ndarray) -> float:
-    """``η_0``: the apparent viscosities of the modes extrapolated to ``k → 0`` with
-    ``η(k) = η_0 / (1 + ξ² k²)``, a straight line ``1/η = 1/η_0 + (ξ²/η_0) k²`` fitted with each
-    mode weighted by its inverse variance."""
+def _lorentzian(k2: np.ndarray, eta_k: np.ndarray, error: np.ndarray) -> tuple[float, float]:
+    """``(η_0, ξ²)``: the apparent viscosities of the modes fitted by ``η(k) = η_0 / (1 + ξ² k²)``,
+    a straight line ``1/η = 1/η_0 + (ξ²/η_0) k²`` with each mode weighted by its inverse variance."""
     ok = np.isfinite(eta_k) & np.isfinite(error) & (error > 0) & (eta_k > 0)
     if ok.sum() < 2:
-        return math.nan
+        return math.nan, math.nan
     inv, inv_err = 1.0 / eta_k[ok], error[ok] / eta_k[ok] ** 2
-    return float(1.0 / np.polyfit(k2[ok], inv, 1, w=1.0 / inv_err)[1])
+    slope, intercept = np.polyfit(k2[ok], inv, 1, w=1.0 / inv_err)
+    return float(1.0 / intercept), float(slope / intercept)
+
+
+def _fit(k2: np.ndarray, eta_k: np.ndarray, error: np.ndarray) -> float:
+    """``η_0``: the apparent viscosities of the modes extrapolated to ``k → 0`` (:func:`_lorentzian`)."""
+    return _lorentzian(k2, eta_k, error)[0]
 
 
 def transverse_current_viscosity(run, *, modes=(1, 2, 3, 4), blocks: int = 8, cut: float = 0.2,
@@ -223,4 +229,359 @@ def transverse_current_viscosity(run, *, modes=(1, 2, 3, 4), blocks: int = 8, cu
         attrs={"currents": pairs_s, "mass_density": rho, "blocks": blocks, "cut": cut,
                "snapshots_used": ks.size, "snapshot_interval": dt,
                "method": "docs/pressure.md, Transverse-current viscosity"},
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# The viscosity profile η(y) (docs/pressure.md, "Viscosity profile")
+# --------------------------------------------------------------------------------------------
+def _smooth_axes(src) -> list[bool]:
+    """Per axis: periodic, or between walls that keep the tangential velocity on both faces
+    (a third-party trajectory does not say: smooth walls, as LAMMPS's wall/gran without friction)."""
+    walls = src.run.scene.walls if src.run is not None else None
+    out = []
+    for a in range(src.dimension):
+        if src.periodic[a] or walls is None:
+            out.append(True)
+            continue
+        faces = [walls.get(f"{AXES[a]}_{side}") for side in ("low", "high")]
+        out.append(all(w is not None and w.tangential == "keep" for w in faces))
+    return out
+
+
+def _profile_basis(y: np.ndarray, L: float, modes: int, periodic: bool):
+    """The momentum modes across the profile axis, without the constant: ``cos(π n y / L)``,
+    ``n = 1..modes``, between walls; ``cos`` and ``sin`` of ``2π n y / L`` along a periodic axis.
+    Returns the functions, their derivatives (both ``(function, *y.shape)``), their wave numbers
+    and their signs under the mirror ``y → L - y``."""
+    f, df, k, sign = [], [], [], []
+    for n in range(1, modes + 1):
+        if periodic:
+            q = 2.0 * math.pi * n / L
+            c, s = np.cos(q * y), np.sin(q * y)
+            f += [c, s]
+            df += [-q * s, q * c]
+            k += [q, q]
+            sign += [1.0, -1.0]
+        else:
+            q = math.pi * n / L
+            f.append(np.cos(q * y))
+            df.append(-q * np.sin(q * y))
+            k.append(q)
+            sign.append(-1.0 if n % 2 else 1.0)
+    return np.stack(f), np.stack(df), np.array(k), np.array(sign)
+
+
+def _matrix_origin_blocks(a: np.ndarray, blocks: int, nlag: int) -> tuple[np.ndarray, np.ndarray]:
+    """``Σ_t a(t + τ) a(t)ᵀ`` for ``τ < nlag``, summed over the components (last axis of ``a``,
+    shape ``(time, function, component)``), split by the block of the time origin ``t`` (the
+    partner anywhere in the series), and the counts: :func:`_origin_blocks` for a matrix."""
+    n, nf, _ = a.shape
+    edges = np.linspace(0, n, blocks + 1).astype(int)
+    sums = np.zeros((blocks, nlag, nf, nf))
+    counts = np.zeros((blocks, nlag), np.int64)
+    for b in range(blocks):
+        lo, hi = edges[b], edges[b + 1]
+        for tau in range(nlag):
+            e = min(hi, n - tau)
+            if e <= lo:
+                continue
+            x, y = a[lo + tau:e + tau], a[lo:e]
+            sums[b, tau] = np.einsum("tnc,tmc->nm", x, y)
+            counts[b, tau] = e - lo
+    return sums, counts
+
+
+def _sola(kernels: np.ndarray, targets: np.ndarray, dy: float, variance: np.ndarray, smoothing: float) -> np.ndarray:
+    """Optimally localised averages: for each target ``T_r(y)`` (unit integral), the
+    coefficients ``α`` of the kernels ``K_e(y)`` whose combination ``A_r = Σ_e α_e K_e``
+    minimises ``∫ (A_r - T_r)² dy / ∫ T_r² dy + smoothing · Σ_e α_e² variance_e`` (the misfit
+    of the window plus the estimate's variance, both relative) under ``∫ A_r = 1``.
+    Returns ``α``, (target, kernel)."""
+    gram = kernels @ kernels.T * dy
+    integral = kernels.sum(1) * dy
+    out = []
+    for t in targets:
+        scale = float((t * t).sum() * dy)
+        m = np.block([[gram / scale + smoothing * np.diag(variance), integral[:, None]],
+                      [integral[None, :], np.zeros((1, 1))]])
+        rhs = np.concatenate([kernels @ t * dy / scale, [1.0]])
+        out.append(np.linalg.lstsq(m, rhs, rcond=None)[0][:-1])
+    return np.array(out)
+
+
+def _profile_amplitudes(src, ks: np.ndarray, a_ax: int, comps: list[int], modes: int,
+                        periodic: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The modes' amplitudes ``a_f(t) = Σ_i m_i v_{i,b} φ_f(r_{i,a})`` (time, function, component
+    ``b``; their time mean removed) at snapshots ``ks``, and the mass matrix ``G~``: the mean of
+    ``Σ_i m_i φ_f φ_g`` with the constant (the total momentum, conserved) eliminated,
+    ``G~ = G - g gᵀ / M``, ``g_f = <Σ_i m_i φ_f>``."""
+    L = float(src.box[a_ax])
+    nf = modes * (2 if periodic else 1)
+    amp = np.empty((ks.size, nf, len(comps)))
+    gram, g0 = np.zeros((nf, nf)), np.zeros(nf)
+    batch = max(1, (1 << 23) // max(src.n * nf, 1))
+    for s in range(0, ks.size, batch):
+        pos, vel = src.block(ks[s:s + batch])
+        f, _, _, _ = _profile_basis(pos[:, :, a_ax], L, modes, periodic)  # (function, t, grain)
+        amp[s:s + batch] = np.einsum("fti,tic->tfc", f, src.mass[None, :, None] * vel[:, :, comps])
+        gram += np.einsum("fti,gti,i->fg", f, f, src.mass)
+        g0 += np.einsum("fti,i->f", f, src.mass)
+    gram, g0 = gram / ks.size, g0 / ks.size
+    amp -= amp.mean(0)
+    return amp, gram - np.outer(g0, g0) / float(src.mass.sum())
+
+
+def _profile_estimate(amp: np.ndarray, mass_matrix: np.ndarray, dt: float, L: float, section: float,
+                      modes: int, periodic: bool, rows: int, blocks: int, cut: float, smoothing: float,
+                      mirror: bool, extrapolate: bool, name: str = "run") -> dict:
+    """The profile from the modes' amplitudes ``amp`` (time, function, component; mean removed)
+    and the mass matrix ``G~`` (function, function): the rate matrix ``R = D I⁻¹`` with the
+    columns ``D e_g = (C(0) - C(τ_g)) e_g`` and ``I e_g = ∫_0^τ_g C(τ) e_g dτ`` (trapezoids), each
+    mode's window ``τ_g`` where its autocorrelation falls below ``cut`` (exact for
+    ``C(τ) = exp(-Rτ) C(0)``), ``S = R G~``, and each row's optimally localised average of ``S``'s entries."""
+    n_t, _, n_c = amp.shape
+    _, _, k, sign = _profile_basis(np.zeros(1), L, modes, periodic)
+    nf = k.size
+    # each mode's window: the lag tau_g where its autocorrelation first falls below `cut`
+    nmax = n_t // 2
+    m2 = 1 << int(math.ceil(math.log2(2 * n_t)))
+    spec = np.fft.rfft(amp, n=m2, axis=0)
+    auto = np.fft.irfft(np.abs(spec) ** 2, n=m2, axis=0)[:nmax].sum(2) / (n_t - np.arange(nmax))[:, None]
+    lags = np.empty(nf, int)
+    for g in range(nf):
+        below = np.flatnonzero(auto[:, g] / auto[0, g] < cut)
+        if below.size == 0:
+            raise CurrentError(f"{name}: the correlation of mode {g + 1} (k = {k[g]:.3g}) does not fall below cut = "
+                               f"{cut} within {(nmax - 1) * dt:.3g} time units (half the run); use a longer run or a "
+                               f"larger cut")
+        lags[g] = below[0]
+    # the trapezoids overestimate the integral of exp(-Γτ) by x coth x - 1 ≈ x²/3, x = Γ dt / 2,
+    # with Γ dt ≈ -ln(cut) / τ_g for a mode that falls to `cut` in τ_g intervals
+    x = -math.log(cut) / (2.0 * max(int(lags.min()), 1))
+    if x / math.tanh(x) - 1.0 > 0.01:
+        warnings.warn(f"{name}: the fastest mode decays to cut = {cut} within {lags.min()} snapshot interval(s): its "
+                      f"rate is biased by about {100 * (x / math.tanh(x) - 1):.0f} %; use closer snapshots",
+                      stacklevel=3)
+    lag = int(lags.max())
+    sums, counts = _matrix_origin_blocks(amp, blocks, lag + 1)
+    # the kernels of the entries n <= m, and the rows' targets, on a fine grid
+    ny = max(40 * rows, 400)
+    dy = L / ny
+    yg = (np.arange(ny) + 0.5) * dy
+    _, dfg, _, _ = _profile_basis(yg, L, modes, periodic)
+    iu = np.triu_indices(nf)
+    kern = section * (dfg[:, None, :] * dfg[None, :, :])[iu]  # (entry, y)
+    edges = np.linspace(0.0, L, rows + 1)
+    targets = np.array([((yg >= edges[r]) & (yg < edges[r + 1])) / (edges[r + 1] - edges[r]) for r in range(rows)])
+    diag_norm = np.array([section * (dfg[n] ** 2).sum() * dy for n in range(nf)])
+    par = np.ones(nf) if not mirror else sign
+
+    def rate_matrix(c_sum, n_sum):
+        c = c_sum / np.maximum(n_sum, 1)[:, None, None] / n_c
+        c = 0.5 * (c + c.transpose(0, 2, 1))  # time reversal: C(τ) = C(τ)ᵀ
+        g = mass_matrix
+        if mirror:
+            c = 0.5 * (c + par[:, None] * c * par[None, :])
+            g = 0.5 * (g + par[:, None] * g * par[None, :])
+        # column by column: the integral of C(τ) e_g to τ_g is R⁻¹ (C(0) - C(τ_g)) e_g
+        cum = dt * (np.cumsum(c, 0) - 0.5 * (c[0] + c))  # trapezoids from 0 to each lag
+        cols = np.arange(nf)
+        integral = cum[lags, :, cols].T
+        drop = c[0] - c[lags, :, cols].T
+        smat = drop @ np.linalg.inv(integral) @ g
+        return 0.5 * (smat + smat.T)
+
+    total, n_total = sums.sum(0), counts.sum(0)
+    smat = rate_matrix(total, n_total)
+    smat_j = np.array([rate_matrix(total - sums[b], n_total - counts[b]) for b in range(blocks)])
+
+    def jack_err(x):
+        x = np.asarray(x)
+        return np.sqrt((blocks - 1) / blocks * ((x - x.mean(0)) ** 2).sum(0))
+
+    eta_mode = np.diag(smat) / diag_norm
+    mode_err = jack_err(np.diagonal(smat_j, axis1=1, axis2=2) / diag_norm)
+    xi2, xi2_err = 0.0, 0.0
+    if extrapolate:
+        # the fluid's memory: a mode's viscosity falls with k as eta_0 / (1 + xi^2 k^2). Along a
+        # periodic axis the cos and sin modes of one n together weigh every y alike (their
+        # profile average), and their line 1/eta(k) against k^2 gives xi^2; each entry is then
+        # taken to k -> 0 with the factor 1 + xi^2 (k_f^2 + k_g^2) / 2 (exact for a uniform fluid)
+        step = 2 if periodic else 1
+
+        def xi2_of(sm):
+            em = np.diag(sm) / diag_norm
+            pair = em.reshape(-1, step).mean(1)
+            return _lorentzian(k[::step] ** 2, pair, mode_err.reshape(-1, step).mean(1))[1]
+
+        xi2 = xi2_of(smat)
+        xi2_j = np.array([xi2_of(sj) for sj in smat_j])
+        xi2_err = float(jack_err(xi2_j))
+        if not np.isfinite(xi2):
+            raise CurrentError(f"{name}: extrapolate: the modes' viscosities cannot be fitted (need at least "
+                               f"two modes with finite errors)")
+        kk = k[:, None] ** 2 + k[None, :] ** 2
+        smat = smat * (1.0 + 0.5 * xi2 * kk)
+        smat_j = smat_j * (1.0 + 0.5 * xi2_j[:, None, None] * kk)
+    # the rows' windows, trading their misfit against the estimate's variance relative to the
+    # mean viscosity (entries with a mirror-odd parity are zero by construction: no variance)
+    variance = jack_err(smat_j[:, iu[0], iu[1]]) ** 2 / max(float(np.mean(eta_mode)), 1e-300) ** 2
+    alpha = _sola(kern, targets, dy, variance, smoothing)
+    avg_kernel = alpha @ kern  # (row, y)
+    eta = alpha @ smat[iu]
+    jack = [(alpha @ sj[iu],) for sj in smat_j]
+    eta_err = jack_err([j[0] for j in jack])
+    weight = np.abs(avg_kernel)
+    if periodic:  # on the circle: the kernel of a row at the edge wraps around
+        phase = 2.0 * math.pi * yg / L
+        centre = np.mod(np.arctan2(avg_kernel @ np.sin(phase), avg_kernel @ np.cos(phase)) * L / (2.0 * math.pi), L)
+        dist = np.abs(yg[None, :] - centre[:, None])
+        dist = np.minimum(dist, L - dist)
+    else:
+        centre = (avg_kernel * yg).sum(1) * dy
+        dist = np.abs(yg[None, :] - centre[:, None])
+    width = 4.0 * (weight * dist).sum(1) / weight.sum(1)
+    return {"eta": eta, "eta_err": eta_err, "kernel": avg_kernel, "centre": centre, "width": width,
+            "eta_mode": eta_mode, "mode_err": mode_err, "y": yg, "edges": edges, "lag": lag, "lags": lags, "k": k,
+            "xi2": xi2, "xi2_err": xi2_err}
+
+
+def viscosity_profile(run, *, axis: str | None = None, modes: int | None = None, rows: int = 19,
+                      blocks: int = 8, cut: float = 0.5, smoothing: float = 1.0, mirror: bool = False,
+                      extrapolate: bool | None = None, snapshots: slice | None = None, **options) -> xr.Dataset:
+    """The shear viscosity profile ``η(y)`` across a box or a channel, from the decay of its
+    transverse momentum modes (docs/pressure.md, "Viscosity profile").
+
+    The momentum ``p_b`` along a periodic axis ``b`` varies across the profile axis ``a``; its
+    modes ``a_n(t) = Σ_i m_i v_{i,b} φ_n(r_{i,a})`` decay as ``da/dt = -S G⁻¹ a`` with the mass
+    matrix ``G_nm = <Σ_i m_i φ_n φ_m>`` and ``S_nm = A_⟂ ∫ η(y) φ_n'(y) φ_m'(y) dy`` (Navier–Stokes
+    with ``η(y)``, ``A_⟂`` the box's section across ``a``). ``S`` is measured from the modes'
+    correlation matrix ``C(τ)``; each row's ``η`` is the combination of its entries whose
+    kernel ``A_r(y) = Σ α φ_n' φ_m'`` is closest to the row (``averaging_kernel``, with
+    ``∫ A_r = 1``): the estimate is ``∫ A_r(y) η(y) dy``, an average of ``η`` over a known window.
+
+    Parameters
+    ----------
+    run : path, granpost.io.Run or MDAnalysis.Universe
+        What :func:`granpost.coarse_grain` reads (``options`` as there).
+    axis : {"x", "y", "z"}, optional
+        The profile's axis: periodic, or between walls that keep the tangential velocity.
+        Default: the last such axis with walls, else the last axis.
+    modes : int, optional
+        Wave numbers ``n = 1..modes``: ``cos(π n y / L)`` between walls (default 6), ``cos`` and
+        ``sin`` of ``2π n y / L`` along a periodic axis (default 3). More modes resolve finer rows
+        at more noise; the row kernels show what is resolved.
+    rows : int
+        Rows of equal height across the axis.
+    blocks : int
+        Blocks of time origins for the jackknife errors.
+    cut : float
+        Each mode's correlations are integrated up to the lag where its normalised
+        autocorrelation first falls below ``cut`` (0 < cut < 1).
+    smoothing : float
+        Weight of each row estimate's variance (relative to the mean viscosity squared) against
+        its kernel's misfit to the row (relative to the row's own norm), ≥ 0: larger gives
+        wider windows and smaller errors.
+    mirror : bool
+        Average the system with its mirror image ``y → L - y`` (a scene symmetric about its
+        middle, e.g. equal walls): halves the noise of the symmetric part.
+    extrapolate : bool, optional
+        Take the modes to ``k → 0`` with ``η(k) = η_0 / (1 + ξ² k²)`` before the rows are formed.
+        Default: along a periodic axis, where the ``cos`` and ``sin`` modes of each wave number
+        give the profile's mean ``η(k)`` and so ``ξ²``. Between walls the modes weigh the
+        profile differently, so a fall of ``η`` with ``k`` cannot be told from the profile's shape:
+        off by default (True fits ``ξ²`` to the modes as they are).
+    snapshots : slice, optional
+        Snapshot indices used (default all).
+
+    Returns
+    -------
+    xarray.Dataset
+        ``eta_profile`` and ``eta_profile_error`` per ``row``; ``averaging_kernel`` (``row``,
+        ``y``), ``kernel_centre`` and ``kernel_width`` per row; ``eta_mode``, each mode's
+        ``S_nn / (A_⟂ ∫ φ_n'² dy)`` (an average of ``η`` weighted by ``φ_n'²``), with its error.
+    """
+    from .coarse import registry
+    from .coarse.source import open_source
+
+    src = open_source(run, **options)
+    d = src.dimension
+    ok = _smooth_axes(src)
+    if axis is None:
+        walled = [a for a in range(d) if ok[a] and not src.periodic[a]]
+        a_ax = walled[-1] if walled else d - 1
+    else:
+        if axis not in AXES[:d]:
+            raise CurrentError(f"axis: must be one of {list(AXES[:d])}, got {axis!r}")
+        a_ax = AXES.index(axis)
+    if not ok[a_ax]:
+        raise CurrentError(f"axis: {AXES[a_ax]} has walls that do not keep the tangential velocity "
+                           f"(momentum along them is not conserved); the profile needs a periodic axis or smooth walls")
+    comps = [b for b in range(d) if b != a_ax and src.periodic[b]]
+    if not comps:
+        raise CurrentError(f"{src.name}: no momentum component is conserved across {AXES[a_ax]}: the profile needs "
+                           f"another, periodic axis (periodic = {src.periodic})")
+    periodic = bool(src.periodic[a_ax])
+    if modes is None:
+        modes = 3 if periodic else 6
+    if not (isinstance(modes, (int, np.integer)) and modes >= 1):
+        raise CurrentError(f"modes: must be a whole number of at least 1, got {modes!r}")
+    if not (isinstance(rows, (int, np.integer)) and rows >= 1):
+        raise CurrentError(f"rows: must be a whole number of at least 1, got {rows!r}")
+    if not (isinstance(blocks, (int, np.integer)) and blocks >= 2):
+        raise CurrentError(f"blocks: must be a whole number of at least 2, got {blocks!r}")
+    if not (0.0 < cut < 1.0):
+        raise CurrentError(f"cut: must lie between 0 and 1, got {cut!r}")
+    if not (np.isfinite(smoothing) and smoothing >= 0):
+        raise CurrentError(f"smoothing: must be a finite number ≥ 0, got {smoothing!r}")
+    ks = np.arange(len(src.times))[snapshots if snapshots is not None else slice(None)]
+    if ks.size // blocks < 8:
+        raise CurrentError(f"blocks: need blocks of at least 8 snapshots, got {blocks} blocks of {ks.size} snapshots")
+    times = np.asarray(src.times)[ks]
+    dt = float(np.diff(times).mean())
+    if not np.allclose(np.diff(times), dt, rtol=1e-6, atol=1e-12):
+        raise CurrentError(f"{src.name}: snapshots are not evenly spaced in time")
+    L = float(src.box[a_ax])
+    section = float(np.prod(src.box)) / L
+    amp, mass_matrix = _profile_amplitudes(src, ks, a_ax, comps, modes, periodic)
+    if extrapolate is None:
+        extrapolate = periodic
+    est = _profile_estimate(amp, mass_matrix, dt, L, section, modes, periodic, rows, blocks, cut, smoothing,
+                            mirror, bool(extrapolate), src.name)
+    eta, eta_err, avg_kernel, centre, width = (est[x] for x in ("eta", "eta_err", "kernel", "centre", "width"))
+    eta_mode, mode_err, yg, edges, lag = (est[x] for x in ("eta_mode", "mode_err", "y", "edges", "lag"))
+    unit_eta = registry.units(registry.VARIABLES["eta_box"], d)
+    ax_name = AXES[a_ax]
+    fn = [f"cos {n}" for n in range(1, modes + 1)] if not periodic else \
+        [f"{w} {n}" for n in range(1, modes + 1) for w in ("cos", "sin")]
+    return xr.Dataset(
+        {
+            "eta_profile": xr.DataArray(eta, dims=("row",), attrs={
+                "units": unit_eta, "long_name": f"shear viscosity averaged over each row's kernel (profile along {ax_name})"}),
+            "eta_profile_error": xr.DataArray(eta_err, dims=("row",), attrs={
+                "units": unit_eta, "long_name": "jackknife error of eta_profile (blocks of time origins)"}),
+            "averaging_kernel": xr.DataArray(avg_kernel, dims=("row", "y"), attrs={
+                "units": "1/diameter", "long_name": "the window each row's eta averages over (unit integral)"}),
+            "kernel_centre": xr.DataArray(centre, dims=("row",), attrs={
+                "units": "diameter", "long_name": "centre of the averaging kernel"}),
+            "kernel_width": xr.DataArray(width, dims=("row",), attrs={
+                "units": "diameter", "long_name": "width of the averaging kernel (4 x its mean distance from its centre)"}),
+            "eta_mode": xr.DataArray(eta_mode, dims=("function",), attrs={
+                "units": unit_eta, "long_name": "each mode's eta, averaged over the profile with weight phi_n'^2"}),
+            "eta_mode_error": xr.DataArray(mode_err, dims=("function",), attrs={
+                "units": unit_eta, "long_name": "jackknife error of eta_mode"}),
+        },
+        coords={
+            "row": ("row", 0.5 * (edges[:-1] + edges[1:]), {"units": "diameter", "long_name": f"row centre ({ax_name})"}),
+            "row_bounds": (("row", "bound"), np.stack([edges[:-1], edges[1:]], 1), {"units": "diameter"}),
+            "y": ("y", yg, {"units": "diameter", "long_name": f"position across the profile ({ax_name})"}),
+            "function": ("function", fn, {"long_name": "mode"}),
+            "k": ("function", est["k"], {"units": "1/diameter", "long_name": "wave number"}),
+        },
+        attrs={"axis": ax_name, "momentum": ",".join(AXES[b] for b in comps), "modes": modes, "cut": cut,
+               "correlation_time": lag * dt, "smoothing": smoothing,
+               "extrapolate": int(bool(extrapolate)), "xi2": est["xi2"], "xi2_error": est["xi2_err"], "mirror": int(mirror), "blocks": blocks,
+               "snapshots_used": ks.size, "snapshot_interval": dt,
+               "method": "docs/pressure.md, Viscosity profile"},
     )

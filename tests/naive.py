@@ -485,3 +485,50 @@ def smeared_amplitude(pos, radius, k, n_r=24, n_a=64):
                     acc += ww * rr * rr * wcc * (2 * math.pi / n_a) * np.exp(-1j * pts @ k).sum()
             total += acc / (4.0 / 3.0 * math.pi * R ** 3)
     return total
+
+
+def profile_modes(y, L, modes, periodic):
+    """The momentum modes across a profile axis at one position ``y``, one by one:
+    cos(π n y / L), n = 1..modes, between walls; cos and sin of 2π n y / L along a periodic axis."""
+    out = []
+    for n in range(1, modes + 1):
+        if periodic:
+            out += [math.cos(2 * math.pi * n * y / L), math.sin(2 * math.pi * n * y / L)]
+        else:
+            out.append(math.cos(math.pi * n * y / L))
+    return out
+
+
+def profile_amplitudes(pos, vel, mass, L, modes, a, comps, periodic):
+    """a_f(t) = Σ_i m_i v_{i,b} φ_f(r_{i,a}) grain by grain (time mean removed), and the mass
+    matrix <Σ_i m_i φ_f φ_g> - <Σ_i m_i φ_f><Σ_i m_i φ_g> / M, by loops."""
+    nt, n = pos.shape[0], pos.shape[1]
+    nf = modes * (2 if periodic else 1)
+    amp = np.zeros((nt, nf, len(comps)))
+    gram, g0 = np.zeros((nf, nf)), np.zeros(nf)
+    for t in range(nt):
+        for i in range(n):
+            phi = profile_modes(pos[t, i, a], L, modes, periodic)
+            for f in range(nf):
+                for c, b in enumerate(comps):
+                    amp[t, f, c] += mass[i] * vel[t, i, b] * phi[f]
+                g0[f] += mass[i] * phi[f] / nt
+                for g in range(nf):
+                    gram[f, g] += mass[i] * phi[f] * phi[g] / nt
+    amp -= amp.mean(0)
+    return amp, gram - np.outer(g0, g0) / float(np.sum(mass))
+
+
+def matrix_lagged_sums(a, start, stop, max_lag):
+    """Σ_{start <= t < stop, t + τ < N} Σ_c a[t + τ, :, c] a[t, :, c]ᵀ for τ < max_lag, and the
+    number of terms, by loops over the origins."""
+    n, nf, nc = a.shape
+    sums = np.zeros((max_lag, nf, nf))
+    counts = np.zeros(max_lag, int)
+    for tau in range(max_lag):
+        for t in range(start, stop):
+            if t + tau < n:
+                counts[tau] += 1
+                for c in range(nc):
+                    sums[tau] += np.outer(a[t + tau, :, c], a[t, :, c])
+    return sums, counts
