@@ -19,6 +19,12 @@ runs:
     set: {time.equilibrate: 2.0, time.end: 22.0, particles.count: 250, box: [19.8166, 19.8166], time.snapshot_every: 0.1}
     cells: [1, 1]
     quantities: fields
+  periodic_long:
+    scene: periodic-elastic-2d
+    set: {time.equilibrate: 2.0, time.end: 42.0, particles.count: 250, box: [19.8166, 19.8166], time.snapshot_every: 0.2,
+          log_events: false, snapshot_precision: float32}
+    cells: [1, 1]
+    quantities: fields
   vibrated:
     scene: vibrated-box-400
     set: {time.equilibrate: 2.0, time.end: 4.0}

@@ -26,14 +26,20 @@ runs:
   equal:           # figs. 4.23, 4.25-4.31 and appendix B (B.1, B.2): walls T1 = T2 = 1, q = 0.01
     scene: thermal-walls-300-equal
     set: {time.equilibrate: 50.0, time.end: 150.0}
-  equal_long:      # fig. 4.31: the transverse-current viscosity of the channel (snapshots only, rows)
+  equal_long:      # fig. 4.31: the channel's transverse-current viscosity and profile (snapshots only, rows)
     scene: thermal-walls-300-equal
-    set: {time.equilibrate: 50.0, time.end: 1050.0, time.snapshot_every: 0.2, log_events: false}
+    set: {time.equilibrate: 50.0, time.end: 4050.0, time.snapshot_every: 0.2, log_events: false, snapshot_precision: float32}
     cells: [1, 19]
     quantities: fields,temperature
   periodic:        # fig. 4.31 b: 250 elastic discs, phi = 0.5, fully periodic (per-cell Green-Kubo against cell size)
     scene: periodic-elastic-2d
     set: {time.equilibrate: 20.0, time.end: 420.0, particles.count: 250, box: [19.8166, 19.8166], time.snapshot_every: 0.1}
+    cells: [1, 1]
+    quantities: fields
+  periodic_long:   # fig. 4.31 c: the viscosity profile of a uniform fluid (the periodic system, snapshots only)
+    scene: periodic-elastic-2d
+    set: {time.equilibrate: 20.0, time.end: 3220.0, particles.count: 250, box: [19.8166, 19.8166], time.snapshot_every: 0.2,
+          log_events: false, snapshot_precision: float32}
     cells: [1, 1]
     quantities: fields
   vibrated:        # thesis ch. 7, appendix B: 400 spheres, plates vibrating, g = 1 (steady from t ~ 30)

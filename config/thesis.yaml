@@ -11,14 +11,20 @@ runs:
     quantities: fields,temperature
   equal:
     scene: thermal-walls-300-equal
-  equal_long:  # fig. 4.31's transverse-current viscosity: the same system, snapshots only
+  equal_long:  # fig. 4.31's transverse-current viscosity and profile: the same system, snapshots only
     scene: thermal-walls-300-equal
-    set: {time.snapshot_every: 0.2, log_events: false}
+    set: {time.snapshot_every: 0.2, log_events: false, snapshot_precision: float32}
     cells: [1, 19]
     quantities: fields,temperature
   periodic:        # fig. 4.31 b: 250 elastic discs, phi = 0.5, fully periodic (per-cell Green-Kubo against cell size)
     scene: periodic-elastic-2d
     set: {time.equilibrate: 20.0, time.end: 1020.0, particles.count: 250, box: [19.8166, 19.8166], time.snapshot_every: 0.1}
+    cells: [1, 1]
+    quantities: fields
+  periodic_long:   # fig. 4.31 c: the viscosity profile of a uniform fluid (snapshots only)
+    scene: periodic-elastic-2d
+    set: {time.equilibrate: 20.0, time.end: 3220.0, particles.count: 250, box: [19.8166, 19.8166], time.snapshot_every: 0.2,
+          log_events: false, snapshot_precision: float32}
     cells: [1, 1]
     quantities: fields
   vibrated:

@@ -332,6 +332,41 @@ def _profile_amplitudes(src, ks: np.ndarray, a_ax: int, comps: list[int], modes:
     return amp, gram - np.outer(g0, g0) / float(src.mass.sum())
 
 
+def _reach(a: np.ndarray, i: int, step: int, periodic: bool, dy: float) -> float:
+    """How far from its peak ``i`` the lobe of ``a`` stays above half the peak, one way
+    (``step`` = ±1; linear between grid points; to the wall, or around a periodic axis)."""
+    n, half = len(a), 0.5 * a[i]
+    j = i
+    for steps in range(n):
+        nj = j + step
+        if not periodic and not (0 <= nj < n):
+            return steps * dy  # the lobe reaches the wall
+        nj %= n
+        if a[nj] < half:
+            return (steps + (a[j] - half) / (a[j] - a[nj])) * dy
+        j = nj
+    return n * dy
+
+
+def _windows(kernels: np.ndarray, y: np.ndarray, L: float, periodic: bool):
+    """Each window's peak (the position of its maximum), the full width at half maximum of its
+    main lobe, and the fraction of its weight ``∫|A|`` farther than that width from the peak (its
+    side lobes); distances wrap around along a periodic axis."""
+    dy = float(y[1] - y[0])
+    centre, width, outside = [], [], []
+    for a in kernels:
+        i = int(np.argmax(a))
+        w = min(_reach(a, i, 1, periodic, dy) + _reach(a, i, -1, periodic, dy), L)
+        dist = np.abs(y - y[i])
+        if periodic:
+            dist = np.minimum(dist, L - dist)
+        weight = np.abs(a)
+        centre.append(float(y[i]))
+        width.append(float(w))
+        outside.append(float(weight[dist > w].sum() / weight.sum()))
+    return np.array(centre), np.array(width), np.array(outside)
+
+
 def _profile_estimate(amp: np.ndarray, mass_matrix: np.ndarray, dt: float, L: float, section: float,
                       modes: int, periodic: bool, rows: int, blocks: int, cut: float, smoothing: float,
                       mirror: bool, extrapolate: bool, name: str = "run") -> dict:
@@ -432,17 +467,8 @@ def _profile_estimate(amp: np.ndarray, mass_matrix: np.ndarray, dt: float, L: fl
     eta = alpha @ smat[iu]
     jack = [(alpha @ sj[iu],) for sj in smat_j]
     eta_err = jack_err([j[0] for j in jack])
-    weight = np.abs(avg_kernel)
-    if periodic:  # on the circle: the kernel of a row at the edge wraps around
-        phase = 2.0 * math.pi * yg / L
-        centre = np.mod(np.arctan2(avg_kernel @ np.sin(phase), avg_kernel @ np.cos(phase)) * L / (2.0 * math.pi), L)
-        dist = np.abs(yg[None, :] - centre[:, None])
-        dist = np.minimum(dist, L - dist)
-    else:
-        centre = (avg_kernel * yg).sum(1) * dy
-        dist = np.abs(yg[None, :] - centre[:, None])
-    width = 4.0 * (weight * dist).sum(1) / weight.sum(1)
-    return {"eta": eta, "eta_err": eta_err, "kernel": avg_kernel, "centre": centre, "width": width,
+    centre, width, outside = _windows(avg_kernel, yg, L, periodic)
+    return {"eta": eta, "eta_err": eta_err, "kernel": avg_kernel, "centre": centre, "width": width, "outside": outside,
             "eta_mode": eta_mode, "mode_err": mode_err, "y": yg, "edges": edges, "lag": lag, "lags": lags, "k": k,
             "xi2": xi2, "xi2_err": xi2_err}
 
@@ -499,7 +525,9 @@ def viscosity_profile(run, *, axis: str | None = None, modes: int | None = None,
     -------
     xarray.Dataset
         ``eta_profile`` and ``eta_profile_error`` per ``row``; ``averaging_kernel`` (``row``,
-        ``y``), ``kernel_centre`` and ``kernel_width`` per row; ``eta_mode``, each mode's
+        ``y``), and per row its peak ``kernel_centre``, the width of its main lobe
+        ``kernel_width`` (at half maximum) and ``kernel_outside``, the fraction of its weight
+        beyond that width (side lobes); ``eta_mode``, each mode's
         ``S_nn / (A_⟂ ∫ φ_n'² dy)`` (an average of ``η`` weighted by ``φ_n'²``), with its error.
     """
     from .coarse import registry
@@ -550,6 +578,7 @@ def viscosity_profile(run, *, axis: str | None = None, modes: int | None = None,
     est = _profile_estimate(amp, mass_matrix, dt, L, section, modes, periodic, rows, blocks, cut, smoothing,
                             mirror, bool(extrapolate), src.name)
     eta, eta_err, avg_kernel, centre, width = (est[x] for x in ("eta", "eta_err", "kernel", "centre", "width"))
+    outside = est["outside"]
     eta_mode, mode_err, yg, edges, lag = (est[x] for x in ("eta_mode", "mode_err", "y", "edges", "lag"))
     unit_eta = registry.units(registry.VARIABLES["eta_box"], d)
     ax_name = AXES[a_ax]
@@ -564,9 +593,11 @@ def viscosity_profile(run, *, axis: str | None = None, modes: int | None = None,
             "averaging_kernel": xr.DataArray(avg_kernel, dims=("row", "y"), attrs={
                 "units": "1/diameter", "long_name": "the window each row's eta averages over (unit integral)"}),
             "kernel_centre": xr.DataArray(centre, dims=("row",), attrs={
-                "units": "diameter", "long_name": "centre of the averaging kernel"}),
+                "units": "diameter", "long_name": "peak of the averaging kernel"}),
             "kernel_width": xr.DataArray(width, dims=("row",), attrs={
-                "units": "diameter", "long_name": "width of the averaging kernel (4 x its mean distance from its centre)"}),
+                "units": "diameter", "long_name": "full width at half maximum of the averaging kernel's main lobe"}),
+            "kernel_outside": xr.DataArray(outside, dims=("row",), attrs={
+                "units": "1", "long_name": "fraction of the kernel's weight |A| farther than its width from its peak"}),
             "eta_mode": xr.DataArray(eta_mode, dims=("function",), attrs={
                 "units": unit_eta, "long_name": "each mode's eta, averaged over the profile with weight phi_n'^2"}),
             "eta_mode_error": xr.DataArray(mode_err, dims=("function",), attrs={

@@ -79,6 +79,7 @@ EXPECT = {
     "balance_split": (None, None), "eta_components": (None, None), "split_profiles": (None, None),
     "kernel_transform": (1, {"G", "G_squared"}),
     "gk_cells": (2, {"cell_side", "eta_gk_plateau", "eta_gk_half_series", "eta_box", "eta_transverse"}),
+    "eta_profile_check": (2, {"eta_profile", "eta_profile_error", "averaging_kernel", "eta_transverse", "eta_enskog"}),
 }
 
 

@@ -22,7 +22,7 @@ from .. import geometry as G
 from .._files import publish, temporary
 from ..coarse.derived import error_measures
 from .. import transport
-from ..current import transverse_current_viscosity
+from ..current import transverse_current_viscosity, viscosity_profile
 from ..transport import carnahan_starling, henderson
 from .specs import SPECS, figure_number
 
@@ -741,6 +741,22 @@ def _eta_profile(spec, inputs):
         ax.fill_between([y[0], y[-1]], eta - err, eta + err, color="C3", alpha=0.25, lw=0)
         ax.plot([y[0], y[-1]], [eta, eta], color="C3", lw=1.5, label=f"{what}:\n{eta:.2f} ± {err:.2f}")
         clip.append(np.array([eta - err, eta + err]))
+        if spec.get("profile"):
+            # the profile from the same run's momentum modes, each row drawn at its window's peak
+            vp = viscosity_profile(inputs[run], rows=int(spec.get("profile_rows", ds.sizes["cell_y"])),
+                                   mirror=bool(spec.get("mirror")), modes=spec.get("profile_modes"))
+            width = float(np.median(vp.kernel_width))
+            side = vp.kernel_outside.values
+            ax.errorbar(vp.kernel_centre.values, vp.eta_profile.values, yerr=vp.eta_profile_error.values, fmt="D",
+                        ms=3, capsize=2, color="C9",
+                        label=f"η(y) from the momentum modes (granpost): each an average over a window\n"
+                              f"{width:.1f} wide at half maximum, {100 * side.min():.0f}–{100 * side.max():.0f} % "
+                              f"of its weight in side lobes")
+            data["eta_profile"] = vp.eta_profile.rename(row="row_y")
+            data["eta_profile_error"] = vp.eta_profile_error.rename(row="row_y")
+            data["kernel_centre"] = vp.kernel_centre.rename(row="row_y")
+            data["kernel_width"] = vp.kernel_width.rename(row="row_y")
+            clip.append(vp.eta_profile.values)
     ax.set_xlabel("y")
     ax.set_ylabel("η")
     _clip_outliers(ax, clip)
@@ -748,6 +764,51 @@ def _eta_profile(spec, inputs):
         ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     else:
         ax.legend(fontsize=6)
+    return fig, xr.Dataset(data)
+
+
+def _eta_profile_check(spec, inputs):
+    """The viscosity profile of a uniform fluid (a periodic box), against Enskog's viscosity and
+    the k -> 0 transverse current of the same run, and the windows its rows average over."""
+    path = inputs[spec["inputs"][0]]
+    vp = viscosity_profile(path, rows=spec.get("rows", 10))
+    tc = transverse_current_viscosity(path, modes=(1, 2, 3))
+    from ..coarse.source import open_source
+
+    src = open_source(path)
+    d = src.dimension
+    phi = float(src.volume.sum()) / float(np.prod(src.box))
+    _, v = src.block(np.linspace(0, len(src.times) - 1, min(len(src.times), 200)).astype(int))
+    T = float((src.mass[None, :, None] * v * v).mean())  # the kinetic temperature, m <v_a^2>
+    m, sigma = float(src.mass.mean()), float(2.0 * src.radius.mean())
+    eta_e = float(transport.enskog_viscosity(phi, T, m, sigma, d))
+    fig, axs = _subplots(1, 2, figsize=(10, 4))
+    ax = axs[0]
+    ax.errorbar(vp.kernel_centre.values, vp.eta_profile.values, yerr=vp.eta_profile_error.values, fmt="D", ms=3,
+                capsize=2, color="C4", label="η(y) from the momentum modes (granpost)")
+    e, de = float(tc.eta_transverse), float(tc.eta_transverse_error)
+    span = [0.0, float(src.box[1])]
+    ax.fill_between(span, e - de, e + de, color="C3", alpha=0.25, lw=0)
+    ax.plot(span, [e, e], color="C3", label=f"transverse current of the box, k → 0: {e:.2f} ± {de:.2f}")
+    ax.plot(span, [eta_e, eta_e], "k:", label=f"Enskog at φ = {phi:.2f}, T = {T:.2f}: {eta_e:.2f}")
+    ax.set_ylim(0.0, 1.6 * max(float(vp.eta_profile.max()), e, eta_e))
+    ax.set_xlabel("y")
+    ax.set_ylabel("η")
+    ax.set_title("(a) profile of a uniform fluid", fontsize=8)
+    ax.legend(fontsize=6, loc="lower center")
+    for r in range(0, vp.sizes["row"], max(1, vp.sizes["row"] // 4)):
+        axs[1].plot(vp.y.values, vp.averaging_kernel.isel(row=r).values, lw=1,
+                    label=f"row at y = {float(vp.row[r]):.1f}: width {float(vp.kernel_width[r]):.1f}, "
+                          f"{100 * float(vp.kernel_outside[r]):.0f} % in side lobes")
+    axs[1].axhline(0.0, color="0.6", lw=0.5)
+    axs[1].set_xlabel("y")
+    axs[1].set_ylabel("window (1/diameter)")
+    axs[1].set_title("(b) the windows the rows average η over", fontsize=8)
+    axs[1].legend(fontsize=6)
+    data = {"eta_profile": vp.eta_profile, "eta_profile_error": vp.eta_profile_error,
+            "averaging_kernel": vp.averaging_kernel, "kernel_width": vp.kernel_width,
+            "eta_transverse": tc.eta_transverse, "eta_transverse_error": tc.eta_transverse_error,
+            "eta_enskog": xr.DataArray(eta_e, attrs={"long_name": "Enskog viscosity at the box's phi and T"})}
     return fig, xr.Dataset(data)
 
 
@@ -950,6 +1011,7 @@ _KINDS = {
     "eta_profile": _eta_profile, "maps": _maps, "balance_panels": _balance_panels, "side_view": _side_view,
     "balance_split": _balance_split, "eta_components": _eta_components, "split_profiles": _split_profiles,
     "kernel_transform": _kernel_transform, "gk_cells": _gk_cells,
+    "eta_profile_check": _eta_profile_check,
 }
 
 

@@ -131,12 +131,19 @@ SPECS: dict[str, dict] = {
                      caption="eta_GK with the thesis's unbiased estimator (3.27) and, beside it, the mean-subtracted "
                              "covariance (granpost), thesis and line-of-centres stress; " + _EQ + "."),
     "fig_4_31": dict(kind="eta_profile", inputs=["equal", "run_equal_long"], var=["eta_gk_covariance", "eta_theory", "eta_enskog"],
-                     transverse="run_equal_long",
+                     transverse="run_equal_long", profile=True, mirror=True, profile_rows=10,
                      caption="Estimate of eta against the dilute theory with the local temperature (4.21), with "
-                             "granpost's two better answers: Enskog's viscosity at each cell's packing fraction and "
-                             "temperature, and the viscosity of the whole channel from the decay of its transverse "
-                             "momentum currents (band: jackknife error; run equal_long, the same system over 1000 time "
-                             "units). The per-cell Green-Kubo estimates are near zero, as the thesis's: summed to half "
+                             "granpost's better answers: Enskog's viscosity at each cell's packing fraction and "
+                             "temperature, the viscosity of the whole channel from the decay of its transverse "
+                             "momentum currents (band: jackknife error), and its profile eta(y) from the decay of "
+                             "the channel's first six momentum modes on 10 rows (diamonds at each row's window, "
+                             "jackknife errors; each row is an average of eta over a window about 2 diameters wide "
+                             "at half maximum, with a quarter to a half of its weight in side lobes, most next to "
+                             "the walls, where the modes see no viscosity; the system averaged with its mirror "
+                             "image, the walls being equal; not taken to k -> 0, since between walls the fall of eta with k "
+                             "cannot be told from the profile's shape: on the uniform fluid of fig_4_31_c, where it "
+                             "is validated, that costs 8 %). Run equal_long: the same system "
+                             "over 4000 time units. The per-cell Green-Kubo estimates are near zero, as the thesis's: summed to half "
                              "the series, a cell's stress autocorrelation integrates to about zero, the box's too, and "
                              "a cell smaller than the box loses its momentum to its neighbours (fig_4_31_b shows it "
                              "cell size by cell size; docs/pressure.md); " + _EQ + "."),
@@ -153,6 +160,15 @@ SPECS: dict[str, dict] = {
                                "momentum diffuses out of the cell. Summed to half the series (the thesis's kappa = "
                                "0.5) it falls to about zero in cells smaller than the box, and in the box itself it "
                                "is mostly noise: beyond a lag of 10 the running integral of (a) wanders by +- 0.4."),
+    "fig_4_31_c": dict(kind="eta_profile_check", inputs=["run_periodic_long"], rows=10,
+                       title="Beside figure 4.31 (granpost): the viscosity profile of a uniform fluid",
+                       caption="Validation of the viscosity profile of fig. 4.31 on 250 elastic discs at phi = 0.5, "
+                               "fully periodic (run periodic_long, 3200 time units): (a) eta(y) on 10 rows from the "
+                               "decay of the momentum modes cos and sin(2 pi n y / L), n = 1-3, taken to k -> 0 "
+                               "(docs/pressure.md, Viscosity profile), against the k -> 0 transverse-current "
+                               "viscosity of the whole box and Enskog's viscosity (2D, first Sonine); the fluid is "
+                               "uniform, so every row must give the same eta within its error; (b) the windows "
+                               "that four of the rows average eta over: what the profile resolves."),
     "fig_5_1": dict(kind="snapshot", inputs=["run_few"], grid="few", arrows=True,
                     caption="The few-disc system at one instant; arrows: velocities; dotted lines: the cells."),
     "fig_5_2": dict(kind="maps", inputs=["few"], var=["mass", "kinetic_energy", "momentum:x", "momentum:y"],
@@ -170,12 +186,14 @@ SPECS: dict[str, dict] = {
                     caption="Scalar pressure per cell: (a) p against n T, (b) p/(nT) against H."),
     "fig_5_8": dict(kind="eta_profile", inputs=["few", "run_few"], var=["eta_gk_unbiased", "eta_gk_covariance", "eta_theory",
                                                                       "eta_enskog"],
-                    transverse="run_few", modes=(1, 2), transverse_mode=1,
+                    transverse="run_few", modes=(1, 2), transverse_mode=1, profile=True, profile_modes=3,
                     caption="eta_GK with the unbiased estimator (3.27), the covariance estimator and the dilute "
-                            "theory, with Enskog's viscosity at each cell's packing fraction and temperature and the "
+                            "theory, with Enskog's viscosity at each cell's packing fraction and temperature, the "
                             "apparent viscosity of the channel's longest transverse momentum wave (band: jackknife "
-                            "error). In a 4 x 4 box that wave is 8 diameters long (k = 0.79): the response of "
-                            "three layers of discs at that scale, not a hydrodynamic viscosity."),
+                            "error) and the profile from its first three momentum modes (diamonds: each row an "
+                            "average over the window drawn at its peak, about a disc wide at half maximum). In a 4 x 4 box the longest wave is 8 "
+                            "diameters long (k = 0.79): the response of three layers of discs at that scale, not a "
+                            "hydrodynamic viscosity, and the profile cannot resolve a row."),
     # ---------------------------------------------------------------- chapter 6: a sphere between cells
     "fig_6_1": dict(kind="exact_crossing", inputs=[], split=2, dimension=3,
                     caption="Portion of a sphere in each cell over time as it passes, at constant height and speed "
