@@ -49,16 +49,18 @@ def test_amplitudes_and_mass_matrix_against_the_loops(tmp_path, periodic):
     np.testing.assert_allclose(gm, ref_gm, rtol=1e-10, atol=1e-10)
 
 
-def _ou_profile(eta_of_y, L, modes, periodic, steps, dt, seed):
+def _ou_profile(eta_of_y, rho_of_y, L, modes, periodic, steps, dt, seed):
     """Amplitudes of the Navier-Stokes modes with the viscosity eta_of_y: the exact discrete
     Ornstein-Uhlenbeck process a(t + dt) = E a(t) + noise with E = exp(-S G^-1 dt), the mass
-    matrix G of a uniform density rho = 0.6, section L and stationary covariance T G (T = 1,
-    fluctuation-dissipation), two momentum components."""
-    rho, section = 0.6, L
+    matrix G of the density rho_of_y (its constant mode eliminated), section L and stationary
+    covariance T G (T = 1, fluctuation-dissipation), two momentum components."""
+    section = L
     y = (np.arange(4000) + 0.5) * L / 4000
     f, df, _, _ = _profile_basis(y, L, modes, periodic)
     w = L / 4000
-    gm = rho * section * (f @ f.T) * w
+    rho = rho_of_y(y)
+    g0 = section * (f * rho).sum(1) * w
+    gm = section * (f * rho) @ f.T * w - np.outer(g0, g0) / (section * rho.sum() * w)
     s = section * (df * eta_of_y(y)) @ df.T * w
     e = expm(-s @ np.linalg.inv(gm) * dt)
     c0 = gm
@@ -77,14 +79,19 @@ def test_the_estimator_recovers_a_known_profile(periodic, modes):
     # a process that is exactly the model: each row's estimate must be the known profile averaged
     # over the row's window, within its statistical error. 30 000 steps of 0.2 hold about 1 000
     # decay times of the slowest mode; the trapezoids' bias, x coth x - 1 with x = Gamma dt / 2,
-    # is under 1 % for the fastest mode (Gamma = 1.6): well inside 4 jackknife errors.
+    # is under 1 % for the fastest mode (Gamma = 1.6): well inside 4 jackknife errors. Between
+    # walls the density varies too (denser in the middle, as the channel), so that the mass matrix
+    # is not a multiple of the identity and S = R G~ must be taken in that order.
     L = 20.0
 
     def eta(y):
         return 1.0 + 0.4 * np.cos(2 * math.pi * y / L) + 0.3 * np.sin(4 * math.pi * y / L) if periodic \
             else 1.0 + 0.5 * np.cos(math.pi * y / L)
 
-    amp, gm = _ou_profile(eta, L, modes, periodic, 30000, 0.2, seed=7)
+    def rho(y):
+        return 0.6 + 0.0 * y if periodic else 0.6 * (1.0 - 0.3 * np.cos(2 * math.pi * y / L))
+
+    amp, gm = _ou_profile(eta, rho, L, modes, periodic, 30000, 0.2, seed=7)
     est = _profile_estimate(amp, gm, 0.2, L, L, modes, periodic, rows=8, blocks=8, cut=0.5, smoothing=1.0,
                             mirror=False, extrapolate=False)
     dy = float(est["y"][1] - est["y"][0])
