@@ -13,7 +13,7 @@ import numpy as np
 
 __all__ = ["autocov_fft", "autocorr_thesis_unbiased", "autocorr_thesis_biased", "green_kubo",
            "einstein_helfand", "henderson", "carnahan_starling", "enskog_viscosity",
-           "running_green_kubo"]
+           "running_green_kubo", "thesis_correlations"]
 
 
 def _lagged_sums(y):
@@ -90,6 +90,21 @@ def autocorr_thesis_biased(x, axis: int = 0) -> np.ndarray:
     var = c[0]
     c = c / np.where(var > 0, var, 1.0)
     return np.moveaxis(c, 0, axis)
+
+
+def thesis_correlations(x) -> dict[str, np.ndarray]:
+    """:func:`autocorr_thesis_unbiased`, :func:`autocorr_thesis_biased` and
+    :func:`autocov_fft` of one set of series (time along axis 0), to the bit as each computes
+    it, with the mean-subtracted lagged sums the last two share computed once (two FFTs
+    instead of three)."""
+    x = np.asarray(x, float)
+    n = x.shape[0]
+    raw = _lagged_sums(x)
+    centred = _lagged_sums(x - x.mean(axis=0))
+    biased = centred / n
+    var = biased[0]
+    return {"unbiased": _per_pair(raw, n, x.ndim), "biased": biased / np.where(var > 0, var, 1.0),
+            "covariance": _per_pair(centred, n, x.ndim)}
 
 
 def green_kubo(c, dt: float, kappa: float = 0.5, half_first: bool = False) -> np.ndarray:

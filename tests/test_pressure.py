@@ -201,6 +201,12 @@ def test_green_kubo_and_helfand_against_direct_loops():
     np.testing.assert_allclose(st.autocorr_thesis_unbiased(x), unb, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(st.autocorr_thesis_biased(x), bia, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(st.autocov_fft(x), cov, rtol=1e-10, atol=1e-12)
+    # the three from one call (two FFTs): the same to the bit, on a set of series
+    xs = np.stack([x, x[::-1], 2 * x], axis=1)
+    both = st.thesis_correlations(xs)
+    np.testing.assert_array_equal(both["unbiased"], st.autocorr_thesis_unbiased(xs))
+    np.testing.assert_array_equal(both["biased"], st.autocorr_thesis_biased(xs))
+    np.testing.assert_array_equal(both["covariance"], st.autocov_fft(xs))
     assert st.green_kubo(cov, 0.1) == pytest.approx(0.1 * cov[:33].sum())
     A = np.zeros((64, 2, 2))
     A[:, 0, 1] = A[:, 1, 0] = x

@@ -394,7 +394,8 @@ class CoarseGrain:
         self._check_memory(len(sel))
         pieces = self._pieces(sel, threads, len(sel))
         if len(pieces) > 1:
-            self._results = combine(list(_in_threads(self, pieces, len(pieces), progress)))
+            workers = self._workers(sel, threads)
+            self._results = combine(list(_in_threads(self, pieces, workers, progress)), threads=workers)
             self._results.attrs["snapshots"] = describe_selection(sel)
             return self
         with _threads(threads):
@@ -466,7 +467,7 @@ class CoarseGrain:
         self._check_memory(min(len(sel), chunk) * (2 * workers if len(pieces) > 1 else 1))
         if len(pieces) > 1:
             return join_chunks(out, _in_threads(self, pieces, workers, progress), grid_coords(self.grid),
-                               describe_selection(sel))
+                               describe_selection(sel), threads=workers)
         with _threads(threads):
             return self._write(out, sel, max(int(chunk), 2), progress, derive=True)
 

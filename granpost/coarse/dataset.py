@@ -143,7 +143,7 @@ def _aggregation(name: str) -> str:
         return "static"
 
 
-def combine(parts: Sequence[xr.Dataset]) -> xr.Dataset:
+def combine(parts: Sequence[xr.Dataset], threads: int = 1) -> xr.Dataset:
     """Join the time chunks of one run (``coarse_grain(..., snapshots=slice(a, b))``).
 
     Chunks share their boundary snapshot (``slice(0, 101)``, ``slice(100, 201)``), so
@@ -158,6 +158,8 @@ def combine(parts: Sequence[xr.Dataset]) -> xr.Dataset:
     ----------
     parts : sequence of xarray.Dataset
         The chunks, in any order.
+    threads : int
+        Threads for the derived variables (:func:`granpost.coarse.derived.derived`).
 
     Returns
     -------
@@ -194,7 +196,7 @@ def combine(parts: Sequence[xr.Dataset]) -> xr.Dataset:
     ds = ds.assign_coords(keep)
     ds.attrs = dict(first.attrs)
     ds.attrs.update(join_attrs(parts))
-    return derived(ds)
+    return derived(ds, threads=threads)
 
 
 def join_summaries(parts: Sequence[xr.Dataset]) -> dict[str, xr.DataArray]:

@@ -132,11 +132,9 @@ def _viscosities(ds, d, h, periodic, Ac, Vg, m, D, out, meta):
         out[f"eta_d1_{name}"] = ((pxx - pyy) / (2 * (grad[1, 1] - grad[0, 0]))).assign_attrs(meta(f"eta_d1_{name}"))
         out[f"eta_d2_{name}"] = (-pxy / (2 * (grad[0, 1] + grad[1, 0]))).assign_attrs(meta(f"eta_d2_{name}"))
         series = 0.5 * (tot.isel(component=0, component2=1) + tot.isel(component=1, component2=0))
-        x = series.transpose("interval", *cdims).values
-        for est, fn, half in (("unbiased", transport.autocorr_thesis_unbiased, False),
-                              ("biased", transport.autocorr_thesis_biased, False),
-                              ("covariance", transport.autocov_fft, True)):
-            gk = transport.green_kubo(fn(x), dt, kappa=0.5, half_first=half)
+        corr = transport.thesis_correlations(series.transpose("interval", *cdims).values)
+        for est, half in (("unbiased", False), ("biased", False), ("covariance", True)):
+            gk = transport.green_kubo(corr[est], dt, kappa=0.5, half_first=half)
             eta = Ac / T.transpose(*cdims).values * gk
             out[f"eta_gk_{est}_{name}"] = xr.DataArray(eta, dims=cdims, attrs=meta(f"eta_gk_{est}_{name}"))
         if d == 3:
@@ -168,7 +166,7 @@ def _viscosities(ds, d, h, periodic, Ac, Vg, m, D, out, meta):
             "units": "time", "long_name": "lag"})}, attrs=meta("helfand_msd"))
 
 
-def derived(ds: xr.Dataset, only_new: bool = False) -> xr.Dataset:
+def derived(ds: xr.Dataset, only_new: bool = False, threads: int = 1) -> xr.Dataset:
     """Totals, scalar pressures, the equation-of-state comparison and the viscosities.
 
     Parameters
@@ -177,6 +175,10 @@ def derived(ds: xr.Dataset, only_new: bool = False) -> xr.Dataset:
         A coarse-grained Dataset (also after :func:`granpost.combine`).
     only_new : bool
         Return only the derived variables.
+    threads : int
+        With 2 or more, the pressures and viscosities (which use the pressures) are computed in
+        a second thread while this one computes the kinetic pressure about the flow and the heat
+        flux: numpy releases the GIL in its array loops and FFTs. The values are the same.
 
     Returns
     -------
@@ -195,16 +197,35 @@ def derived(ds: xr.Dataset, only_new: bool = False) -> xr.Dataset:
     def meta(name, **fill):
         return registry.attrs(name, d, **fill)
 
-    out = {}
-    if "pressure_kinetic_mean" in ds:
-        _pressures(ds, d, Ac, Vg, out, meta)
-    if all(k in ds for k in ("momentum_flux_kinetic_snapshot", "mass", "momentum", "velocity_time_mean")):
-        _snapshot_kinetic_pressure(ds, d, Ac, out, meta)
-    if "energy_flux_kinetic" in ds and "velocity_time_mean" in ds:
-        _heat_flux(ds, out, meta)
-    if "viscosity" in q and "velocity_time_mean" in ds:
-        _viscosities(ds, d, h, periodic, Ac, Vg, m, D, out, meta)
-    new = xr.Dataset(out)
+    def pressures_and_viscosities():
+        p, v = {}, {}
+        if "pressure_kinetic_mean" in ds:
+            _pressures(ds, d, Ac, Vg, p, meta)
+        if "viscosity" in q and "velocity_time_mean" in ds:
+            v = dict(p)  # the viscosities use the total pressures
+            _viscosities(ds, d, h, periodic, Ac, Vg, m, D, v, meta)
+            v = {k: x for k, x in v.items() if k not in p}
+        return p, v
+
+    def flow_terms():
+        out = {}
+        if all(k in ds for k in ("momentum_flux_kinetic_snapshot", "mass", "momentum", "velocity_time_mean")):
+            _snapshot_kinetic_pressure(ds, d, Ac, out, meta)
+        if "energy_flux_kinetic" in ds and "velocity_time_mean" in ds:
+            _heat_flux(ds, out, meta)
+        return out
+
+    if threads >= 2:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(1) as pool:
+            first = pool.submit(pressures_and_viscosities)
+            flow = flow_terms()
+            p, v = first.result()
+    else:
+        p, v = pressures_and_viscosities()
+        flow = flow_terms()
+    new = xr.Dataset({**p, **flow, **v})
     if only_new:
         return new
     # recomputed from the (possibly combined) inputs: the new values replace old ones

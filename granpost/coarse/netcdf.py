@@ -170,7 +170,8 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
     return out
 
 
-def join_chunks(out: str | Path, parts: Iterable[xr.Dataset], coords: dict, snapshots: str) -> Path:
+def join_chunks(out: str | Path, parts: Iterable[xr.Dataset], coords: dict, snapshots: str,
+                threads: int = 1) -> Path:
     """Write consecutive time chunks of one run, arriving as Datasets, into ``out`` as one file.
 
     Each of ``parts`` is the Dataset of a chunk (without derived variables), and each after
@@ -190,6 +191,8 @@ def join_chunks(out: str | Path, parts: Iterable[xr.Dataset], coords: dict, snap
         The grid coordinates.
     snapshots : str
         The whole selection (the ``snapshots`` attribute).
+    threads : int
+        Threads for the derived variables (:func:`granpost.coarse.derived.derived`).
 
     Returns
     -------
@@ -217,6 +220,6 @@ def join_chunks(out: str | Path, parts: Iterable[xr.Dataset], coords: dict, snap
         final = xr.Dataset(join_summaries(summaries))
         final.attrs = dict(summaries[0].attrs)
         final.attrs.update(join_attrs(summaries), snapshots=snapshots)
-        return final, lambda ds: derived(ds, only_new=True)
+        return final, lambda ds: derived(ds, only_new=True, threads=threads)
 
     return write_chunks(out, chunks(), coords, finish)
