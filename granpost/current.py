@@ -475,7 +475,7 @@ def _profile_estimate(amp: np.ndarray, mass_matrix: np.ndarray, dt: float, L: fl
 
 def viscosity_profile(run, *, axis: str | None = None, modes: int | None = None, rows: int = 19,
                       blocks: int = 8, cut: float = 0.5, smoothing: float = 1.0, mirror: bool = False,
-                      extrapolate: bool | None = None, snapshots: slice | None = None, **options) -> xr.Dataset:
+                      extrapolate: bool = True, snapshots: slice | None = None, **options) -> xr.Dataset:
     """The shear viscosity profile ``η(y)`` across a box or a channel, from the decay of its
     transverse momentum modes (docs/pressure.md, "Viscosity profile").
 
@@ -512,12 +512,13 @@ def viscosity_profile(run, *, axis: str | None = None, modes: int | None = None,
     mirror : bool
         Average the system with its mirror image ``y → L - y`` (a scene symmetric about its
         middle, e.g. equal walls): halves the noise of the symmetric part.
-    extrapolate : bool, optional
-        Take the modes to ``k → 0`` with ``η(k) = η_0 / (1 + ξ² k²)`` before the rows are formed.
-        Default: along a periodic axis, where the ``cos`` and ``sin`` modes of each wave number
-        give the profile's mean ``η(k)`` and so ``ξ²``. Between walls the modes weigh the
-        profile differently, so a fall of ``η`` with ``k`` cannot be told from the profile's shape:
-        off by default (True fits ``ξ²`` to the modes as they are).
+    extrapolate : bool
+        Take the modes to ``k → 0`` with ``η(k) = η_0 / (1 + ξ² k²)`` before the rows are formed
+        (default). Along a periodic axis the ``cos`` and ``sin`` modes of each wave number give
+        the profile's mean ``η(k)`` and so ``ξ²``. Between walls each mode weighs the profile
+        differently, so the fitted ``ξ²`` also carries the profile's shape: measured 0.34 in the
+        thesis's channel and 0.38 in a uniform one, against 0.22-0.30 on the periodic box
+        (docs/pressure.md). Without it the rows come out 8-20 % low.
     snapshots : slice, optional
         Snapshot indices used (default all).
 
@@ -573,8 +574,6 @@ def viscosity_profile(run, *, axis: str | None = None, modes: int | None = None,
     L = float(src.box[a_ax])
     section = float(np.prod(src.box)) / L
     amp, mass_matrix = _profile_amplitudes(src, ks, a_ax, comps, modes, periodic)
-    if extrapolate is None:
-        extrapolate = periodic
     est = _profile_estimate(amp, mass_matrix, dt, L, section, modes, periodic, rows, blocks, cut, smoothing,
                             mirror, bool(extrapolate), src.name)
     eta, eta_err, avg_kernel, centre, width = (est[x] for x in ("eta", "eta_err", "kernel", "centre", "width"))

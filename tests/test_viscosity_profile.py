@@ -180,3 +180,22 @@ def test_window_peak_width_and_side_lobes_of_a_gaussian(periodic, peak):
     assert centre[0] == pytest.approx(peak, abs=0.01)
     assert width[0] == pytest.approx(2 * math.sqrt(2 * math.log(2)), abs=1e-3)
     assert outside[0] == pytest.approx(math.erfc(2 * math.sqrt(math.log(2))), abs=1e-3)
+
+
+def test_profile_of_a_uniform_fluid_between_walls(tmp_path):
+    # 200 elastic discs between hard walls (free slip), x periodic, box 19.8, phi = 0.40, 3200
+    # time units: flat (every row within 3 jackknife errors of the rows' mean) and the mean
+    # within 10 % of Enskog's 0.74. Measured, seed 5: rows 0.59-0.79 (errors 0.02-0.10), mean
+    # 0.70; without the k -> 0 step 0.49-0.75, mean 0.60, which this test would fail.
+    sc = periodic_scene(2, 200, 0.5, end=3250.0, dt=0.2, seed=5, log=False, snapshot_precision="float32",
+                        periodic=[True, False], walls={"y_low": {"kind": "hard"}, "y_high": {"kind": "hard"}})
+    sc = sc.with_updates({"time.equilibrate": 50.0, "box": [19.8166, 19.8166]})
+    path = tmp_path / "w.h5md"
+    granpost.simulate(sc, path, progress=False)
+    ds = viscosity_profile(path, rows=10)
+    phi = 200 * math.pi / 4 / 19.8166 ** 2
+    eta_e = float(transport.enskog_viscosity(phi, 1.0, 1.0, 1.0, 2))
+    eta, err = ds.eta_profile.values, ds.eta_profile_error.values
+    mean = float(np.average(eta, weights=err ** -2))
+    assert np.all(np.abs(eta - mean) < 3 * err), (eta, err, mean)
+    assert mean == pytest.approx(eta_e, rel=0.10), (mean, eta_e)

@@ -744,7 +744,8 @@ def _eta_profile(spec, inputs):
         if spec.get("profile"):
             # the profile from the same run's momentum modes, each row drawn at its window's peak
             vp = viscosity_profile(inputs[run], rows=int(spec.get("profile_rows", ds.sizes["cell_y"])),
-                                   mirror=bool(spec.get("mirror")), modes=spec.get("profile_modes"))
+                                   mirror=bool(spec.get("mirror")), modes=spec.get("profile_modes"),
+                                   extrapolate=bool(spec.get("profile_extrapolate", True)))
             width = float(np.median(vp.kernel_width))
             side = vp.kernel_outside.values
             ax.errorbar(vp.kernel_centre.values, vp.eta_profile.values, yerr=vp.eta_profile_error.values, fmt="D",

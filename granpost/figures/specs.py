@@ -140,9 +140,9 @@ SPECS: dict[str, dict] = {
                              "jackknife errors; each row is an average of eta over a window about 2 diameters wide "
                              "at half maximum, with a quarter to a half of its weight in side lobes, most next to "
                              "the walls, where the modes see no viscosity; the system averaged with its mirror "
-                             "image, the walls being equal; not taken to k -> 0, since between walls the fall of eta with k "
-                             "cannot be told from the profile's shape: on the uniform fluid of fig_4_31_c, where it "
-                             "is validated, that costs 8 %). Run equal_long: the same system "
+                             "image, the walls being equal; taken to k -> 0 with xi^2 = 0.34 fitted to the modes, whose "
+                             "fall with k also carries the profile's shape; fig_4_31_c validates it on a uniform "
+                             "fluid, docs/pressure.md between walls with and without gravity). Run equal_long: the same system "
                              "over 4000 time units. The per-cell Green-Kubo estimates are near zero, as the thesis's: summed to half "
                              "the series, a cell's stress autocorrelation integrates to about zero, the box's too, and "
                              "a cell smaller than the box loses its momentum to its neighbours (fig_4_31_b shows it "
@@ -187,12 +187,14 @@ SPECS: dict[str, dict] = {
     "fig_5_8": dict(kind="eta_profile", inputs=["few", "run_few"], var=["eta_gk_unbiased", "eta_gk_covariance", "eta_theory",
                                                                       "eta_enskog"],
                     transverse="run_few", modes=(1, 2), transverse_mode=1, profile=True, profile_modes=3,
+                    profile_extrapolate=False,
                     caption="eta_GK with the unbiased estimator (3.27), the covariance estimator and the dilute "
                             "theory, with Enskog's viscosity at each cell's packing fraction and temperature, the "
                             "apparent viscosity of the channel's longest transverse momentum wave (band: jackknife "
-                            "error) and the profile from its first three momentum modes (diamonds: each row an "
-                            "average over the window drawn at its peak, about a disc wide at half maximum). In a 4 x 4 box the longest wave is 8 "
-                            "diameters long (k = 0.79): the response of three layers of discs at that scale, not a "
+                            "error) and the profile from its first three momentum modes at their own wave numbers "
+                            "(diamonds: each row an average over the window drawn at its peak, about a disc wide at "
+                            "half maximum; not taken to k -> 0, which a box of three layers does not allow). In a "
+                            "4 x 4 box the longest wave is 8 diameters long (k = 0.79): the response of three layers of discs at that scale, not a "
                             "hydrodynamic viscosity, and the profile cannot resolve a row."),
     # ---------------------------------------------------------------- chapter 6: a sphere between cells
     "fig_6_1": dict(kind="exact_crossing", inputs=[], split=2, dimension=3,
