@@ -93,10 +93,21 @@ def autocorr_thesis_biased(x, axis: int = 0) -> np.ndarray:
 
 
 def thesis_correlations(x) -> dict[str, np.ndarray]:
-    """:func:`autocorr_thesis_unbiased`, :func:`autocorr_thesis_biased` and
-    :func:`autocov_fft` of one set of series (time along axis 0), to the bit as each computes
-    it, with the mean-subtracted lagged sums the last two share computed once (two FFTs
-    instead of three)."""
+    """The three correlations of one set of series, the mean-subtracted lagged sums that two
+    of them share computed once (two FFTs instead of three).
+
+    Parameters
+    ----------
+    x : array_like
+        Series, time along axis 0 (any other axes are independent series).
+
+    Returns
+    -------
+    dict of numpy.ndarray
+        ``"unbiased"``, ``"biased"`` and ``"covariance"``: :func:`autocorr_thesis_unbiased`,
+        :func:`autocorr_thesis_biased` and :func:`autocov_fft` of ``x``, to the bit as each
+        computes it.
+    """
     x = np.asarray(x, float)
     n = x.shape[0]
     raw = _lagged_sums(x)
