@@ -454,8 +454,8 @@ def _profile_estimate(amp: np.ndarray, mass_matrix: np.ndarray, dt: float, L: fl
         xi2_j = np.array([xi2_of(sj) for sj in smat_j])
         xi2_err = float(jack_err(xi2_j))
         if not np.isfinite(xi2):
-            raise CurrentError(f"{name}: extrapolate: the modes' viscosities cannot be fitted (need at least "
-                               f"two modes with finite errors)")
+            raise CurrentError(f"{name}: extrapolate: the modes' viscosities cannot be fitted to k -> 0 (it needs "
+                               f"two wave numbers with finite errors: modes >= 2, or extrapolate=False)")
         kk = k[:, None] ** 2 + k[None, :] ** 2
         smat = smat * (1.0 + 0.5 * xi2 * kk)
         smat_j = smat_j * (1.0 + 0.5 * xi2_j[:, None, None] * kk)
@@ -465,8 +465,7 @@ def _profile_estimate(amp: np.ndarray, mass_matrix: np.ndarray, dt: float, L: fl
     alpha = _sola(kern, targets, dy, variance, smoothing)
     avg_kernel = alpha @ kern  # (row, y)
     eta = alpha @ smat[iu]
-    jack = [(alpha @ sj[iu],) for sj in smat_j]
-    eta_err = jack_err([j[0] for j in jack])
+    eta_err = jack_err([alpha @ sj[iu] for sj in smat_j])  # the windows held fixed
     centre, width, outside = _windows(avg_kernel, yg, L, periodic)
     return {"eta": eta, "eta_err": eta_err, "kernel": avg_kernel, "centre": centre, "width": width, "outside": outside,
             "eta_mode": eta_mode, "mode_err": mode_err, "y": yg, "edges": edges, "lag": lag, "lags": lags, "k": k,
@@ -526,7 +525,7 @@ def viscosity_profile(run, *, axis: str | None = None, modes: int | None = None,
     -------
     xarray.Dataset
         ``eta_profile`` and ``eta_profile_error`` per ``row``; ``averaging_kernel`` (``row``,
-        ``y``), and per row its peak ``kernel_centre``, the width of its main lobe
+        ``position``), and per row its peak ``kernel_centre``, the width of its main lobe
         ``kernel_width`` (at half maximum) and ``kernel_outside``, the fraction of its weight
         beyond that width (side lobes); ``eta_mode``, each mode's
         ``S_nn / (A_⟂ ∫ φ_n'² dy)`` (an average of ``η`` weighted by ``φ_n'²``), with its error.
@@ -589,7 +588,7 @@ def viscosity_profile(run, *, axis: str | None = None, modes: int | None = None,
                 "units": unit_eta, "long_name": f"shear viscosity averaged over each row's kernel (profile along {ax_name})"}),
             "eta_profile_error": xr.DataArray(eta_err, dims=("row",), attrs={
                 "units": unit_eta, "long_name": "jackknife error of eta_profile (blocks of time origins)"}),
-            "averaging_kernel": xr.DataArray(avg_kernel, dims=("row", "y"), attrs={
+            "averaging_kernel": xr.DataArray(avg_kernel, dims=("row", "position"), attrs={
                 "units": "1/diameter", "long_name": "the window each row's eta averages over (unit integral)"}),
             "kernel_centre": xr.DataArray(centre, dims=("row",), attrs={
                 "units": "diameter", "long_name": "peak of the averaging kernel"}),
@@ -605,13 +604,14 @@ def viscosity_profile(run, *, axis: str | None = None, modes: int | None = None,
         coords={
             "row": ("row", 0.5 * (edges[:-1] + edges[1:]), {"units": "diameter", "long_name": f"row centre ({ax_name})"}),
             "row_bounds": (("row", "bound"), np.stack([edges[:-1], edges[1:]], 1), {"units": "diameter"}),
-            "y": ("y", yg, {"units": "diameter", "long_name": f"position across the profile ({ax_name})"}),
+            "position": ("position", yg, {"units": "diameter", "long_name": f"position across the profile ({ax_name})"}),
             "function": ("function", fn, {"long_name": "mode"}),
             "k": ("function", est["k"], {"units": "1/diameter", "long_name": "wave number"}),
         },
         attrs={"axis": ax_name, "momentum": ",".join(AXES[b] for b in comps), "modes": modes, "cut": cut,
                "correlation_time": lag * dt, "smoothing": smoothing,
-               "extrapolate": int(bool(extrapolate)), "xi2": est["xi2"], "xi2_error": est["xi2_err"], "mirror": int(mirror), "blocks": blocks,
+               "extrapolate": int(bool(extrapolate)), "xi2": est["xi2"], "xi2_error": est["xi2_err"],
+               "mirror": int(mirror), "blocks": blocks,
                "snapshots_used": ks.size, "snapshot_interval": dt,
                "method": "docs/pressure.md, Viscosity profile"},
     )

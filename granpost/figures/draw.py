@@ -798,7 +798,7 @@ def _eta_profile_check(spec, inputs):
     ax.set_title("(a) profile of a uniform fluid", fontsize=8)
     ax.legend(fontsize=6, loc="lower center")
     for r in range(0, vp.sizes["row"], max(1, vp.sizes["row"] // 4)):
-        axs[1].plot(vp.y.values, vp.averaging_kernel.isel(row=r).values, lw=1,
+        axs[1].plot(vp.position.values, vp.averaging_kernel.isel(row=r).values, lw=1,
                     label=f"row at y = {float(vp.row[r]):.1f}: width {float(vp.kernel_width[r]):.1f}, "
                           f"{100 * float(vp.kernel_outside[r]):.0f} % in side lobes")
     axs[1].axhline(0.0, color="0.6", lw=0.5)
