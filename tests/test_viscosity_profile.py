@@ -109,7 +109,7 @@ def test_profile_of_a_uniform_fluid_against_enskog(tmp_path):
     # mean. Their mean must lie within 10 % of Enskog's viscosity (first Sonine, 1.154): on this
     # box the k -> 0 transverse current and eta_box give 1.12-1.25 (docs/pressure.md; 2D: the
     # viscosity grows with the box and the time window), and the rows of three runs (3200 and
-    # twice 6400 time units) averaged 1.20, 1.18 and 1.15.
+    # twice 6400 time units) averaged 1.20, 1.17 and 1.14.
     sc = periodic_scene(2, 250, 0.5, end=3220.0, dt=0.2, seed=3, log=False, snapshot_precision="float32")
     sc = sc.with_updates({"time.equilibrate": 20.0})
     path = tmp_path / "p.h5md"
