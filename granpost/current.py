@@ -73,6 +73,45 @@ def _origin_blocks(j: np.ndarray, blocks: int, nlag: int) -> tuple[np.ndarray, n
     return np.stack(sums), np.stack(counts)
 
 
+def _jackknife_error(samples) -> np.ndarray | float:
+    """The jackknife error of leave-one-block-out samples (first axis), those with a non-finite
+    value left out: ``sqrt((B - 1)/B Σ (x_b - x̄)²)``."""
+    x = np.asarray(samples, float)
+    good = np.isfinite(x).all(axis=tuple(range(1, x.ndim))) if x.ndim > 1 else np.isfinite(x)
+    x = x[good]
+    if len(x) < 2:
+        return np.full(x.shape[1:], math.nan) if x.ndim > 1 else math.nan
+    B = len(x)
+    return np.sqrt((B - 1) / B * ((x - x.mean(0)) ** 2).sum(0))
+
+
+def _even_snapshots(src, snapshots: slice | None, blocks: int) -> tuple[np.ndarray, float]:
+    """The snapshot indices selected by ``snapshots`` and their spacing in time, checked: at
+    least 8 per block of time origins, evenly spaced."""
+    ks = np.arange(len(src.times))[snapshots if snapshots is not None else slice(None)]
+    if ks.size // blocks < 8:
+        raise CurrentError(f"blocks: need blocks of at least 8 snapshots, got {blocks} blocks of {ks.size} snapshots")
+    times = np.asarray(src.times)[ks]
+    dt = float(np.diff(times).mean())
+    if not np.allclose(np.diff(times), dt, rtol=1e-6, atol=1e-12):
+        raise CurrentError(f"{src.name}: snapshots are not evenly spaced in time")
+    return ks, dt
+
+
+def _smooth_axes(src) -> list[bool]:
+    """Per axis: periodic, or between walls that keep the tangential velocity on both faces
+    (a third-party trajectory does not say: smooth walls, as LAMMPS's wall/gran without friction)."""
+    walls = src.run.scene.walls if src.run is not None else None
+    out = []
+    for a in range(src.dimension):
+        if src.periodic[a] or walls is None:
+            out.append(True)
+            continue
+        faces = [walls.get(f"{AXES[a]}_{side}") for side in ("low", "high")]
+        out.append(all(w is not None and w.tangential == "keep" for w in faces))
+    return out
+
+
 def _lorentzian(k2: np.ndarray, eta_k: np.ndarray, error: np.ndarray) -> tuple[float, float]:
     """``(η_0, ξ²)``: the apparent viscosities of the modes fitted by ``η(k) = η_0 / (1 + ξ² k²)``,
     a straight line ``1/η = 1/η_0 + (ξ²/η_0) k²`` with each mode weighted by its inverse variance."""
@@ -131,16 +170,8 @@ def transverse_current_viscosity(run, *, modes=(1, 2, 3, 4), blocks: int = 8, cu
         raise CurrentError(f"cut: must lie between 0 and 1, got {cut!r}")
     # momentum components b along periodic axes (conserved); waves along any other axis that is
     # periodic or has smooth walls on both faces (free slip for b)
-    walls = src.run.scene.walls if src.run is not None else None
-
-    def smooth(a):
-        if walls is None:  # a third-party trajectory does not say: smooth walls, as LAMMPS's wall/gran without friction
-            return True
-        faces = [walls.get(f"{AXES[a]}_{side}") for side in ("low", "high")]
-        return all(w is not None and w.tangential == "keep" for w in faces)
-
-    pairs = [(a, b) for b in range(d) if src.periodic[b] for a in range(d)
-             if a != b and (src.periodic[a] or smooth(a))]
+    ok = _smooth_axes(src)
+    pairs = [(a, b) for b in range(d) if src.periodic[b] for a in range(d) if a != b and ok[a]]
     if not pairs:
         raise CurrentError(f"{src.name}: no transverse current: it needs a periodic axis for the momentum "
                            f"and another axis, periodic or between smooth walls, for the wave "
@@ -150,13 +181,7 @@ def transverse_current_viscosity(run, *, modes=(1, 2, 3, 4), blocks: int = 8, cu
     longest = max(span.values())
     pairs = [(a, b) for a, b in pairs if span[a] == longest]
     k = 2.0 * math.pi * modes / longest
-    ks = np.arange(len(src.times))[snapshots if snapshots is not None else slice(None)]
-    if ks.size // blocks < 8:
-        raise CurrentError(f"blocks: need blocks of at least 8 snapshots, got {blocks} blocks of {ks.size} snapshots")
-    times = np.asarray(src.times)[ks]
-    dt = float(np.diff(times).mean())
-    if not np.allclose(np.diff(times), dt, rtol=1e-6, atol=1e-12):
-        raise CurrentError(f"{src.name}: snapshots are not evenly spaced in time")
+    ks, dt = _even_snapshots(src, snapshots, blocks)
     rho = float(src.mass.sum()) / float(np.prod(src.box))
     # the currents, one (time, mode, pair) array, read in batches of snapshots
     j = np.empty((ks.size, modes.size, len(pairs)), np.complex128)
@@ -181,23 +206,14 @@ def transverse_current_viscosity(run, *, modes=(1, 2, 3, 4), blocks: int = 8, cu
     def rates(c):
         return np.array([_rate(c[:, m], dt, cut) for m in range(modes.size)])
 
-    def jack_err(samples):
-        x = np.asarray(samples, float)
-        good = np.isfinite(x).all(axis=tuple(range(1, x.ndim))) if x.ndim > 1 else np.isfinite(x)
-        x = x[good]
-        if len(x) < 2:
-            return np.full(x.shape[1:], math.nan) if x.ndim > 1 else math.nan
-        B = len(x)
-        return np.sqrt((B - 1) / B * ((x - x.mean(0)) ** 2).sum(0))
-
     rate = rates(c_all)
     rate_j = np.array([rates(c) for c in c_jack])
     eta_k = rho * rate / (k * k)
     eta_k_j = rho * rate_j / (k * k)
-    rate_err = np.array([jack_err(rate_j[:, m]) for m in range(modes.size)])
-    eta_k_err = np.array([jack_err(eta_k_j[:, m]) for m in range(modes.size)])
+    rate_err = np.array([_jackknife_error(rate_j[:, m]) for m in range(modes.size)])
+    eta_k_err = np.array([_jackknife_error(eta_k_j[:, m]) for m in range(modes.size)])
     eta0 = _fit(k * k, eta_k, eta_k_err)
-    eta0_err = float(jack_err([_fit(k * k, e, eta_k_err) for e in eta_k_j]))
+    eta0_err = float(_jackknife_error([_fit(k * k, e, eta_k_err) for e in eta_k_j]))
     if np.isnan(rate).any():
         slow = modes[np.isnan(rate)].tolist()
         warnings.warn(f"{src.name}: the correlation of mode(s) {slow} does not fall below cut = {cut} within "
@@ -235,20 +251,6 @@ def transverse_current_viscosity(run, *, modes=(1, 2, 3, 4), blocks: int = 8, cu
 # --------------------------------------------------------------------------------------------
 # The viscosity profile η(y) (docs/pressure.md, "Viscosity profile")
 # --------------------------------------------------------------------------------------------
-def _smooth_axes(src) -> list[bool]:
-    """Per axis: periodic, or between walls that keep the tangential velocity on both faces
-    (a third-party trajectory does not say: smooth walls, as LAMMPS's wall/gran without friction)."""
-    walls = src.run.scene.walls if src.run is not None else None
-    out = []
-    for a in range(src.dimension):
-        if src.periodic[a] or walls is None:
-            out.append(True)
-            continue
-        faces = [walls.get(f"{AXES[a]}_{side}") for side in ("low", "high")]
-        out.append(all(w is not None and w.tangential == "keep" for w in faces))
-    return out
-
-
 def _profile_basis(y: np.ndarray, L: float, modes: int, periodic: bool):
     """The momentum modes across the profile axis, without the constant: ``cos(π n y / L)``,
     ``n = 1..modes``, between walls; ``cos`` and ``sin`` of ``2π n y / L`` along a periodic axis.
@@ -431,12 +433,8 @@ def _profile_estimate(amp: np.ndarray, mass_matrix: np.ndarray, dt: float, L: fl
     smat = rate_matrix(total, n_total)
     smat_j = np.array([rate_matrix(total - sums[b], n_total - counts[b]) for b in range(blocks)])
 
-    def jack_err(x):
-        x = np.asarray(x)
-        return np.sqrt((blocks - 1) / blocks * ((x - x.mean(0)) ** 2).sum(0))
-
     eta_mode = np.diag(smat) / diag_norm
-    mode_err = jack_err(np.diagonal(smat_j, axis1=1, axis2=2) / diag_norm)
+    mode_err = _jackknife_error(np.diagonal(smat_j, axis1=1, axis2=2) / diag_norm)
     xi2, xi2_err = 0.0, 0.0
     if extrapolate:
         # the fluid's memory: a mode's viscosity falls with k as eta_0 / (1 + xi^2 k^2). Along a
@@ -452,7 +450,7 @@ def _profile_estimate(amp: np.ndarray, mass_matrix: np.ndarray, dt: float, L: fl
 
         xi2 = xi2_of(smat)
         xi2_j = np.array([xi2_of(sj) for sj in smat_j])
-        xi2_err = float(jack_err(xi2_j))
+        xi2_err = float(_jackknife_error(xi2_j))
         if not np.isfinite(xi2):
             raise CurrentError(f"{name}: extrapolate: the modes' viscosities cannot be fitted to k -> 0 (it needs "
                                f"two wave numbers with finite errors: modes >= 2, or extrapolate=False)")
@@ -461,11 +459,11 @@ def _profile_estimate(amp: np.ndarray, mass_matrix: np.ndarray, dt: float, L: fl
         smat_j = smat_j * (1.0 + 0.5 * xi2_j[:, None, None] * kk)
     # the rows' windows, trading their misfit against the estimate's variance relative to the
     # mean viscosity (entries with a mirror-odd parity are zero by construction: no variance)
-    variance = jack_err(smat_j[:, iu[0], iu[1]]) ** 2 / max(float(np.mean(eta_mode)), 1e-300) ** 2
+    variance = _jackknife_error(smat_j[:, iu[0], iu[1]]) ** 2 / max(float(np.mean(eta_mode)), 1e-300) ** 2
     alpha = _sola(kern, targets, dy, variance, smoothing)
     avg_kernel = alpha @ kern  # (row, y)
     eta = alpha @ smat[iu]
-    eta_err = jack_err([alpha @ sj[iu] for sj in smat_j])  # the windows held fixed
+    eta_err = _jackknife_error([alpha @ sj[iu] for sj in smat_j])  # the windows held fixed
     centre, width, outside = _windows(avg_kernel, yg, L, periodic)
     return {"eta": eta, "eta_err": eta_err, "kernel": avg_kernel, "centre": centre, "width": width, "outside": outside,
             "eta_mode": eta_mode, "mode_err": mode_err, "y": yg, "edges": edges, "lag": lag, "lags": lags, "k": k,
@@ -563,13 +561,7 @@ def viscosity_profile(run, *, axis: str | None = None, modes: int | None = None,
         raise CurrentError(f"cut: must lie between 0 and 1, got {cut!r}")
     if not (np.isfinite(smoothing) and smoothing >= 0):
         raise CurrentError(f"smoothing: must be a finite number ≥ 0, got {smoothing!r}")
-    ks = np.arange(len(src.times))[snapshots if snapshots is not None else slice(None)]
-    if ks.size // blocks < 8:
-        raise CurrentError(f"blocks: need blocks of at least 8 snapshots, got {blocks} blocks of {ks.size} snapshots")
-    times = np.asarray(src.times)[ks]
-    dt = float(np.diff(times).mean())
-    if not np.allclose(np.diff(times), dt, rtol=1e-6, atol=1e-12):
-        raise CurrentError(f"{src.name}: snapshots are not evenly spaced in time")
+    ks, dt = _even_snapshots(src, snapshots, blocks)
     L = float(src.box[a_ax])
     section = float(np.prod(src.box)) / L
     amp, mass_matrix = _profile_amplitudes(src, ks, a_ax, comps, modes, periodic)
