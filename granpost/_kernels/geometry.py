@@ -9,7 +9,7 @@ import numpy as np
 from numba import prange
 
 from .._numba import jit, jit_parallel
-from .integrals import _clip, _vertex2, _vertex3, _vertex_volumes3, box_integrals  # noqa: F401
+from .integrals import _clip, _half_area2, _vertex2, _vertex2_lines, _vertex3, _vertex_volumes3, box_integrals  # noqa: F401
 
 # --------------------------------------------------------------- grid kernels
 @jit
@@ -101,7 +101,7 @@ def _scratch(d, nv, nq):
         wc = np.empty((nv, nv, nv))
         vol = np.empty((nv, nv, nv))
     else:
-        cap = np.empty((0, 0))
+        cap = np.empty((2, nv))  # 2D: each grid line's one-constraint area (_half_area2)
         edge = np.empty((0, 0, 0))
         wc = np.empty((0, 0, 0))
         vol = np.empty((0, 0, 0))
@@ -124,9 +124,12 @@ def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell
         ny = k1[1] - k0[1] + 1
         if nx <= 0 or ny <= 0:
             return row
+        for ax in range(2):
+            for v in range(k1[ax] - k0[ax] + 2):
+                cap[ax, v] = _half_area2(ex[ax, v], R)
         for vx in range(nx + 1):
             for vy in range(ny + 1):
-                _vertex2(ex[0, vx], ex[1, vy], R, nq, tmp)
+                _vertex2_lines(ex[0, vx], ex[1, vy], R, nq, tmp, cap[0, vx], cap[1, vy])
                 base = (vx * nv + vy) * nq
                 for q in range(nq):
                     vert[base + q] = tmp[q]

@@ -144,6 +144,58 @@ def _above2(kind, b, c, s):
     return total
 
 
+@jit
+def _half_area2(e, s):
+    """``_base2(AREA, 1, |e|, 0, s)`` for ``|e| < s`` (the cap beyond ``|e|``), else 0: the value
+    :func:`_above2` computes for one active constraint at offset ``±e``."""
+    u = abs(e)
+    if s <= 0.0 or u >= s:
+        return 0.0
+    return _base2(AREA, 1, u, 0.0, s)
+
+
+@jit
+def _above2_area(b, c, s, hb, hc):
+    """:func:`_above2` ``(AREA, b, c, s)`` with the one-constraint values given:
+    ``hb = _half_area2(b, s)``, ``hc = _half_area2(c, s)``.  The same terms in the same order,
+    so the same bits; the vertices of a grid share their lines' values, which is the saving."""
+    if s <= 0.0 or b >= s or c >= s:
+        return 0.0
+    total = 0.0
+    for ib in range(2):
+        if ib == 0:
+            if b >= 0.0:
+                continue
+            sb, ub, nb = 1.0, 0.0, 0
+        else:
+            if b <= -s:
+                continue
+            if b >= 0.0:
+                sb, ub, nb = 1.0, b, 1
+            else:
+                sb, ub, nb = -1.0, -b, 1
+        for ic in range(2):
+            if ic == 0:
+                if c >= 0.0:
+                    continue
+                sc, uc, nc = 1.0, 0.0, 0
+            else:
+                if c <= -s:
+                    continue
+                if c >= 0.0:
+                    sc, uc, nc = 1.0, c, 1
+                else:
+                    sc, uc, nc = -1.0, -c, 1
+            n = nb + nc
+            if n == 0:
+                total += sb * sc * (PI * s * s)
+            elif n == 1:
+                total += sb * sc * (hb if nb == 1 else hc)
+            else:
+                total += sb * sc * _base2(AREA, 2, ub, uc, s)
+    return total
+
+
 # --------------------------------------------------------------------------- 3D
 @jit
 def _corner3(a, b, c, R):
@@ -284,6 +336,27 @@ def _vertex2(a, b, R, nq, out):
             out[q] = 0.0
         return
     out[0] = _above2(AREA, -a, -b, R)
+    if nq == 1:
+        return
+    sa = _slice_radius(a, R)
+    sb = _slice_radius(b, R)
+    out[1] = -_chord_below(b, sa)
+    out[2] = -_chord_below(a, sb)
+    if nq == 3:
+        return
+    out[3] = -_parabola_below(b, sa)
+    out[4] = -_parabola_below(a, sb)
+
+
+@jit
+def _vertex2_lines(a, b, R, nq, out, ha, hb):
+    """:func:`_vertex2` with the lines' one-constraint areas given (``ha = _half_area2(a, R)``,
+    ``hb = _half_area2(b, R)``): the same bits."""
+    if a <= -R or b <= -R:
+        for q in range(nq):
+            out[q] = 0.0
+        return
+    out[0] = _above2_area(-a, -b, R, ha, hb)
     if nq == 1:
         return
     sa = _slice_radius(a, R)

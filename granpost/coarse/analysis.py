@@ -197,16 +197,19 @@ class CoarseGrain:
         terms = iter(self._intervals(pairs))
         return [(fr, next(terms) if c else None) for fr, c in zip(frames, closes)]
 
-    def _intervals(self, pairs) -> list[dict[str, np.ndarray]]:
+    def _intervals(self, pairs) -> list[dict[str, tuple[np.ndarray, int]]]:
         """The terms of consecutive intervals ``(A, B, k_A, k_B)``, stacked as replicas of one
-        system (:mod:`granpost.coarse.stack`): one pass of the interval kernels for all."""
+        system (:mod:`granpost.coarse.stack`): one pass of the interval kernels for all.
+
+        Interval ``f``'s value of a variable is ``(block, f)``: row ``f`` of the block's array
+        (leading axis: the intervals)."""
         if not pairs:
             return []
         src, reader = self.source, self._reader
         ev = reader.interval(pairs[0][2], pairs[-1][3])
         F = len(pairs)
         if F == 1:
-            return [self._interval(src, pairs[0][0], pairs[0][1], ev)]
+            return [{key: (val[None], 0) for key, val in self._interval(src, pairs[0][0], pairs[0][1], ev).items()}]
         n, nc = src.n, self.grid.n_cells
         first = int(reader.counts[pairs[0][2]])
         ends = reader.counts[np.array([p[3] for p in pairs])]
@@ -221,7 +224,9 @@ class CoarseGrain:
         # per box or wall: a leading replica axis; per cell: the replicas' cells one after another
         by_replica = {key: (val if lookup(key)[0].dims in ("wall", "box") else val.reshape((F, nc) + val.shape[1:]))
                       for key, val in out.items()}
-        return [{key: val[f] for key, val in by_replica.items()} for f in range(F)]
+        # each interval refers to its row of the block's arrays: a chunk joins the rows of a
+        # block in one copy (dataset.stack_rows), or none when it is the whole block
+        return [{key: (val, f) for key, val in by_replica.items()} for f in range(F)]
 
     #: a grain may reach a wall to round-off of the event times (the run file's walls keep
     #: centres a radius away): beyond that, part of it lies outside the cells

@@ -69,9 +69,27 @@ def _variable(name: str, arr: np.ndarray, lead: str, n: int, grid: Grid):
     return ((lead,) if lead else ()) + cdims + _COMP_DIMS[len(tail)], arr.reshape(shape), attrs
 
 
+def stack_rows(seq: Sequence[tuple[np.ndarray, int]]) -> np.ndarray:
+    """``np.stack([block[f] for block, f in seq])``, as slices: runs of consecutive rows of one
+    block are copied together, and a run that is a whole block is not copied at all."""
+    parts = []
+    for block, f in seq:
+        if parts and parts[-1][0] is block and parts[-1][2] == f:
+            parts[-1][2] = f + 1
+        else:
+            parts.append([block, f, f + 1])
+    if len(parts) == 1:
+        block, a, b = parts[0]
+        return block if (a, b) == (0, block.shape[0]) else block[a:b]
+    return np.concatenate([block[a:b] for block, a, b in parts])
+
+
 def chunk_dataset(grid: Grid, field_series: dict, interval_series: dict, times, intervals, first_interval: int,
                   with_intervals: bool) -> xr.Dataset:
-    """The Dataset of consecutive snapshots (``time``) and the intervals they close (``interval``)."""
+    """The Dataset of consecutive snapshots (``time``) and the intervals they close (``interval``).
+
+    ``field_series``: per variable, one array per snapshot; ``interval_series``: per variable,
+    ``(block, f)`` per interval (:func:`stack_rows`)."""
     times = np.asarray(times)
     coords = {"time": ("time", times, {"units": "time", "long_name": "snapshot time", "axis": "T"})}
     data = {key: _variable(key, np.stack(seq), "time", len(times), grid) for key, seq in field_series.items()}
@@ -82,7 +100,7 @@ def chunk_dataset(grid: Grid, field_series: dict, interval_series: dict, times, 
         coords["interval_start"] = ("interval", iv[:, 0], {"units": "time", "long_name": "interval start"})
         coords["interval_end"] = ("interval", iv[:, 1], {"units": "time", "long_name": "interval end"})
         for key, seq in interval_series.items():
-            data[key] = _variable(key, np.stack(seq), "interval", len(iv), grid)
+            data[key] = _variable(key, stack_rows(seq), "interval", len(iv), grid)
     return xr.Dataset(data, coords=coords)
 
 
