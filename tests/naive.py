@@ -532,3 +532,38 @@ def matrix_lagged_sums(a, start, stop, max_lag):
                 for c in range(nc):
                     sums[tau] += np.outer(a[t + tau, :, c], a[t, :, c])
     return sums, counts
+
+
+def chain_rows(p, t, pos, vb, va, a_t, a_pos, a_vel, g, box, periodic, vel_tol, pos_tol):
+    """Reference for ``_kernels.flights.chain_rows``: row by row, each grain's incoming flight
+    (from the snapshot for its first row, else from its previous row), the first rows off in
+    velocity and in position (scale ``1 + max|va|``), and each grain's last row.
+
+    Returns ``prev_t, prev_r, prev_v, last`` (dict grain -> row) and ``bad`` ([k_vel, k_pos], -1: none).
+    """
+    m, d = pos.shape
+    prev_t, prev_r, prev_v = np.empty(m), np.empty((m, d)), np.empty((m, d))
+    bad, last = [-1, -1], {}
+    for k in range(m):
+        q = int(p[k])
+        if k > 0 and p[k - 1] == q:
+            prev_t[k], prev_r[k], prev_v[k] = t[k - 1], pos[k - 1], va[k - 1]
+        else:
+            prev_t[k], prev_r[k], prev_v[k] = a_t[q], a_pos[q], a_vel[q]
+        s = t[k] - prev_t[k]
+        r_end = prev_r[k] + prev_v[k] * s
+        v_end = prev_v[k].copy()
+        if g:
+            v_end[-1] -= g * s
+            r_end[-1] -= 0.5 * g * s * s
+        dx = pos[k] - r_end
+        for ax in range(d):
+            if periodic[ax]:
+                dx[ax] -= box[ax] * round(dx[ax] / box[ax])
+        scale = 1.0 + np.max(np.abs(va[k]))
+        if bad[0] < 0 and not np.max(np.abs(vb[k] - v_end)) <= vel_tol * scale:
+            bad[0] = k
+        if bad[1] < 0 and not np.max(np.abs(dx)) <= pos_tol * scale:
+            bad[1] = k
+        last[q] = k
+    return prev_t, prev_r, prev_v, last, bad

@@ -452,3 +452,50 @@ def test_kinetic_pressure_about_the_time_mean_flow_from_snapshots_alone(walls_ru
     # MDAnalysis's float32 positions: 1e-6 relative (as the fields above)
     np.testing.assert_allclose(du.pressure_kinetic_flow_mean.values, a.values, rtol=1e-5, atol=1e-5)
     assert float(du.p_kinetic_flow_mean.mean()) == pytest.approx(float(ds.p_kinetic_flow_mean.mean()), rel=1e-5)
+
+
+@pytest.mark.parametrize("g", [0.0, 1.3])
+def test_chain_kernel_matches_the_row_by_row_reference(g):
+    """The flights kernel against ``naive.chain_rows``: flights consistent with free flight
+    under gravity ``g`` along y (x periodic), with one row's velocity and a later row's
+    position put off; the kernel must give the same flights and name those two rows."""
+    import naive
+    from granpost._kernels.flights import chain_rows
+
+    rng = np.random.default_rng(7)
+    n, d, box, periodic = 5, 2, np.array([3.0, 50.0]), np.array([True, False])
+    a_t = np.zeros(n)
+    a_pos, a_vel = rng.uniform(0, 3, (n, d)), rng.normal(size=(n, d))
+    p, t, pos, vb, va = [], [], [], [], []
+    for q in range(n):  # each grain's events: flights from the snapshot on, kicked at each
+        r, v, tq = a_pos[q].copy(), a_vel[q].copy(), 0.0
+        for s in np.sort(rng.uniform(0, 1, 4)):
+            dt = s - tq
+            r = r + v * dt
+            r[1] -= 0.5 * g * dt * dt
+            v = v.copy()
+            v[1] -= g * dt
+            r[0] %= box[0]  # the log wraps positions on the periodic axis
+            p.append(q), t.append(s), pos.append(r.copy()), vb.append(v.copy())
+            v = v + rng.normal(size=d)
+            va.append(v.copy())
+            tq = s
+    p, t, pos, vb, va = map(np.array, (p, t, pos, vb, va))
+    vb[6, 1] += 1e-3  # grain 1's third event: a velocity off
+    pos[13, 0] += 1e-3  # grain 3's second event: a position off
+    tol = 1e-9
+    m = p.size
+    out = [np.empty(m), np.empty((m, d)), np.empty((m, d))]
+    last = [np.full(n, -1.0), np.zeros((n, d)), np.zeros((n, d))]
+    bad, off = np.empty(2, np.int64), np.empty(2)
+    chain_rows(p, t, pos, vb, va, a_t, a_pos, a_vel, g, box, periodic, tol, tol, *out, *last, bad, off)
+    ref_t, ref_r, ref_v, ref_last, ref_bad = naive.chain_rows(p, t, pos, vb, va, a_t, a_pos, a_vel, g, box, periodic,
+                                                              tol, tol)
+    assert bad.tolist() == ref_bad == [6, 13]
+    # the two offsets are the perturbations, to round-off of the flights (about 1e-15)
+    assert off[0] == pytest.approx(1e-3, rel=1e-9) and off[1] == pytest.approx(1e-3, rel=1e-9)
+    np.testing.assert_array_equal(out[0], ref_t)
+    np.testing.assert_array_equal(out[1], ref_r)
+    np.testing.assert_array_equal(out[2], ref_v)
+    for q, k in ref_last.items():
+        assert last[0][q] == t[k] and np.array_equal(last[1][q], pos[k]) and np.array_equal(last[2][q], va[k])

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .._kernels.flights import chain_rows
 from ..geometry import min_image
 from ..io import EVENT_FIELDS, Run, h5open
 from .errors import EventLogError
@@ -224,20 +225,8 @@ class Flights:
     last_v: np.ndarray
 
 
-def _last(A: Frame, rows: EventRows, src: Source):
-    """Start of each particle's last flight in the interval: (time, position, velocity)."""
-    p = rows.particle
-    lt = particle_times(src, A.t)
-    lr = A.pos.copy()
-    lv = A.vel.copy()
-    if p.size:
-        last = np.ones(p.size, bool)
-        last[:-1] = p[:-1] != p[1:]
-        q = p[last]
-        lt[q] = rows.time[last]
-        lr[q] = rows.position[last]
-        lv[q] = rows.va[last]
-    return lt, lr, lv
+def _f64(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def _carry(r, v, s, g, d):
@@ -248,16 +237,6 @@ def _carry(r, v, s, g, d):
         v_end[:, d - 1] -= g * s
         r_end[:, d - 1] -= 0.5 * g * s * s
     return r_end, v_end
-
-
-def _check(diff, tol, rows: EventRows, what, grains):
-    err = np.abs(diff).max(axis=1)
-    scale = 1.0 + np.abs(rows.va).max(axis=1)
-    bad = err > tol * scale
-    if np.any(bad):
-        k = int(np.argmax(bad))
-        raise EventLogError(f"event log does not match the snapshots: particle {rows.particle[k] % grains} at "
-                            f"t={rows.time[k]:.12g}: {what} (off by {err[k]:.3g})")
 
 
 def chain(A: Frame, B: Frame, rows: EventRows, src: Source) -> Flights:
@@ -278,24 +257,21 @@ def chain(A: Frame, B: Frame, rows: EventRows, src: Source) -> Flights:
     vel_tol = _VEL_TOL + 8 * eps
     pos_tol = _POS_TOL + 16 * eps * float(np.max(src.box))
     p = rows.particle
-    first = np.ones(p.size, bool)
-    first[1:] = p[1:] != p[:-1]
-    prev_v = np.empty_like(rows.va)
-    prev_t = np.empty(p.size)
-    prev_r = np.empty_like(rows.position)
-    prev_v[first] = A.vel[p[first]]
-    prev_t[first] = particle_times(src, A.t)[p[first]]
-    prev_r[first] = A.pos[p[first]]
-    nf = ~first
-    prev_v[nf] = rows.va[np.nonzero(nf)[0] - 1]
-    prev_t[nf] = rows.time[np.nonzero(nf)[0] - 1]
-    prev_r[nf] = rows.position[np.nonzero(nf)[0] - 1]
-    if p.size:
-        expect, v_in = _carry(prev_r, prev_v, rows.time - prev_t, g, d)
-        _check(rows.vb - v_in, vel_tol, rows, "velocity before the event differs from the flight that ends there", src.grains)
-        _check(min_image(rows.position - expect, src.box, src.periodic), pos_tol, rows,
-               "position at contact is not on the particle's flight", src.grains)
-    lt, lr, lv = _last(A, rows, src)
+    m = p.size
+    prev_t, prev_r, prev_v = np.empty(m), np.empty((m, d)), np.empty((m, d))
+    lt = particle_times(src, A.t)
+    lr = A.pos.copy()  # the snapshot's precision, as the last flights' starts
+    lv = A.vel.copy()
+    bad, off = np.empty(2, np.int64), np.empty(2)
+    chain_rows(p, _f64(rows.time), _f64(rows.position), _f64(rows.vb), _f64(rows.va), lt.copy(), lr.copy(),
+               lv.copy(), float(g), np.asarray(src.box, np.float64), np.asarray(src.periodic, np.bool_),
+               float(vel_tol), float(pos_tol), prev_t, prev_r, prev_v, lt, lr, lv, bad, off)
+    for which, what in ((0, "velocity before the event differs from the flight that ends there"),
+                        (1, "position at contact is not on the particle's flight")):
+        k = int(bad[which])
+        if k >= 0:
+            raise EventLogError(f"event log does not match the snapshots: particle {rows.particle[k] % src.grains} at "
+                                f"t={rows.time[k]:.12g}: {what} (off by {off[which]:.3g})")
     tb = particle_times(src, B.t)
     expect, v_end = _carry(lr, lv, tb - lt, g, d)
     dv = np.abs(B.vel - v_end).max(axis=1)
