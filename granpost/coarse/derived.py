@@ -47,9 +47,11 @@ def _snapshot_kinetic_pressure(ds, d, Ac, out, meta):
     w = np.ones(F)
     w[0] = w[-1] = 0.5
     w = xr.DataArray(w / w.sum(), dims="time")
-    flux = (ds["momentum_flux_kinetic_snapshot"] * w).sum("time")
-    g = (ds["momentum"] * w).sum("time") / Ac
-    rho = (ds["mass"] * w).sum("time") / Ac
+    # per-snapshot sums over grains, finite in every cell: plain sums (skipna's NaN masks
+    # cost as much as the sums on a long run)
+    flux = (ds["momentum_flux_kinetic_snapshot"] * w).sum("time", skipna=False)
+    g = (ds["momentum"] * w).sum("time", skipna=False) / Ac
+    rho = (ds["mass"] * w).sum("time", skipna=False) / Ac
     U = ds["velocity_time_mean"]
     U2, g2 = U.rename(component="component2"), g.rename(component="component2")
     kin = (flux - U * g2 - g * U2 + rho * U * U2).transpose(*[x for x in flux.dims])
