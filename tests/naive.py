@@ -567,3 +567,25 @@ def chain_rows(p, t, pos, vb, va, a_t, a_pos, a_vel, g, box, periodic, vel_tol, 
             bad[1] = k
         last[q] = k
     return prev_t, prev_r, prev_v, last, bad
+
+
+def line_of_centres_volume(rj, rij, dpi, R, nodes, weights, edges, box, periodic):
+    """Reference for ``_kernels.scatter.line_of_centres_tensors``: per cell,
+    ``Σ_c Σ_q w_q I_cell(r_j + s_q r_ij)/V Δp ⊗ r_ij``, each ``I`` by :func:`disc_box`
+    quadrature against the cell and its periodic images; ``edges``: the grid lines per axis."""
+    ex, ey = edges
+    V = math.pi * R * R
+    P = np.zeros((len(ex) - 1, len(ey) - 1, 2, 2))
+    shifts = [(sx, sy) for sx in ((-1, 0, 1) if periodic[0] else (0,)) for sy in ((-1, 0, 1) if periodic[1] else (0,))]
+    for c in range(rj.shape[0]):
+        for s, w in zip(nodes, weights):
+            x = rj[c] + s * rij[c]
+            for a in range(2):
+                if periodic[a]:
+                    x[a] %= box[a]
+            for i in range(len(ex) - 1):
+                for j in range(len(ey) - 1):
+                    I = sum(disc_box(x + np.array([sx * box[0], sy * box[1]]), R, (ex[i], ey[j]),
+                                     (ex[i + 1], ey[j + 1]))[0] for sx, sy in shifts)
+                    P[i, j] += w * I / V * np.outer(dpi[c], rij[c])
+    return P

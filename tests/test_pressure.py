@@ -244,3 +244,36 @@ def test_viscosity_fields_2d(tmp_path):
     assert np.all(ds.eta_theory > 0)
     # at phi ~ 0.6 Enskog's collisional transfer makes the viscosity several times the dilute gas's
     assert np.all(ds.eta_enskog > 2 * ds.eta_theory)
+
+
+@pytest.mark.parametrize("cells", [(5, 4), (9, 7)])
+def test_volume_line_of_centres_kernel_matches_the_disc_integrals_at_its_nodes(cells):
+    """``line_of_centres_tensors`` (2D, the lean disc routine) against ``naive.line_of_centres_volume``:
+    random contacts in a box periodic in x with walls in y, on cells larger than a diameter and
+    smaller (spans of 2 and 3 cells).  Each naive integral is a quadrature good to ~1e-13 of R²
+    (naive._QUAD); 1e-10 of the tensors' scale leaves room for the sums of a few hundred."""
+    from granpost._kernels.scatter import line_of_centres_tensors
+    from granpost.geometry.grid import _max_span
+
+    rng = np.random.default_rng(11)
+    box, periodic, R, n = np.array([6.0, 5.0]), np.array([True, False]), 0.5, 40
+    rj = np.column_stack([rng.uniform(0, box[0], n), rng.uniform(R, box[1] - R, n)])
+    ang = rng.uniform(0, 2 * math.pi, n)
+    rij = 2 * R * np.column_stack([np.cos(ang), np.sin(ang)])
+    # keep both centres (and so every node's disc) inside the walls
+    ok = (rj[:, 1] + rij[:, 1] > R) & (rj[:, 1] + rij[:, 1] < box[1] - R)
+    rj, rij = rj[ok], rij[ok]
+    dpi = rng.normal(size=rij.shape)
+    s, w = np.polynomial.legendre.leggauss(6)
+    nodes, weights = 0.5 * (s + 1.0), 0.5 * w
+    grid = granpost.geometry.Grid.from_box(box, cells, periodic)
+    lo, h, shape, per = grid._arrays()
+    m = rj.shape[0]
+    P, Pe = np.zeros((grid.n_cells, 2, 2)), np.zeros((grid.n_cells, 2, 2))
+    line_of_centres_tensors(rj, rij, np.zeros(m, np.int64), np.array([R]), np.array([math.pi * R * R]), dpi, dpi,
+                            nodes, weights, lo, h, shape, per, box, np.zeros(m, np.int64), _max_span(R, h), P, Pe)
+    ref = naive.line_of_centres_volume(rj, rij, dpi, R, nodes, weights, [grid.edges(0), grid.edges(1)], box, periodic)
+    np.testing.assert_allclose(P.reshape(ref.shape), ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+    np.testing.assert_array_equal(P, Pe)
+    # every collision's weights sum to one over the cells (the nodes' discs lie inside)
+    np.testing.assert_allclose(P.sum(0), np.einsum("ka,kb->ab", dpi, rij), rtol=1e-12)
