@@ -9,7 +9,7 @@ import numpy as np
 from numba import prange
 
 from .._numba import jit, jit_parallel
-from .integrals import _clip, _half_area2, _vertex2, _vertex2_lines, _vertex3, _vertex_volumes3, box_integrals  # noqa: F401
+from .integrals import _clip, _half_area2, _vertex2, _vertex3, _vertex_volumes3, box_integrals  # noqa: F401
 
 # --------------------------------------------------------------- grid kernels
 @jit
@@ -129,7 +129,7 @@ def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell
                 cap[ax, v] = _half_area2(ex[ax, v], R)
         for vx in range(nx + 1):
             for vy in range(ny + 1):
-                _vertex2_lines(ex[0, vx], ex[1, vy], R, nq, tmp, cap[0, vx], cap[1, vy])
+                _vertex2(ex[0, vx], ex[1, vy], R, nq, tmp, cap[0, vx], cap[1, vy], True)
                 base = (vx * nv + vy) * nq
                 for q in range(nq):
                     vert[base + q] = tmp[q]

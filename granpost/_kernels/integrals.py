@@ -102,11 +102,14 @@ def _base2(kind, n, b, c, s):
 
 
 @jit
-def _above2(kind, b, c, s):
+def _above2_given(kind, b, c, s, hb, hc, given):
     """Integral over the part of the disc of radius ``s`` with ``y > b, z > c``.
 
     Any offsets (±inf included): negative ones are reflected (``{y > b} = all -
-    mirror{y > -b}``), so the closed forms only see offsets in ``[0, s)``.
+    mirror{y > -b}``), so the closed forms only see offsets in ``[0, s)``.  With ``given``,
+    the one-constraint terms are ``hb`` (the constraint ``y > ±b`` alone) and ``hc``
+    (``z > ±c``) instead of being computed: the vertices of a grid share their lines' values
+    (:func:`_half_area2`), the same terms in the same order, so the same bits.
     """
     if s <= 0.0 or b >= s or c >= s:
         return 0.0
@@ -136,12 +139,20 @@ def _above2(kind, b, c, s):
                 else:
                     sc, uc, nc = -1.0, -c, 1
             n = nb + nc
-            if n == 1:
+            if n == 1 and given:
+                total += sb * sc * (hb if nb == 1 else hc)
+            elif n == 1:
                 u1 = ub if nb == 1 else uc
                 total += sb * sc * _base2(kind, 1, u1, 0.0, s)
             else:
                 total += sb * sc * _base2(kind, n, ub, uc, s)
     return total
+
+
+@jit
+def _above2(kind, b, c, s):
+    """:func:`_above2_given` computing every term."""
+    return _above2_given(kind, b, c, s, 0.0, 0.0, False)
 
 
 @jit
@@ -156,44 +167,9 @@ def _half_area2(e, s):
 
 @jit
 def _above2_area(b, c, s, hb, hc):
-    """:func:`_above2` ``(AREA, b, c, s)`` with the one-constraint values given:
-    ``hb = _half_area2(b, s)``, ``hc = _half_area2(c, s)``.  The same terms in the same order,
-    so the same bits; the vertices of a grid share their lines' values, which is the saving."""
-    if s <= 0.0 or b >= s or c >= s:
-        return 0.0
-    total = 0.0
-    for ib in range(2):
-        if ib == 0:
-            if b >= 0.0:
-                continue
-            sb, ub, nb = 1.0, 0.0, 0
-        else:
-            if b <= -s:
-                continue
-            if b >= 0.0:
-                sb, ub, nb = 1.0, b, 1
-            else:
-                sb, ub, nb = -1.0, -b, 1
-        for ic in range(2):
-            if ic == 0:
-                if c >= 0.0:
-                    continue
-                sc, uc, nc = 1.0, 0.0, 0
-            else:
-                if c <= -s:
-                    continue
-                if c >= 0.0:
-                    sc, uc, nc = 1.0, c, 1
-                else:
-                    sc, uc, nc = -1.0, -c, 1
-            n = nb + nc
-            if n == 0:
-                total += sb * sc * (PI * s * s)
-            elif n == 1:
-                total += sb * sc * (hb if nb == 1 else hc)
-            else:
-                total += sb * sc * _base2(AREA, 2, ub, uc, s)
-    return total
+    """:func:`_above2` ``(AREA, b, c, s)`` with the one-constraint areas given:
+    ``hb = _half_area2(b, s)``, ``hc = _half_area2(c, s)``."""
+    return _above2_given(AREA, b, c, s, hb, hc, True)
 
 
 # --------------------------------------------------------------------------- 3D
@@ -329,34 +305,15 @@ def _slice_radius(a, R):
 
 
 @jit
-def _vertex2(a, b, R, nq, out):
-    """Corner values at a vertex at offset ``(a, b)``: ``out = [I, Hx, Hy, Kx, Ky][:nq]``."""
+def _vertex2(a, b, R, nq, out, ha=0.0, hb=0.0, given=False):
+    """Corner values at a vertex at offset ``(a, b)``: ``out = [I, Hx, Hy, Kx, Ky][:nq]``;
+    with ``given``, the lines' one-constraint areas ``ha = _half_area2(a, R)`` and
+    ``hb = _half_area2(b, R)`` are used instead of computed (the same bits)."""
     if a <= -R or b <= -R:  # the orthant misses the disc
         for q in range(nq):
             out[q] = 0.0
         return
-    out[0] = _above2(AREA, -a, -b, R)
-    if nq == 1:
-        return
-    sa = _slice_radius(a, R)
-    sb = _slice_radius(b, R)
-    out[1] = -_chord_below(b, sa)
-    out[2] = -_chord_below(a, sb)
-    if nq == 3:
-        return
-    out[3] = -_parabola_below(b, sa)
-    out[4] = -_parabola_below(a, sb)
-
-
-@jit
-def _vertex2_lines(a, b, R, nq, out, ha, hb):
-    """:func:`_vertex2` with the lines' one-constraint areas given (``ha = _half_area2(a, R)``,
-    ``hb = _half_area2(b, R)``): the same bits."""
-    if a <= -R or b <= -R:
-        for q in range(nq):
-            out[q] = 0.0
-        return
-    out[0] = _above2_area(-a, -b, R, ha, hb)
+    out[0] = _above2_given(AREA, -a, -b, R, ha, hb, given)
     if nq == 1:
         return
     sa = _slice_radius(a, R)
