@@ -45,9 +45,12 @@ def _disc_cells2(cx, cy, R, lo, h, shape, periodic, ex, ey, hx, hy, vert, cell, 
     """:func:`~granpost._kernels.geometry._particle_cells` of one disc in 2D with ``I`` alone
     (``val[:, 0]``), on scratch given by the caller (``ex``, ``ey``: the grid lines' offsets,
     ``hx``, ``hy``: their one-constraint areas, ``vert``: ``nv x nv`` vertex values): the same
-    cells in the same order and the same bits, without the general kernel's bookkeeping (the
-    kernels that need ``I`` alone, 10-15 % faster; for the moments the general one is the
-    faster).  Returns the number of cells."""
+    cells in the same order and the same bits, without the general kernel's bookkeeping: the
+    line-of-centres weight 0.43 -> 0.31-0.33 s and the fields-only kernel 10-30 % faster on the
+    thesis system.  Called directly, not from ``_particle_cells``: dispatching there on
+    ``nq == 1`` with the scratch's rows as views gave the same bits at 0.47 s (the views' reference
+    counts per call); with the moments the general routine measured the faster.  Returns the
+    number of cells."""
     nv = ex.shape[0]
     x0, x1 = _span(cx, R, lo[0], h[0], shape[0], periodic[0])
     y0, y1 = _span(cy, R, lo[1], h[1], shape[1], periodic[1])

@@ -263,8 +263,8 @@ def chain(A: Frame, B: Frame, rows: EventRows, src: Source) -> Flights:
     lr = A.pos.copy()  # the snapshot's precision, as the last flights' starts
     lv = A.vel.copy()
     bad, off = np.empty(2, np.int64), np.empty(2)
-    chain_rows(p, _f64(rows.time), _f64(rows.position), _f64(rows.vb), _f64(rows.va), lt.copy(), lr.copy(),
-               lv.copy(), float(g), np.asarray(src.box, np.float64), np.asarray(src.periodic, np.bool_),
+    chain_rows(p, _f64(rows.time), _f64(rows.position), _f64(rows.vb), _f64(rows.va), lt.copy(), A.pos, A.vel,
+               float(g), np.asarray(src.box, np.float64), np.asarray(src.periodic, np.bool_),
                float(vel_tol), float(pos_tol), prev_t, prev_r, prev_v, lt, lr, lv, bad, off)
     for which, what in ((0, "velocity before the event differs from the flight that ends there"),
                         (1, "position at contact is not on the particle's flight")):
