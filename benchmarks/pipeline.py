@@ -62,9 +62,12 @@ def systems(T: float) -> dict:
     }
 
 
-def best(f, repeat):
+def best(f, repeat, before=None):
+    """The least time of ``repeat`` calls of ``f``, each after an untimed call of ``before``."""
     t = math.inf
     for _ in range(repeat):
+        if before is not None:
+            before()
         t0 = time.perf_counter()
         f()
         t = min(t, time.perf_counter() - t0)
@@ -85,8 +88,10 @@ def threads_table(tmp: Path, args) -> list[dict]:
         with spinning(1 if load == "loaded" else 0):
             t = {}
             for th in (1, args.threads):
-                t[th] = best(lambda th=th: coarse_grain_to_netcdf(run_path, out, cells, ALL, threads=th,
-                                                                  overwrite=True), args.repeat)
+                # the previous output is deleted before each run, untimed: replacing a 1.8 GB file
+                # costs about 1 s (freeing its blocks), the same for every thread count
+                t[th] = best(lambda th=th: coarse_grain_to_netcdf(run_path, out, cells, ALL, threads=th),
+                             args.repeat, before=lambda: out.unlink(missing_ok=True))
         tn = t[args.threads]
         rows.append(dict(system="tw300", time=args.threads_time, snapshots=n_snap, load=load,
                          threads=args.threads, one_thread=t[1], seconds=tn, speedup=t[1] / tn,

@@ -589,3 +589,36 @@ def line_of_centres_volume(rj, rij, dpi, R, nodes, weights, edges, box, periodic
                                      (ex[i + 1], ey[j + 1]))[0] for sx, sy in shifts)
                     P[i, j] += w * I / V * np.outer(dpi[c], rij[c])
     return P
+
+
+def stress_about_flow(F, U, g, M):
+    """Reference for ``_kernels.flow.stress_about_flow``: ``F - U g - g U + M U U`` entry by
+    entry, for ``F`` (intervals, cells, d, d), ``U`` (cells, d), ``g`` (intervals, cells, d),
+    ``M`` (intervals, cells), in double precision."""
+    F, U, g, M = (np.asarray(x, dtype=float) for x in (F, U, g, M))
+    n, c, d, _ = F.shape
+    out = np.zeros((n, c, d, d))
+    for i in range(n):
+        for k in range(c):
+            for a in range(d):
+                for b in range(d):
+                    out[i, k, a, b] = (F[i, k, a, b] - U[k, a] * g[i, k, b] - g[i, k, a] * U[k, b]
+                                       + M[i, k] * U[k, a] * U[k, b])
+    return out
+
+
+def heat_about_flow(E, S, U, P, K, M):
+    """Reference for ``_kernels.flow.heat_about_flow``: the kinetic heat flux about ``U``,
+    ``E - K U - S·U + (U·P) U + (U²/2) P - (U²/2) M U``, entry by entry, in double precision."""
+    E, S, U, P, K, M = (np.asarray(x, dtype=float) for x in (E, S, U, P, K, M))
+    n, c, d = E.shape
+    out = np.zeros((n, c, d))
+    for i in range(n):
+        for k in range(c):
+            u = U[k]
+            uu = float(u @ u)
+            up = float(u @ P[i, k])
+            for a in range(d):
+                out[i, k, a] = (E[i, k, a] - K[i, k] * u[a] - float(S[i, k, a] @ u) + up * u[a]
+                                + 0.5 * uu * P[i, k, a] - 0.5 * uu * M[i, k] * u[a])
+    return out

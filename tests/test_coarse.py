@@ -294,6 +294,54 @@ def test_threads_split_the_run_in_time_and_give_the_one_thread_result(walls_run,
     assert sorted(p.name for p in tmp_path.iterdir()) == ["one.nc", "two.nc"]
 
 
+def test_cores_are_handed_out_first_come_first_served():
+    """A split run's writing thread takes a core from its workers (analysis._Cores): a worker
+    that gives its core back and asks again queues behind the thread already waiting, and no
+    more threads than cores ever hold one."""
+    import threading
+    import time
+
+    from granpost.coarse.analysis import _Cores
+
+    cores, order = _Cores(1), []
+    waiting = threading.Event()
+
+    def writer():
+        waiting.set()
+        with cores:
+            order.append("writer")
+
+    with cores:
+        t = threading.Thread(target=writer)
+        t.start()
+        waiting.wait()
+        while not cores._waiting:  # the writer is queued before the worker lets go
+            time.sleep(1e-3)
+    with cores:  # the worker asks again at once
+        order.append("worker")
+    t.join()
+    assert order == ["writer", "worker"]
+
+    cores, lock, held, most = _Cores(2), threading.Lock(), [0], [0]
+
+    def work():
+        for _ in range(50):
+            with cores:
+                with lock:
+                    held[0] += 1
+                    most[0] = max(most[0], held[0])
+                time.sleep(1e-4)
+                with lock:
+                    held[0] -= 1
+
+    threads = [threading.Thread(target=work) for _ in range(5)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert most[0] == 2 and held[0] == 0 and cores._free == 2
+
+
 def test_netcdf_streaming_matches_memory(walls_run, tmp_path):
     q = ["fields", "balance", "temperature"]
     ds = coarse_grain(walls_run, (9, 9), q, snapshots=slice(0, 60))

@@ -277,3 +277,36 @@ def test_volume_line_of_centres_kernel_matches_the_disc_integrals_at_its_nodes(c
     np.testing.assert_array_equal(P, Pe)
     # every collision's weights sum to one over the cells (the nodes' discs lie inside)
     np.testing.assert_allclose(P.sum(0), np.einsum("ka,kb->ab", dpi, rij), rtol=1e-12)
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_fluxes_about_the_flow_match_the_entry_by_entry_reference(d):
+    """The derived step's kernels (docs/pressure.md, about the flow) against naive loops, on
+    float32 inputs as a file gives them; and a cell whose grains all move with ``U`` carries
+    no stress and no heat flux about it."""
+    from granpost._kernels import flow
+
+    rng = np.random.default_rng(d)
+    n, c = 5, 7
+    F = rng.normal(size=(n, c, d, d)).astype(np.float32)
+    U = rng.normal(size=(c, d))
+    g = rng.normal(size=(n, c, d)).astype(np.float32)
+    M = rng.uniform(0.5, 2, size=(n, c)).astype(np.float32)
+    E, P, K = (rng.normal(size=s).astype(np.float32) for s in ((n, c, d), (n, c, d), (n, c)))
+    out = np.empty((n, c, d, d))
+    flow.stress_about_flow(F, U, g, M, out)
+    # the same terms in another grouping: round-off of five terms of order 1-10 (1e-15 each)
+    np.testing.assert_allclose(out, naive.stress_about_flow(F, U, g, M), rtol=0, atol=1e-13)
+    q = np.empty((n, c, d))
+    flow.heat_about_flow(E, F, U, P, K, M, q)
+    np.testing.assert_allclose(q, naive.heat_about_flow(E, F, U, P, K, M), rtol=0, atol=1e-13)
+    # grains of mass density M all at velocity U: g = M U, F = M U U, E = (M U²/2) U, K = M U²/2
+    Mf = M.astype(float)
+    g1 = Mf[..., None] * U
+    F1 = g1[..., :, None] * U[:, None, :]
+    K1 = 0.5 * Mf * (U * U).sum(-1)
+    E1 = K1[..., None] * U
+    flow.stress_about_flow(F1, U, g1, Mf, out)
+    flow.heat_about_flow(E1, F1, U, g1, K1, Mf, q)
+    scale = float(np.abs(F1).max() * max(1.0, np.abs(U).max()))
+    assert np.abs(out).max() < 1e-14 * scale and np.abs(q).max() < 1e-14 * scale

@@ -12,7 +12,9 @@ whole run and chunks run in parallel agree by construction.
 from __future__ import annotations
 
 import copy
+import threading
 import warnings
+from collections import deque
 from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -27,7 +29,7 @@ from .._numba import threads as _threads
 from ..geometry import Grid
 from .balance import COLLISIONS, ELASTIC, EXACT_FLUX, THESIS_STRESS, event_overlaps, interval_balance, row_terms
 from .dataset import AXES, chunk_dataset, combine, describe_selection, final_dataset, grid_coords
-from .derived import derived
+from .derived import derived, derived_parts
 from .errors import CoarseGrainError
 from .eventlog import EventReader, chain, check_event_count, pair_collisions, participants
 from .fields import Frame, frame_variables, snapshot_fields_block, stack_frames
@@ -479,13 +481,41 @@ class CoarseGrain:
     def _write(self, out, sel: Sequence[int], chunk: int, progress: bool, derive: bool) -> Path:
         """:meth:`to_netcdf` of the snapshots ``sel`` (``derive``: with the derived variables)."""
         chunks = self.iter_chunks(sel, chunk=chunk, progress=progress)
-        extra = (lambda ds: derived(ds, only_new=True)) if derive else None
+        extra = derived_parts if derive else None
         return write_chunks(out, chunks, grid_coords(self.grid), lambda: (self._conclude(sel), extra))
 
 
 #: the fewest snapshots a worker thread of a split run gets (below it the pieces' shared
 #: boundary snapshots and the joining cost more than the second core gives)
 MIN_SNAPSHOTS_PER_WORKER = 64
+
+
+class _Cores:
+    """``n`` cores handed out first come, first served: a thread that gives one back and asks
+    again queues behind the threads already waiting, so the writing thread is not starved by
+    the workers it shares the cores with."""
+
+    def __init__(self, n: int):
+        self._free = n
+        self._lock = threading.Lock()
+        self._waiting: deque[threading.Event] = deque()
+
+    def __enter__(self):
+        with self._lock:
+            if self._free and not self._waiting:
+                self._free -= 1
+                return self
+            e = threading.Event()
+            self._waiting.append(e)
+        e.wait()
+        return self
+
+    def __exit__(self, *exc):
+        with self._lock:
+            if self._waiting:
+                self._waiting.popleft().set()  # handed over: the count stays taken
+            else:
+                self._free += 1
 
 
 def _in_threads(cg: CoarseGrain, pieces: list, workers: int, progress: bool) -> Iterator[xr.Dataset]:
@@ -496,6 +526,13 @@ def _in_threads(cg: CoarseGrain, pieces: list, workers: int, progress: bool) -> 
     reader) and the kernels' serial builds: the kernels release the GIL, so the threads run
     side by side on one core each, never more threads than asked, and none spins waiting.  At
     most ``2 workers`` pieces are in flight, so memory stays bounded by them.
+
+    The caller, while it holds a chunk (writing it to a file), holds one of the ``workers``
+    cores (:class:`_Cores`): a worker that finishes a piece hands its core over and waits.
+    With three threads on two cores the workers' CPU time grew by 40 % (their caches shared
+    with the writer's 1.8 GB); with the hand-off, on thermal-walls-300's 1000 time units,
+    the workers took 22.4-23.0 s of CPU instead of 28.2 s, and the run 22-23 s instead of
+    28 s (2 threads, 2026-12-19, single runs).
     """
     bar = None
     if progress:
@@ -504,9 +541,12 @@ def _in_threads(cg: CoarseGrain, pieces: list, workers: int, progress: bool) -> 
         bar = tqdm(total=sum(len(p) for p in pieces), desc=f"coarse-grain {cg.source.name} ({workers} threads)",
                    unit="snapshot", disable=None)
 
+    cores = _Cores(workers)
+
     def work(frames):
         serial_only()
-        return copy.copy(cg)._assemble(frames, progress=False)
+        with cores:
+            return copy.copy(cg)._assemble(frames, progress=False)
 
     pool = ThreadPoolExecutor(workers)
     try:
@@ -519,7 +559,9 @@ def _in_threads(cg: CoarseGrain, pieces: list, workers: int, progress: bool) -> 
                 futures.append(pool.submit(work, pieces[i + ahead]))
             if bar is not None:
                 bar.update(len(pieces[i]))
-            yield ds
+            # the caller (writing the chunk) takes a core from the workers while it holds ds
+            with cores:
+                yield ds
     finally:
         # on an error (or an abandoned write) the chunks not yet started are dropped
         pool.shutdown(wait=True, cancel_futures=True)

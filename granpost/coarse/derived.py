@@ -9,15 +9,17 @@ They are computed from the Dataset alone, so they are the same after
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 
 import numpy as np
 import xarray as xr
 
 from .. import transport
+from .._kernels import flow
 from . import registry
 from .errors import CoarseGrainError
 
-__all__ = ["derived", "error_measures"]
+__all__ = ["derived", "derived_parts", "error_measures"]
 
 AXES = "xyz"
 
@@ -34,6 +36,25 @@ def _gradient(u, axis_dim, h, periodic):
     if u.sizes[axis_dim] < 2:
         return xr.zeros_like(u)
     return u.copy(data=np.gradient(u.values, h, axis=ax))
+
+
+def _per_cell(da, dims):
+    """``da``'s values laid out as ``dims``, the cell dimensions in one (contiguous)."""
+    v = np.ascontiguousarray(da.transpose(*dims).values)
+    cells = [k for k, x in enumerate(dims) if x.startswith("cell_")]
+    return v.reshape(v.shape[: cells[0]] + (math.prod(v.shape[cells[0]: cells[-1] + 1]),) + v.shape[cells[-1] + 1:])
+
+
+def _about_flow(F, U, g, M):
+    """``F - U g - g U + M U U`` per interval and cell (the flux ``F`` about the cell's time-mean
+    velocity ``U``; ``g`` the momentum, ``M`` the mass densities), as a DataArray laid out as
+    ``F``: :func:`granpost._kernels.flow.stress_about_flow`, the same bits as the xarray
+    expression ``F - U*g2 - g*U2 + M*U*U2`` in a tenth of its time."""
+    out = np.empty(F.shape)
+    flow.stress_about_flow(_per_cell(F, F.dims), _per_cell(U, (*F.dims[1:-2], "component")),
+                           _per_cell(g, F.dims[:-1]), _per_cell(M, F.dims[:-2]),
+                           out.reshape((F.shape[0], math.prod(F.shape[1:-2])) + F.shape[-2:]))
+    return xr.DataArray(out, dims=F.dims, coords=F.coords)
 
 
 def _snapshot_kinetic_pressure(ds, d, Ac, out, meta):
@@ -67,47 +88,48 @@ def _pressures(ds, d, Ac, Vg, out, meta):
         ref = transport.henderson(phi) if d == 2 else transport.carnahan_starling(phi)
         out["eos_reference"] = ref.assign_attrs(meta("eos_reference", eos="Henderson H(phi)" if d == 2
                                                      else "Carnahan-Starling"))
-    out["p_kinetic"] = (_diag(ds["pressure_kinetic_mean"], d) / d).assign_attrs(meta("p_kinetic"))
+    # a variable read from a file is read whole (compute) before its diagonal is taken: a
+    # lazily read component is a strided read, several times slower than the whole variable
+    out["p_kinetic"] = (_diag(ds["pressure_kinetic_mean"].compute(), d) / d).assign_attrs(meta("p_kinetic"))
     # the kinetic stress about the time-mean flow U of each cell, the one a pressure gauge
     # (and the equation of state) sees: <Σ δ (v - U)(v - U) I>/A_c
     if "momentum_flux_kinetic" in ds and "velocity_time_mean" in ds:
-        U = ds["velocity_time_mean"]
-        U2 = U.rename(component="component2")
-        g = ds["momentum_density_mean"]
-        g2 = g.rename(component="component2")
-        kin = ds["momentum_flux_kinetic"] - U * g2 - g * U2 + ds["mass_density_mean"] * U * U2
-        out["pressure_kinetic_flow"] = kin.transpose(*ds["momentum_flux_kinetic"].dims).assign_attrs(
-            meta("pressure_kinetic_flow"))
+        kin = _about_flow(ds["momentum_flux_kinetic"], ds["velocity_time_mean"], ds["momentum_density_mean"],
+                          ds["mass_density_mean"])
+        out["pressure_kinetic_flow"] = kin.assign_attrs(meta("pressure_kinetic_flow"))
     else:
         kin = ds["pressure_kinetic_mean"]
     for name in ("thesis", "ik", "ik_volume"):
         key = f"pressure_collisional_{name}"
         if key not in ds:
             continue
-        tot = kin + ds[key]
+        coll = ds[key].compute()
+        tot = kin + coll
         out[f"pressure_total_{name}"] = tot.assign_attrs(meta(f"pressure_total_{name}"))
         out[f"p_{name}"] = (_diag(tot, d) / d).assign_attrs(meta(f"p_{name}"))
         if n is not None and "T2" in ds:
             # p/(n T) = 1 + p_col/(n T): the kinetic part of the equation of state is n T2,
             # the kinetic pressure about the time-mean flow (the thesis's P_kin, 3.16, is
             # taken about the instantaneous cell mean and is n T1 on average)
-            pc = _diag(ds[key], d).mean("interval") / d
+            pc = _diag(coll, d).mean("interval") / d
             out[f"eos_{name}"] = (1.0 + pc / (n * ds["T2"])).assign_attrs(meta(f"eos_{name}"))
 
 
 def _heat_flux(ds, out, meta):
     # the kinetic heat flux about the cell's time-mean velocity U:
     # Σ δ (|v-U|²/2)(v-U) I = E3 - K U - S·U + (U·P) U + (U²/2) P - (U²/2) M U
-    U = ds["velocity_time_mean"]
-    S = ds["momentum_flux_kinetic"]
-    SU = (S * U.rename(component="component2")).sum("component2")
-    P = ds["momentum_density_mean"]
-    UP = (U * P).sum("component")
-    U2 = (U * U).sum("component")
-    K = ds["kinetic_energy_density_mean"]
-    M = ds["mass_density_mean"]
-    qk = ds["energy_flux_kinetic"] - K * U - SU + UP * U + 0.5 * U2 * P - 0.5 * U2 * M * U
-    out["heat_flux_kinetic_flow"] = qk.transpose(*ds["energy_flux_kinetic"].dims).assign_attrs(
+    # _kernels.flow.heat_about_flow: the products and sums, in order, of the xarray expression
+    # E3 - K*U - SU + UP*U + 0.5*U2*P - 0.5*U2*M*U (the same bits), in one pass; a cell whose
+    # U is NaN (never visited) is NaN either way
+    E3 = ds["energy_flux_kinetic"]
+    cells = E3.dims[1:-1]
+    qk = np.empty(E3.shape)
+    flow.heat_about_flow(_per_cell(E3, E3.dims), _per_cell(ds["momentum_flux_kinetic"], (*E3.dims, "component2")),
+                         _per_cell(ds["velocity_time_mean"], (*cells, "component")),
+                         _per_cell(ds["momentum_density_mean"], E3.dims),
+                         _per_cell(ds["kinetic_energy_density_mean"], E3.dims[:-1]),
+                         _per_cell(ds["mass_density_mean"], E3.dims[:-1]), qk.reshape(E3.shape[0], math.prod(E3.shape[1:-1]), E3.shape[-1]))
+    out["heat_flux_kinetic_flow"] = xr.DataArray(qk, dims=E3.dims, coords=E3.coords).assign_attrs(
         meta("heat_flux_kinetic_flow"))
     if "heat_flux_collisional" in ds:
         out["heat_flux_total"] = (out["heat_flux_kinetic_flow"] + ds["heat_flux_collisional"]).assign_attrs(
@@ -168,24 +190,32 @@ def _viscosities(ds, d, h, periodic, Ac, Vg, m, D, out, meta):
             "units": "time", "long_name": "lag"})}, attrs=meta("helfand_msd"))
 
 
-def derived(ds: xr.Dataset, only_new: bool = False, threads: int = 1) -> xr.Dataset:
-    """Totals, scalar pressures, the equation-of-state comparison and the viscosities.
+#: what the viscosities read of a Dataset besides the total pressures: small (per cell or
+#: per interval), so :func:`derived_parts` loads them before its first part
+_VISCOSITY_INPUTS = ("velocity_time_mean", "T2", "interval_start", "interval_end", "number_time_mean",
+                     "box_stress_integral", "box_collisions", "pressure_total_thesis", "pressure_total_ik")
+
+
+def derived_parts(ds: xr.Dataset, threads: int = 1) -> Iterator[xr.Dataset]:
+    """The variables :func:`derived` adds, in two parts: the totals, the scalar pressures, the
+    kinetic pressure and heat flux about the flow first, then the viscosities.
+
+    ``ds`` is read only until the first part is returned: the caller may then close it (and
+    write the first part into its file) while the second is computed; with ``threads`` of 2
+    or more, the viscosities' correlations (FFTs, in numpy without the GIL) are computed in a
+    second thread from then on.
 
     Parameters
     ----------
     ds : xarray.Dataset
         A coarse-grained Dataset (also after :func:`granpost.combine`).
-    only_new : bool
-        Return only the derived variables.
     threads : int
-        With 2 or more, the pressures and viscosities (which use the pressures) are computed in
-        a second thread while this one computes the kinetic pressure about the flow and the heat
-        flux: numpy releases the GIL in its array loops and FFTs. The values are the same.
+        Threads (1 or 2 are used).
 
-    Returns
-    -------
+    Yields
+    ------
     xarray.Dataset
-        ``ds`` with the derived variables (recomputed where ``ds`` had them), or those alone.
+        Two Datasets of in-memory variables.
     """
     q = ds.attrs.get("quantities", "").split(",")
     d = int(ds.attrs.get("dimension", 2))
@@ -199,35 +229,65 @@ def derived(ds: xr.Dataset, only_new: bool = False, threads: int = 1) -> xr.Data
     def meta(name, **fill):
         return registry.attrs(name, d, **fill)
 
-    def pressures_and_viscosities():
-        p, v = {}, {}
-        if "pressure_kinetic_mean" in ds:
-            _pressures(ds, d, Ac, Vg, p, meta)
-        if "viscosity" in q and "velocity_time_mean" in ds:
+    p = {}
+    if "pressure_kinetic_mean" in ds:
+        _pressures(ds, d, Ac, Vg, p, meta)
+    viscosities = None
+    if "viscosity" in q and "velocity_time_mean" in ds:
+        small = ds[[k for k in _VISCOSITY_INPUTS if k in ds.variables and k not in p]].load()
+        small.attrs = dict(ds.attrs)
+
+        def viscosities():
             v = dict(p)  # the viscosities use the total pressures
-            _viscosities(ds, d, h, periodic, Ac, Vg, m, D, v, meta)
-            v = {k: x for k, x in v.items() if k not in p}
-        return p, v
+            _viscosities(small, d, h, periodic, Ac, Vg, m, D, v, meta)
+            return {k: x for k, x in v.items() if k not in p}
 
-    def flow_terms():
-        out = {}
-        if all(k in ds for k in ("momentum_flux_kinetic_snapshot", "mass", "momentum", "velocity_time_mean")):
-            _snapshot_kinetic_pressure(ds, d, Ac, out, meta)
-        if "energy_flux_kinetic" in ds and "velocity_time_mean" in ds:
-            _heat_flux(ds, out, meta)
-        return out
-
-    if threads >= 2:
+    pool = later = None
+    if viscosities is not None and threads >= 2:
         from concurrent.futures import ThreadPoolExecutor
 
-        with ThreadPoolExecutor(1) as pool:
-            first = pool.submit(pressures_and_viscosities)
-            flow = flow_terms()
-            p, v = first.result()
-    else:
-        p, v = pressures_and_viscosities()
-        flow = flow_terms()
-    new = xr.Dataset({**p, **flow, **v})
+        pool = ThreadPoolExecutor(1)
+        later = pool.submit(viscosities)
+    try:
+        flow = {}
+        if all(k in ds for k in ("momentum_flux_kinetic_snapshot", "mass", "momentum", "velocity_time_mean")):
+            _snapshot_kinetic_pressure(ds, d, Ac, flow, meta)
+        if "energy_flux_kinetic" in ds and "velocity_time_mean" in ds:
+            _heat_flux(ds, flow, meta)
+        yield xr.Dataset({**p, **flow})
+        if later is not None:
+            yield xr.Dataset(later.result())
+        elif viscosities is not None:
+            yield xr.Dataset(viscosities())
+        else:
+            yield xr.Dataset()
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def derived(ds: xr.Dataset, only_new: bool = False, threads: int = 1) -> xr.Dataset:
+    """Totals, scalar pressures, the equation-of-state comparison and the viscosities.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A coarse-grained Dataset (also after :func:`granpost.combine`).
+    only_new : bool
+        Return only the derived variables.
+    threads : int
+        With 2 or more, the viscosities' correlations are computed in a second thread while
+        this one computes the kinetic pressure and heat flux about the flow
+        (:func:`derived_parts`): numpy releases the GIL in its array loops and FFTs. The
+        values are the same.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``ds`` with the derived variables (recomputed where ``ds`` had them), or those alone.
+    """
+    first, second = derived_parts(ds, threads)
+    new = xr.merge([first, second], combine_attrs="override")
     if only_new:
         return new
     # recomputed from the (possibly combined) inputs: the new values replace old ones

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import zlib
 from collections.abc import Iterable
 from pathlib import Path
@@ -117,7 +118,9 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
     finish : callable
         Called after the last chunk; returns ``(final, derive)``: the Dataset of the time
         means and attributes, and a function from the whole written Dataset to the
-        variables derived from it (or None).
+        variables derived from it, as Datasets to append in turn (or None); it reads the
+        written Dataset only until its first Dataset is returned
+        (:func:`granpost.coarse.derived.derived_parts`).
 
     Returns
     -------
@@ -154,15 +157,18 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
         with netCDF4.Dataset(tmp, "a") as nc:
             for k, v in attrs.items():
                 nc.setncattr(k, v)
-        extra = xr.Dataset()
         if derive is not None:
             # read lazily: each variable the derived ones use is read once, when first used
-            # (about half of a full set; a full read of a long run took longer than deriving)
+            # (about half of a full set; a full read of a long run took longer than deriving).
+            # The parts after the first are computed from memory (derived_parts), so the file
+            # is closed and the first part written while they are computed
             with xr.open_dataset(tmp) as written:
-                extra = derive(written).load()
-        if extra.data_vars:
-            extra = extra.drop_vars(_static_coords(extra), errors="ignore")
-            extra.to_netcdf(tmp, mode="a", engine="netcdf4", encoding=encoding(extra))
+                parts = iter(derive(written))
+                head = next(parts, xr.Dataset()).load()
+            for extra in itertools.chain([head], parts):
+                if extra.data_vars:
+                    extra = extra.drop_vars(_static_coords(extra), errors="ignore")
+                    extra.to_netcdf(tmp, mode="a", engine="netcdf4", encoding=encoding(extra))
         publish(tmp, out)
     except BaseException:
         discard(tmp)
@@ -192,14 +198,14 @@ def join_chunks(out: str | Path, parts: Iterable[xr.Dataset], coords: dict, snap
     snapshots : str
         The whole selection (the ``snapshots`` attribute).
     threads : int
-        Threads for the derived variables (:func:`granpost.coarse.derived.derived`).
+        Threads for the derived variables (:func:`granpost.coarse.derived.derived_parts`).
 
     Returns
     -------
     pathlib.Path
     """
     from .dataset import _aggregation, join_attrs, join_summaries
-    from .derived import derived
+    from .derived import derived_parts
 
     summaries = []
 
@@ -220,6 +226,6 @@ def join_chunks(out: str | Path, parts: Iterable[xr.Dataset], coords: dict, snap
         final = xr.Dataset(join_summaries(summaries))
         final.attrs = dict(summaries[0].attrs)
         final.attrs.update(join_attrs(summaries), snapshots=snapshots)
-        return final, lambda ds: derived(ds, only_new=True, threads=threads)
+        return final, lambda ds: derived_parts(ds, threads=threads)
 
     return write_chunks(out, chunks(), coords, finish)
