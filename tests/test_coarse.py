@@ -294,6 +294,51 @@ def test_threads_split_the_run_in_time_and_give_the_one_thread_result(walls_run,
     assert sorted(p.name for p in tmp_path.iterdir()) == ["one.nc", "two.nc"]
 
 
+def test_derived_variables_in_blocks_are_the_one_pass_values(walls_run, tmp_path, monkeypatch):
+    """The derived step over a file runs a block of intervals at a time (derived.derived_blocks,
+    docs/fields.md): each per-interval variable is computed interval by interval, so its blocks
+    are the one-pass values to the bit; the per-cell means are sums over the blocks, a
+    reordering of the same additions (1e-12 is a wide margin).  In the file the inputs are
+    stored in float32: the derived variables then differ from the in-memory ones by the
+    inputs' rounding, 2^-24 relative, over a few terms and one more rounding to float32
+    (4e-7 of the variable's scale), and the means over intervals are summed in float64 (summed
+    in float32 as stored, a long run's missed by 3e-6)."""
+    import importlib
+
+    dv = importlib.import_module("granpost.coarse.derived")  # the module (the package exports the function)
+    q = "fields,balance,temperature,pressure,heat_flux,viscosity"
+    ds = coarse_grain(walls_run, (7, 7), q)
+    new = [v for v in dv.derived(ds, only_new=True).data_vars]
+    parts = list(dv.derived_blocks(ds, block_bytes=40_000))
+    rows = [r for r, _ in parts if r is not None]
+    assert len(rows) > 5 and rows[0].start == 0 and rows[-1].stop == ds.sizes["interval"]
+    assert all(a.stop == b.start for a, b in zip(rows, rows[1:]))
+    joined = xr.merge([xr.concat([p for r, p in parts if r is not None], "interval"), parts[-1][1]],
+                      combine_attrs="override")
+    assert set(joined.data_vars) == set(new)
+    for v in new:
+        if "interval" in joined[v].dims:
+            np.testing.assert_array_equal(joined[v].values, ds[v].values, err_msg=v)
+    _assert_same(ds[new], joined)
+
+    monkeypatch.setattr(dv, "BLOCK_BYTES", 40_000)
+    out = coarse_grain_to_netcdf(walls_run, tmp_path / "blocks.nc", (7, 7), q, chunk=30)
+    with xr.open_dataset(out) as f:
+        for v in new:
+            x, y = ds[v].values, f[v].values
+            scale = float(np.nanmax(np.abs(x)))
+            np.testing.assert_allclose(y, x, rtol=4e-7, atol=4e-7 * scale, equal_nan=True, err_msg=v)
+            assert f[v].attrs.get("units") and f[v].attrs.get("long_name"), v
+            if "interval" in f[v].dims:
+                assert f[v].dtype == np.float32 and f[v].encoding["chunksizes"][0] > 1, v
+        # the equation of state from the stored collisional tensors, summed in float64 as the
+        # blocks sum them (a reordering: 1e-12)
+        c = f["pressure_collisional_ik"].values.astype(float)
+        pc = (c[..., 0, 0] + c[..., 1, 1]).sum(axis=0) / c.shape[0] / 2
+        n = f["number_time_mean"].values / float(np.prod(f.attrs["cell_size"]))
+        np.testing.assert_allclose(f["eos_ik"].values, 1.0 + pc / (n * f["T2"].values), rtol=1e-12)
+
+
 def test_cores_are_handed_out_first_come_first_served():
     """A split run's writing thread takes a core from its workers (analysis._Cores): a worker
     that gives its core back and asks again queues behind the thread already waiting, and no

@@ -29,7 +29,7 @@ from .._numba import threads as _threads
 from ..geometry import Grid
 from .balance import COLLISIONS, ELASTIC, EXACT_FLUX, THESIS_STRESS, event_overlaps, interval_balance, row_terms
 from .dataset import AXES, chunk_dataset, combine, describe_selection, final_dataset, grid_coords
-from .derived import derived, derived_parts
+from .derived import derived, derived_blocks
 from .errors import CoarseGrainError
 from .eventlog import EventReader, chain, check_event_count, pair_collisions, participants
 from .fields import Frame, frame_variables, snapshot_fields_block, stack_frames
@@ -481,7 +481,7 @@ class CoarseGrain:
     def _write(self, out, sel: Sequence[int], chunk: int, progress: bool, derive: bool) -> Path:
         """:meth:`to_netcdf` of the snapshots ``sel`` (``derive``: with the derived variables)."""
         chunks = self.iter_chunks(sel, chunk=chunk, progress=progress)
-        extra = derived_parts if derive else None
+        extra = derived_blocks if derive else None
         return write_chunks(out, chunks, grid_coords(self.grid), lambda: (self._conclude(sel), extra))
 
 
@@ -529,8 +529,8 @@ def _in_threads(cg: CoarseGrain, pieces: list, workers: int, progress: bool) -> 
 
     The caller, while it holds a chunk (writing it to a file), holds one of the ``workers``
     cores (:class:`_Cores`): a worker that finishes a piece hands its core over and waits.
-    With three threads on two cores the workers' CPU time grew by 40 % (their caches shared
-    with the writer's 1.8 GB); with the hand-off, on thermal-walls-300's 1000 time units,
+    With three runnable threads on two cores the workers' CPU time grew by 40 %; with the
+    hand-off, on thermal-walls-300's 1000 time units,
     the workers took 22.4-23.0 s of CPU instead of 28.2 s, and the run 22-23 s instead of
     28 s (2 threads, 2026-12-19, single runs).
     """

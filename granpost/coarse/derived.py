@@ -19,7 +19,7 @@ from .._kernels import flow
 from . import registry
 from .errors import CoarseGrainError
 
-__all__ = ["derived", "derived_parts", "error_measures"]
+__all__ = ["BLOCK_BYTES", "derived", "derived_blocks", "error_measures"]
 
 AXES = "xyz"
 
@@ -57,22 +57,50 @@ def _about_flow(F, U, g, M):
     return xr.DataArray(out, dims=F.dims, coords=F.coords)
 
 
-def _snapshot_kinetic_pressure(ds, d, Ac, out, meta):
+#: bytes of float64 in a block of the derived step over a file: the per-interval variables are
+#: computed and written a block of intervals at a time (the per-snapshot time means a block of
+#: snapshots), the widest variable of a block, a stress tensor per cell, about this size.  The
+#: step then holds a few blocks and the stress series the viscosities need, not every
+#: per-interval variable whole (a long run on many cells would not fit in memory), and reuses
+#: its memory from block to block (docs/fields.md, "Several cores")
+BLOCK_BYTES = 1 << 24
+
+
+def _blocks(ds: xr.Dataset, dim: str, names, block_bytes: float) -> list[slice]:
+    """Consecutive slices covering ``dim``, of about ``block_bytes`` of float64 of the widest of
+    the variables ``names`` (present in ``ds``); one slice when ``block_bytes`` is infinite."""
+    n = ds.sizes.get(dim, 0)
+    if n == 0:
+        return []
+    if math.isinf(block_bytes):
+        return [slice(0, n)]
+    widest = max((ds[k].size // n for k in names if k in ds.variables and dim in ds[k].dims), default=1)
+    rows = max(1, int(block_bytes) // (8 * max(widest, 1)))
+    return [slice(a, min(a + rows, n)) for a in range(0, n, rows)]
+
+
+def _snapshot_kinetic_pressure(ds, d, Ac, out, meta, block_bytes):
     """``<Σ δ (v - U)(v - U) I>/A_c`` from the snapshots alone (any trajectory): the trapezoid
     time means of the lab-frame flux, the mass and the momentum densities, about the cell's
     time-mean velocity ``U`` (the same trapezoid weights make it the interval mean of
-    ``pressure_kinetic_flow`` where the event log gives that)."""
+    ``pressure_kinetic_flow`` where the event log gives that), summed a block of snapshots at a
+    time."""
     F = ds.sizes["time"]
     if F < 2:
         return
     w = np.ones(F)
     w[0] = w[-1] = 0.5
     w = xr.DataArray(w / w.sum(), dims="time")
-    # per-snapshot sums over grains, finite in every cell: plain sums (skipna's NaN masks
-    # cost as much as the sums on a long run)
-    flux = (ds["momentum_flux_kinetic_snapshot"] * w).sum("time", skipna=False)
-    g = (ds["momentum"] * w).sum("time", skipna=False) / Ac
-    rho = (ds["mass"] * w).sum("time", skipna=False) / Ac
+    names = ("momentum_flux_kinetic_snapshot", "momentum", "mass")
+    flux = g = rho = 0.0
+    for sl in _blocks(ds, "time", names, block_bytes):
+        # per-snapshot sums over grains, finite in every cell: plain sums (skipna's NaN masks
+        # cost as much as the sums on a long run)
+        blk, ws = ds[list(names)].isel(time=sl), w.isel(time=sl)
+        flux = flux + (blk["momentum_flux_kinetic_snapshot"] * ws).sum("time", skipna=False)
+        g = g + (blk["momentum"] * ws).sum("time", skipna=False)
+        rho = rho + (blk["mass"] * ws).sum("time", skipna=False)
+    g, rho = g / Ac, rho / Ac
     U = ds["velocity_time_mean"]
     U2, g2 = U.rename(component="component2"), g.rename(component="component2")
     kin = (flux - U * g2 - g * U2 + rho * U * U2).transpose(*[x for x in flux.dims])
@@ -80,39 +108,26 @@ def _snapshot_kinetic_pressure(ds, d, Ac, out, meta):
     out["p_kinetic_flow_mean"] = (_diag(kin, d) / d).assign_attrs(meta("p_kinetic_flow_mean"))
 
 
-def _pressures(ds, d, Ac, Vg, out, meta):
-    n = None
-    if "number_time_mean" in ds:
-        n = ds["number_time_mean"] / Ac
-        phi = n * Vg
-        ref = transport.henderson(phi) if d == 2 else transport.carnahan_starling(phi)
-        out["eos_reference"] = ref.assign_attrs(meta("eos_reference", eos="Henderson H(phi)" if d == 2
-                                                     else "Carnahan-Starling"))
+def _interval_pressures(blk, d, names, out, meta):
+    """The per-interval pressures of a block of intervals ``blk`` (kinetic, about the flow,
+    totals and their scalars) into ``out``; returns the collisional tensors of ``names``."""
     # a variable read from a file is read whole (compute) before its diagonal is taken: a
     # lazily read component is a strided read, several times slower than the whole variable
-    out["p_kinetic"] = (_diag(ds["pressure_kinetic_mean"].compute(), d) / d).assign_attrs(meta("p_kinetic"))
+    kin = blk["pressure_kinetic_mean"].compute()
+    out["p_kinetic"] = (_diag(kin, d) / d).assign_attrs(meta("p_kinetic"))
     # the kinetic stress about the time-mean flow U of each cell, the one a pressure gauge
     # (and the equation of state) sees: <Σ δ (v - U)(v - U) I>/A_c
-    if "momentum_flux_kinetic" in ds and "velocity_time_mean" in ds:
-        kin = _about_flow(ds["momentum_flux_kinetic"], ds["velocity_time_mean"], ds["momentum_density_mean"],
-                          ds["mass_density_mean"])
+    if "momentum_flux_kinetic" in blk and "velocity_time_mean" in blk:
+        kin = _about_flow(blk["momentum_flux_kinetic"], blk["velocity_time_mean"], blk["momentum_density_mean"],
+                          blk["mass_density_mean"])
         out["pressure_kinetic_flow"] = kin.assign_attrs(meta("pressure_kinetic_flow"))
-    else:
-        kin = ds["pressure_kinetic_mean"]
-    for name in ("thesis", "ik", "ik_volume"):
-        key = f"pressure_collisional_{name}"
-        if key not in ds:
-            continue
-        coll = ds[key].compute()
+    colls = {}
+    for name in names:
+        coll = colls[name] = blk[f"pressure_collisional_{name}"].compute()
         tot = kin + coll
         out[f"pressure_total_{name}"] = tot.assign_attrs(meta(f"pressure_total_{name}"))
         out[f"p_{name}"] = (_diag(tot, d) / d).assign_attrs(meta(f"p_{name}"))
-        if n is not None and "T2" in ds:
-            # p/(n T) = 1 + p_col/(n T): the kinetic part of the equation of state is n T2,
-            # the kinetic pressure about the time-mean flow (the thesis's P_kin, 3.16, is
-            # taken about the instantaneous cell mean and is n T1 on average)
-            pc = _diag(coll, d).mean("interval") / d
-            out[f"eos_{name}"] = (1.0 + pc / (n * ds["T2"])).assign_attrs(meta(f"eos_{name}"))
+    return colls
 
 
 def _heat_flux(ds, out, meta):
@@ -136,7 +151,38 @@ def _heat_flux(ds, out, meta):
             meta("heat_flux_total"))
 
 
-def _viscosities(ds, d, h, periodic, Ac, Vg, m, D, out, meta):
+def _pairs(d):
+    """The off-diagonal stress components the viscosities read: ``(x, y), (y, x)`` in 2D, all
+    six in 3D (7.26)."""
+    return ((0, 1), (1, 0)) if d == 2 else ((0, 1), (1, 0), (2, 0), (2, 1), (0, 2), (1, 2))
+
+
+def _viscosity_of(name, Pm, off, grad, T, cdims, Ac, dt, d, meta):
+    """The viscosities from one estimator's total pressure: ``Pm`` its interval mean per cell,
+    ``off[a, b]`` its off-diagonal series (``(interval, *cells)`` arrays)."""
+    out = {}
+    pxx, pyy = Pm.isel(component=0, component2=0), Pm.isel(component=1, component2=1)
+    pxy = Pm.isel(component=0, component2=1) + Pm.isel(component=1, component2=0)
+    out[f"eta_d1_{name}"] = ((pxx - pyy) / (2 * (grad[1, 1] - grad[0, 0]))).assign_attrs(meta(f"eta_d1_{name}"))
+    out[f"eta_d2_{name}"] = (-pxy / (2 * (grad[0, 1] + grad[1, 0]))).assign_attrs(meta(f"eta_d2_{name}"))
+    corr = transport.thesis_correlations(0.5 * (off[0, 1] + off[1, 0]))
+    for est, half in (("unbiased", False), ("biased", False), ("covariance", True)):
+        gk = transport.green_kubo(corr[est], dt, kappa=0.5, half_first=half)
+        out[f"eta_gk_{est}_{name}"] = xr.DataArray(Ac / T * gk, dims=cdims, attrs=meta(f"eta_gk_{est}_{name}"))
+    if d == 3:
+        # 7.26: every off-diagonal component on its own (the box is not isotropic: gravity, plates)
+        for a, b in _pairs(d):
+            for est, fn, half in (("unbiased", transport.autocorr_thesis_unbiased, False),
+                                  ("covariance", transport.autocov_fft, True)):
+                gk = transport.green_kubo(fn(off[a, b]), dt, kappa=0.5, half_first=half)
+                key = f"eta_gk_component_{est}_{name}_{AXES[a]}{AXES[b]}"
+                out[key] = xr.DataArray(Ac / T * gk, dims=cdims, attrs=meta(key))
+    return out
+
+
+def _viscosities(ds, d, h, periodic, Ac, Vg, m, D, totals, out, meta, threads):
+    """The viscosities into ``out``; ``totals[name] = (Pm, off)`` as :func:`_viscosity_of` reads
+    them, one estimator in a second thread where ``threads`` ≥ 2 (numpy's FFTs release the GIL)."""
     cdims = [f"cell_{AXES[a]}" for a in range(d)]
     u = ds["velocity_time_mean"]
     grad = {}
@@ -144,32 +190,20 @@ def _viscosities(ds, d, h, periodic, Ac, Vg, m, D, out, meta):
         for b in range(2):
             grad[a, b] = _gradient(u.isel(component=a), cdims[b], h[b], periodic[b])  # d u_a / d x_b
     T = ds["T2"]
+    Tv = T.transpose(*cdims).values
     dt = float((ds["interval_end"] - ds["interval_start"]).mean()) if "interval_end" in ds else 1.0
-    for name in ("thesis", "ik"):
-        key = f"pressure_total_{name}"
-        tot = out.get(key, ds.get(key))
-        if tot is None:
-            continue
-        Pm = tot.mean("interval")
-        pxx, pyy = Pm.isel(component=0, component2=0), Pm.isel(component=1, component2=1)
-        pxy = Pm.isel(component=0, component2=1) + Pm.isel(component=1, component2=0)
-        out[f"eta_d1_{name}"] = ((pxx - pyy) / (2 * (grad[1, 1] - grad[0, 0]))).assign_attrs(meta(f"eta_d1_{name}"))
-        out[f"eta_d2_{name}"] = (-pxy / (2 * (grad[0, 1] + grad[1, 0]))).assign_attrs(meta(f"eta_d2_{name}"))
-        series = 0.5 * (tot.isel(component=0, component2=1) + tot.isel(component=1, component2=0))
-        corr = transport.thesis_correlations(series.transpose("interval", *cdims).values)
-        for est, half in (("unbiased", False), ("biased", False), ("covariance", True)):
-            gk = transport.green_kubo(corr[est], dt, kappa=0.5, half_first=half)
-            eta = Ac / T.transpose(*cdims).values * gk
-            out[f"eta_gk_{est}_{name}"] = xr.DataArray(eta, dims=cdims, attrs=meta(f"eta_gk_{est}_{name}"))
-        if d == 3:
-            # 7.26: every off-diagonal component on its own (the box is not isotropic: gravity, plates)
-            for a, b in ((0, 1), (1, 0), (2, 0), (2, 1), (0, 2), (1, 2)):
-                x = tot.isel(component=a, component2=b).transpose("interval", *cdims).values
-                for est, fn, half in (("unbiased", transport.autocorr_thesis_unbiased, False),
-                                      ("covariance", transport.autocov_fft, True)):
-                    gk = transport.green_kubo(fn(x), dt, kappa=0.5, half_first=half)
-                    key = f"eta_gk_component_{est}_{name}_{AXES[a]}{AXES[b]}"
-                    out[key] = xr.DataArray(Ac / T.transpose(*cdims).values * gk, dims=cdims, attrs=meta(key))
+    jobs = [(name, Pm, off, grad, Tv, cdims, Ac, dt, d, meta) for name, (Pm, off) in totals.items()]
+    if threads >= 2 and len(jobs) > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(1) as pool:
+            later = pool.submit(_viscosity_of, *jobs[-1])
+            for job in jobs[:-1]:
+                out.update(_viscosity_of(*job))
+            out.update(later.result())
+    else:
+        for job in jobs:
+            out.update(_viscosity_of(*job))
     if d == 2:
         out["eta_theory"] = (1.0 / (2.0 * D) * np.sqrt(m * T / math.pi)).assign_attrs(meta("eta_theory"))
     else:  # Chapman-Enskog, first order, hard spheres
@@ -190,32 +224,40 @@ def _viscosities(ds, d, h, periodic, Ac, Vg, m, D, out, meta):
             "units": "time", "long_name": "lag"})}, attrs=meta("helfand_msd"))
 
 
-#: what the viscosities read of a Dataset besides the total pressures: small (per cell or
-#: per interval), so :func:`derived_parts` loads them before its first part
-_VISCOSITY_INPUTS = ("velocity_time_mean", "T2", "interval_start", "interval_end", "number_time_mean",
-                     "box_stress_integral", "box_collisions", "pressure_total_thesis", "pressure_total_ik")
+#: the per-interval inputs of :func:`derived_blocks` (its blocks are sized by the widest)
+_INTERVAL_INPUTS = ("pressure_kinetic_mean", "momentum_flux_kinetic", "momentum_density_mean", "mass_density_mean",
+                    "energy_flux_kinetic", "kinetic_energy_density_mean", "heat_flux_collisional",
+                    "pressure_collisional_thesis", "pressure_collisional_ik", "pressure_collisional_ik_volume",
+                    "pressure_total_thesis", "pressure_total_ik")
 
 
-def derived_parts(ds: xr.Dataset, threads: int = 1) -> Iterator[xr.Dataset]:
-    """The variables :func:`derived` adds, in two parts: the totals, the scalar pressures, the
-    kinetic pressure and heat flux about the flow first, then the viscosities.
+def derived_blocks(ds: xr.Dataset, threads: int = 1,
+                   block_bytes: float | None = None) -> Iterator[tuple[slice | None, xr.Dataset]]:
+    """The variables :func:`derived` adds: the per-interval ones a block of intervals at a
+    time, then the per-cell ones (the equation of state, the snapshot time means, the
+    viscosities).
 
-    ``ds`` is read only until the first part is returned: the caller may then close it (and
-    write the first part into its file) while the second is computed; with ``threads`` of 2
-    or more, the viscosities' correlations (FFTs, in numpy without the GIL) are computed in a
-    second thread from then on.
+    Each block's values are those of the whole at once (every per-interval variable is
+    computed interval by interval); the per-cell means are sums over the blocks, the same to
+    round-off.  ``ds`` is read only while the blocks are computed.
 
     Parameters
     ----------
     ds : xarray.Dataset
-        A coarse-grained Dataset (also after :func:`granpost.combine`).
+        A coarse-grained Dataset (also after :func:`granpost.combine`), in memory or opened
+        lazily from a file.
     threads : int
-        Threads (1 or 2 are used).
+        With 2 or more, the two estimators' viscosities (FFTs, in numpy without the GIL) are
+        computed in two threads.
+    block_bytes : float, optional
+        About this many bytes of float64 of the widest per-interval variable in a block
+        (default :data:`BLOCK_BYTES`); ``math.inf``: every interval in one block.
 
     Yields
     ------
-    xarray.Dataset
-        Two Datasets of in-memory variables.
+    (slice, xarray.Dataset)
+        The intervals of a block and its per-interval variables, in order, then
+        ``(None, Dataset)`` of the per-cell variables.
     """
     q = ds.attrs.get("quantities", "").split(",")
     d = int(ds.attrs.get("dimension", 2))
@@ -225,45 +267,93 @@ def derived_parts(ds: xr.Dataset, threads: int = 1) -> Iterator[xr.Dataset]:
     m = float(ds.attrs.get("mean_grain_mass", 1.0))
     Vg = float(ds.attrs.get("grain_volume", math.pi / 4))
     D = float(ds.attrs.get("grain_diameter", 1.0))
+    cdims = [f"cell_{AXES[a]}" for a in range(d)]
+    if block_bytes is None:
+        block_bytes = BLOCK_BYTES
 
     def meta(name, **fill):
         return registry.attrs(name, d, **fill)
 
-    p = {}
-    if "pressure_kinetic_mean" in ds:
-        _pressures(ds, d, Ac, Vg, p, meta)
-    viscosities = None
-    if "viscosity" in q and "velocity_time_mean" in ds:
-        small = ds[[k for k in _VISCOSITY_INPUTS if k in ds.variables and k not in p]].load()
-        small.attrs = dict(ds.attrs)
+    has_kin = "pressure_kinetic_mean" in ds
+    names = [x for x in ("thesis", "ik", "ik_volume") if has_kin and f"pressure_collisional_{x}" in ds]
+    heat = "energy_flux_kinetic" in ds and "velocity_time_mean" in ds
+    # the viscosities' estimators: the totals computed here, or those ds has
+    visc = "viscosity" in q and "velocity_time_mean" in ds
+    viscous = [x for x in ("thesis", "ik") if visc and (x in names or f"pressure_total_{x}" in ds)]
+    # the small per-cell inputs, read once (not again for every block)
+    small = [k for k in ("velocity_time_mean",) if k in ds.variables]
+    base = ds.assign({k: ds[k].load() for k in small})
+    n = ds.sizes.get("interval", 0)
+    coll_sum, tot_sum, off = {}, {}, {x: {ab: np.empty((n, *(ds.sizes[c] for c in cdims))) for ab in _pairs(d)}
+                                       for x in viscous}
 
-        def viscosities():
-            v = dict(p)  # the viscosities use the total pressures
-            _viscosities(small, d, h, periodic, Ac, Vg, m, D, v, meta)
-            return {k: x for k, x in v.items() if k not in p}
+    def block(sl, blk):
+        out = {}
+        colls = _interval_pressures(blk, d, names, out, meta) if has_kin else {}
+        for x, coll in colls.items():
+            # summed in float64 (a file stores the collisional tensors in float32: summed as
+            # stored over 10^4 intervals, their mean was off by 3e-6)
+            part = _diag(coll.astype(float, copy=False), d).sum("interval", skipna=False)
+            coll_sum[x] = part if x not in coll_sum else coll_sum[x] + part
+        for x in viscous:
+            tot = out[f"pressure_total_{x}"] if x in names else blk[f"pressure_total_{x}"]
+            part = tot.sum("interval", skipna=False)
+            tot_sum[x] = part if x not in tot_sum else tot_sum[x] + part
+            for a, b in _pairs(d):
+                off[x][a, b][sl] = tot.isel(component=a, component2=b).transpose("interval", *cdims).values
+        if heat:
+            _heat_flux(blk, out, meta)
+        return sl, xr.Dataset(out)
 
-    pool = later = None
-    if viscosities is not None and threads >= 2:
+    # each block's inputs are read here, once each (the thread the caller writes from: HDF5
+    # is called from one thread only); with threads >= 2 a block is computed in a second
+    # thread while the caller writes the one before and this thread reads the next
+    pool = None
+    if threads >= 2:
         from concurrent.futures import ThreadPoolExecutor
 
         pool = ThreadPoolExecutor(1)
-        later = pool.submit(viscosities)
     try:
-        flow = {}
-        if all(k in ds for k in ("momentum_flux_kinetic_snapshot", "mass", "momentum", "velocity_time_mean")):
-            _snapshot_kinetic_pressure(ds, d, Ac, flow, meta)
-        if "energy_flux_kinetic" in ds and "velocity_time_mean" in ds:
-            _heat_flux(ds, flow, meta)
-        yield xr.Dataset({**p, **flow})
-        if later is not None:
-            yield xr.Dataset(later.result())
-        elif viscosities is not None:
-            yield xr.Dataset(viscosities())
-        else:
-            yield xr.Dataset()
+        pending = None
+        inputs = [k for k in _INTERVAL_INPUTS if k in ds.variables]
+        for sl in _blocks(ds, "interval", _INTERVAL_INPUTS, block_bytes) if has_kin or heat or viscous else []:
+            blk = base[[*inputs, *small]].isel(interval=sl).load()
+            if pool is None:
+                yield block(sl, blk)
+                continue
+            if pending is not None:
+                yield pending.result()
+            pending = pool.submit(block, sl, blk)
+        if pending is not None:
+            yield pending.result()
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
+
+    cells = {}
+    if "number_time_mean" in ds and has_kin:
+        nd = ds["number_time_mean"] / Ac
+        phi = nd * Vg
+        ref = transport.henderson(phi) if d == 2 else transport.carnahan_starling(phi)
+        cells["eos_reference"] = ref.assign_attrs(meta("eos_reference", eos="Henderson H(phi)" if d == 2
+                                                       else "Carnahan-Starling"))
+        if "T2" in ds:
+            for x in names:
+                # p/(n T) = 1 + p_col/(n T): the kinetic part of the equation of state is n T2,
+                # the kinetic pressure about the time-mean flow (the thesis's P_kin, 3.16, is
+                # taken about the instantaneous cell mean and is n T1 on average)
+                pc = coll_sum[x] / n / d
+                cells[f"eos_{x}"] = (1.0 + pc / (nd * ds["T2"])).assign_attrs(meta(f"eos_{x}"))
+    if all(k in ds for k in ("momentum_flux_kinetic_snapshot", "mass", "momentum", "velocity_time_mean")):
+        _snapshot_kinetic_pressure(base, d, Ac, cells, meta, block_bytes)
+    if visc:
+        inputs = [k for k in ("velocity_time_mean", "T2", "interval_start", "interval_end", "number_time_mean",
+                              "box_stress_integral", "box_collisions") if k in ds.variables]
+        v = ds[inputs].load()
+        v.attrs = dict(ds.attrs)
+        _viscosities(v, d, h, periodic, Ac, Vg, m, D, {x: (tot_sum[x] / n, off[x]) for x in viscous}, cells,
+                     meta, threads)
+    yield None, xr.Dataset(cells)
 
 
 def derived(ds: xr.Dataset, only_new: bool = False, threads: int = 1) -> xr.Dataset:
@@ -276,18 +366,16 @@ def derived(ds: xr.Dataset, only_new: bool = False, threads: int = 1) -> xr.Data
     only_new : bool
         Return only the derived variables.
     threads : int
-        With 2 or more, the viscosities' correlations are computed in a second thread while
-        this one computes the kinetic pressure and heat flux about the flow
-        (:func:`derived_parts`): numpy releases the GIL in its array loops and FFTs. The
-        values are the same.
+        With 2 or more, the two estimators' viscosities are computed in two threads
+        (:func:`derived_blocks`): numpy releases the GIL in its FFTs. The values are the same.
 
     Returns
     -------
     xarray.Dataset
         ``ds`` with the derived variables (recomputed where ``ds`` had them), or those alone.
     """
-    first, second = derived_parts(ds, threads)
-    new = xr.merge([first, second], combine_attrs="override")
+    new = xr.merge([part for _, part in derived_blocks(ds, threads, block_bytes=math.inf)],
+                   combine_attrs="override")
     if only_new:
         return new
     # recomputed from the (possibly combined) inputs: the new values replace old ones

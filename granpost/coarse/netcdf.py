@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 import zlib
 from collections.abc import Iterable
 from pathlib import Path
@@ -104,6 +103,32 @@ def _static_coords(ds: xr.Dataset) -> list[str]:
             or c.startswith("cell_") or c.startswith("component")]
 
 
+def _write_rows(nc, part: xr.Dataset, rows: slice, dim: str = "interval") -> None:
+    """Write the ``rows`` of ``dim`` of ``part``'s variables, new to the open file ``nc``: each is
+    created on its first block with :func:`encoding`'s storage (as if written whole: its chunks
+    of about :data:`CHUNK_BYTES` along the file's length of ``dim``) and attributes."""
+    enc = None
+    n = nc.dimensions[dim].size
+    for name, var in part.data_vars.items():
+        if dim not in var.dims:
+            raise ValueError(f"{name}: a block of {dim}s holds a variable without {dim!r} ({var.dims})")
+        if name not in nc.variables:
+            if enc is None:
+                enc = encoding(part.drop_vars(_static_coords(part), errors="ignore"))
+            e = enc.get(name, {})
+            stored = np.dtype(e.get("dtype", var.dtype))
+            chunks = None
+            if var.dims[0] == dim:
+                rec = max(1, stored.itemsize * int(np.prod(var.shape[1:])))
+                chunks = (min(n, max(1, CHUNK_BYTES // rec)), *var.shape[1:])
+            fill = np.array(np.nan, stored) if stored.kind == "f" else None
+            v = nc.createVariable(name, stored, var.dims, zlib=bool(e.get("zlib", False)), complevel=e.get("complevel", 1),
+                                  shuffle=bool(e.get("shuffle", False)), chunksizes=chunks, fill_value=fill)
+            v.setncatts({k: x for k, x in var.attrs.items() if x is not None})
+        at = tuple(rows if x == dim else slice(None) for x in var.dims)
+        nc.variables[name][at] = var.values
+
+
 def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, finish) -> Path:
     """Write a Dataset that arrives in time chunks, appending along ``time`` and ``interval``.
 
@@ -117,10 +142,11 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
         The grid coordinates, written with the first chunk.
     finish : callable
         Called after the last chunk; returns ``(final, derive)``: the Dataset of the time
-        means and attributes, and a function from the whole written Dataset to the
-        variables derived from it, as Datasets to append in turn (or None); it reads the
-        written Dataset only until its first Dataset is returned
-        (:func:`granpost.coarse.derived.derived_parts`).
+        means and attributes, and a function from the whole written Dataset (opened
+        lazily) to the variables derived from it (or None): ``(rows, Dataset)`` pairs, a
+        block of the per-interval variables (new to the file) for the intervals ``rows``, or
+        ``(None, Dataset)`` of variables to append whole
+        (:func:`granpost.coarse.derived.derived_blocks`).
 
     Returns
     -------
@@ -158,14 +184,22 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
             for k, v in attrs.items():
                 nc.setncattr(k, v)
         if derive is not None:
-            # read lazily: each variable the derived ones use is read once, when first used
-            # (about half of a full set; a full read of a long run took longer than deriving).
-            # The parts after the first are computed from memory (derived_parts), so the file
-            # is closed and the first part written while they are computed
-            with xr.open_dataset(tmp) as written:
-                parts = iter(derive(written))
-                head = next(parts, xr.Dataset()).load()
-            for extra in itertools.chain([head], parts):
+            # read lazily through the handle the per-interval variables are written by, a
+            # block of intervals at a time (derived_blocks): each input is read once, in blocks,
+            # and no variable is held whole.  The variables read bypass HDF5's chunk cache
+            # (each chunk is read once): through the cache every 1 MB chunk took fresh memory,
+            # a page fault per 4 kB, and the derived step took 3.2 s instead of 2.3 s
+            per_cell = []
+            with netCDF4.Dataset(tmp, "a") as nc:
+                for v in nc.variables.values():
+                    v.set_var_chunk_cache(size=0)
+                written = xr.open_dataset(xr.backends.NetCDF4DataStore(nc))
+                for rows, part in derive(written):
+                    if rows is None:
+                        per_cell.append(part.load())
+                    elif part.data_vars:
+                        _write_rows(nc, part, rows)
+            for extra in per_cell:
                 if extra.data_vars:
                     extra = extra.drop_vars(_static_coords(extra), errors="ignore")
                     extra.to_netcdf(tmp, mode="a", engine="netcdf4", encoding=encoding(extra))
@@ -198,14 +232,14 @@ def join_chunks(out: str | Path, parts: Iterable[xr.Dataset], coords: dict, snap
     snapshots : str
         The whole selection (the ``snapshots`` attribute).
     threads : int
-        Threads for the derived variables (:func:`granpost.coarse.derived.derived_parts`).
+        Threads for the derived variables (:func:`granpost.coarse.derived.derived_blocks`).
 
     Returns
     -------
     pathlib.Path
     """
     from .dataset import _aggregation, join_attrs, join_summaries
-    from .derived import derived_parts
+    from .derived import derived_blocks
 
     summaries = []
 
@@ -226,6 +260,6 @@ def join_chunks(out: str | Path, parts: Iterable[xr.Dataset], coords: dict, snap
         final = xr.Dataset(join_summaries(summaries))
         final.attrs = dict(summaries[0].attrs)
         final.attrs.update(join_attrs(summaries), snapshots=snapshots)
-        return final, lambda ds: derived_parts(ds, threads=threads)
+        return final, lambda ds: derived_blocks(ds, threads=threads)
 
     return write_chunks(out, chunks(), coords, finish)
