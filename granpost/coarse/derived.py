@@ -239,7 +239,8 @@ def derived_blocks(ds: xr.Dataset, threads: int = 1,
 
     Each block's values are those of the whole at once (every per-interval variable is
     computed interval by interval); the per-cell means are sums over the blocks, the same to
-    round-off.  ``ds`` is read only while the blocks are computed.
+    round-off.  ``ds`` is read until the last Dataset is yielded, from the thread that
+    iterates (each block's inputs once).
 
     Parameters
     ----------
@@ -247,8 +248,9 @@ def derived_blocks(ds: xr.Dataset, threads: int = 1,
         A coarse-grained Dataset (also after :func:`granpost.combine`), in memory or opened
         lazily from a file.
     threads : int
-        With 2 or more, the two estimators' viscosities (FFTs, in numpy without the GIL) are
-        computed in two threads.
+        With 2 or more, a block is computed in a second thread while the caller handles the
+        one before (writes it) and the next is read, and the two estimators' viscosities
+        (FFTs, in numpy without the GIL) are computed side by side.
     block_bytes : float, optional
         About this many bytes of float64 of the widest per-interval variable in a block
         (default :data:`BLOCK_BYTES`); ``math.inf``: every interval in one block.
@@ -321,9 +323,10 @@ def derived_blocks(ds: xr.Dataset, threads: int = 1,
             if pool is None:
                 yield block(sl, blk)
                 continue
+            computing = pool.submit(block, sl, blk)  # one worker: the blocks in order
             if pending is not None:
                 yield pending.result()
-            pending = pool.submit(block, sl, blk)
+            pending = computing
         if pending is not None:
             yield pending.result()
     finally:
