@@ -5,11 +5,15 @@ versions run with this tree's .venv; the two are timed alternately (--rounds tim
 fixed run file (written once, by this tree), best of 3 inside each process, and the ratio
 after/before is printed per case. The worktree and the run file are removed afterwards.
 
-    .venv/bin/python benchmarks/ab.py b89065d [--rounds 2] [--out benchmarks/results/ab.json]
+    .venv/bin/python benchmarks/ab.py b89065d [--rounds 2] [--long T] [--out benchmarks/results/ab.json]
 
 Cases: the event loop alone for 4000 elastic discs/spheres at phi = 0.5 (periodic), and
 coarse-graining thermal-walls-300 (50 time units, 501 snapshots) on 19 x 19 cells with
-fields, the exact balance and every quantity.
+fields, the exact balance and every quantity.  With ``--long T`` instead: the thesis's long
+run (thermal-walls-300, ``T`` time units from ``equilibrate: 0``, snapshots every 0.1, as
+``benchmarks/pipeline.py``'s threads rows) written to netCDF with every quantity, with 1 and
+with 2 threads, one fresh process per timing (warmed on 200 snapshots first), with its peak
+memory; the previous output is deleted untimed.
 """
 
 from __future__ import annotations
@@ -70,7 +74,25 @@ print(json.dumps({"imported": granpost.__file__, **out}))
 """
 
 
-def _time(tree: Path, run: Path) -> dict:
+_LONG = r"""
+import json, os, resource, sys, time
+from granpost import coarse_grain, coarse_grain_to_netcdf
+run, out, threads = sys.argv[1], sys.argv[2], int(sys.argv[3])
+ALL = "fields,balance,temperature,pressure,heat_flux,viscosity"
+coarse_grain(run, (19, 19), ALL, snapshots=slice(0, 200), threads=threads)  # compile / load, warm
+if os.path.exists(out):
+    os.unlink(out)
+t0 = time.perf_counter()
+coarse_grain_to_netcdf(run, out, (19, 19), ALL, threads=threads)
+t = time.perf_counter() - t0
+os.unlink(out)
+import granpost
+print(json.dumps({"imported": granpost.__file__, f"long run, {threads} thread(s) (s)": t,
+                  f"long run, {threads} thread(s), peak memory (MB)": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3}))
+"""
+
+
+def _time(tree: Path, run: Path, code: str = _TIMED, *args: str) -> dict:
     """The timings of the granpost in ``tree``, in a fresh process.
 
     The child runs in ``tree`` with ``tree`` first on PYTHONPATH: a ``python -c`` puts its
@@ -80,7 +102,7 @@ def _time(tree: Path, run: Path) -> dict:
     """
     env = {k: v for k, v in _USER_ENV.items() if k != "PYTHONPATH"}
     env["PYTHONPATH"] = str(tree)
-    res = subprocess.run([sys.executable, "-W", "ignore", "-c", _TIMED, str(run)], env=env, cwd=tree,
+    res = subprocess.run([sys.executable, "-W", "ignore", "-c", code, str(run), *args], env=env, cwd=tree,
                          capture_output=True, text=True, check=True)
     out = json.loads(res.stdout.strip().splitlines()[-1])
     imported = Path(out.pop("imported")).resolve()
@@ -93,6 +115,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("rev", help="the commit to compare with (before)")
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--long", type=float, default=0.0, metavar="T",
+                    help="instead: the long run of T time units to netCDF, 1 and 2 threads")
     ap.add_argument("--out", default="benchmarks/results/ab.json")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="granpost-ab-"))
@@ -102,24 +126,36 @@ def main():
         import granpost
 
         run = tmp / "tw.h5md"
-        granpost.simulate("thermal-walls-300", run, progress=False,
-                          updates={"time.equilibrate": 20.0, "time.end": 70.0})
+        upd = ({"time.equilibrate": 0.0, "time.end": args.long, "time.snapshot_every": 0.1} if args.long
+               else {"time.equilibrate": 20.0, "time.end": 70.0})
+        granpost.simulate("thermal-walls-300", run, progress=False, updates=upd)
         rows = {"before": [], "after": []}
         for _ in range(args.rounds):
-            rows["before"].append(_time(tree, run))
-            rows["after"].append(_time(ROOT, run))
+            for side, where in (("before", tree), ("after", ROOT)):
+                if not args.long:
+                    rows[side].append(_time(where, run))
+                    continue
+                row = {}
+                for th in (1, 2):
+                    row.update(_time(where, run, _LONG, str(tmp / "long.nc"), str(th)))
+                rows[side].append(row)
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, capture_output=True)
         shutil.rmtree(tmp, ignore_errors=True)
     keys = list(rows["after"][0])
     best = {side: {k: (max if "collisions" in k else min)(r[k] for r in rows[side]) for k in keys} for side in rows}
-    head = f"{'case':<36} {args.rev[:10]:>12} {'this tree':>12} {'after/before':>13}"
+    if args.long:
+        for side in best:
+            best[side]["long run, speed-up per core"] = (best[side]["long run, 1 thread(s) (s)"]
+                                                         / best[side]["long run, 2 thread(s) (s)"] / 2)
+        keys.append("long run, speed-up per core")
+    head = f"{'case':<48} {args.rev[:10]:>12} {'this tree':>12} {'after/before':>13}"
     print(head)
     print("-" * len(head))
     for k in keys:
         b, a = best["before"][k], best["after"][k]
-        print(f"{k:<36} {b:12.4g} {a:12.4g} {a / b:13.3f}")
-    print("(rates: higher is better; times: lower is better)")
+        print(f"{k:<48} {b:12.4g} {a:12.4g} {a / b:13.3f}")
+    print("(rates and speed-ups: higher is better; times and memory: lower is better; best of the rounds)")
     write_json(args.out, rev=args.rev, rounds=rows, best=best)
 
 
