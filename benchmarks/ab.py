@@ -27,6 +27,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from _report import write_json  # noqa: E402  (benchmarks/ is on sys.path)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -149,14 +151,21 @@ def main():
             best[side]["long run, speed-up per core"] = (best[side]["long run, 1 thread(s) (s)"]
                                                          / best[side]["long run, 2 thread(s) (s)"] / 2)
         keys.append("long run, speed-up per core")
-    head = f"{'case':<48} {args.rev[:10]:>12} {'this tree':>12} {'after/before':>13}"
+    # the median of the rounds' ratios, each round's two sides run one after the other: on a
+    # noisy machine a best-of can come from one lucky run (a two-thread long run moved from
+    # 15 to 20 s between rounds of the same tree)
+    paired = {k: float(np.median([a[k] / b[k] for a, b in zip(rows["after"], rows["before"])]))
+              for k in keys if k in rows["after"][0]}
+    head = f"{'case':<48} {args.rev[:10]:>12} {'this tree':>12} {'after/before':>13} {'median pair':>12}"
     print(head)
     print("-" * len(head))
     for k in keys:
         b, a = best["before"][k], best["after"][k]
-        print(f"{k:<48} {b:12.4g} {a:12.4g} {a / b:13.3f}")
-    print("(rates and speed-ups: higher is better; times and memory: lower is better; best of the rounds)")
-    write_json(args.out, rev=args.rev, rounds=rows, best=best)
+        med = f"{paired[k]:12.3f}" if k in paired else f"{'':>12}"
+        print(f"{k:<48} {b:12.4g} {a:12.4g} {a / b:13.3f} {med}")
+    print("(rates and speed-ups: higher is better; times and memory: lower is better; best of the rounds,\n"
+          " and the median over the rounds of each round's after/before)")
+    write_json(args.out, rev=args.rev, rounds=rows, best=best, median_pair_ratio=paired)
 
 
 if __name__ == "__main__":
