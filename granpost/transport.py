@@ -16,35 +16,20 @@ __all__ = ["autocov_fft", "autocorr_thesis_unbiased", "autocorr_thesis_biased", 
            "running_green_kubo", "thesis_correlations"]
 
 
-#: bytes of one batch's spectra in :func:`_lagged_sums`: the series are transformed a few at a
-#: time, so that each batch's arrays are small and their memory is reused (the whole set at
-#: once, 361 series of 10^4 steps, took 58-115 MB per array, each fresh memory: a page fault
-#: and a zeroed page per 4 kB)
-FFT_BATCH_BYTES = 1 << 22
-
-
 def _lagged_sums(y):
     """``S(τ) = Σ_{v < N-τ} y_v y_{v+τ}`` along axis 0, by zero-padded FFT.
 
     The padding is the shortest fast length (factors 2, 3, 5) of at least ``2N - 1``, enough
     for no lag to wrap around, and the transforms run along contiguous rows (each series
-    copied once into a row), a batch of series of about :data:`FFT_BATCH_BYTES` of spectra
-    at a time: 2.5 times faster than a power of two along axis 0 for 10^4 steps of 361
-    cells, the same sums to round-off (8e-16 of their largest); each series' sums are the
-    same bits in any batch."""
+    copied once into a row): 2.5 times faster than a power of two along axis 0 for 10^4 steps
+    of 361 cells, the same sums to round-off (8e-16 of their largest)."""
     from scipy.fft import next_fast_len
 
-    y = np.asarray(y)
     n = y.shape[0]
     m = next_fast_len(max(2 * n - 1, 1), real=True)
-    flat = y.reshape(n, -1)
-    out = np.empty(flat.shape)
-    step = max(1, FFT_BATCH_BYTES // (16 * (m // 2 + 1)))
-    for a in range(0, flat.shape[1], step):
-        rows = np.ascontiguousarray(flat[:, a:a + step].T)
-        f = np.fft.rfft(rows, n=m, axis=-1)
-        out[:, a:a + step] = np.fft.irfft(f * np.conj(f), n=m, axis=-1)[:, :n].T
-    return out.reshape(y.shape)
+    rows = np.ascontiguousarray(np.moveaxis(y, 0, -1))
+    f = np.fft.rfft(rows, n=m, axis=-1)
+    return np.moveaxis(np.fft.irfft(f * np.conj(f), n=m, axis=-1)[..., :n], -1, 0)
 
 
 def _per_pair(s, n, ndim):
