@@ -352,7 +352,7 @@ def derived_blocks(ds: xr.Dataset, threads: int = 1,
     if visc:
         inputs = [k for k in ("velocity_time_mean", "T2", "interval_start", "interval_end", "number_time_mean",
                               "box_stress_integral", "box_collisions") if k in ds.variables]
-        v = ds[inputs].load()
+        v = base[inputs].load()  # the flow velocity is loaded already
         v.attrs = dict(ds.attrs)
         _viscosities(v, d, h, periodic, Ac, Vg, m, D, {x: (tot_sum[x] / n, off[x]) for x in viscous}, cells,
                      meta, threads)

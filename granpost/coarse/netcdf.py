@@ -47,6 +47,13 @@ def _compresses(values: np.ndarray, dtype) -> bool:
     return len(raw) >= COMPRESS_MIN_RATIO * len(zlib.compress(raw, 1))
 
 
+def _record_chunks(stored: np.dtype, shape: tuple, length: int) -> tuple:
+    """Chunks of about :data:`CHUNK_BYTES` of a per-snapshot or per-interval variable of
+    ``shape`` stored as ``stored``, its record dimension ``length`` long."""
+    rec = max(1, stored.itemsize * int(np.prod(shape[1:])))
+    return (min(length, max(1, CHUNK_BYTES // rec)), *shape[1:])
+
+
 def encoding(ds: xr.Dataset) -> dict:
     """netCDF encoding: fields and stresses per snapshot or interval in float32, and zlib
     compression (level 1, shuffled) for the data variables that it shrinks by at least
@@ -68,8 +75,7 @@ def encoding(ds: xr.Dataset) -> dict:
                 # chunks of many snapshots (about 1 MB): netCDF's default for a record
                 # dimension is one snapshot per chunk, thousands of 1-6 kB chunks that made
                 # writing and reading a long run slow
-                rec = max(1, stored.itemsize * int(np.prod(var.shape[1:])))
-                enc[name]["chunksizes"] = (min(var.shape[0], max(1, CHUNK_BYTES // rec)), *var.shape[1:])
+                enc[name]["chunksizes"] = _record_chunks(stored, var.shape, var.shape[0])
     return enc
 
 
@@ -117,10 +123,7 @@ def _write_rows(nc, part: xr.Dataset, rows: slice, dim: str = "interval") -> Non
                 enc = encoding(part.drop_vars(_static_coords(part), errors="ignore"))
             e = enc.get(name, {})
             stored = np.dtype(e.get("dtype", var.dtype))
-            chunks = None
-            if var.dims[0] == dim:
-                rec = max(1, stored.itemsize * int(np.prod(var.shape[1:])))
-                chunks = (min(n, max(1, CHUNK_BYTES // rec)), *var.shape[1:])
+            chunks = _record_chunks(stored, var.shape, n) if var.dims[0] == dim else None
             fill = np.array(np.nan, stored) if stored.kind == "f" else None
             v = nc.createVariable(name, stored, var.dims, zlib=bool(e.get("zlib", False)), complevel=e.get("complevel", 1),
                                   shuffle=bool(e.get("shuffle", False)), chunksizes=chunks, fill_value=fill)
