@@ -32,7 +32,7 @@ from .dataset import AXES, chunk_dataset, combine, describe_selection, final_dat
 from .derived import derived, derived_blocks
 from .errors import CoarseGrainError
 from .eventlog import EventReader, chain, check_event_count, pair_collisions, participants
-from .fields import Frame, frame_variables, snapshot_fields_block, stack_frames
+from .fields import Frame, as_replicas, block_frames, block_slice, frame_variables, join_blocks, snapshot_block
 from .netcdf import join_chunks, write_chunks
 from .plan import Plan, resolve_plan
 from .registry import lookup
@@ -168,61 +168,71 @@ class CoarseGrain:
 
     def _single_frame(self, k: int, first: bool):
         """Fields of snapshot ``k`` and, with an event log, the terms of the interval it closes."""
-        return self._block([k], first)[0]
+        block, terms = self._block([k], first)
+        return block_frames(block)[0], terms[0]
 
-    def _block(self, ks: Sequence[int], first: bool) -> list:
+    def _block(self, ks: Sequence[int], first: bool) -> tuple[Frame, list]:
         """:meth:`_single_frame` of the consecutive selected snapshots ``ks``: one read and one
-        set of field kernels for all of them (``first``: ``ks[0]`` opens the selection)."""
+        set of field kernels for all of them (``first``: ``ks[0]`` opens the selection).
+
+        Returns the block :class:`Frame` (arrays with a leading snapshot axis) and, per
+        snapshot, the terms of the interval it closes (None where it closes none)."""
         src, plan, grid = self.source, self.plan, self.grid
         pos, vel = src.block(ks)
         self._check_inside(ks, pos)
-        frames = snapshot_fields_block(plan, src, grid, src.times[np.asarray(ks)], pos, vel)
-        if frames[0].volume is not None:
-            self._check_mass(ks, np.stack([fr.volume.mass for fr in frames]))
+        block = snapshot_block(plan, src, grid, src.times[np.asarray(ks)], pos, vel)
+        if block.volume is not None:
+            self._check_mass(ks, block.volume.mass)
         ke = 0.5 * np.sum(src.mass[None, :, None] * vel * vel, axis=(1, 2))
-        pairs, closes = [], []
-        for f, (k, fr) in enumerate(zip(ks, frames)):
-            # a chunk that starts after snapshot 0 shares its first snapshot with the
-            # previous chunk, which already counted it in the time averages
-            if first and f == 0 and k > 0:
-                self._ke_shared = float(ke[f])
-            else:
-                self._ke_sum += float(ke[f])
-                self._ke_count += 1
-                for sfx, acc in self._sums.items():
-                    acc.add(fr.kernel(sfx))
-            closes.append(self._reader is not None and self._prev is not None)
-            if closes[-1]:
-                pairs.append((self._prev, fr, self._prev_k, k))
-            self._prev = fr if self._reader is not None else None
-            self._prev_k = k
-        terms = iter(self._intervals(pairs))
-        return [(fr, next(terms) if c else None) for fr, c in zip(frames, closes)]
+        # a chunk that starts after snapshot 0 shares its first snapshot with the previous
+        # chunk, which already counted it in the time averages
+        shared = 1 if first and ks[0] > 0 else 0
+        if shared:
+            self._ke_shared = float(ke[0])
+        for x in ke[shared:].tolist():  # one by one, as the sum of a one-snapshot block
+            self._ke_sum += x
+        self._ke_count += len(ks) - shared
+        for sfx, acc in self._sums.items():
+            acc.add(block.kernel(sfx), start=shared)
+        F = len(ks)
+        if self._reader is None:
+            return block, [None] * F
+        # the intervals closed by the block's snapshots: A -> B, A the snapshot before each
+        opens = 0 if self._prev is not None else 1  # the selection's first snapshot closes none
+        terms = []
+        if F > opens:
+            B = block_slice(block, opens, F)
+            A = block_slice(block, 0, F - 1)
+            ka = list(ks[: F - 1])
+            if not opens:
+                A = join_blocks(self._prev, A) if F > 1 else self._prev
+                ka = [self._prev_k] + ka
+            terms = self._intervals(A, B, ka, list(ks[opens:]))
+        self._prev, self._prev_k = block_slice(block, F - 1, F), ks[-1]
+        return block, [None] * opens + terms
 
-    def _intervals(self, pairs) -> list[dict[str, tuple[np.ndarray, int]]]:
-        """The terms of consecutive intervals ``(A, B, k_A, k_B)``, stacked as replicas of one
-        system (:mod:`granpost.coarse.stack`): one pass of the interval kernels for all.
+    def _intervals(self, A: Frame, B: Frame, ka: list[int], kb: list[int]) -> list[dict[str, tuple[np.ndarray, int]]]:
+        """The terms of the consecutive intervals ``ka[f] -> kb[f]`` from the snapshots of block
+        ``A`` to those of block ``B``, stacked as replicas of one system
+        (:mod:`granpost.coarse.stack`): one pass of the interval kernels for all.
 
         Interval ``f``'s value of a variable is ``(block, f)``: row ``f`` of the block's array
         (leading axis: the intervals)."""
-        if not pairs:
-            return []
         src, reader = self.source, self._reader
-        ev = reader.interval(pairs[0][2], pairs[-1][3])
-        F = len(pairs)
+        ev = reader.interval(ka[0], kb[-1])
+        F = len(kb)
         if F == 1:
-            return [{key: (val[None], 0) for key, val in self._interval(src, pairs[0][0], pairs[0][1], ev).items()}]
+            (a,), (b,) = block_frames(A), block_frames(B)
+            return [{key: (val[None], 0) for key, val in self._interval(src, a, b, ev).items()}]
         n, nc = src.n, self.grid.n_cells
-        first = int(reader.counts[pairs[0][2]])
-        ends = reader.counts[np.array([p[3] for p in pairs])]
+        first = int(reader.counts[ka[0]])
+        ends = reader.counts[np.asarray(kb)]
         rep = np.searchsorted(ends, first + np.arange(ev["time"].shape[0]), side="right")
         ev = dict(ev)
         ev["i"] = ev["i"].astype(np.int64) + rep * n
         j = ev["j"].astype(np.int64)
         ev["j"] = np.where(j >= 0, j + rep * n, j)
-        A = stack_frames([p[0] for p in pairs], n, nc)
-        B = stack_frames([p[1] for p in pairs], n, nc)
-        out = self._interval(src.stacked(F), A, B, ev)
+        out = self._interval(src.stacked(F), as_replicas(A, nc), as_replicas(B, nc), ev)
         # per box or wall: a leading replica axis; per cell: the replicas' cells one after another
         by_replica = {key: (val if lookup(key)[0].dims in ("wall", "box") else val.reshape((F, nc) + val.shape[1:]))
                       for key, val in out.items()}
@@ -343,26 +353,30 @@ class CoarseGrain:
         def flush():
             return chunk_dataset(self.grid, fields, terms, times, ivals, n_interval, with_intervals)
 
-        def blocks():
+        try:
             size = self.block_size
             for b in range(0, len(frames), size):
-                yield from self._block(frames[b : b + size], first=b == 0)
-
-        try:
-            for i, (fr, iv) in enumerate(blocks()):
-                times.append(fr.t)
-                for key, val in frame_variables(fr, self.plan, cv).items():
-                    fields.setdefault(key, []).append(val)
-                if iv is not None:
-                    for key, val in iv.items():
-                        terms.setdefault(key, []).append(val)
-                    ivals.append((float(self.source.times[frames[i - 1]]), fr.t))
-                if bar is not None:
-                    bar.update(1)
-                if len(times) >= chunk:
-                    yield flush()
-                    n_interval += len(ivals)
-                    fields, terms, times, ivals = {}, {}, [], []
+                ks = frames[b : b + size]
+                block, closed = self._block(ks, first=b == 0)
+                variables = frame_variables(block, self.plan, cv)
+                a = 0
+                while a < len(ks):  # the block's snapshots, cut where a chunk ends
+                    e = min(len(ks), a + chunk - len(times))
+                    times.extend(block.t[a:e].tolist())
+                    for key, val in variables.items():
+                        fields.setdefault(key, []).append(val[a:e])
+                    for f in range(a, e):
+                        if closed[f] is not None:
+                            for key, val in closed[f].items():
+                                terms.setdefault(key, []).append(val)
+                            ivals.append((float(self.source.times[frames[b + f - 1]]), float(block.t[f])))
+                    if bar is not None:
+                        bar.update(e - a)
+                    a = e
+                    if len(times) >= chunk:
+                        yield flush()
+                        n_interval += len(ivals)
+                        fields, terms, times, ivals = {}, {}, [], []
             if times or ivals:
                 yield flush()
         finally:

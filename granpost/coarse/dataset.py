@@ -88,11 +88,13 @@ def chunk_dataset(grid: Grid, field_series: dict, interval_series: dict, times, 
                   with_intervals: bool) -> xr.Dataset:
     """The Dataset of consecutive snapshots (``time``) and the intervals they close (``interval``).
 
-    ``field_series``: per variable, one array per snapshot; ``interval_series``: per variable,
-    ``(block, f)`` per interval (:func:`stack_rows`)."""
+    ``field_series``: per variable, arrays of consecutive snapshots (a leading snapshot axis),
+    joined in order; ``interval_series``: per variable, ``(block, f)`` per interval
+    (:func:`stack_rows`)."""
     times = np.asarray(times)
     coords = {"time": ("time", times, {"units": "time", "long_name": "snapshot time", "axis": "T"})}
-    data = {key: _variable(key, np.stack(seq), "time", len(times), grid) for key, seq in field_series.items()}
+    data = {key: _variable(key, seq[0] if len(seq) == 1 else np.concatenate(seq), "time", len(times), grid)
+            for key, seq in field_series.items()}
     if with_intervals:
         iv = np.asarray(intervals, float).reshape(-1, 2)
         coords["interval"] = ("interval", np.arange(first_interval, first_interval + len(iv)),

@@ -21,8 +21,8 @@ from ..geometry.grid import _max_span
 from .plan import Plan
 from .source import Source
 
-__all__ = ["CellFields", "Frame", "snapshot_fields", "snapshot_fields_block", "stack_frames", "cell_sum",
-           "cell_sums", "frame_variables"]
+__all__ = ["CellFields", "Frame", "snapshot_fields", "snapshot_block", "block_frames", "block_slice", "join_blocks",
+           "as_replicas", "cell_sum", "cell_sums", "frame_variables"]
 
 
 def cell_sum(cell: np.ndarray, weights: np.ndarray, n_cells: int) -> np.ndarray:
@@ -90,10 +90,10 @@ class CellFields:
         return self.ke_components.sum(-1)
 
     def mean_velocity(self) -> np.ndarray:
-        """``V_c`` (2.35), 0 in an empty cell: shape ``(nc, d)``."""
+        """``V_c`` (2.35), 0 in an empty cell: shape ``(nc, d)`` (``(F, nc, d)`` for a block)."""
         N = self.number
         Nk = np.where(N > 0, N, 1.0)
-        return np.where((N > 0)[:, None], self.number_velocity / Nk[:, None], 0.0)
+        return np.where((N > 0)[..., None], self.number_velocity / Nk[..., None], 0.0)
 
 
 @dataclass
@@ -132,6 +132,9 @@ class Frame:
 
     ``volume`` and ``point`` hold the two kernels' fields (None when the plan does not
     ask for that kernel); ``com`` and ``com_point`` the centre of mass (fields only).
+    A *block* (:func:`snapshot_block`) is a Frame of ``F`` snapshots: every array has a
+    leading snapshot axis (``t`` too), and its overlaps are stacked: grain ``f n + i``, with
+    the cells of the grid.
     """
 
     t: float
@@ -154,6 +157,17 @@ def _cap(dist, R, d):
     if d == 2:
         return R * R * (np.arccos(u) - u * np.sqrt(1 - u * u))
     return math.pi * R**3 * (1 - u) ** 2 * (2 + u) / 3.0
+
+
+def _cap_near(dist, R, d):
+    """:func:`_cap` of ``(F, n)`` distances of grains of radii ``R`` (``(n,)``), evaluated only
+    where it is not 0 (``dist < R``; the distances of wrapped positions are ``≥ 0``): the same
+    values, without the transcendental functions for every grain of every snapshot."""
+    out = np.zeros(dist.shape)
+    near = dist < R
+    if near.any():
+        out[near] = _cap(dist[near], np.broadcast_to(R, dist.shape)[near], d)
+    return out
 
 
 def kinetic_stress(cell, vol, v, delta_p, volume_p, nc):
@@ -286,8 +300,8 @@ def _centre_of_mass(src: Source, pos):
         if src.periodic[ax]:
             L = src.box[ax]
             R = src.radius
-            hi = _cap(L - pos[:, :, ax], R, src.dimension)  # the part beyond x = L lies near 0
-            lo = _cap(pos[:, :, ax], R, src.dimension)  # the part below 0 lies near L
+            hi = _cap_near(L - pos[:, :, ax], R, src.dimension)  # the part beyond x = L lies near 0
+            lo = _cap_near(pos[:, :, ax], R, src.dimension)  # the part below 0 lies near L
             com[:, ax] += L * (np.sum(delta * lo, axis=1) - np.sum(delta * hi, axis=1))
     return com / M, com_point
 
@@ -306,11 +320,12 @@ def _select(fields, f: int):
     return type(fields)(**{k: (None if v is None else v[f]) for k, v in vars(fields).items()})
 
 
-def snapshot_fields_block(plan: Plan, src: Source, grid: Grid, times, pos, vel) -> list[Frame]:
-    """The :class:`Frame` of each of ``F`` snapshots, computed together.
+def snapshot_block(plan: Plan, src: Source, grid: Grid, times, pos, vel) -> Frame:
+    """The fields of ``F`` snapshots, computed together, as one block :class:`Frame`.
 
     ``times`` has shape ``(F,)``, ``pos`` and ``vel`` ``(F, n, d)``; positions are wrapped
-    into the box first.  The fields are those of :func:`snapshot_fields` on each snapshot.
+    into the box first.  Row ``f`` of each array is what :func:`snapshot_fields` gives for
+    snapshot ``f``, to the bit; :func:`block_frames` cuts the block into its frames.
     """
     F, n, d = pos.shape
     pos = wrap(pos.reshape(F * n, d), src.box, src.periodic).reshape(F, n, d)
@@ -319,41 +334,90 @@ def snapshot_fields_block(plan: Plan, src: Source, grid: Grid, times, pos, vel) 
     com = com_point = None
     if plan.fields:
         com, com_point = _centre_of_mass(src, pos)
+    return Frame(np.asarray(times, dtype=float).reshape(F), pos, vel, ov, vol, point, com, com_point)
+
+
+def block_frames(block: Frame) -> list[Frame]:
+    """The :class:`Frame` of each snapshot of a block (views of its arrays)."""
+    F, n = block.pos.shape[:2]
+    ov = block.overlaps
     frames = []
     for f in range(F):
-        fr = Frame(float(times[f]), pos[f], vel[f], None if ov is None else (ov if F == 1 else _rows(ov, f, n)),
-                   _select(vol, f), _select(point, f))
-        if com is not None:
-            fr.com, fr.com_point = com[f], com_point[f]
+        fr = Frame(float(block.t[f]), block.pos[f], block.vel[f],
+                   None if ov is None else (ov if F == 1 else _rows(ov, f, n)), _select(block.volume, f),
+                   _select(block.point, f))
+        if block.com is not None:
+            fr.com, fr.com_point = block.com[f], block.com_point[f]
         frames.append(fr)
     return frames
 
 
-def stack_frames(frames: list[Frame], n: int, nc: int) -> Frame:
-    """Frames of ``n`` grains on ``nc`` cells as one frame of replicas (:mod:`granpost.coarse.stack`):
-    a time per replica, grains ``f n + i``, cells ``f nc + c`` (volume kernel only)."""
+def _offset(ov: CellOverlaps, a: int, b: int, df: int, n: int) -> CellOverlaps:
+    """Rows ``a:b`` of a block's overlaps, their grains moved ``df`` snapshots on."""
+    return CellOverlaps(ov.grid, ov.particle[a:b] + df * n, ov.cell[a:b], ov.volume[a:b], ov.normal[a:b],
+                        ov.moment[a:b])
+
+
+def _fields_rows(fields, a: int, b: int):
+    """Snapshots ``a:b`` of fields with a leading snapshot axis."""
+    if fields is None:
+        return None
+    return type(fields)(**{k: (None if v is None else v[a:b]) for k, v in vars(fields).items()})
+
+
+def block_slice(block: Frame, a: int, b: int) -> Frame:
+    """Snapshots ``a:b`` of a block as a block (its overlaps' grains counted from snapshot ``a``)."""
+    n = block.pos.shape[1]
+    ov = block.overlaps
+    if ov is not None:
+        r0, r1 = np.searchsorted(ov.particle, [a * n, b * n])
+        ov = _offset(ov, r0, r1, -a, n)
+    return Frame(block.t[a:b], block.pos[a:b], block.vel[a:b], ov, _fields_rows(block.volume, a, b),
+                 _fields_rows(block.point, a, b), None if block.com is None else block.com[a:b],
+                 None if block.com_point is None else block.com_point[a:b])
+
+
+def join_blocks(first: Frame, then: Frame) -> Frame:
+    """Two blocks of consecutive snapshots (volume kernel) as one: ``then``'s grains follow
+    ``first``'s."""
+    F, n = first.pos.shape[:2]
     ov = None
-    if frames[0].overlaps is not None:
-        parts = [fr.overlaps for fr in frames]
-        ov = CellOverlaps(parts[0].grid, np.concatenate([o.particle + f * n for f, o in enumerate(parts)]),
-                          np.concatenate([o.cell + f * nc for f, o in enumerate(parts)]),
-                          np.concatenate([o.volume for o in parts]), np.concatenate([o.normal for o in parts]),
-                          np.concatenate([o.moment for o in parts]))
+    if first.overlaps is not None:
+        o = then.overlaps
+        ov = _offset(o, 0, len(o), F, n)
+        ov = CellOverlaps(o.grid, *(np.concatenate([getattr(first.overlaps, k), getattr(ov, k)])
+                                    for k in ("particle", "cell", "volume", "normal", "moment")))
     vol = None
-    if frames[0].volume is not None:
-        vol = VolumeFields(**{k: (None if v is None else np.concatenate([getattr(fr.volume, k) for fr in frames]))
-                              for k, v in vars(frames[0].volume).items()})
-    return Frame(np.array([fr.t for fr in frames]), np.concatenate([fr.pos for fr in frames]),
-                 np.concatenate([fr.vel for fr in frames]), ov, vol, None)
+    if first.volume is not None:
+        vol = VolumeFields(**{k: (None if v is None else np.concatenate([v, getattr(then.volume, k)]))
+                              for k, v in vars(first.volume).items()})
+    return Frame(np.concatenate([first.t, then.t]), np.concatenate([first.pos, then.pos]),
+                 np.concatenate([first.vel, then.vel]), ov, vol, None)
+
+
+def as_replicas(block: Frame, nc: int) -> Frame:
+    """A block (volume kernel, ``nc`` cells) as one frame of replicas, the form that
+    :mod:`granpost.coarse.stack` reads: a time per replica, grains ``f n + i``, cells ``f nc + c``."""
+    F, n, d = block.pos.shape
+    ov = block.overlaps
+    if ov is not None:
+        ov = CellOverlaps(ov.grid, ov.particle, ov.cell + (ov.particle // n) * nc, ov.volume, ov.normal, ov.moment)
+    vol = None
+    if block.volume is not None:
+        vol = VolumeFields(**{k: (None if v is None else v.reshape((-1,) + v.shape[2:]))
+                              for k, v in vars(block.volume).items()})
+    return Frame(block.t, block.pos.reshape(F * n, d), block.vel.reshape(F * n, d), ov, vol, None)
 
 
 def snapshot_fields(plan: Plan, src: Source, grid: Grid, t: float, pos, vel) -> Frame:
     """The :class:`Frame` of one snapshot (positions wrapped into the box first)."""
-    return snapshot_fields_block(plan, src, grid, np.array([t]), pos[None], vel[None])[0]
+    return block_frames(snapshot_block(plan, src, grid, np.array([t]), pos[None], vel[None]))[0]
 
 
 def frame_variables(frame: Frame, plan: Plan, cell_volume: float) -> dict[str, np.ndarray]:
-    """The per-snapshot variables written for one frame (registry names, flat cells)."""
+    """The per-snapshot variables written for one frame (registry names, flat cells), or for
+    each snapshot of a block (:func:`snapshot_block`: a leading snapshot axis).  Every operation
+    is elementwise, so a block's rows are its frames' values to the bit."""
     out = {}
     vol = frame.volume
     if vol is not None and vol.pressure_kinetic is not None:

@@ -40,23 +40,31 @@ class TemperatureSums:
         return cls(samples=np.zeros(nc), t1=np.zeros((nc, d)), ke=np.zeros((nc, d)), velocity=np.zeros((nc, d)),
                    number=np.zeros(nc))
 
-    def add(self, f: CellFields) -> None:
-        """Add one snapshot's fields (an empty cell adds nothing)."""
+    def add(self, f: CellFields, start: int = 0) -> None:
+        """Add one snapshot's fields, or those of each snapshot of a block (a leading snapshot
+        axis) from ``start`` on, one snapshot after the other (an empty cell adds nothing).
+
+        The terms of a block are formed elementwise, then added in snapshot order: the sums are
+        those of adding its snapshots one by one, to the bit."""
         N = f.number
         ok = N > 0
-        Nk = np.where(ok, N, 1.0)
-        M = f.mass
+        Nk = np.where(ok, N, 1.0)[..., None]
+        M = f.mass[..., None]
         P = f.momentum
         K2 = 2.0 * f.ke_components  # Σ δ v_a² I per component
-        V = f.number_velocity / Nk[:, None]
+        V = f.number_velocity / Nk
         # Σ δ (v_a - V_a)² I = 2K_a - 2 V_a P_a + V_a² M, per grain
-        c2 = (K2 - 2 * V * P + V * V * M[:, None]) / Nk[:, None]
-        self.samples += ok
-        self.number += N
-        self.count += 1
-        self.t1 += np.where(ok[:, None], c2, 0.0)
-        self.ke += np.where(ok[:, None], K2 / Nk[:, None], 0.0)
-        self.velocity += np.where(ok[:, None], V, 0.0)
+        c2 = (K2 - 2 * V * P + V * V * M) / Nk
+        okv = ok[..., None]
+        terms = (ok, N, np.where(okv, c2, 0.0), np.where(okv, K2 / Nk, 0.0), np.where(okv, V, 0.0))
+        rows = [terms] if N.ndim == 1 else zip(*(t[start:] for t in terms))
+        for o, n, t1, ke, v in rows:
+            self.samples += o
+            self.number += n
+            self.count += 1
+            self.t1 += t1
+            self.ke += ke
+            self.velocity += v
 
 
 def temperatures(samples, ke_sum, t1_sum, velocity_mean, mean_mass: float, d: int) -> dict[str, np.ndarray]:
