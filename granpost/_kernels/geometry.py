@@ -9,7 +9,7 @@ import numpy as np
 from numba import prange
 
 from .._numba import jit, jit_parallel
-from .integrals import _clip, _half_area2, _vertex2, _vertex3, _vertex_volumes3, box_integrals  # noqa: F401
+from .integrals import _clip, _half_area2, _line2, _vertex2, _vertex3, _vertex_volumes3, box_integrals  # noqa: F401
 
 # --------------------------------------------------------------- grid kernels
 @jit
@@ -101,8 +101,8 @@ def _scratch(d, nv, nq):
         wc = np.empty((nv, nv, nv))
         vol = np.empty((nv, nv, nv))
     else:
-        cap = np.empty((2, nv))  # 2D: each grid line's one-constraint area (_half_area2)
-        edge = np.empty((0, 0, 0))
+        cap = np.empty((2, nv))  # 2D: each grid line's one-constraint area (_line2)
+        edge = np.empty((2, 2, nv))  # 2D: each grid line's half-chord [0] and angle [1] (_line2)
         wc = np.empty((0, 0, 0))
         vol = np.empty((0, 0, 0))
     return k0, k1, ex, vert, tmp, cap, edge, wc, vol
@@ -126,10 +126,11 @@ def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell
             return row
         for ax in range(2):
             for v in range(k1[ax] - k0[ax] + 2):
-                cap[ax, v] = _half_area2(ex[ax, v], R)
+                cap[ax, v], edge[0, ax, v], edge[1, ax, v] = _line2(ex[ax, v], R)
         for vx in range(nx + 1):
             for vy in range(ny + 1):
-                _vertex2(ex[0, vx], ex[1, vy], R, nq, tmp, cap[0, vx], cap[1, vy], True)
+                _vertex2(ex[0, vx], ex[1, vy], R, nq, tmp, cap[0, vx], cap[1, vy], True, edge[0, 0, vx],
+                         edge[0, 1, vy], edge[1, 1, vy])
                 base = (vx * nv + vy) * nq
                 for q in range(nq):
                     vert[base + q] = tmp[q]

@@ -14,8 +14,8 @@ import numpy as np
 from numba import prange
 
 from .._numba import jit, jit_kernel, jit_parallel
-from .geometry import _clip, _gap, _half_area2, _particle_cells, _scratch, _span, _wrap
-from .integrals import _above2_area
+from .geometry import _clip, _gap, _particle_cells, _scratch, _span, _wrap
+from .integrals import _above2_area, _line2
 
 
 @jit_kernel
@@ -44,7 +44,8 @@ def scatter_tensor(cell, a, b, w, out):
 def _disc_cells2(cx, cy, R, lo, h, shape, periodic, ex, ey, hx, hy, vert, cell, val):
     """:func:`~granpost._kernels.geometry._particle_cells` of one disc in 2D with ``I`` alone
     (``val[:, 0]``), on scratch given by the caller (``ex``, ``ey``: the grid lines' offsets,
-    ``hx``, ``hy``: their one-constraint areas, ``vert``: ``nv x nv`` vertex values): the same
+    ``hx``, ``hy``: ``(3, nv)``, their values of :func:`~granpost._kernels.integrals._line2`,
+    ``vert``: ``nv x nv`` vertex values): the same
     cells in the same order and the same bits, without the general kernel's bookkeeping: the
     line-of-centres weight 0.43 -> 0.31-0.33 s and the fields-only kernel 10-30 % faster on the
     thesis system.  Called directly, not from ``_particle_cells``: dispatching there on
@@ -60,10 +61,10 @@ def _disc_cells2(cx, cy, R, lo, h, shape, periodic, ex, ey, hx, hy, vert, cell, 
         return 0
     for v in range(nx + 1):
         ex[v] = _clip(lo[0] + (x0 + v) * h[0] - cx, R)
-        hx[v] = _half_area2(ex[v], R)
+        hx[0, v], hx[1, v], hx[2, v] = _line2(ex[v], R)
     for v in range(ny + 1):
         ey[v] = _clip(lo[1] + (y0 + v) * h[1] - cy, R)
-        hy[v] = _half_area2(ey[v], R)
+        hy[0, v], hy[1, v], hy[2, v] = _line2(ey[v], R)
     for vx in range(nx + 1):
         a = ex[vx]
         for vy in range(ny + 1):
@@ -71,7 +72,7 @@ def _disc_cells2(cx, cy, R, lo, h, shape, periodic, ex, ey, hx, hy, vert, cell, 
             if a <= -R or b <= -R:
                 vert[vx * nv + vy] = 0.0
             else:
-                vert[vx * nv + vy] = _above2_area(-a, -b, R, hx[vx], hy[vy])
+                vert[vx * nv + vy] = _above2_area(-a, -b, R, hx[0, vx], hy[0, vy], hx[1, vx], hy[1, vy], hy[2, vy])
     m = 0
     R2 = R * R
     for i in range(nx):
@@ -105,7 +106,7 @@ def line_of_centres_tensors(rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weight
     cell = np.empty(rows, np.int64)
     val = np.empty((rows, 1))
     x = np.empty((1, d))
-    ex, ey, hx, hy, vert = np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv * nv)
+    ex, ey, hx, hy, vert = np.empty(nv), np.empty(nv), np.empty((3, nv)), np.empty((3, nv)), np.empty(nv * nv)
     for c in range(n):
         g = grain[c]
         R = rad[g]
@@ -220,7 +221,7 @@ def volume_fields(pos, vel, rad, density, volume, lo, h, shape, periodic, max_sp
         scratch = _scratch(d, nv, 1)
         cell = np.empty(rows, np.int64)
         val = np.empty((rows, 1))
-        ex, ey, hx, hy, vert = np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv * nv)
+        ex, ey, hx, hy, vert = np.empty(nv), np.empty(nv), np.empty((3, nv)), np.empty((3, nv)), np.empty(nv * nv)
         p = pos[f]
         for i in range(n):
             if d == 2:
