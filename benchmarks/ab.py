@@ -2,10 +2,10 @@
 
 A git worktree of REV is made in a scratch folder and imported through PYTHONPATH, so both
 versions run with this tree's .venv; the two are timed alternately (--rounds times) on one
-fixed run file (written once, by this tree), best of 3 inside each process, and the ratio
-after/before is printed per case. The worktree and the run file are removed afterwards.
+fixed run file (written once, by this tree), best of 3 inside each process, the order of the
+two swapped from round to round, and the ratio after/before is printed per case. The worktree and the run file are removed afterwards.
 
-    .venv/bin/python benchmarks/ab.py b89065d [--rounds 2] [--long T] [--out benchmarks/results/ab.json]
+    .venv/bin/python benchmarks/ab.py b89065d [--rounds 2] [--long T] [--tree DIR] [--out benchmarks/results/ab.json]
 
 Cases: the event loop alone for 4000 elastic discs/spheres at phi = 0.5 (periodic), and
 coarse-graining thermal-walls-300 (50 time units, 501 snapshots) on 19 x 19 cells with
@@ -119,12 +119,21 @@ def main():
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--long", type=float, default=0.0, metavar="T",
                     help="instead: the long run of T time units to netCDF, 1 and 2 threads")
+    ap.add_argument("--tree", default="", metavar="DIR",
+                    help="an existing checkout of REV to use (kept): its compiled kernels are reused, where a "
+                         "fresh worktree compiles them again (about 5 minutes)")
     ap.add_argument("--out", default="benchmarks/results/ab.json")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="granpost-ab-"))
-    tree = tmp / "before"
+    tree = Path(args.tree) if args.tree else tmp / "before"
     try:
-        subprocess.run(["git", "worktree", "add", "--detach", "-q", str(tree), args.rev], cwd=ROOT, check=True)
+        if args.tree:
+            head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=tree, capture_output=True, text=True, check=True)
+            want = subprocess.run(["git", "rev-parse", args.rev], cwd=ROOT, capture_output=True, text=True, check=True)
+            if head.stdout.strip() != want.stdout.strip():
+                raise SystemExit(f"--tree {tree} is at {head.stdout.strip()[:10]}, not at {args.rev}")
+        else:
+            subprocess.run(["git", "worktree", "add", "--detach", "-q", str(tree), args.rev], cwd=ROOT, check=True)
         import granpost
 
         run = tmp / "tw.h5md"
@@ -132,8 +141,11 @@ def main():
                else {"time.equilibrate": 20.0, "time.end": 70.0})
         granpost.simulate("thermal-walls-300", run, progress=False, updates=upd)
         rows = {"before": [], "after": []}
-        for _ in range(args.rounds):
-            for side, where in (("before", tree), ("after", ROOT)):
+        for k in range(args.rounds):
+            # the order alternates from round to round: whichever side runs second in a round
+            # may find the machine in another state (the same engine measured 0.88x second)
+            sides = (("before", tree), ("after", ROOT))
+            for side, where in (sides if k % 2 == 0 else sides[::-1]):
                 if not args.long:
                     rows[side].append(_time(where, run))
                     continue
@@ -142,7 +154,8 @@ def main():
                     row.update(_time(where, run, _LONG, str(tmp / "long.nc"), str(th)))
                 rows[side].append(row)
     finally:
-        subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, capture_output=True)
+        if not args.tree:
+            subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, capture_output=True)
         shutil.rmtree(tmp, ignore_errors=True)
     keys = list(rows["after"][0])
     best = {side: {k: (max if "collisions" in k else min)(r[k] for r in rows[side]) for k in keys} for side in rows}
