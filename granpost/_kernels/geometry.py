@@ -9,7 +9,7 @@ import numpy as np
 from numba import prange
 
 from .._numba import jit, jit_parallel
-from .integrals import _clip, _half_area2, _line2, _vertex2, _vertex3, _vertex_volumes3, box_integrals  # noqa: F401
+from .integrals import _clip, _line2, _vertex2, _vertex3, _vertex_volumes3, box_integrals  # noqa: F401
 
 # --------------------------------------------------------------- grid kernels
 @jit

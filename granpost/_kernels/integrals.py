@@ -170,19 +170,10 @@ def _above2(kind, b, c, s):
 
 
 @jit
-def _half_area2(e, s):
-    """``_base2(AREA, 1, |e|, 0, s)`` for ``|e| < s`` (the cap beyond ``|e|``), else 0: the value
-    :func:`_above2` computes for one active constraint at offset ``±e``."""
-    u = abs(e)
-    if s <= 0.0 or u >= s:
-        return 0.0
-    return _base2(AREA, 1, u, 0.0, s)
-
-
-@jit
 def _line2(e, s):
     """A grid line's values for the disc of radius ``s`` at offset ``e``: its one-constraint
-    area ``_half_area2(e, s)``, its half-chord ``w = sqrt((s - |e|)(s + |e|))`` and the angle
+    area ``_base2(AREA, 1, |e|, 0, s)`` (the cap beyond ``|e|``; what :func:`_above2` computes
+    for one active constraint at offset ``±e``), its half-chord ``w = sqrt((s - |e|)(s + |e|))`` and the angle
     ``atan2(w, |e|)`` (0, 0, 0 for a line at or beyond the disc), each computed as
     :func:`_base2` computes it."""
     u = abs(e)

@@ -306,20 +306,6 @@ def _centre_of_mass(src: Source, pos):
     return com / M, com_point
 
 
-def _rows(ov: CellOverlaps, f: int, n: int) -> CellOverlaps:
-    """The rows of snapshot ``f`` of stacked overlaps, with its own grain indices."""
-    a, b = np.searchsorted(ov.particle, [f * n, (f + 1) * n])
-    return CellOverlaps(ov.grid, ov.particle[a:b] - f * n, ov.cell[a:b], ov.volume[a:b], ov.normal[a:b],
-                        ov.moment[a:b])
-
-
-def _select(fields, f: int):
-    """Snapshot ``f`` of fields with a leading snapshot axis."""
-    if fields is None:
-        return None
-    return type(fields)(**{k: (None if v is None else v[f]) for k, v in vars(fields).items()})
-
-
 def snapshot_block(plan: Plan, src: Source, grid: Grid, times, pos, vel) -> Frame:
     """The fields of ``F`` snapshots, computed together, as one block :class:`Frame`.
 
@@ -344,8 +330,8 @@ def block_frames(block: Frame) -> list[Frame]:
     frames = []
     for f in range(F):
         fr = Frame(float(block.t[f]), block.pos[f], block.vel[f],
-                   None if ov is None else (ov if F == 1 else _rows(ov, f, n)), _select(block.volume, f),
-                   _select(block.point, f))
+                   None if ov is None else (ov if F == 1 else _snapshot_rows(ov, f, f + 1, n)),
+                   _fields_at(block.volume, f), _fields_at(block.point, f))
         if block.com is not None:
             fr.com, fr.com_point = block.com[f], block.com_point[f]
         frames.append(fr)
@@ -358,22 +344,26 @@ def _offset(ov: CellOverlaps, a: int, b: int, df: int, n: int) -> CellOverlaps:
                         ov.moment[a:b])
 
 
-def _fields_rows(fields, a: int, b: int):
-    """Snapshots ``a:b`` of fields with a leading snapshot axis."""
+def _snapshot_rows(ov: CellOverlaps, a: int, b: int, n: int) -> CellOverlaps:
+    """The rows of snapshots ``a:b`` of a block's overlaps (``n`` grains per snapshot), their
+    grains counted from snapshot ``a``."""
+    r0, r1 = np.searchsorted(ov.particle, [a * n, b * n])
+    return _offset(ov, r0, r1, -a, n)
+
+
+def _fields_at(fields, index):
+    """``fields`` (a leading snapshot axis) at ``index``: one snapshot (an int) or several (a slice)."""
     if fields is None:
         return None
-    return type(fields)(**{k: (None if v is None else v[a:b]) for k, v in vars(fields).items()})
+    return type(fields)(**{k: (None if v is None else v[index]) for k, v in vars(fields).items()})
 
 
 def block_slice(block: Frame, a: int, b: int) -> Frame:
     """Snapshots ``a:b`` of a block as a block (its overlaps' grains counted from snapshot ``a``)."""
-    n = block.pos.shape[1]
-    ov = block.overlaps
-    if ov is not None:
-        r0, r1 = np.searchsorted(ov.particle, [a * n, b * n])
-        ov = _offset(ov, r0, r1, -a, n)
-    return Frame(block.t[a:b], block.pos[a:b], block.vel[a:b], ov, _fields_rows(block.volume, a, b),
-                 _fields_rows(block.point, a, b), None if block.com is None else block.com[a:b],
+    ov = None if block.overlaps is None else _snapshot_rows(block.overlaps, a, b, block.pos.shape[1])
+    rows = slice(a, b)
+    return Frame(block.t[rows], block.pos[rows], block.vel[rows], ov, _fields_at(block.volume, rows),
+                 _fields_at(block.point, rows), None if block.com is None else block.com[a:b],
                  None if block.com_point is None else block.com_point[a:b])
 
 
