@@ -339,6 +339,48 @@ def test_derived_variables_in_blocks_are_the_one_pass_values(walls_run, tmp_path
         np.testing.assert_allclose(f["eos_ik"].values, 1.0 + pc / (n * f["T2"].values), rtol=1e-12)
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_files_derived_variables_are_those_of_the_finished_file(walls_run, tmp_path, monkeypatch, threads):
+    """to_netcdf derives from the written file a block of intervals at a time (here blocks of
+    about 40 kB, a dozen) and adds every sum over intervals and snapshots row after row in
+    time order (derived.Derivation): the file holds, to the bit, what deriving from the
+    finished file in one block gives, for one thread and for two (the run cut in time
+    pieces, joined)."""
+    import importlib
+
+    dv = importlib.import_module("granpost.coarse.derived")
+    monkeypatch.setattr(dv, "BLOCK_BYTES", 40_000)
+    q = "fields,balance,temperature,pressure,heat_flux,viscosity"
+    out = coarse_grain_to_netcdf(walls_run, tmp_path / "f.nc", (7, 7), q, chunk=30, threads=threads)
+    with xr.open_dataset(out) as f:
+        f = f.load()
+    assert len(dv._blocks(f, "interval", dv._INTERVAL_INPUTS, dv.BLOCK_BYTES)) > 5
+    again = dv.derived(f, only_new=True)
+    per_interval = [v for v in again.data_vars if "interval" in again[v].dims]
+    assert {"pressure_total_ik", "p_thesis", "heat_flux_total", "pressure_kinetic_flow"} <= set(per_interval)
+    assert {"eos_ik", "eta_d1_thesis", "eta_gk_unbiased_ik", "pressure_kinetic_flow_mean"} <= set(again.data_vars)
+    for v in again.data_vars:
+        np.testing.assert_array_equal(f[v].values, again[v].values.astype(f[v].dtype), err_msg=v)
+
+
+def test_a_derivation_refuses_a_flow_that_is_not_the_runs(walls_run):
+    """A Derivation forms the per-interval variables with the time-mean flow it is given: the
+    per-cell step checks that it is the run's, and that every interval was added."""
+    import importlib
+
+    dv = importlib.import_module("granpost.coarse.derived")
+    ds = coarse_grain(walls_run, (7, 7), "temperature,pressure", snapshots=slice(0, 21))
+    der = dv.Derivation(ds.attrs, ds.sizes["interval"], ds.sizes["time"], ds["velocity_time_mean"] * 1.5)
+    _, sums = der.intervals(ds[[k for k in dv._INTERVAL_INPUTS if k in ds]])
+    der.add(sums)
+    with pytest.raises(ValueError, match="velocity_time_mean"):
+        der.cells(ds)
+    short = dv.Derivation(ds.attrs, ds.sizes["interval"] + 1, ds.sizes["time"], ds["velocity_time_mean"])
+    short.add(sums)
+    with pytest.raises(ValueError, match="intervals: 20 of the run's 21"):
+        short.cells(ds)
+
+
 def test_cores_are_handed_out_first_come_first_served():
     """A split run's writing thread takes a core from its workers (analysis._Cores): a worker
     that gives its core back and asks again queues behind the thread already waiting, and no

@@ -19,7 +19,7 @@ from .._kernels import flow
 from . import registry
 from .errors import CoarseGrainError
 
-__all__ = ["BLOCK_BYTES", "derived", "derived_blocks", "error_measures"]
+__all__ = ["BLOCK_BYTES", "Derivation", "derived", "derived_blocks", "error_measures"]
 
 AXES = "xyz"
 
@@ -36,25 +36,6 @@ def _gradient(u, axis_dim, h, periodic):
     if u.sizes[axis_dim] < 2:
         return xr.zeros_like(u)
     return u.copy(data=np.gradient(u.values, h, axis=ax))
-
-
-def _per_cell(da, dims):
-    """``da``'s values laid out as ``dims``, the cell dimensions in one (contiguous)."""
-    v = np.ascontiguousarray(da.transpose(*dims).values)
-    cells = [k for k, x in enumerate(dims) if x.startswith("cell_")]
-    return v.reshape(v.shape[: cells[0]] + (math.prod(v.shape[cells[0]: cells[-1] + 1]),) + v.shape[cells[-1] + 1:])
-
-
-def _about_flow(F, U, g, M):
-    """``F - U g - g U + M U U`` per interval and cell (the flux ``F`` about the cell's time-mean
-    velocity ``U``; ``g`` the momentum, ``M`` the mass densities), as a DataArray laid out as
-    ``F``: :func:`granpost._kernels.flow.stress_about_flow`, the same bits as the xarray
-    expression ``F - U*g2 - g*U2 + M*U*U2`` in a tenth of its time."""
-    out = np.empty(F.shape)
-    flow.stress_about_flow(_per_cell(F, F.dims), _per_cell(U, (*F.dims[1:-2], "component")),
-                           _per_cell(g, F.dims[:-1]), _per_cell(M, F.dims[:-2]),
-                           out.reshape((F.shape[0], math.prod(F.shape[1:-2])) + F.shape[-2:]))
-    return xr.DataArray(out, dims=F.dims, coords=F.coords)
 
 
 #: bytes of float64 in a block of the derived step over a file: the per-interval variables are
@@ -79,76 +60,48 @@ def _blocks(ds: xr.Dataset, dim: str, names, block_bytes: float) -> list[slice]:
     return [slice(a, min(a + rows, n)) for a in range(0, n, rows)]
 
 
-def _snapshot_kinetic_pressure(ds, d, Ac, out, meta, block_bytes):
-    """``<Σ δ (v - U)(v - U) I>/A_c`` from the snapshots alone (any trajectory): the trapezoid
-    time means of the lab-frame flux, the mass and the momentum densities, about the cell's
-    time-mean velocity ``U`` (the same trapezoid weights make it the interval mean of
-    ``pressure_kinetic_flow`` where the event log gives that), summed a block of snapshots at a
-    time."""
-    F = ds.sizes["time"]
-    if F < 2:
-        return
-    w = np.ones(F)
-    w[0] = w[-1] = 0.5
-    w = xr.DataArray(w / w.sum(), dims="time")
-    names = ("momentum_flux_kinetic_snapshot", "momentum", "mass")
-    flux = g = rho = 0.0
-    for sl in _blocks(ds, "time", names, block_bytes):
-        # per-snapshot sums over grains, finite in every cell: plain sums (skipna's NaN masks
-        # cost as much as the sums on a long run)
-        blk, ws = ds[list(names)].isel(time=sl), w.isel(time=sl)
-        flux = flux + (blk["momentum_flux_kinetic_snapshot"] * ws).sum("time", skipna=False)
-        g = g + (blk["momentum"] * ws).sum("time", skipna=False)
-        rho = rho + (blk["mass"] * ws).sum("time", skipna=False)
-    g, rho = g / Ac, rho / Ac
-    U = ds["velocity_time_mean"]
-    U2, g2 = U.rename(component="component2"), g.rename(component="component2")
-    kin = (flux - U * g2 - g * U2 + rho * U * U2).transpose(*[x for x in flux.dims])
-    out["pressure_kinetic_flow_mean"] = kin.assign_attrs(meta("pressure_kinetic_flow_mean"))
-    out["p_kinetic_flow_mean"] = (_diag(kin, d) / d).assign_attrs(meta("p_kinetic_flow_mean"))
+def _trace(t: np.ndarray, d: int) -> np.ndarray:
+    """``t_00 + t_11 (+ t_22)`` of tensors ``t`` (``(..., d, d)``), summed from 0 as :func:`_diag`
+    sums (the same bits)."""
+    s = 0
+    for a in range(d):
+        s = s + t[..., a, a]
+    return s
 
 
-def _interval_pressures(blk, d, names, out, meta):
-    """The per-interval pressures of a block of intervals ``blk`` (kinetic, about the flow,
-    totals and their scalars) into ``out``; returns the collisional tensors of ``names``."""
-    # a variable read from a file is read whole (compute) before its diagonal is taken: a
-    # lazily read component is a strided read, several times slower than the whole variable
-    kin = blk["pressure_kinetic_mean"].compute()
-    out["p_kinetic"] = (_diag(kin, d) / d).assign_attrs(meta("p_kinetic"))
-    # the kinetic stress about the time-mean flow U of each cell, the one a pressure gauge
-    # (and the equation of state) sees: <Σ δ (v - U)(v - U) I>/A_c
-    if "momentum_flux_kinetic" in blk and "velocity_time_mean" in blk:
-        kin = _about_flow(blk["momentum_flux_kinetic"], blk["velocity_time_mean"], blk["momentum_density_mean"],
-                          blk["mass_density_mean"])
-        out["pressure_kinetic_flow"] = kin.assign_attrs(meta("pressure_kinetic_flow"))
-    colls = {}
-    for name in names:
-        coll = colls[name] = blk[f"pressure_collisional_{name}"].compute()
-        tot = kin + coll
-        out[f"pressure_total_{name}"] = tot.assign_attrs(meta(f"pressure_total_{name}"))
-        out[f"p_{name}"] = (_diag(tot, d) / d).assign_attrs(meta(f"p_{name}"))
-    return colls
+def _cells_flat(x: np.ndarray, n_cell_dims: int, lead: int = 1) -> np.ndarray:
+    """``x`` contiguous, its ``n_cell_dims`` cell axes after the ``lead`` leading ones merged in one."""
+    x = np.ascontiguousarray(x)
+    sh = x.shape
+    return x.reshape(sh[:lead] + (math.prod(sh[lead : lead + n_cell_dims]),) + sh[lead + n_cell_dims:])
 
 
-def _heat_flux(ds, out, meta):
-    # the kinetic heat flux about the cell's time-mean velocity U:
-    # Σ δ (|v-U|²/2)(v-U) I = E3 - K U - S·U + (U·P) U + (U²/2) P - (U²/2) M U
-    # _kernels.flow.heat_about_flow: the products and sums, in order, of the xarray expression
-    # E3 - K*U - SU + UP*U + 0.5*U2*P - 0.5*U2*M*U (the same bits), in one pass; a cell whose
-    # U is NaN (never visited) is NaN either way
-    E3 = ds["energy_flux_kinetic"]
-    cells = E3.dims[1:-1]
+def _stress_about_flow(F, U, g, M):
+    """``F - U g - g U + M U U`` per interval and cell (the flux ``F``, ``(interval, *cells, d,
+    d)``, about the cells' time-mean velocity ``U``, ``(*cells, d)``; ``g`` the momentum, ``M``
+    the mass densities): :func:`granpost._kernels.flow.stress_about_flow`, the same bits as
+    the xarray expression ``F - U*g2 - g*U2 + M*U*U2`` in a tenth of its time."""
+    k = F.ndim - 3
+    out = np.empty(F.shape)
+    flow.stress_about_flow(_cells_flat(F, k), _cells_flat(U, k, 0), _cells_flat(g, k), _cells_flat(M, k),
+                           out.reshape((F.shape[0], math.prod(F.shape[1:-2])) + F.shape[-2:]))
+    return out
+
+
+def _heat_about_flow(E3, S, U, P, K, M):
+    """The kinetic heat flux about the cell's time-mean velocity ``U``:
+    ``Σ δ (|v-U|²/2)(v-U) I = E3 - K U - S·U + (U·P) U + (U²/2) P - (U²/2) M U``
+    (:func:`granpost._kernels.flow.heat_about_flow`: the products and sums, in order, of the
+    xarray expression ``E3 - K*U - SU + UP*U + 0.5*U2*P - 0.5*U2*M*U``, the same bits, in one
+    pass; a cell whose ``U`` is NaN, never visited, is NaN either way).  ``E3``: ``(interval,
+    *cells, d)``, ``S`` the momentum flux, ``P`` the momentum, ``K`` the kinetic energy and ``M``
+    the mass densities."""
+    k = E3.ndim - 2
     qk = np.empty(E3.shape)
-    flow.heat_about_flow(_per_cell(E3, E3.dims), _per_cell(ds["momentum_flux_kinetic"], (*E3.dims, "component2")),
-                         _per_cell(ds["velocity_time_mean"], (*cells, "component")),
-                         _per_cell(ds["momentum_density_mean"], E3.dims),
-                         _per_cell(ds["kinetic_energy_density_mean"], E3.dims[:-1]),
-                         _per_cell(ds["mass_density_mean"], E3.dims[:-1]), qk.reshape(E3.shape[0], math.prod(E3.shape[1:-1]), E3.shape[-1]))
-    out["heat_flux_kinetic_flow"] = xr.DataArray(qk, dims=E3.dims, coords=E3.coords).assign_attrs(
-        meta("heat_flux_kinetic_flow"))
-    if "heat_flux_collisional" in ds:
-        out["heat_flux_total"] = (out["heat_flux_kinetic_flow"] + ds["heat_flux_collisional"]).assign_attrs(
-            meta("heat_flux_total"))
+    flow.heat_about_flow(_cells_flat(E3, k), _cells_flat(S, k), _cells_flat(U, k, 0), _cells_flat(P, k),
+                         _cells_flat(K, k), _cells_flat(M, k),
+                         qk.reshape(E3.shape[0], math.prod(E3.shape[1:-1]), E3.shape[-1]))
+    return qk
 
 
 def _pairs(d):
@@ -231,15 +184,218 @@ _INTERVAL_INPUTS = ("pressure_kinetic_mean", "momentum_flux_kinetic", "momentum_
                     "pressure_total_thesis", "pressure_total_ik")
 
 
+class Derivation:
+    """The variables :func:`derived` adds, for one run whose intervals and snapshots arrive in
+    order, a block at a time (:func:`derived_blocks`).
+
+    :meth:`intervals` gives a block's per-interval variables and :meth:`snapshots` a block's
+    share of the snapshot time means; both only read their block (any thread may call them).
+    :meth:`add` takes their sums, in time order, and :meth:`cells` gives the per-cell
+    variables at the end: the equation of state, the snapshot time means and the
+    viscosities.
+
+    Every sum over intervals or snapshots is added row after row, in time order, as numpy
+    sums along a leading axis: the result does not depend on how the run was cut into
+    blocks, and is that of the whole run in one block to the bit.
+
+    Parameters
+    ----------
+    attrs : dict
+        The coarse-grained Dataset's attributes (:func:`granpost.coarse.dataset.final_dataset`).
+    n_intervals, n_snapshots : int
+        The run's intervals and snapshots.
+    flow : xarray.DataArray, optional
+        The run's ``velocity_time_mean`` (cells, ``component``); without it the kinetic
+        pressure is not taken about the flow and the heat flux and the viscosities are not
+        derived.
+    """
+
+    def __init__(self, attrs: dict, n_intervals: int, n_snapshots: int, flow: xr.DataArray | None = None):
+        d = self.d = int(attrs.get("dimension", 2))
+        self.h = [float(x) for x in np.atleast_1d(attrs.get("cell_size", [1.0] * d))]
+        self.Ac = float(np.prod(self.h))
+        self.periodic = [bool(p) for p in np.atleast_1d(attrs.get("periodic", [0] * d))]
+        self.m = float(attrs.get("mean_grain_mass", 1.0))
+        self.Vg = float(attrs.get("grain_volume", math.pi / 4))
+        self.D = float(attrs.get("grain_diameter", 1.0))
+        self.viscosity = "viscosity" in str(attrs.get("quantities", "")).split(",")
+        self.cdims = [f"cell_{AXES[a]}" for a in range(d)]
+        self.n, self.F = int(n_intervals), int(n_snapshots)
+        self.flow = flow
+        #: the snapshots' trapezoid weights of a time mean (normalised)
+        self._w = None
+        if self.F >= 2:
+            w = np.ones(self.F)
+            w[0] = w[-1] = 0.5
+            self._w = w / w.sum()
+        self._sums: dict = {}
+        self._coords: dict = {}
+        self._off: dict = {}
+        self._rows = 0
+
+    def _meta(self, name, **fill):
+        return registry.attrs(name, self.d, **fill)
+
+    def intervals(self, blk: xr.Dataset) -> tuple[dict, dict]:
+        """The per-interval variables of a block of consecutive intervals (its per-interval
+        inputs, :data:`_INTERVAL_INPUTS`, in memory) as ``{name: (dims, values, attrs)}``, and
+        its sums for :meth:`add`.
+
+        The arithmetic is numpy's on the variables' values, each in the layout
+        ``(interval, *cells, component, component2)``: xarray's overhead per operation cost a
+        time chunk of 256 intervals 30 ms, more than the arithmetic."""
+        d, meta = self.d, self._meta
+        T = ("interval", *self.cdims, "component", "component2")
+        V, S = T[:-1], T[:-2]
+        names_in = blk.variables
+
+        def val(k, dims):
+            return names_in[k].transpose(*dims).values
+
+        U = None if self.flow is None else self.flow.transpose(*self.cdims, "component").values
+        has_kin = "pressure_kinetic_mean" in names_in
+        names = [x for x in ("thesis", "ik", "ik_volume") if has_kin and f"pressure_collisional_{x}" in names_in]
+        visc = self.viscosity and U is not None
+        viscous = [x for x in ("thesis", "ik") if visc and (x in names or f"pressure_total_{x}" in names_in)]
+        out, series, off = {}, {}, {}
+        if has_kin:
+            kin = val("pressure_kinetic_mean", T)
+            out["p_kinetic"] = (S, _trace(kin, d) / d)
+            # the kinetic stress about the time-mean flow U of each cell, the one a pressure gauge
+            # (and the equation of state) sees: <Σ δ (v - U)(v - U) I>/A_c
+            if "momentum_flux_kinetic" in names_in and U is not None:
+                kin = _stress_about_flow(val("momentum_flux_kinetic", T), U, val("momentum_density_mean", V),
+                                         val("mass_density_mean", S))
+                out["pressure_kinetic_flow"] = (T, kin)
+            for x in names:
+                coll = val(f"pressure_collisional_{x}", T)
+                tot = kin + coll
+                out[f"pressure_total_{x}"] = (T, tot)
+                out[f"p_{x}"] = (S, _trace(tot, d) / d)
+                # summed in float64 (a file stores the collisional tensors in float32: summed as
+                # stored over 10^4 intervals, their mean was off by 3e-6)
+                series["collisional", x] = (S[1:], _trace(coll.astype(float, copy=False), d))
+        for x in viscous:
+            tot = out[f"pressure_total_{x}"][1] if x in names else val(f"pressure_total_{x}", T)
+            series["total", x] = (T[1:], tot)
+            off[x] = {(a, b): tot[..., a, b] for a, b in _pairs(d)}
+        if "energy_flux_kinetic" in names_in and U is not None:
+            qk = _heat_about_flow(val("energy_flux_kinetic", V), val("momentum_flux_kinetic", T), U,
+                                  val("momentum_density_mean", V), val("kinetic_energy_density_mean", S),
+                                  val("mass_density_mean", S))
+            out["heat_flux_kinetic_flow"] = (V, qk)
+            if "heat_flux_collisional" in names_in:
+                out["heat_flux_total"] = (V, qk + val("heat_flux_collisional", V))
+        coords = {k: blk.coords[k].variable for k in (*self.cdims, "component", "component2") if k in blk.coords}
+        return ({k: (dims, v, meta(k)) for k, (dims, v) in out.items()},
+                {"series": series, "off": off, "intervals": blk.sizes.get("interval", 0), "coords": coords})
+
+    def snapshots(self, blk: xr.Dataset, first: int) -> dict:
+        """The sums for :meth:`add` of a block of consecutive snapshots, the run's ``first`` on
+        (its lab-frame kinetic flux, momentum and mass, for the kinetic pressure about the flow
+        from the snapshots)."""
+        names = ("momentum_flux_kinetic_snapshot", "momentum", "mass")
+        series = {}
+        if self._w is not None and all(k in blk.variables for k in names):
+            m = blk.sizes["time"]
+            if first < 0 or first + m > self.F:
+                raise ValueError(f"snapshots {first}:{first + m} lie outside the run's {self.F}")
+            w = self._w[first:first + m]
+            for k in names:
+                v = blk.variables[k].transpose("time", ...)
+                series["snapshot", k] = (v.dims[1:], v.values * w.reshape((m,) + (1,) * (v.ndim - 1)))
+        coords = {k: blk.coords[k].variable for k in (*self.cdims, "component", "component2") if k in blk.coords}
+        return {"series": series, "off": {}, "intervals": 0, "coords": coords}
+
+    def add(self, part: dict) -> None:
+        """Add the sums of :meth:`intervals` or :meth:`snapshots`, in time order."""
+        for k, c in part.get("coords", {}).items():
+            self._coords.setdefault(k, c)
+        for key, (dims, values) in part["series"].items():
+            if not len(values):
+                continue
+            values = values.astype(float, copy=False)
+            if key in self._sums:
+                # numpy sums along a leading axis row after row, from the first: continued
+                # from the running sum, the sum of the whole series to the bit
+                values = np.concatenate([self._sums[key][1][None], values])
+            self._sums[key] = (dims, np.add.reduce(values, axis=0))
+        m = part["intervals"]
+        if self._rows + m > self.n:
+            raise ValueError(f"intervals: {self._rows + m} added to a run of {self.n}")
+        for x, comps in part["off"].items():
+            store = self._off.setdefault(x, {})
+            for ab, v in comps.items():
+                if ab not in store:
+                    store[ab] = np.empty((self.n, *v.shape[1:]))
+                store[ab][self._rows : self._rows + m] = v
+        self._rows += m
+
+    def _sum(self, key) -> xr.DataArray:
+        dims, total = self._sums[key]
+        return xr.DataArray(total, dims=dims, coords={k: c for k, c in self._coords.items() if c.dims[0] in dims})
+
+    def cells(self, ds: xr.Dataset, threads: int = 1) -> xr.Dataset:
+        """The per-cell variables, after every block was added; ``ds``: the run's Dataset (its
+        per-cell time means and interval times are read; it may be a file opened lazily)."""
+        d, Ac, n, meta = self.d, self.Ac, self.n, self._meta
+        sums = {k for k in self._sums}
+        if any(k[0] in ("collisional", "total") for k in sums) and self._rows != n:
+            raise ValueError(f"intervals: {self._rows} of the run's {n} were added")
+        U = None
+        if "velocity_time_mean" in ds.variables:
+            U = ds["velocity_time_mean"].load()
+            if self.flow is not None and not np.array_equal(U.values, self.flow.values, equal_nan=True):
+                raise ValueError("velocity_time_mean: the run's time-mean flow is not the one its intervals were "
+                                 "derived with")
+        cells = {}
+        names = [x for (kind, x) in sums if kind == "collisional"]
+        if "number_time_mean" in ds and "pressure_kinetic_mean" in ds:
+            nd = ds["number_time_mean"].load() / Ac
+            phi = nd * self.Vg
+            ref = transport.henderson(phi) if d == 2 else transport.carnahan_starling(phi)
+            cells["eos_reference"] = ref.assign_attrs(meta("eos_reference", eos="Henderson H(phi)" if d == 2
+                                                           else "Carnahan-Starling"))
+            if "T2" in ds:
+                T2 = ds["T2"].load()
+                for x in names:
+                    # p/(n T) = 1 + p_col/(n T): the kinetic part of the equation of state is n T2,
+                    # the kinetic pressure about the time-mean flow (the thesis's P_kin, 3.16, is
+                    # taken about the instantaneous cell mean and is n T1 on average)
+                    pc = self._sum(("collisional", x)) / n / d
+                    cells[f"eos_{x}"] = (1.0 + pc / (nd * T2)).assign_attrs(meta(f"eos_{x}"))
+        snap = [("snapshot", k) for k in ("momentum_flux_kinetic_snapshot", "momentum", "mass")]
+        if U is not None and all(k in sums for k in snap):
+            # <Σ δ (v - U)(v - U) I>/A_c from the snapshots alone (any trajectory): the trapezoid
+            # time means of the lab-frame flux, the mass and the momentum densities, about the
+            # cell's time-mean velocity U (the same trapezoid weights make it the interval mean
+            # of pressure_kinetic_flow where the event log gives that)
+            flux, g, rho = (self._sum(k) for k in snap)
+            g, rho = g / Ac, rho / Ac
+            U2, g2 = U.rename(component="component2"), g.rename(component="component2")
+            kin = (flux - U * g2 - g * U2 + rho * U * U2).transpose(*flux.dims)
+            cells["pressure_kinetic_flow_mean"] = kin.assign_attrs(meta("pressure_kinetic_flow_mean"))
+            cells["p_kinetic_flow_mean"] = (_diag(kin, d) / d).assign_attrs(meta("p_kinetic_flow_mean"))
+        viscous = [x for (kind, x) in sums if kind == "total"]
+        if self.viscosity and U is not None and viscous:
+            inputs = [k for k in ("velocity_time_mean", "T2", "interval_start", "interval_end", "number_time_mean",
+                                  "box_stress_integral", "box_collisions") if k in ds.variables]
+            v = ds[inputs].load()
+            v.attrs = dict(ds.attrs)
+            _viscosities(v, d, self.h, self.periodic, Ac, self.Vg, self.m, self.D,
+                         {x: (self._sum(("total", x)) / n, self._off[x]) for x in viscous}, cells, meta, threads)
+        return xr.Dataset(cells)
+
+
 def derived_blocks(ds: xr.Dataset, threads: int = 1,
                    block_bytes: float | None = None) -> Iterator[tuple[slice | None, xr.Dataset]]:
     """The variables :func:`derived` adds: the per-interval ones a block of intervals at a
     time, then the per-cell ones (the equation of state, the snapshot time means, the
-    viscosities).
+    viscosities), through a :class:`Derivation`.
 
     Each block's values are those of the whole at once (every per-interval variable is
-    computed interval by interval); the per-cell means are sums over the blocks, the same to
-    round-off.  ``ds`` is read until the last Dataset is yielded, from the thread that
+    computed interval by interval), and so are the per-cell means (every sum is added row
+    after row).  ``ds`` is read until the last Dataset is yielded, from the thread that
     iterates (each block's inputs once).
 
     Parameters
@@ -261,52 +417,13 @@ def derived_blocks(ds: xr.Dataset, threads: int = 1,
         The intervals of a block and its per-interval variables, in order, then
         ``(None, Dataset)`` of the per-cell variables.
     """
-    q = ds.attrs.get("quantities", "").split(",")
-    d = int(ds.attrs.get("dimension", 2))
-    h = [float(x) for x in np.atleast_1d(ds.attrs.get("cell_size", [1.0] * d))]
-    Ac = float(np.prod(h))
-    periodic = [bool(p) for p in np.atleast_1d(ds.attrs.get("periodic", [0] * d))]
-    m = float(ds.attrs.get("mean_grain_mass", 1.0))
-    Vg = float(ds.attrs.get("grain_volume", math.pi / 4))
-    D = float(ds.attrs.get("grain_diameter", 1.0))
-    cdims = [f"cell_{AXES[a]}" for a in range(d)]
     if block_bytes is None:
         block_bytes = BLOCK_BYTES
-
-    def meta(name, **fill):
-        return registry.attrs(name, d, **fill)
-
+    flow = ds["velocity_time_mean"].load() if "velocity_time_mean" in ds.variables else None
+    der = Derivation(ds.attrs, ds.sizes.get("interval", 0), ds.sizes.get("time", 0), flow)
     has_kin = "pressure_kinetic_mean" in ds
-    names = [x for x in ("thesis", "ik", "ik_volume") if has_kin and f"pressure_collisional_{x}" in ds]
-    heat = "energy_flux_kinetic" in ds and "velocity_time_mean" in ds
-    # the viscosities' estimators: the totals computed here, or those ds has
-    visc = "viscosity" in q and "velocity_time_mean" in ds
-    viscous = [x for x in ("thesis", "ik") if visc and (x in names or f"pressure_total_{x}" in ds)]
-    # the small per-cell inputs, read once (not again for every block)
-    small = [k for k in ("velocity_time_mean",) if k in ds.variables]
-    base = ds.assign({k: ds[k].load() for k in small})
-    n = ds.sizes.get("interval", 0)
-    coll_sum, tot_sum, off = {}, {}, {x: {ab: np.empty((n, *(ds.sizes[c] for c in cdims))) for ab in _pairs(d)}
-                                       for x in viscous}
-
-    def block(sl, blk):
-        out = {}
-        colls = _interval_pressures(blk, d, names, out, meta) if has_kin else {}
-        for x, coll in colls.items():
-            # summed in float64 (a file stores the collisional tensors in float32: summed as
-            # stored over 10^4 intervals, their mean was off by 3e-6)
-            part = _diag(coll.astype(float, copy=False), d).sum("interval", skipna=False)
-            coll_sum[x] = part if x not in coll_sum else coll_sum[x] + part
-        for x in viscous:
-            tot = out[f"pressure_total_{x}"] if x in names else blk[f"pressure_total_{x}"]
-            part = tot.sum("interval", skipna=False)
-            tot_sum[x] = part if x not in tot_sum else tot_sum[x] + part
-            for a, b in _pairs(d):
-                off[x][a, b][sl] = tot.isel(component=a, component2=b).transpose("interval", *cdims).values
-        if heat:
-            _heat_flux(blk, out, meta)
-        return sl, xr.Dataset(out)
-
+    any_total = any(f"pressure_total_{x}" in ds for x in ("thesis", "ik"))
+    wanted = has_kin or (flow is not None and ("energy_flux_kinetic" in ds or (der.viscosity and any_total)))
     # each block's inputs are read here, once each (the thread the caller writes from: HDF5
     # is called from one thread only); with threads >= 2 a block is computed in a second
     # thread while the caller writes the one before and this thread reads the next
@@ -318,45 +435,31 @@ def derived_blocks(ds: xr.Dataset, threads: int = 1,
     try:
         pending = None
         inputs = [k for k in _INTERVAL_INPUTS if k in ds.variables]
-        for sl in _blocks(ds, "interval", _INTERVAL_INPUTS, block_bytes) if has_kin or heat or viscous else []:
-            blk = base[[*inputs, *small]].isel(interval=sl).load()
+        for sl in _blocks(ds, "interval", _INTERVAL_INPUTS, block_bytes) if wanted else []:
+            blk = ds[inputs].isel(interval=sl).load()
             if pool is None:
-                yield block(sl, blk)
+                part, sums = der.intervals(blk)
+                der.add(sums)
+                yield sl, xr.Dataset(part, coords=blk.coords)
                 continue
-            computing = pool.submit(block, sl, blk)  # one worker: the blocks in order
+            computing = (sl, blk.coords, pool.submit(der.intervals, blk))  # one worker: the blocks in order
             if pending is not None:
-                yield pending.result()
+                part, sums = pending[2].result()
+                der.add(sums)
+                yield pending[0], xr.Dataset(part, coords=pending[1])
             pending = computing
         if pending is not None:
-            yield pending.result()
+            part, sums = pending[2].result()
+            der.add(sums)
+            yield pending[0], xr.Dataset(part, coords=pending[1])
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
-
-    cells = {}
-    if "number_time_mean" in ds and has_kin:
-        nd = ds["number_time_mean"] / Ac
-        phi = nd * Vg
-        ref = transport.henderson(phi) if d == 2 else transport.carnahan_starling(phi)
-        cells["eos_reference"] = ref.assign_attrs(meta("eos_reference", eos="Henderson H(phi)" if d == 2
-                                                       else "Carnahan-Starling"))
-        if "T2" in ds:
-            for x in names:
-                # p/(n T) = 1 + p_col/(n T): the kinetic part of the equation of state is n T2,
-                # the kinetic pressure about the time-mean flow (the thesis's P_kin, 3.16, is
-                # taken about the instantaneous cell mean and is n T1 on average)
-                pc = coll_sum[x] / n / d
-                cells[f"eos_{x}"] = (1.0 + pc / (nd * ds["T2"])).assign_attrs(meta(f"eos_{x}"))
-    if all(k in ds for k in ("momentum_flux_kinetic_snapshot", "mass", "momentum", "velocity_time_mean")):
-        _snapshot_kinetic_pressure(base, d, Ac, cells, meta, block_bytes)
-    if visc:
-        inputs = [k for k in ("velocity_time_mean", "T2", "interval_start", "interval_end", "number_time_mean",
-                              "box_stress_integral", "box_collisions") if k in ds.variables]
-        v = base[inputs].load()  # the flow velocity is loaded already
-        v.attrs = dict(ds.attrs)
-        _viscosities(v, d, h, periodic, Ac, Vg, m, D, {x: (tot_sum[x] / n, off[x]) for x in viscous}, cells,
-                     meta, threads)
-    yield None, xr.Dataset(cells)
+    names = ["momentum_flux_kinetic_snapshot", "momentum", "mass"]
+    if flow is not None and all(k in ds for k in names):
+        for sl in _blocks(ds, "time", names, block_bytes):
+            der.add(der.snapshots(ds[names].isel(time=sl).load(), sl.start))
+    yield None, der.cells(ds, threads)
 
 
 def derived(ds: xr.Dataset, only_new: bool = False, threads: int = 1) -> xr.Dataset:
