@@ -23,10 +23,12 @@ demo: $(STAMP)  ## the workflow's default target: every thesis figure, then the 
 
 test: $(STAMP)  ## lint, then the test suite (without the tests marked slow)
 	$(BIN)/ruff check .
+	$(BIN)/python .ci/warm.py
 	$(BIN)/python -m pytest -q
 
 test-all: $(STAMP)  ## lint, then every test, slow ones included
 	$(BIN)/ruff check .
+	$(BIN)/python .ci/warm.py
 	$(BIN)/python -m pytest -q -m ''
 
 bench: $(STAMP)  ## benchmarks (tables printed, JSON under benchmarks/results/)

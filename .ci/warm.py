@@ -1,8 +1,10 @@
 """Compile granpost's kernels into the on-disk cache before the test suite, half of them in each
-of two processes side by side (``.ci/run``): a clean machine otherwise compiles them one after
-the other inside pytest, most of the suite's time on two cores.  The tests then load them.
+of two processes side by side (``make test`` on a machine whose cache is empty): otherwise the
+tests compile them one after the other, most of the suite's time on a clean machine.  The tests
+then load them.
 
-    .venv/bin/python .ci/warm.py 2d & .venv/bin/python .ci/warm.py 3d & wait
+    .venv/bin/python .ci/warm.py            # both halves side by side, if the cache is empty
+    .venv/bin/python .ci/warm.py 2d|3d      # one half, whatever the cache holds
 
 Each half runs a small scene through the generator and every quantity of the coarse-graining
 (both estimators and kernels, in memory and to netCDF, one and two threads); what it does not
@@ -11,18 +13,20 @@ reach compiles in the tests as before, so this only moves work, never skips it.
 
 from __future__ import annotations
 
+import subprocess
 import sys
 import tempfile
 import time
 import warnings
 from pathlib import Path
 
-import granpost
-
 ALL = "fields,balance,temperature,pressure,heat_flux,viscosity"
 
 
-def main(which: str) -> None:
+def half(which: str) -> None:
+    """Run the 2D or the 3D half."""
+    import granpost
+
     warnings.simplefilter("ignore")
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="granpost-warm-") as tmp:
@@ -39,8 +43,29 @@ def main(which: str) -> None:
             granpost.coarse_grain(run, cells, ALL, **kw)
         granpost.coarse_grain(run, cells, ALL, threads=2)
         granpost.coarse_grain_to_netcdf(run, Path(tmp) / "out.nc", cells, ALL, threads=1, chunk=8)
-    print(f"warm {which}: {time.perf_counter() - t0:.0f} s", flush=True)
+    print(f"compiled the {which} kernels in {time.perf_counter() - t0:.0f} s", flush=True)
+
+
+def cold() -> bool:
+    """Whether the kernel cache of this version of the kernels holds nothing yet."""
+    import os
+
+    import granpost._numba  # noqa: F401  (sets NUMBA_CACHE_DIR to the folder of this kernel version)
+
+    d = Path(os.environ["NUMBA_CACHE_DIR"])
+    return not (d.is_dir() and any(d.rglob("*.nbi")))
+
+
+def main(argv: list[str]) -> int:
+    if argv:
+        half(argv[0])
+        return 0
+    if not cold():
+        return 0
+    print("compiling the kernels into the cache (two processes, a few minutes, once)", flush=True)
+    jobs = [subprocess.Popen([sys.executable, __file__, which]) for which in ("2d", "3d")]
+    return max(job.wait() for job in jobs)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "2d")
+    sys.exit(main(sys.argv[1:]))
