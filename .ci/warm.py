@@ -47,9 +47,12 @@ def half(which: str) -> None:
 
 
 def cold() -> bool:
-    """Whether the kernel cache of this version of the kernels holds nothing yet."""
+    """Whether the kernel cache of this version of the kernels holds nothing yet (never, with
+    ``NUMBA_DISABLE_JIT`` set: nothing is compiled then)."""
     import os
 
+    if os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
+        return False
     import granpost._numba  # noqa: F401  (sets NUMBA_CACHE_DIR to the folder of this kernel version)
 
     d = Path(os.environ["NUMBA_CACHE_DIR"])
