@@ -222,6 +222,8 @@ class Derivation:
         self.cdims = [f"cell_{AXES[a]}" for a in range(d)]
         self.n, self.F = int(n_intervals), int(n_snapshots)
         self.flow = flow
+        #: its values laid out ``(*cells, component)``, as the per-interval arithmetic reads them
+        self._U = None if flow is None else flow.transpose(*self.cdims, "component").values
         #: the snapshots' trapezoid weights of a time mean (normalised)
         self._w = None
         if self.F >= 2:
@@ -235,6 +237,10 @@ class Derivation:
 
     def _meta(self, name, **fill):
         return registry.attrs(name, self.d, **fill)
+
+    def _grid_coords(self, blk: xr.Dataset) -> dict:
+        """The cell and component coordinates of a block, for the sums' DataArrays."""
+        return {k: blk.coords[k].variable for k in (*self.cdims, "component", "component2") if k in blk.coords}
 
     def intervals(self, blk: xr.Dataset) -> tuple[dict, dict]:
         """The per-interval variables of a block of consecutive intervals (its per-interval
@@ -252,7 +258,7 @@ class Derivation:
         def val(k, dims):
             return names_in[k].transpose(*dims).values
 
-        U = None if self.flow is None else self.flow.transpose(*self.cdims, "component").values
+        U = self._U
         has_kin = "pressure_kinetic_mean" in names_in
         names = [x for x in ("thesis", "ik", "ik_volume") if has_kin and f"pressure_collisional_{x}" in names_in]
         visc = self.viscosity and U is not None
@@ -286,7 +292,7 @@ class Derivation:
             out["heat_flux_kinetic_flow"] = (V, qk)
             if "heat_flux_collisional" in names_in:
                 out["heat_flux_total"] = (V, qk + val("heat_flux_collisional", V))
-        coords = {k: blk.coords[k].variable for k in (*self.cdims, "component", "component2") if k in blk.coords}
+        coords = self._grid_coords(blk)
         return ({k: (dims, v, meta(k)) for k, (dims, v) in out.items()},
                 {"series": series, "off": off, "intervals": blk.sizes.get("interval", 0), "coords": coords})
 
@@ -304,7 +310,7 @@ class Derivation:
             for k in names:
                 v = blk.variables[k].transpose("time", ...)
                 series["snapshot", k] = (v.dims[1:], v.values * w.reshape((m,) + (1,) * (v.ndim - 1)))
-        coords = {k: blk.coords[k].variable for k in (*self.cdims, "component", "component2") if k in blk.coords}
+        coords = self._grid_coords(blk)
         return {"series": series, "off": {}, "intervals": 0, "coords": coords}
 
     def add(self, part: dict) -> None:
