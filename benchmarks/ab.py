@@ -13,7 +13,11 @@ fields, the exact balance and every quantity.  With ``--long T`` instead: the th
 run (thermal-walls-300, ``T`` time units from ``equilibrate: 0``, snapshots every 0.1, as
 ``benchmarks/pipeline.py``'s threads rows) written to netCDF with every quantity, with 1 and
 with 2 threads, one fresh process per timing (warmed on 200 snapshots first), with its peak
-memory; the previous output is deleted untimed.
+memory; the previous output is deleted untimed.  With ``--large N`` instead: the event loop alone for N
+discs and N spheres at phi = 0.5 (periodic, elastic), each from one equilibrated fluid state
+(a disordered start run 4 time units, saved once by this tree), timed over ``--collisions``
+collisions after a rebuild as a run makes at every checkpoint (from ``RENUMBER_MIN``
+particles on it renumbers them along the Morton curve), best of 2 per process.
 """
 
 from __future__ import annotations
@@ -94,6 +98,48 @@ print(json.dumps({"imported": granpost.__file__, f"long run, {threads} thread(s)
 """
 
 
+_LARGE = r"""
+import json, math, sys, time
+import numpy as np
+from granpost import Scene
+from granpost.engine import Engine
+path, d, n, collisions = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4])
+L = (n * (math.pi / 4 if d == 2 else math.pi / 6) / 0.5) ** (1 / d)
+sc = Scene.from_dict(dict(name="b", dimension=d, box=[L] * d, periodic=[True] * d,
+    particles=dict(count=n, diameter=1.0), restitution=1.0,
+    initial=dict(kind="disordered", temperature=1.0, seed=1),
+    time=dict(equilibrate=0.0, end=1.0, snapshot_every=0.1), log_events=False))
+ck = dict(np.load(path))
+rate = float(ck.pop("rate")[0])
+e = Engine.from_checkpoint(sc, ck)
+e.run_until(e.time + 1e4 / rate, log_on=False)  # compile / load the cache
+best = 0.0
+for _ in range(2):
+    e.rebuild()
+    t0, c0, w0 = e.time, e.n_collisions, time.perf_counter()
+    e.run_until(t0 + collisions / rate, log_on=False)
+    best = max(best, (e.n_collisions - c0) / (time.perf_counter() - w0))
+import granpost
+print(json.dumps({"imported": granpost.__file__, f"engine {d}D N = {n} (collisions/s)": best}))
+"""
+
+
+def _large_states(tmp: Path, n: int) -> list[tuple[int, Path]]:
+    """Equilibrated fluids of n discs and n spheres at phi = 0.5, saved as checkpoints (with the
+    collision rate, to size the timed spans)."""
+    from generator import collision_rate  # benchmarks/generator.py
+
+    out = []
+    for d in (2, 3):
+        rate, eng, ratio = collision_rate(d, n, 0.5)
+        eng.rebuild(renumber=False)
+        path = tmp / f"fluid-{d}d-{n}.npz"
+        np.savez(path, rate=np.array([rate]), **eng.checkpoint())
+        print(f"{d}D N = {n}: equilibrated, {ratio:.2f} of Enskog's collision rate", flush=True)
+        out.append((d, path))
+    return out
+
+
 def _time(tree: Path, run: Path, code: str = _TIMED, *args: str) -> dict:
     """The timings of the granpost in ``tree``, in a fresh process.
 
@@ -119,6 +165,9 @@ def main():
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--long", type=float, default=0.0, metavar="T",
                     help="instead: the long run of T time units to netCDF, 1 and 2 threads")
+    ap.add_argument("--large", type=int, default=0, metavar="N",
+                    help="instead: the event loop alone for N discs and N spheres at phi = 0.5")
+    ap.add_argument("--collisions", type=float, default=2e6, help="collisions per timed span of --large")
     ap.add_argument("--tree", default="", metavar="DIR",
                     help="an existing checkout of REV to use (kept): its compiled kernels are reused, where a "
                          "fresh worktree compiles them again (about 5 minutes)")
@@ -137,15 +186,24 @@ def main():
         import granpost
 
         run = tmp / "tw.h5md"
-        upd = ({"time.equilibrate": 0.0, "time.end": args.long, "time.snapshot_every": 0.1} if args.long
-               else {"time.equilibrate": 20.0, "time.end": 70.0})
-        granpost.simulate("thermal-walls-300", run, progress=False, updates=upd)
+        if args.large:
+            states = _large_states(tmp, args.large)
+        else:
+            upd = ({"time.equilibrate": 0.0, "time.end": args.long, "time.snapshot_every": 0.1} if args.long
+                   else {"time.equilibrate": 20.0, "time.end": 70.0})
+            granpost.simulate("thermal-walls-300", run, progress=False, updates=upd)
         rows = {"before": [], "after": []}
         for k in range(args.rounds):
             # the order alternates from round to round: whichever side runs second in a round
             # may find the machine in another state (the same engine measured 0.88x second)
             sides = (("before", tree), ("after", ROOT))
             for side, where in (sides if k % 2 == 0 else sides[::-1]):
+                if args.large:
+                    row = {}
+                    for d, path in states:
+                        row.update(_time(where, path, _LARGE, str(d), str(args.large), str(args.collisions)))
+                    rows[side].append(row)
+                    continue
                 if not args.long:
                     rows[side].append(_time(where, run))
                     continue

@@ -68,6 +68,36 @@ def morton_order(pos: np.ndarray, box, cell: float) -> np.ndarray:
     return np.argsort(key, kind="stable")
 
 
+#: the per-particle arrays of the kernels, carved out of one allocation (:func:`_one_block`)
+_PARTICLE_ARRAYS = ("pos", "vel", "tp", "rad", "mass", "last", "counter", "ident", "cpos", "nbr", "nnbr", "cnext",
+                    "cprev", "cof", "ev_time", "ev_type", "ev_partner", "ev_pcount", "pcache")
+
+
+def _one_block(arrays: list[np.ndarray]) -> list[np.ndarray]:
+    """Copies of ``arrays`` laid out in one allocation, each on a cache-line boundary.
+
+    numpy asks the operating system for huge (2 MiB) pages for an allocation of 4 MiB and
+    more (``madvise``), and a system of 256 000 particles has some twenty arrays of 2 MiB each
+    (one value per particle) on 4 KiB pages otherwise: a random particle's event then misses
+    the address-translation cache on nearly every array it reads.  In one block they share
+    huge pages (2D phi = 0.5, N = 256 000: docs/generator.md).  The copies are plain C-ordered
+    arrays, so the kernels see the same types.
+    """
+    line = 64
+    offsets, total = [], 0
+    for a in arrays:
+        offsets.append(total)
+        total += -(-a.nbytes // line) * line
+    block = np.empty(total + line, np.uint8)
+    start = -block.ctypes.data % line
+    out = []
+    for a, off in zip(arrays, offsets):
+        b = np.ndarray(a.shape, a.dtype, buffer=block, offset=start + off)
+        b[...] = a
+        out.append(b)
+    return out
+
+
 def _seed_rng(seed: int) -> np.ndarray:
     """xoshiro256** state from a seed via splitmix64."""
     s = np.empty(4, np.uint64)
@@ -170,6 +200,12 @@ class Engine:
         self.ev_partner = np.zeros(n, np.int64)
         self.ev_pcount = np.zeros(n, np.int64)
         self.queue = ed.queue_arrays(n)
+        # one allocation for every per-particle array and the calendar's (huge pages for a large system)
+        arrays = {k: getattr(self, k) for k in _PARTICLE_ARRAYS if getattr(self, k).size}
+        packed = _one_block([*arrays.values(), *self.queue[:6]])
+        for k, a in zip(arrays, packed):
+            setattr(self, k, a)
+        self.queue = (*packed[len(arrays):], *self.queue[6:])
         self.rng = _seed_rng(scene.initial["seed"])
         self.fpar = np.array([scene.restitution, scene.tc, scene.gravity, shell, scene.elastic_below])
         self.stats = np.zeros(ed.N_STATS, np.int64)
@@ -274,10 +310,12 @@ class Engine:
             self._map_log()
             p, _ = self._slots_at(t)
             order = morton_order(p, self.box, 2.0 * float(self.rad.max()))
+            # in place: the arrays stay in their block (_one_block)
             for name in ("pos", "vel", "tp", "rad", "mass", "last", "counter", "ident"):
-                setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+                a = getattr(self, name)
+                a[...] = a[order]
             if self.pcache.shape[0]:
-                self.pcache = np.ascontiguousarray(self.pcache[order])
+                self.pcache[...] = self.pcache[order]
             self._permuted = True
         ok = ed.rebuild_all(t, self._box, self._periodic, self._state(), self._cells(), self._events(),
                             self.wkind, self.wvib, self.shell, self.scene.gravity)

@@ -193,6 +193,38 @@ def test_morton_order_sorts_along_the_z_curve():
     assert step < 2.0
 
 
+@pytest.mark.parametrize("plates", [False, True])
+def test_particle_arrays_stay_in_one_block(plates, monkeypatch):
+    """Every per-particle array (and the calendar's) lives in one allocation, on cache-line
+    boundaries, without overlaps, and a renumbering rebuild permutes them in place."""
+    from granpost.engine import _PARTICLE_ARRAYS
+
+    monkeypatch.setattr(granpost.engine, "RENUMBER_MIN", 0)
+    sc = granpost.load_scene("vibrated-box-400") if plates else periodic_scene(3, 300, 0.4)
+    e = Engine(sc, *initial_state(sc))
+
+    def arrays():
+        named = [getattr(e, k) for k in _PARTICLE_ARRAYS if getattr(e, k).size]
+        return named + list(e.queue[:6])
+
+    blocks = {id(a.base) for a in arrays()}
+    assert len(blocks) == 1 and all(a.base is not None for a in arrays())
+    spans = sorted((a.ctypes.data, a.ctypes.data + a.nbytes) for a in arrays())
+    assert all(lo % 64 == 0 for lo, _ in spans)
+    assert all(hi <= lo for (_, hi), (lo, _) in zip(spans, spans[1:]))
+    assert len(spans) == len(_PARTICLE_ARRAYS) + 6 - (0 if plates else 1)  # no plates: pcache is empty
+    before = e.state_at(0.0)
+    e.run_until(1.0, log_on=False)
+    e.tnow[0] = 1.0
+    moved = e.state_at(1.0)
+    e.rebuild()
+    assert not np.array_equal(e.ident, np.arange(e.n))  # renumbered
+    assert {id(a.base) for a in arrays()} == blocks
+    for x, y in zip(moved, e.state_at(1.0)):
+        np.testing.assert_array_equal(x, y)
+    assert not np.array_equal(before[0], moved[0])
+
+
 def thermal_box(tangential, n=40, d=2):
     walls = {"y_low": dict(kind="thermal", temperature=2.0, tangential=tangential),
              "y_high": dict(kind="thermal", temperature=2.0, tangential=tangential)}

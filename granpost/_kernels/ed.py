@@ -44,6 +44,7 @@ from .codes import (  # noqa: F401
     EV_NONE, EV_PAIR, EV_SHELL, EV_WALL, INF, N_STATS, PC_COUNT, PC_WIDTH, S_ERRPART, S_EVENTS, S_PAIR, S_SHELL,
     S_SLOW, S_STALE, S_TC, S_WALL, ST_LOG_FULL, ST_MAX_EVENTS, ST_NBR_OVERFLOW, ST_REACHED, WALL_HARD, WALL_PERIODIC,
     WALL_THERMAL, WALL_VIBRATING)
+from .memory import prefetch
 from .neighbours import _largest, _rebuild_one, rebuild_all  # noqa: F401
 from .predict import _advance, _min_image, _pair_time, _plate_motion, _state_at, _wall_time, predict  # noqa: F401
 from .rng import rng_next, rng_normal, rng_uniform  # noqa: F401
@@ -147,6 +148,38 @@ def _log(lc, ltime, li, lj, lri, lrj, lvib, lvia, lvjb, lvja, t, i, j, pos, vel,
 # --------------------------------------------------------------------------
 # the event loop
 # --------------------------------------------------------------------------
+@jit_inline
+def _prefetch_particle(i, pos, vel, tp, rad, mass, last, counter, nbr, nnbr, queue):
+    """Ask for the lines an event of particle ``i`` reads and writes (memory.py): its state,
+    its neighbour list and its calendar entry."""
+    prefetch(pos, i)
+    prefetch(vel, i)
+    prefetch(tp, i)
+    prefetch(rad, i)
+    prefetch(mass, i)
+    prefetch(last, i)
+    prefetch(counter, i)
+    prefetch(nnbr, i)
+    prefetch(nbr, i)
+    prefetch(queue[1], i)  # hpos, qbin, qnext, qprev
+    prefetch(queue[2], i)
+    prefetch(queue[3], i)
+    prefetch(queue[4], i)
+
+
+@jit_inline
+def _prefetch_next(queue, pos, vel, tp, rad, mass, last, counter, nbr, nnbr, ev_type, ev_partner, ev_pcount):
+    """Ask for the lines of the events next in the calendar's tree (its root's children), which
+    the following iterations most likely process."""
+    heap = queue[0]
+    for h in range(1, min(queue[6][Q_SIZE], 3)):
+        k = heap[h]
+        prefetch(ev_type, k)
+        prefetch(ev_partner, k)
+        prefetch(ev_pcount, k)
+        _prefetch_particle(k, pos, vel, tp, rad, mass, last, counter, nbr, nnbr, queue)
+
+
 @jit_kernel
 def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, walls, run, log):
     """Process events in time order up to ``t_stop`` (exclusive of later events).
@@ -205,6 +238,11 @@ def run_events(t_stop, max_events, log_on, box, periodic, state, cells, events, 
         tnow[0] = t
         done += 1
         stats[S_EVENTS] += 1
+        # what this event and the next ones will read, asked for at once (memory.py)
+        _prefetch_next(queue, pos, vel, tp, rad, mass, last, counter, nbr, nnbr, ev_type, ev_partner, ev_pcount)
+        if typ == EV_PAIR:
+            _prefetch_particle(ev_partner[i], pos, vel, tp, rad, mass, last, counter, nbr, nnbr, queue)
+        _prefetch_particle(i, pos, vel, tp, rad, mass, last, counter, nbr, nnbr, queue)
         if typ == EV_PAIR:
             j = ev_partner[i]
             if ev_pcount[i] != counter[j]:

@@ -8,6 +8,7 @@ import math
 from .._numba import jit_inline, jit_kernel
 from .calendar import QUEUE_PER_BUCKET, _list_push, _list_remove, queue_build
 from .codes import INF, PC_COUNT
+from .memory import prefetch
 from .predict import _advance, _cell_index, _min_image, _nbr_remove, predict
 
 # --------------------------------------------------------------------------
@@ -130,6 +131,9 @@ def _wrap(pos, i, box, periodic):
 def _rebuild_one(i, pos, rad, cpos, box, periodic, ncell, clen, cfirst, cnext, cprev, cof,
                  nbr, nnbr, shell, rmax):
     d = len(box)
+    for k in range(nnbr[i]):  # the old neighbours' lists at once (memory.py)
+        prefetch(nbr, nbr[i, k])
+        prefetch(nnbr, nbr[i, k])
     for k in range(nnbr[i]):
         _nbr_remove(nbr, nnbr, nbr[i, k], i)
     nnbr[i] = 0

@@ -8,6 +8,7 @@ import math
 from .._numba import jit_inline, jit_kernel
 from .codes import (EV_NONE, EV_PAIR, EV_SHELL, EV_WALL, INF, PC_COUNT, PC_FACE, PC_HI, PC_HORIZON, PC_LO, PC_TIME,
                     WALL_PERIODIC, WALL_VIBRATING)
+from .memory import prefetch
 
 #: steps of the plate-contact search per prediction; past them the particle is predicted
 #: again from where the search stopped (a check event), so a search never loops forever
@@ -63,6 +64,16 @@ def _nbr_remove(nbr, nnbr, j, i):
             nbr[j, k] = nbr[j, n - 1]
             nnbr[j] = n - 1
             return
+
+
+@jit_inline
+def _prefetch_state(j, pos, vel, tp, rad, counter):
+    """Ask for the lines a pair prediction with particle ``j`` reads (memory.py)."""
+    prefetch(pos, j)
+    prefetch(vel, j)
+    prefetch(tp, j)
+    prefetch(rad, j)
+    prefetch(counter, j)
 
 
 # --------------------------------------------------------------------------
@@ -434,6 +445,9 @@ def predict(i, t, pos, vel, tp, rad, cpos, counter, nbr, nnbr, box, periodic, wk
     The event loop invalidates it (``counter`` -1) at the particle's plate events, and
     ``rebuild_all`` for everyone. Without plates ``pcache`` is empty, like ``wvib``.
     """
+    # every neighbour's lines at once, before the branches that depend on them (memory.py)
+    for k in range(nnbr[i]):
+        _prefetch_state(nbr[i, k], pos, vel, tp, rad, counter)
     best, face = _wall_time(pos, vel, tp, rad, box, wkind, i, g)
     typ = EV_WALL if face >= 0 else EV_NONE
     partner = face
