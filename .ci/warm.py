@@ -3,7 +3,7 @@ of two processes side by side (``make test`` on a machine whose cache is empty):
 tests compile them one after the other, most of the suite's time on a clean machine.  The tests
 then load them.
 
-    .venv/bin/python .ci/warm.py            # both halves side by side, if the cache is empty
+    .venv/bin/python .ci/warm.py            # both halves side by side, once per kernel version
     .venv/bin/python .ci/warm.py 2d|3d      # one half, whatever the cache holds
 
 Each half runs a small scene through the generator and every quantity of the coarse-graining
@@ -46,17 +46,25 @@ def half(which: str) -> None:
     print(f"compiled the {which} kernels in {time.perf_counter() - t0:.0f} s", flush=True)
 
 
+def _stamp() -> Path:
+    """The file that says both halves ran into the cache of this version of the kernels."""
+    import os
+
+    import granpost._numba  # noqa: F401  (sets NUMBA_CACHE_DIR to the folder of this kernel version)
+
+    return Path(os.environ["NUMBA_CACHE_DIR"]) / "warmed"
+
+
 def cold() -> bool:
-    """Whether the kernel cache of this version of the kernels holds nothing yet (never, with
-    ``NUMBA_DISABLE_JIT`` set: nothing is compiled then)."""
+    """Whether the warm-up has not yet run for this version of the kernels (never, with
+    ``NUMBA_DISABLE_JIT`` set: nothing is compiled then).  A cache that holds some kernels only
+    (a benchmark that compiled the generator's) is still cold: the rest would compile in the
+    tests one after the other."""
     import os
 
     if os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
         return False
-    import granpost._numba  # noqa: F401  (sets NUMBA_CACHE_DIR to the folder of this kernel version)
-
-    d = Path(os.environ["NUMBA_CACHE_DIR"])
-    return not (d.is_dir() and any(d.rglob("*.nbi")))
+    return not _stamp().exists()
 
 
 def main(argv: list[str]) -> int:
@@ -67,7 +75,10 @@ def main(argv: list[str]) -> int:
         return 0
     print("compiling the kernels into the cache (two processes, a few minutes, once)", flush=True)
     jobs = [subprocess.Popen([sys.executable, __file__, which]) for which in ("2d", "3d")]
-    return max(job.wait() for job in jobs)
+    rc = max(job.wait() for job in jobs)
+    if rc == 0:
+        _stamp().write_text("both halves of .ci/warm.py ran into this cache\n")
+    return rc
 
 
 if __name__ == "__main__":
