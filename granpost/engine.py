@@ -23,10 +23,19 @@ def auto_shell(scene: Scene) -> float:
     Dilute systems move far between collisions, so rebuilds dominate and a wide
     shell pays; dense ones pay for long lists. Measured optimum (benchmarks/generator.py):
     2D a ~ 1.2 at phi = 0.3, 0.6-0.8 at 0.6; 3D a ~ 0.8 at 0.3, 0.5 at 0.5.
+
+    A 2D system of :data:`RENUMBER_MIN` particles or more (too large for the processor's
+    caches) takes twice that shell, within the same bounds: a list rebuild there costs memory
+    round trips (the cell lists, every old neighbour's list), while a longer list's neighbours lie
+    near in memory (the Morton order).  2D, N = 256 000, the two shells side by side from one
+    equilibrated state (median of 4-6 spans each, 2026-12-22): phi = 0.3, a = 1.5 against 1.2,
+    +11 %; phi = 0.5, 1.44 against 0.72, +17 %; phi = 0.7, 1.03 against 0.51, +9 %.  In 3D
+    (phi = 0.5, N = 256 000) 0.5 stays the best: 0.75 cost 11 %, 1.0 24 % (docs/generator.md).
     """
     phi = max(scene.packing_fraction, 1e-6)
     if scene.dimension == 2:
-        return min(1.5, max(0.5, 0.36 / phi))
+        wide = 2.0 if scene.count >= RENUMBER_MIN else 1.0
+        return min(1.5, max(0.5, wide * 0.36 / phi))
     return min(1.0, max(0.45, 0.25 / phi))
 
 
@@ -179,6 +188,10 @@ class Engine:
                 shell = min(shell, 0.9 * (self.box[k] / 2.0 - sigma) / 4.0)
         if shell <= 0.0:
             raise EngineError("the periodic box is too small for the neighbour-list shell")
+        if state is not None and "shell" in state:
+            # a checkpoint continues with its own run's shell, whatever auto_shell says now
+            # (RENUMBER_MIN may differ): the resumed events are then those of the run
+            shell = float(np.asarray(state["shell"])[0])
         self.shell = shell
         reach = sigma + 2.0 * shell
         self.ncell = np.ones(3, np.int64)
@@ -493,7 +506,7 @@ class Engine:
     # ------------------------------------------------------------ checkpoints
     def checkpoint(self) -> dict[str, np.ndarray]:
         """The state needed to continue exactly (call right after :meth:`rebuild`)."""
-        return {k: getattr(self, k).copy() for k in _STATE_ARRAYS}
+        return {**{k: getattr(self, k).copy() for k in _STATE_ARRAYS}, "shell": np.array([self.shell])}
 
     @classmethod
     def from_checkpoint(cls, scene: Scene, ck: dict, log_capacity: int = EVENT_CHUNK) -> Engine:
