@@ -40,18 +40,24 @@ ROOT = Path(__file__).resolve().parents[1]
 #: children must not inherit (each version runs with its own defaults)
 _USER_ENV = dict(os.environ)
 
-_TIMED = r"""
-import json, math, sys, time
-from granpost import Scene, coarse_grain, open_run
-from granpost.engine import Engine
-from granpost.initial import initial_state
+#: the children's periodic elastic scene of n grains at packing fraction phi
+_SCENE = r"""
+import math
+from granpost import Scene
 
-def scene(d, n, phi):
+def scene(d, n, phi, kind="lattice"):
     L = (n * (math.pi / 4 if d == 2 else math.pi / 6) / phi) ** (1 / d)
     return Scene.from_dict(dict(name="b", dimension=d, box=[L] * d, periodic=[True] * d,
         particles=dict(count=n, diameter=1.0), restitution=1.0,
-        initial=dict(kind="lattice", temperature=1.0, seed=1),
+        initial=dict(kind=kind, temperature=1.0, seed=1),
         time=dict(equilibrate=0.0, end=1.0, snapshot_every=0.1), log_events=False))
+"""
+
+_TIMED = _SCENE + r"""
+import json, math, sys, time
+from granpost import coarse_grain, open_run
+from granpost.engine import Engine
+from granpost.initial import initial_state
 
 out = {}
 for d in (2, 3):
@@ -98,17 +104,12 @@ print(json.dumps({"imported": granpost.__file__, f"long run, {threads} thread(s)
 """
 
 
-_LARGE = r"""
-import json, math, sys, time
+_LARGE = _SCENE + r"""
+import json, sys, time
 import numpy as np
-from granpost import Scene
 from granpost.engine import Engine
 path, d, n, collisions = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4])
-L = (n * (math.pi / 4 if d == 2 else math.pi / 6) / 0.5) ** (1 / d)
-sc = Scene.from_dict(dict(name="b", dimension=d, box=[L] * d, periodic=[True] * d,
-    particles=dict(count=n, diameter=1.0), restitution=1.0,
-    initial=dict(kind="disordered", temperature=1.0, seed=1),
-    time=dict(equilibrate=0.0, end=1.0, snapshot_every=0.1), log_events=False))
+sc = scene(d, n, 0.5, "disordered")
 ck = dict(np.load(path))
 rate = float(ck.pop("rate")[0])
 e = Engine.from_checkpoint(sc, ck)

@@ -46,7 +46,8 @@ from .codes import (  # noqa: F401
     WALL_THERMAL, WALL_VIBRATING)
 from .memory import prefetch
 from .neighbours import _largest, _rebuild_one, rebuild_all  # noqa: F401
-from .predict import _advance, _min_image, _pair_time, _plate_motion, _state_at, _wall_time, predict  # noqa: F401
+from .predict import (  # noqa: F401
+    _advance, _min_image, _pair_time, _plate_motion, _prefetch_state, _state_at, _wall_time, predict)
 from .rng import rng_next, rng_normal, rng_uniform  # noqa: F401
 # --------------------------------------------------------------------------
 # collision rules
@@ -150,15 +151,11 @@ def _log(lc, ltime, li, lj, lri, lrj, lvib, lvia, lvjb, lvja, t, i, j, pos, vel,
 # --------------------------------------------------------------------------
 @jit_inline
 def _prefetch_particle(i, pos, vel, tp, rad, mass, last, counter, nbr, nnbr, queue):
-    """Ask for the lines an event of particle ``i`` reads and writes (memory.py): its state,
-    its neighbour list and its calendar entry."""
-    prefetch(pos, i)
-    prefetch(vel, i)
-    prefetch(tp, i)
-    prefetch(rad, i)
+    """Ask for the lines an event of particle ``i`` reads and writes (memory.py): its state (those
+    of a pair prediction, and more), its neighbour list and its calendar entry."""
+    _prefetch_state(i, pos, vel, tp, rad, counter)
     prefetch(mass, i)
     prefetch(last, i)
-    prefetch(counter, i)
     prefetch(nnbr, i)
     prefetch(nbr, i)
     prefetch(queue[1], i)  # hpos, qbin, qnext, qprev
