@@ -8,8 +8,9 @@ import math
 import numpy as np
 from numba import prange
 
-from .._numba import jit, jit_parallel
-from .integrals import _clip, _line2, _vertex2, _vertex3, _vertex_volumes3, box_integrals  # noqa: F401
+from .._numba import jit, jit_inline, jit_parallel
+from .integrals import (_chord_below, _clip, _disc_line, _disc_vertex, _parabola_below, _vertex3,  # noqa: F401
+                        _vertex_volumes3, box_integrals)
 
 # --------------------------------------------------------------- grid kernels
 @jit
@@ -86,6 +87,68 @@ def _count_one(pos, rad, i, lo, h, shape, periodic, k0, k1):
     return cnt
 
 
+@jit_inline
+def _disc_cells(cx, cy, R, lo, h, shape, periodic, nq, lines, vert, out_cell, out_val, row):
+    """The cells the disc at ``(cx, cy)`` of radius ``R`` touches, with their integrals, written
+    from row ``row`` on (``nq`` columns ``[I, Hx, Hy, Kx, Ky][:nq]``, as :func:`fill_cells`);
+    returns the next row.
+
+    Each grid line's values are computed once (:func:`~.integrals._disc_line`: one square root
+    and one ``atan2`` for a line through the disc, none for a line clipped to its edge), each
+    vertex's from its two lines (:func:`~.integrals._disc_vertex`; ``H`` and ``K`` are
+    polynomials of the half-chords), and each cell's by inclusion–exclusion of its four vertices,
+    so the sums over cells telescope.  Scratch: ``lines`` ``(2, 4, nv)`` (offset, half-chord,
+    angle, area per axis and line), ``vert`` ``nv * nv * nq``.
+    """
+    nv = lines.shape[2]
+    x0, x1 = _span(cx, R, lo[0], h[0], shape[0], periodic[0])
+    y0, y1 = _span(cy, R, lo[1], h[1], shape[1], periodic[1])
+    nx = x1 - x0 + 1
+    ny = y1 - y0 + 1
+    if nx <= 0 or ny <= 0:
+        return row
+    for v in range(nx + 1):
+        e = _clip(lo[0] + (x0 + v) * h[0] - cx, R)
+        lines[0, 0, v] = e
+        lines[0, 1, v], lines[0, 2, v], lines[0, 3, v] = _disc_line(e, R)
+    for v in range(ny + 1):
+        e = _clip(lo[1] + (y0 + v) * h[1] - cy, R)
+        lines[1, 0, v] = e
+        lines[1, 1, v], lines[1, 2, v], lines[1, 3, v] = _disc_line(e, R)
+    for vx in range(nx + 1):
+        a = lines[0, 0, vx]
+        wa = lines[0, 1, vx]
+        for vy in range(ny + 1):
+            b = lines[1, 0, vy]
+            base = (vx * nv + vy) * nq
+            if a <= -R or b <= -R:  # the quadrant below-left of the vertex misses the disc
+                for q in range(nq):
+                    vert[base + q] = 0.0
+                continue
+            wb = lines[1, 1, vy]
+            vert[base] = _disc_vertex(a, b, R, wa, lines[0, 2, vx], lines[0, 3, vx], wb, lines[1, 2, vy],
+                                      lines[1, 3, vy])
+            if nq > 1:
+                vert[base + 1] = -_chord_below(b, wa)
+                vert[base + 2] = -_chord_below(a, wb)
+            if nq > 3:
+                vert[base + 3] = -_parabola_below(b, wa)
+                vert[base + 4] = -_parabola_below(a, wb)
+    R2 = R * R
+    for i in range(nx):
+        gx = _gap(0.0, lines[0, 0, i], lines[0, 0, i + 1])
+        for j in range(ny):
+            gy = _gap(0.0, lines[1, 0, j], lines[1, 0, j + 1])
+            if gx * gx + gy * gy < R2:
+                out_cell[row] = _wrap(x0 + i, shape[0], periodic[0]) * shape[1] + _wrap(y0 + j, shape[1], periodic[1])
+                v00 = (i * nv + j) * nq
+                v10 = v00 + nv * nq
+                for q in range(nq):
+                    out_val[row, q] = vert[v10 + nq + q] - vert[v00 + nq + q] - vert[v10 + q] + vert[v00 + q]
+                row += 1
+    return row
+
+
 @jit
 def _scratch(d, nv, nq):
     """Per-worker scratch of :func:`_particle_cells` (``nv``: vertices per axis, ``nq`` columns)."""
@@ -101,11 +164,21 @@ def _scratch(d, nv, nq):
         wc = np.empty((nv, nv, nv))
         vol = np.empty((nv, nv, nv))
     else:
-        cap = np.empty((2, nv))  # 2D: each grid line's one-constraint area (_line2)
-        edge = np.empty((2, 2, nv))  # 2D: each grid line's half-chord [0] and angle [1] (_line2)
+        cap = np.empty((0, 0))
+        edge = np.empty((2, 4, nv))  # 2D: each grid line's values (_disc_cells's ``lines``)
         wc = np.empty((0, 0, 0))
         vol = np.empty((0, 0, 0))
     return k0, k1, ex, vert, tmp, cap, edge, wc, vol
+
+
+@jit
+def cell_scratch(d, max_span, nq):
+    """Scratch for calls of :func:`_particle_cells` (or, in 2D, :func:`_disc_cells` on its
+    ``[6]``, ``[3]``) writing from row 0: its tuple and the rows ``cell``, ``val`` (``nq``
+    columns) of one particle.  Allocated by the caller of a kernel compiled without reference
+    counting (``_numba.jit_kernel``), which then allocates nothing."""
+    rows = max_span**d
+    return _scratch(d, max_span + 1, nq), np.empty(rows, np.int64), np.empty((rows, nq))
 
 
 @jit
@@ -114,82 +187,55 @@ def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell
     written from row ``row`` on (``nq`` columns as :func:`fill_cells`); returns the next row."""
     d = pos.shape[1]
     k0, k1, ex, vert, tmp, cap, edge, wc, vol = scratch
+    if d == 2:
+        return _disc_cells(pos[i, 0], pos[i, 1], R, lo, h, shape, periodic, nq, edge, vert, out_cell, out_val, row)
     R2 = R * R
     for ax in range(d):
         k0[ax], k1[ax] = _span(pos[i, ax], R, lo[ax], h[ax], shape[ax], periodic[ax])
         for v in range(k1[ax] - k0[ax] + 2):
             ex[ax, v] = _clip(lo[ax] + (k0[ax] + v) * h[ax] - pos[i, ax], R)
-    if d == 2:
-        nx = k1[0] - k0[0] + 1
-        ny = k1[1] - k0[1] + 1
-        if nx <= 0 or ny <= 0:
-            return row
-        for ax in range(2):
-            for v in range(k1[ax] - k0[ax] + 2):
-                cap[ax, v], edge[0, ax, v], edge[1, ax, v] = _line2(ex[ax, v], R)
-        for vx in range(nx + 1):
-            for vy in range(ny + 1):
-                _vertex2(ex[0, vx], ex[1, vy], R, nq, tmp, cap[0, vx], cap[1, vy], True, edge[0, 0, vx],
-                         edge[0, 1, vy], edge[1, 1, vy])
-                base = (vx * nv + vy) * nq
-                for q in range(nq):
-                    vert[base + q] = tmp[q]
-        for cx in range(nx):
-            gx = _gap(0.0, ex[0, cx], ex[0, cx + 1])
-            for cy in range(ny):
-                gy = _gap(0.0, ex[1, cy], ex[1, cy + 1])
-                if gx * gx + gy * gy < R2:
+    nx = k1[0] - k0[0] + 1
+    ny = k1[1] - k0[1] + 1
+    nz = k1[2] - k0[2] + 1
+    if nx <= 0 or ny <= 0 or nz <= 0:
+        return row
+    _vertex_volumes3(ex, nx + 1, ny + 1, nz + 1, R, cap, edge, wc, vol)
+    for vx in range(nx + 1):
+        for vy in range(ny + 1):
+            for vz in range(nz + 1):
+                base = ((vx * nv + vy) * nv + vz) * nq
+                vert[base] = vol[vx, vy, vz]
+                if nq > 1:
+                    _vertex3(ex[0, vx], ex[1, vy], ex[2, vz], R, nq, tmp, False)
+                    for q in range(1, nq):
+                        vert[base + q] = tmp[q]
+    for cx in range(nx):
+        gx = _gap(0.0, ex[0, cx], ex[0, cx + 1])
+        for cy in range(ny):
+            gy = _gap(0.0, ex[1, cy], ex[1, cy + 1])
+            for cz in range(nz):
+                gz = _gap(0.0, ex[2, cz], ex[2, cz + 1])
+                if gx * gx + gy * gy + gz * gz < R2:
                     kx = _wrap(k0[0] + cx, shape[0], periodic[0])
                     ky = _wrap(k0[1] + cy, shape[1], periodic[1])
-                    out_cell[row] = kx * shape[1] + ky
-                    v00 = (cx * nv + cy) * nq
-                    v10 = v00 + nv * nq
+                    kz = _wrap(k0[2] + cz, shape[2], periodic[2])
+                    out_cell[row] = (kx * shape[1] + ky) * shape[2] + kz
+                    sx = nv * nv * nq
+                    sy = nv * nq
+                    v000 = ((cx * nv + cy) * nv + cz) * nq
                     for q in range(nq):
-                        out_val[row, q] = vert[v10 + nq + q] - vert[v00 + nq + q] - vert[v10 + q] + vert[v00 + q]
+                        v = v000 + q
+                        out_val[row, q] = (
+                            vert[v + sx + sy + nq]
+                            - vert[v + sy + nq]
+                            - vert[v + sx + nq]
+                            - vert[v + sx + sy]
+                            + vert[v + nq]
+                            + vert[v + sy]
+                            + vert[v + sx]
+                            - vert[v]
+                        )
                     row += 1
-    else:
-        nx = k1[0] - k0[0] + 1
-        ny = k1[1] - k0[1] + 1
-        nz = k1[2] - k0[2] + 1
-        if nx <= 0 or ny <= 0 or nz <= 0:
-            return row
-        _vertex_volumes3(ex, nx + 1, ny + 1, nz + 1, R, cap, edge, wc, vol)
-        for vx in range(nx + 1):
-            for vy in range(ny + 1):
-                for vz in range(nz + 1):
-                    base = ((vx * nv + vy) * nv + vz) * nq
-                    vert[base] = vol[vx, vy, vz]
-                    if nq > 1:
-                        _vertex3(ex[0, vx], ex[1, vy], ex[2, vz], R, nq, tmp, False)
-                        for q in range(1, nq):
-                            vert[base + q] = tmp[q]
-        for cx in range(nx):
-            gx = _gap(0.0, ex[0, cx], ex[0, cx + 1])
-            for cy in range(ny):
-                gy = _gap(0.0, ex[1, cy], ex[1, cy + 1])
-                for cz in range(nz):
-                    gz = _gap(0.0, ex[2, cz], ex[2, cz + 1])
-                    if gx * gx + gy * gy + gz * gz < R2:
-                        kx = _wrap(k0[0] + cx, shape[0], periodic[0])
-                        ky = _wrap(k0[1] + cy, shape[1], periodic[1])
-                        kz = _wrap(k0[2] + cz, shape[2], periodic[2])
-                        out_cell[row] = (kx * shape[1] + ky) * shape[2] + kz
-                        sx = nv * nv * nq
-                        sy = nv * nq
-                        v000 = ((cx * nv + cy) * nv + cz) * nq
-                        for q in range(nq):
-                            v = v000 + q
-                            out_val[row, q] = (
-                                vert[v + sx + sy + nq]
-                                - vert[v + sy + nq]
-                                - vert[v + sx + nq]
-                                - vert[v + sx + sy]
-                                + vert[v + nq]
-                                + vert[v + sy]
-                                + vert[v + sx]
-                                - vert[v]
-                            )
-                        row += 1
     # the touching test above uses the clipped offsets; it agrees with the
     # count pass, which uses the unclipped ones (clipping at ±R keeps a
     # gap below R unchanged and one at or beyond R at or beyond R)
@@ -212,8 +258,14 @@ def fill_cells(pos, rad, lo, h, shape, periodic, offsets, max_span, out_cell, ou
     nblk = max(1, min(256, N // 64))
     for blk in prange(nblk):
         scratch = _scratch(d, nv, nq)
+        lines = scratch[6]
+        vert = scratch[3]
         for i in range(blk * N // nblk, (blk + 1) * N // nblk):
-            _particle_cells(pos, i, rad[i], lo, h, shape, periodic, nq, nv, scratch, out_cell, out_val, offsets[i])
+            if d == 2:  # inlined: a call passes the scratch's nine arrays, each reference-counted
+                _disc_cells(pos[i, 0], pos[i, 1], rad[i], lo, h, shape, periodic, nq, lines, vert, out_cell, out_val,
+                            offsets[i])
+            else:
+                _particle_cells(pos, i, rad[i], lo, h, shape, periodic, nq, nv, scratch, out_cell, out_val, offsets[i])
 
 
 # ------------------------------------------------------------------ segments
@@ -236,18 +288,16 @@ def segment_box_fraction(a, r, lo, hi):
     return max(t1 - t0, 0.0)
 
 
-@jit
-def _walk(a, r, i, lo, h, shape, periodic, row, out_cell, out_frac, write):
+@jit_inline
+def _walk(a, r, i, lo, h, shape, periodic, row, out_cell, out_frac, write, idx, tnext, step):
     """Walk segment ``i`` through the grid (Amanatides–Woo) from row ``row``.
 
     Returns the number of rows it uses; with ``write`` it fills them (cell -1 for
     a piece outside a non-periodic grid).  The count pass and the fill pass run
-    this same walk, so they agree to the last bit.
+    this same walk, so they agree to the last bit.  ``idx``, ``step`` (int) and
+    ``tnext`` (float): scratch of ``d`` entries.
     """
     d = a.shape[1]
-    idx = np.empty(d, np.int64)
-    tnext = np.empty(d)
-    step = np.empty(d, np.int64)
     for ax in range(d):
         idx[ax] = int(math.floor((a[i, ax] - lo[ax]) / h[ax]))
         if r[i, ax] > 0.0:
@@ -295,14 +345,22 @@ def _walk(a, r, i, lo, h, shape, periodic, row, out_cell, out_frac, write):
 @jit_parallel
 def count_segment_cells(a, r, lo, h, shape, periodic, counts):
     """Rows each segment needs: one per piece between plane crossings."""
-    dummy_c = np.empty(0, np.int64)
-    dummy_f = np.empty(0)
-    for i in prange(a.shape[0]):
-        counts[i] = _walk(a, r, i, lo, h, shape, periodic, 0, dummy_c, dummy_f, False)
+    N, d = a.shape
+    nblk = max(1, min(256, N // 64))  # as fill_cells: the scratch allocated once per block
+    for blk in prange(nblk):
+        dummy_c = np.empty(0, np.int64)
+        dummy_f = np.empty(0)
+        idx, step, tnext = np.empty(d, np.int64), np.empty(d, np.int64), np.empty(d)
+        for i in range(blk * N // nblk, (blk + 1) * N // nblk):
+            counts[i] = _walk(a, r, i, lo, h, shape, periodic, 0, dummy_c, dummy_f, False, idx, tnext, step)
 
 
 @jit_parallel
 def fill_segment_cells(a, r, lo, h, shape, periodic, offsets, out_cell, out_frac):
     """Fill the rows ``offsets[i]:offsets[i+1]`` of each segment ``i``."""
-    for i in prange(a.shape[0]):
-        _walk(a, r, i, lo, h, shape, periodic, offsets[i], out_cell, out_frac, True)
+    N, d = a.shape
+    nblk = max(1, min(256, N // 64))
+    for blk in prange(nblk):
+        idx, step, tnext = np.empty(d, np.int64), np.empty(d, np.int64), np.empty(d)
+        for i in range(blk * N // nblk, (blk + 1) * N // nblk):
+            _walk(a, r, i, lo, h, shape, periodic, offsets[i], out_cell, out_frac, True, idx, tnext, step)

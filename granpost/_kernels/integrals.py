@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-from .._numba import jit
+from .._numba import jit, jit_inline
 
 PI = math.pi
 AREA = 0  # kind of a 2D slice integral: ∫ 1
@@ -189,6 +189,42 @@ def _above2_area(b, c, s, hb, hc, wb, wc, tc):
     """:func:`_above2` ``(AREA, b, c, s)`` with the lines' values given (:func:`_line2` of
     ``b`` and ``c``: ``hb``, ``wb``; ``hc``, ``wc``, ``tc``)."""
     return _above2_given(AREA, b, c, s, hb, hc, True, wb, wc, tc)
+
+
+@jit_inline
+def _disc_line(e, s):
+    """A grid line at offset ``e`` (clipped to ``[-s, s]``) of the disc of radius ``s``, seen
+    from the reflected side ``u = -e``: the half-chord ``w = sqrt((s - |e|)(s + |e|))``, the angle
+    ``θ = atan2(w, u)`` in ``[0, π]`` and the area ``A = s² θ - u w`` of the disc's part with
+    ``x > u`` (``{x < e}`` reflected).  See :func:`_disc_vertex`."""
+    u = -e
+    a = abs(e)
+    if a >= s:
+        w = 0.0
+        t = PI if u < 0.0 else 0.0
+    else:
+        w = math.sqrt((s - a) * (s + a))
+        t = math.atan2(w, u)
+    return w, t, s * s * t - u * w
+
+
+@jit_inline
+def _disc_vertex(ea, eb, s, wa, ta, Aa, wb, tb, Ab):
+    """Area of the disc of radius ``s`` (centred at the origin) with ``x < ea, y < eb``, from
+    its two lines' :func:`_disc_line` values: reflected through the centre, the part with
+    ``x > u, y > v`` (``u = -ea``, ``v = -eb``).  With the corner inside the disc
+    (``u² + v² < s²``), Green's theorem on its boundary (the two cut segments and the arc from
+    angle ``π/2 - θ_v`` to ``θ_u``) gives ``s²/2 (θ_u + θ_v - π/2) - (u w_u + v w_v)/2 + u v``;
+    outside, the part is empty, one cap or the disc less two disjoint caps."""
+    u = -ea
+    v = -eb
+    if u * u + v * v < s * s:
+        return 0.5 * s * s * (ta + tb - 0.5 * PI) - 0.5 * (u * wa + v * wb) + u * v
+    if u >= 0.0:
+        return 0.0 if v >= 0.0 else Aa
+    if v >= 0.0:
+        return Ab
+    return Aa + Ab - PI * s * s
 
 
 # --------------------------------------------------------------------------- 3D

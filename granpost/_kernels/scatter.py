@@ -9,13 +9,11 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 
 from numba import prange
 
-from .._numba import jit, jit_kernel, jit_parallel
-from .geometry import _clip, _gap, _particle_cells, _scratch, _span, _wrap
-from .integrals import _above2_area, _line2
+from .._numba import jit_inline, jit_kernel, jit_parallel
+from .geometry import _disc_cells, _particle_cells, _walk, cell_scratch
 
 
 @jit_kernel
@@ -40,73 +38,22 @@ def scatter_tensor(cell, a, b, w, out):
                 out[c, al, be] += wa * b[k, be]
 
 
-@jit
-def _disc_cells2(cx, cy, R, lo, h, shape, periodic, ex, ey, hx, hy, vert, cell, val):
-    """:func:`~granpost._kernels.geometry._particle_cells` of one disc in 2D with ``I`` alone
-    (``val[:, 0]``), on scratch given by the caller (``ex``, ``ey``: the grid lines' offsets,
-    ``hx``, ``hy``: ``(3, nv)``, their values of :func:`~granpost._kernels.integrals._line2`,
-    ``vert``: ``nv x nv`` vertex values): the same
-    cells in the same order and the same bits, without the general kernel's bookkeeping: the
-    line-of-centres weight 0.43 -> 0.31-0.33 s and the fields-only kernel 10-30 % faster on the
-    thesis system.  Called directly, not from ``_particle_cells``: dispatching there on
-    ``nq == 1`` with the scratch's rows as views gave the same bits at 0.47 s (the views' reference
-    counts per call); with the moments the general routine measured the faster.  Returns the
-    number of cells."""
-    nv = ex.shape[0]
-    x0, x1 = _span(cx, R, lo[0], h[0], shape[0], periodic[0])
-    y0, y1 = _span(cy, R, lo[1], h[1], shape[1], periodic[1])
-    nx = x1 - x0 + 1
-    ny = y1 - y0 + 1
-    if nx <= 0 or ny <= 0:
-        return 0
-    for v in range(nx + 1):
-        ex[v] = _clip(lo[0] + (x0 + v) * h[0] - cx, R)
-        hx[0, v], hx[1, v], hx[2, v] = _line2(ex[v], R)
-    for v in range(ny + 1):
-        ey[v] = _clip(lo[1] + (y0 + v) * h[1] - cy, R)
-        hy[0, v], hy[1, v], hy[2, v] = _line2(ey[v], R)
-    for vx in range(nx + 1):
-        a = ex[vx]
-        for vy in range(ny + 1):
-            b = ey[vy]
-            if a <= -R or b <= -R:
-                vert[vx * nv + vy] = 0.0
-            else:
-                vert[vx * nv + vy] = _above2_area(-a, -b, R, hx[0, vx], hy[0, vy], hx[1, vx], hy[1, vy], hy[2, vy])
-    m = 0
-    R2 = R * R
-    for i in range(nx):
-        gx = _gap(0.0, ex[i], ex[i + 1])
-        for j in range(ny):
-            gy = _gap(0.0, ey[j], ey[j + 1])
-            if gx * gx + gy * gy < R2:
-                cell[m] = _wrap(x0 + i, shape[0], periodic[0]) * shape[1] + _wrap(y0 + j, shape[1], periodic[1])
-                v00 = i * nv + j
-                v10 = v00 + nv
-                val[m, 0] = vert[v10 + 1] - vert[v00 + 1] - vert[v10] + vert[v00]
-                m += 1
-    return m
-
-
-@jit
+@jit_kernel
 def line_of_centres_tensors(rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weights, lo, h, shape, periodic, box,
-                            shift, max_span, P, Pe):
+                            shift, scratch, cell, val, x, P, Pe):
     """The volume-kernel Irving–Kirkwood sums of a set of collisions, in one pass.
 
     For collision ``c`` (grain ``grain[c]``, ``r_j`` = ``rj[c]``, ``r_ij`` = ``rij[c]``) and each
     Gauss–Legendre node ``s`` (weight ``w``): the cells of a disc/sphere of the grain's radius at
     ``r_j + s r_ij`` (wrapped on periodic axes) with their ``I_c``, and
     ``P[c', α, β] += w I_c / V Δp_α r_β`` (``Pe`` with the elastic ``Δp``), ``c' = c + shift[c]``.
-    Nothing is stored per (collision, cell) pair.
+    Nothing is stored per (collision, cell) pair.  ``scratch``, ``cell``, ``val``:
+    :func:`~granpost._kernels.geometry.cell_scratch` with one column; ``x``: ``(1, d)``.
     """
     n, d = rj.shape
-    nv = max_span + 1
-    scratch = _scratch(d, nv, 1)
-    rows = max_span**d
-    cell = np.empty(rows, np.int64)
-    val = np.empty((rows, 1))
-    x = np.empty((1, d))
-    ex, ey, hx, hy, vert = np.empty(nv), np.empty(nv), np.empty((3, nv)), np.empty((3, nv)), np.empty(nv * nv)
+    nv = scratch[2].shape[1]
+    lines = scratch[6]
+    vert = scratch[3]
     for c in range(n):
         g = grain[c]
         R = rad[g]
@@ -120,7 +67,7 @@ def line_of_centres_tensors(rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weight
                         y = 0.0
                 x[0, k] = y
             if d == 2:
-                m = _disc_cells2(x[0, 0], x[0, 1], R, lo, h, shape, periodic, ex, ey, hx, hy, vert, cell, val)
+                m = _disc_cells(x[0, 0], x[0, 1], R, lo, h, shape, periodic, 1, lines, vert, cell, val, 0)
             else:
                 m = _particle_cells(x, 0, R, lo, h, shape, periodic, 1, nv, scratch, cell, val, 0)
             for r in range(m):
@@ -135,72 +82,174 @@ def line_of_centres_tensors(rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weight
 
 
 @jit_kernel
-def event_row_terms(cell, row, vol, moment, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div,
-                    want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe):
-    """The per-cell sums over the cell overlaps of the grains at their events, in one pass.
+def segment_terms(a, r, shift, dpi, dpi_el, tau, lo, h, shape, periodic, want, idx, tnext, step, cell, frac, P, Pe,
+                  Q):
+    """The Irving–Kirkwood sums over the pieces of the collisions' line-of-centres segments, in
+    one pass: nothing is stored per (segment, cell) piece.
 
-    Overlap row ``r``: cell ``cell[r]``, event row ``k = row[r]`` (grain ``particle[k]``, wall
-    number ``wall[k]``, 0 for a pair collision), ``I = vol[r]``, first moments ``moment[r]``;
-    ``w = δ I``, ``Δv = va - vb``, ``Δk = (va² - vb²)/2``.  ``want``: 1 the collision and wall
-    terms (``CP``, ``CK``: pairs; ``FP``, ``FK``: walls; ``Σ w Δv``, ``Σ w Δk``), 2 the exact
-    flux's event terms (``XP``, ``XK``: ``Σ w (v_in - v_out)``, ``Σ w (v_in² - v_out²)/2``, ``v_in``
-    the flight ending at the event under gravity ``g``), 4 the elastic parts (``MP``, ``MK``:
-    ``Σ w Δv_el``, ``Σ w ((vb + Δv_el)² - vb²)/2``, pairs), 8 the thesis's collisional stress
-    (``TP``, ``TPe``: ``Σ (-δ/d) Δv ⊗ K``, ``Σ (-δ/d) Δv_el ⊗ K``, pairs).  Each product is
-    formed as the per-variable numpy expressions did, and each cell adds its rows in order.
+    Segment ``i`` runs from ``a[i]`` to ``a[i] + r[i]``; its pieces (the walk of
+    :func:`~granpost._kernels.geometry._walk`, fraction ``ℓ``, pieces outside a non-periodic grid
+    dropped) in cell ``c + shift[i]``: with ``want & 1``, ``P[c, α, β] += ℓ dpi_α r_β`` and ``Pe``
+    with ``dpi_el``; with ``want & 2``, ``Q[c, α] += ℓ τ r_α`` (``τ = tau[i]``).  Each cell adds
+    its pieces in segment order, the products formed as ``cell_tensor``/``cell_sums`` form them
+    on the stored pieces (:func:`granpost.geometry.grid_segments`): the same sums to the bit.
+    Scratch: ``idx``, ``step`` (int) and ``tnext`` of ``d`` entries, ``cell``, ``frac`` of at
+    least the pieces of the longest segment.
     """
+    n, d = a.shape
+    for i in range(n):
+        m = _walk(a, r, i, lo, h, shape, periodic, 0, cell, frac, True, idx, tnext, step)
+        for j in range(m):
+            c = cell[j]
+            if c < 0:
+                continue
+            c += shift[i]
+            f = frac[j]
+            if want & 1:
+                for al in range(d):
+                    w1 = f * dpi[i, al]
+                    w2 = f * dpi_el[i, al]
+                    for be in range(d):
+                        P[c, al, be] += w1 * r[i, be]
+                        Pe[c, al, be] += w2 * r[i, be]
+            if want & 2:
+                w = f * tau[i]
+                for al in range(d):
+                    Q[c, al] += w * r[i, al]
+
+
+@jit_inline
+def _row_cell_terms(c, k, val, r, mq, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want,
+                    CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe):
+    """Add event row ``k``'s terms in cell ``c`` (its grain's ``I_c`` is ``val[r, 0]``, its first
+    moments ``val[r, mq:]``): the products formed as the per-variable numpy expressions formed
+    them.  See :func:`event_terms`."""
     d = vb.shape[1]
     z = d - 1
-    for r in range(cell.shape[0]):
-        c = cell[r]
-        k = row[r]
-        a = particle[k]
-        w = density[a] * vol[r]
-        pair = wall[k] == 0
-        if want & 1:
-            s_a = 0.0
-            s_b = 0.0
+    a = particle[k]
+    w = density[a] * val[r, 0]
+    pair = wall[k] == 0
+    if want & 1:
+        s_a = 0.0
+        s_b = 0.0
+        for ax in range(d):
+            s_a += va[k, ax] * va[k, ax]
+            s_b += vb[k, ax] * vb[k, ax]
+        dk = 0.5 * (s_a - s_b)
+        if pair:
             for ax in range(d):
-                s_a += va[k, ax] * va[k, ax]
-                s_b += vb[k, ax] * vb[k, ax]
-            dk = 0.5 * (s_a - s_b)
-            if pair:
-                for ax in range(d):
-                    CP[c, ax] += w * (va[k, ax] - vb[k, ax])
-                CK[c] += w * dk
-            else:
-                for ax in range(d):
-                    FP[c, ax] += w * (va[k, ax] - vb[k, ax])
-                FK[c] += w * dk
-        if want & 2:
-            s_in = 0.0
-            s_out = 0.0
+                CP[c, ax] += w * (va[k, ax] - vb[k, ax])
+            CK[c] += w * dk
+        else:
             for ax in range(d):
-                vi = prev_v[k, ax]
-                if g != 0.0 and ax == z:
-                    vi = vi - g * (time[k] - prev_t[k])
-                vo = va[k, ax]
-                XP[c, ax] += w * (vi - vo)
-                s_in += vi * vi
-                s_out += vo * vo
-            XK[c] += w * (0.5 * s_in - 0.5 * s_out)
-        if pair and (want & 4):
-            s_e = 0.0
-            s_b = 0.0
-            for ax in range(d):
-                ve = vb[k, ax] + dv_el[k, ax]
-                s_e += ve * ve
-                s_b += vb[k, ax] * vb[k, ax]
-                MP[c, ax] += w * dv_el[k, ax]
-            MK[c] += w * (0.5 * (s_e - s_b))
-        if pair and (want & 8):
-            wt = -density[a] / d_div
-            for al in range(d):
-                w1 = wt * (va[k, al] - vb[k, al])
-                w2 = wt * dv_el[k, al]
-                for be in range(d):
-                    TP[c, al, be] += w1 * moment[r, be]
-                    TPe[c, al, be] += w2 * moment[r, be]
+                FP[c, ax] += w * (va[k, ax] - vb[k, ax])
+            FK[c] += w * dk
+    if want & 2:
+        s_in = 0.0
+        s_out = 0.0
+        for ax in range(d):
+            vi = prev_v[k, ax]
+            if g != 0.0 and ax == z:
+                vi = vi - g * (time[k] - prev_t[k])
+            vo = va[k, ax]
+            XP[c, ax] += w * (vi - vo)
+            s_in += vi * vi
+            s_out += vo * vo
+        XK[c] += w * (0.5 * s_in - 0.5 * s_out)
+    if pair and (want & 4):
+        s_e = 0.0
+        s_b = 0.0
+        for ax in range(d):
+            ve = vb[k, ax] + dv_el[k, ax]
+            s_e += ve * ve
+            s_b += vb[k, ax] * vb[k, ax]
+            MP[c, ax] += w * dv_el[k, ax]
+        MK[c] += w * (0.5 * (s_e - s_b))
+    if pair and (want & 8):
+        wt = -density[a] / d_div
+        for al in range(d):
+            w1 = wt * (va[k, al] - vb[k, al])
+            w2 = wt * dv_el[k, al]
+            for be in range(d):
+                TP[c, al, be] += w1 * val[r, mq + be]
+                TPe[c, al, be] += w2 * val[r, mq + be]
+
+
+@jit_kernel
+def event_terms(pos, particle, shift, rad, lo, h, shape, periodic, scratch, cell, val, wall, density, vb, va, dv_el, prev_v,
+                prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe):
+    """The per-cell sums over the cells each event row's grain overlaps at its event, in one
+    pass: nothing is stored per (row, cell) pair.
+
+    Event row ``k``: grain ``particle[k]`` (radius ``rad[k]``) at ``pos[k]``, wall number
+    ``wall[k]`` (0 for a pair collision); its cells (:func:`~granpost._kernels.geometry._particle_cells`
+    with the ``nq`` columns of ``val``, 1 or ``1 + 2d`` for the first moments ``K_c``, on
+    ``scratch``, ``cell``, ``val`` from :func:`~granpost._kernels.geometry.cell_scratch`) moved by
+    ``shift[k]`` (the grain's copy of the grid).  Per (row, cell), ``w = δ I``, ``Δv = va - vb``,
+    ``Δk = (va² - vb²)/2``; ``want``: 1 the collision and wall terms (``CP``, ``CK``: pairs;
+    ``FP``, ``FK``: walls; ``Σ w Δv``, ``Σ w Δk``), 2 the exact flux's event terms (``XP``,
+    ``XK``: ``Σ w (v_in - v_out)``, ``Σ w (v_in² - v_out²)/2``, ``v_in`` the flight ending at the
+    event under gravity ``g``), 4 the elastic parts (``MP``, ``MK``: ``Σ w Δv_el``,
+    ``Σ w ((vb + Δv_el)² - vb²)/2``, pairs), 8 the thesis's collisional stress (``TP``, ``TPe``:
+    ``Σ (-δ/d) Δv ⊗ K``, ``Σ (-δ/d) Δv_el ⊗ K``, pairs; needs ``nq = 1 + 2d``).
+
+    Each cell adds its rows in row order and a row's cells in the order the overlap routine
+    gives them, the order of the stored (row, cell) pairs of ``grid_overlaps`` (a pair whose
+    every integral is 0, a touch within round-off, is skipped as they drop it): the sums are
+    those of the stored pairs to the bit.
+    """
+    n, d = pos.shape
+    nq = val.shape[1]
+    nv = scratch[2].shape[1]
+    lines = scratch[6]
+    vert = scratch[3]
+    mq = 1 + d
+    for k in range(n):
+        R = rad[k]
+        if d == 2:
+            m = _disc_cells(pos[k, 0], pos[k, 1], R, lo, h, shape, periodic, nq, lines, vert, cell, val, 0)
+        else:
+            m = _particle_cells(pos, k, R, lo, h, shape, periodic, nq, nv, scratch, cell, val, 0)
+        for r in range(m):
+            nonzero = False
+            for q in range(nq):
+                if val[r, q] != 0.0:
+                    nonzero = True
+            if not nonzero:
+                continue
+            _row_cell_terms(cell[r] + shift[k], k, val, r, mq, particle, wall, density, vb, va, dv_el,
+                            prev_v, prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe)
+
+
+@jit_kernel
+def _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, scratch, cell, val, mass, mom, ke, num,
+                     numvel):
+    """:func:`volume_fields` of snapshot ``f``, on the scratch of
+    :func:`~granpost._kernels.geometry.cell_scratch` (one column)."""
+    n, d = pos.shape[1], pos.shape[2]
+    nv = scratch[2].shape[1]
+    lines = scratch[6]
+    vert = scratch[3]
+    for i in range(n):
+        if d == 2:
+            m = _disc_cells(pos[f, i, 0], pos[f, i, 1], rad[i], lo, h, shape, periodic, 1, lines, vert, cell, val, 0)
+        else:
+            m = _particle_cells(pos[f], i, rad[i], lo, h, shape, periodic, 1, nv, scratch, cell, val, 0)
+        for r in range(m):
+            I = val[r, 0]
+            if I == 0.0:  # a touch within round-off: the stored pairs drop it
+                continue
+            c = cell[r]
+            w = density[i] * I
+            nw = I / volume[i]
+            mass[f, c] += w
+            num[f, c] += nw
+            hw = 0.5 * w
+            for a in range(d):
+                v = vel[f, i, a]
+                mom[f, c, a] += w * v
+                ke[f, c, a] += hw * (v * v)
+                numvel[f, c, a] += nw * v
 
 
 @jit_parallel
@@ -212,35 +261,11 @@ def volume_fields(pos, vel, rad, density, volume, lo, h, shape, periodic, max_sp
     ``numvel[f, c] = Σ (I / V) v`` (outputs zeroed by the caller).  Each cell adds its grains in
     grain order with the products formed as :func:`granpost.coarse.fields._volume_fields` forms
     them, so the fields are those of the stored pairs to the bit; snapshots run in parallel
-    (their cells are disjoint).
+    (their cells are disjoint), each through :func:`_snapshot_fields` (no reference counting in
+    its loop).
     """
     F, n, d = pos.shape
-    nv = max_span + 1
-    rows = max_span**d
     for f in prange(F):
-        scratch = _scratch(d, nv, 1)
-        cell = np.empty(rows, np.int64)
-        val = np.empty((rows, 1))
-        ex, ey, hx, hy, vert = np.empty(nv), np.empty(nv), np.empty((3, nv)), np.empty((3, nv)), np.empty(nv * nv)
-        p = pos[f]
-        for i in range(n):
-            if d == 2:
-                m = _disc_cells2(p[i, 0], p[i, 1], rad[i], lo, h, shape, periodic, ex, ey, hx, hy, vert, cell, val)
-            else:
-                m = _particle_cells(p, i, rad[i], lo, h, shape, periodic, 1, nv, scratch, cell, val, 0)
-            w = 0.0
-            for r in range(m):
-                I = val[r, 0]
-                if I == 0.0:  # a touch within round-off: the stored pairs drop it
-                    continue
-                c = cell[r]
-                w = density[i] * I
-                nw = I / volume[i]
-                mass[f, c] += w
-                num[f, c] += nw
-                hw = 0.5 * w
-                for a in range(d):
-                    v = vel[f, i, a]
-                    mom[f, c, a] += w * v
-                    ke[f, c, a] += hw * (v * v)
-                    numvel[f, c, a] += nw * v
+        scratch, cell, val = cell_scratch(d, max_span, 1)
+        _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, scratch, cell, val, mass, mom, ke,
+                         num, numvel)

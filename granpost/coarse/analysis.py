@@ -27,7 +27,7 @@ from ..limits import check_grid
 from .._numba import serial_only
 from .._numba import threads as _threads
 from ..geometry import Grid
-from .balance import COLLISIONS, ELASTIC, EXACT_FLUX, THESIS_STRESS, event_overlaps, interval_balance, row_terms
+from .balance import COLLISIONS, ELASTIC, EXACT_FLUX, THESIS_STRESS, interval_balance, row_terms
 from .dataset import AXES, chunk_dataset, combine, describe_selection, final_dataset, grid_coords
 from .derived import derived, derived_blocks
 from .errors import CoarseGrainError
@@ -304,23 +304,19 @@ class CoarseGrain:
         coll = pair_collisions(ev, src.dimension, src.box, src.periodic, src.mass) if plan.collisional else None
         rows = participants(ev, src.dimension, coll, src.mass)
         flights = chain(A, B, rows, src) if (plan.exact or plan.eta_box) else None
-        # the grains' overlaps at their events, once for the balance and the stresses (the
-        # thesis's collisional stress also needs their first moments)
-        ov = None
-        if plan.balance or plan.pressure:
-            ov = event_overlaps(src, grid, rows, "moment" if plan.pressure else "volume")
-        # and every per-cell sum over them, in one pass
+        # every per-cell sum over the grains' overlaps at their events, in one pass for the
+        # balance and the stresses (the thesis's collisional stress also needs their first moments)
         want = 0
         if plan.balance:
             want |= COLLISIONS | (EXACT_FLUX if plan.exact else 0)
         if plan.pressure:
             want |= COLLISIONS | ELASTIC | THESIS_STRESS
-        terms = row_terms(src, grid, rows, ov, flights, want) if want else None
+        terms = row_terms(src, grid, rows, flights, want) if want else None
         out = {}
         if plan.balance:
-            out.update(interval_balance(plan, src, grid, A, B, rows, ov, flights, terms))
+            out.update(interval_balance(plan, src, grid, A, B, rows, flights, terms))
         if plan.pressure or plan.heat_flux:
-            out.update(interval_stress(plan, src, grid, A, B, coll, rows, flights, ov, terms))
+            out.update(interval_stress(plan, src, grid, A, B, coll, rows, flights, terms))
         return out
 
     def _conclude(self, frames) -> xr.Dataset:

@@ -23,15 +23,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import CellOverlaps, Grid, wrap
+from ..geometry import Grid, wrap
+from ..geometry.grid import _max_span
 from .eventlog import EventRows, Flights
-from .._kernels.scatter import event_row_terms
+from .._kernels.geometry import cell_scratch
+from .._kernels.scatter import event_terms
 from .fields import Frame, cell_sum
 from .plan import Plan
 from .source import Source
-from .stack import cell_times, n_cells, overlaps, particle_times
+from .stack import cell_times, cells_of, n_cells, overlaps, particle_times
 
-__all__ = ["interval_balance", "event_overlaps"]
+__all__ = ["interval_balance", "row_terms"]
 
 #: Gauss–Legendre points of ``∫ I_c dt`` along a parabolic flight
 GRAVITY_NODES = 3
@@ -43,23 +45,16 @@ def _ez(d):
     return e
 
 
-def event_overlaps(src: Source, grid: Grid, rows: EventRows, what="volume") -> CellOverlaps | None:
-    """Cell overlaps of every event row's grain at its contact position (None without events)."""
-    if not rows.size:
-        return None
-    return overlaps(src, grid, rows.position, rows.particle, what)
-
-
 #: :func:`row_terms` parts: collision and wall terms, the exact flux's event terms, the elastic
 #: parts of the collision terms, the thesis's collisional stress
 COLLISIONS, EXACT_FLUX, ELASTIC, THESIS_STRESS = 1, 2, 4, 8
 
 
-def row_terms(src: Source, grid: Grid, rows: EventRows, ov: CellOverlaps | None, flights: Flights | None,
-              want: int) -> dict[str, np.ndarray]:
-    """Per-cell sums over the grains' overlaps at their events, in one pass (``want``: the
-    parts, an or of :data:`COLLISIONS`, :data:`EXACT_FLUX`, :data:`ELASTIC`,
-    :data:`THESIS_STRESS`; see :func:`granpost._kernels.scatter.event_row_terms`).
+def row_terms(src: Source, grid: Grid, rows: EventRows, flights: Flights | None, want: int) -> dict[str, np.ndarray]:
+    """Per-cell sums over the cells each event row's grain overlaps at its event, in one pass
+    (``want``: the parts, an or of :data:`COLLISIONS`, :data:`EXACT_FLUX`, :data:`ELASTIC`,
+    :data:`THESIS_STRESS`; see :func:`granpost._kernels.scatter.event_terms`, which computes
+    the overlaps as it goes and stores none).
 
     Returns ``CP``, ``CK`` (pair collisions), ``FP``, ``FK`` (walls), ``XP``, ``XK`` (exact
     flux), ``MP``, ``MK`` (elastic parts), ``TP``, ``TPe`` (thesis stress and its elastic
@@ -69,32 +64,34 @@ def row_terms(src: Source, grid: Grid, rows: EventRows, ov: CellOverlaps | None,
     out = dict(CP=np.zeros((nc, d)), CK=np.zeros(nc), FP=np.zeros((nc, d)), FK=np.zeros(nc), XP=np.zeros((nc, d)),
                XK=np.zeros(nc), MP=np.zeros((nc, d)), MK=np.zeros(nc), TP=np.zeros((nc, d, d)),
                TPe=np.zeros((nc, d, d)))
-    if ov is None or not len(ov):
+    if rows is None or not rows.size or not want:
         return out
-    if want & THESIS_STRESS and ov.moment.shape[1] != d:
-        raise ValueError("ov: the thesis's stress needs the first moments (event_overlaps(..., 'moment'))")
     if want & EXACT_FLUX and flights is None:
         raise ValueError("flights: the exact flux needs the flights (eventlog.chain)")
-    moment = ov.moment if want & THESIS_STRESS else np.zeros((len(ov), d))
     g = float(src.gravity) if want & EXACT_FLUX else 0.0  # only the flights feel it
     pv = flights.prev_v if flights is not None else rows.vb
     pt = flights.prev_t if flights is not None else rows.time
     f = np.ascontiguousarray
-    event_row_terms(f(ov.cell, dtype=np.int64), f(ov.particle, dtype=np.int64), f(ov.volume), f(moment),
-                    f(rows.particle, dtype=np.int64), f(rows.wall, dtype=np.int64), f(src.density), f(rows.vb),
-                    f(rows.va), f(rows.dv_el), f(pv), f(pt), f(rows.time), g, float(d), int(want),
-                    out["CP"], out["CK"], out["FP"], out["FK"], out["XP"], out["XK"], out["MP"], out["MK"],
-                    out["TP"], out["TPe"])
+    particle = f(rows.particle, dtype=np.int64)
+    rad = f(src.radius[particle], dtype=np.float64)
+    lo, h, shape, per = grid._arrays()
+    nq = 1 + 2 * d if want & THESIS_STRESS else 1
+    scratch, cell, val = cell_scratch(d, _max_span(float(rad.max()), h), nq)
+    event_terms(f(rows.position, dtype=np.float64), particle, f(cells_of(src, grid, np.zeros(rows.size, np.int64),
+                particle)), rad, lo, h, shape, per, scratch, cell, val, f(rows.wall, dtype=np.int64),
+                f(src.density), f(rows.vb), f(rows.va), f(rows.dv_el), f(pv), f(pt), f(rows.time), g, float(d),
+                int(want), out["CP"], out["CK"], out["FP"], out["FK"], out["XP"], out["XK"], out["MP"], out["MK"],
+                out["TP"], out["TPe"])
     return out
 
 
 def interval_balance(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, rows: EventRows,
-                     ov: CellOverlaps | None, flights: Flights | None,
+                     flights: Flights | None,
                      terms: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """Balance terms of the interval from ``A`` to ``B`` (registry names, flat cells).
 
-    ``ov``: :func:`event_overlaps` of ``rows``; ``flights``: :func:`~granpost.coarse.eventlog.chain`
-    (needed by the exact estimator); ``terms``: :func:`row_terms` of them with at least
+    ``flights``: :func:`~granpost.coarse.eventlog.chain` of ``rows`` (needed by the exact
+    estimator); ``terms``: :func:`row_terms` of them with at least
     :data:`COLLISIONS` (and :data:`EXACT_FLUX` for the exact estimator), when the caller has them.
     """
     d, nc, g = src.dimension, n_cells(src, grid), src.gravity
@@ -107,7 +104,7 @@ def interval_balance(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, ro
     out["energy_change"] = fb.kinetic_energy - fa.kinetic_energy
 
     if terms is None:
-        terms = row_terms(src, grid, rows, ov, flights, COLLISIONS | (EXACT_FLUX if plan.exact else 0))
+        terms = row_terms(src, grid, rows, flights, COLLISIONS | (EXACT_FLUX if plan.exact else 0))
     C_P, C_K, F_P, F_K = terms["CP"], terms["CK"], terms["FP"], terms["FK"]
     out["momentum_collision"], out["energy_collision"] = C_P, C_K
     if src.walls:

@@ -9,16 +9,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._kernels.scatter import line_of_centres_tensors
-from ..geometry import CellOverlaps, Grid, grid_segments
+from .._kernels.geometry import cell_scratch
+from .._kernels.scatter import line_of_centres_tensors, segment_terms
+from ..geometry import Grid
 from ..geometry.grid import _max_span
 from ..scene import FACES
 from .balance import COLLISIONS, ELASTIC, THESIS_STRESS, row_terms
 from .eventlog import Collisions, EventRows, Flights
-from .fields import Frame, VolumeFields, _floats, cell_sums, cell_tensor
+from .fields import Frame, VolumeFields, _floats
 from .plan import Plan
 from .source import Source
-from .stack import cell_times, cells_of, n_cells, overlaps, particle_times, replica_of
+from .stack import cell_times, cells_of, n_cells, particle_times, replica_of
 
 __all__ = ["collisional", "wall_pressure", "flight_stress", "interval_stress", "IK_VOLUME_NODES"]
 
@@ -26,8 +27,8 @@ __all__ = ["collisional", "wall_pressure", "flight_stress", "interval_stress", "
 IK_VOLUME_NODES = 6
 
 
-def collisional(coll: Collisions, rows: EventRows | None, row_ov_moment: CellOverlaps | None, src: Source,
-                grid: Grid, fields_at_start: VolumeFields | None, want, nodes: int = IK_VOLUME_NODES,
+def collisional(coll: Collisions, rows: EventRows | None, src: Source, grid: Grid,
+                fields_at_start: VolumeFields | None, want, nodes: int = IK_VOLUME_NODES,
                 terms: dict | None = None) -> dict:
     """Cell-integrated collisional stresses (and heat flux) of one interval's collisions.
 
@@ -37,8 +38,6 @@ def collisional(coll: Collisions, rows: EventRows | None, row_ov_moment: CellOve
         The interval's pair collisions.
     rows : EventRows or None
         Their participants (the thesis definition needs them).
-    row_ov_moment : CellOverlaps or None
-        Cell overlaps of the rows with the first moments ``K_c`` (thesis definition).
     src : Source
     grid : Grid
     fields_at_start : VolumeFields or None
@@ -63,12 +62,9 @@ def collisional(coll: Collisions, rows: EventRows | None, row_ov_moment: CellOve
     nc = n_cells(src, grid)
     out = {}
     if "thesis" in want:
-        if row_ov_moment is not None and len(row_ov_moment):
-            if terms is None:
-                terms = row_terms(src, grid, rows, row_ov_moment, None, THESIS_STRESS)
-            out["thesis"], out["thesis_elastic"] = terms["TP"], terms["TPe"]
-        else:
-            out["thesis"], out["thesis_elastic"] = np.zeros((nc, d, d)), np.zeros((nc, d, d))
+        if terms is None:
+            terms = row_terms(src, grid, rows, None, THESIS_STRESS)
+        out["thesis"], out["thesis_elastic"] = terms["TP"], terms["TPe"]
     if coll.n == 0:
         for name in ("ik", "ik_volume"):
             if name in want:
@@ -78,12 +74,7 @@ def collisional(coll: Collisions, rows: EventRows | None, row_ov_moment: CellOve
             out["heat_ik"] = np.zeros((nc, d))
         return out
     if "ik" in want or "heat" in want:
-        seg = grid_segments(coll.rj, coll.rij, grid)
-        k = seg.segment
-        cell = cells_of(src, grid, seg.cell, coll.i[k])
-        if "ik" in want:
-            out["ik"] = cell_tensor(cell, coll.dpi[k], coll.rij[k], seg.fraction, nc)
-            out["ik_elastic"] = cell_tensor(cell, coll.dpi_el[k], coll.rij[k], seg.fraction, nc)
+        tau = np.zeros(coll.n)
         if "heat" in want:
             # energy carried from j to i, in the frame of the local mean velocity U at the
             # contact point: tau = (ΔE'_i - ΔE'_j)/2, ΔE'_a = Δp_a · ((v_a + v_a')/2 - U)
@@ -92,7 +83,20 @@ def collisional(coll: Collisions, rows: EventRows | None, row_ov_moment: CellOve
             ci = 0.5 * (coll.vib + coll.via) - U
             cj = 0.5 * (coll.vjb + coll.vja) - U
             tau = 0.5 * (np.einsum("ka,ka->k", coll.dpi, ci) + np.einsum("ka,ka->k", coll.dpi, cj))
-            out["heat_ik"] = cell_sums(cell, seg.fraction * tau[k], coll.rij[k], nc)
+        # each segment's pieces in the cells it crosses (Amanatides–Woo), summed as they are walked
+        lo, h, shape, per = grid._arrays()
+        rij = _floats(coll.rij)
+        pieces = 1 + int(np.sum(np.floor(np.abs(rij).max(axis=0) / h) + 1))
+        P, Pe, Q = np.zeros((nc, d, d)), np.zeros((nc, d, d)), np.zeros((nc, d))
+        shift = cells_of(src, grid, np.zeros(coll.n, np.int64), np.ascontiguousarray(coll.i, dtype=np.int64))
+        segment_terms(_floats(coll.rj), rij, np.ascontiguousarray(shift, dtype=np.int64), _floats(coll.dpi),
+                      _floats(coll.dpi_el), _floats(tau), lo, h, shape, per, (1 if "ik" in want else 0)
+                      | (2 if "heat" in want else 0), np.empty(d, np.int64), np.empty(d), np.empty(d, np.int64),
+                      np.empty(pieces, np.int64), np.empty(pieces), P, Pe, Q)
+        if "ik" in want:
+            out["ik"], out["ik_elastic"] = P, Pe
+        if "heat" in want:
+            out["heat_ik"] = Q
     if "ik_volume" in want:
         P = np.zeros((nc, d, d))
         Pe = np.zeros((nc, d, d))
@@ -100,10 +104,11 @@ def collisional(coll: Collisions, rows: EventRows | None, row_ov_moment: CellOve
         lo, h, shape, per = grid._arrays()
         gi = np.ascontiguousarray(coll.i, dtype=np.int64)
         shift = cells_of(src, grid, np.zeros(coll.n, np.int64), gi)
-        max_span = _max_span(float(src.radius.max()), h)
+        scratch, cell, val = cell_scratch(d, _max_span(float(src.radius.max()), h), 1)
         line_of_centres_tensors(_floats(coll.rj), _floats(coll.rij), gi, _floats(src.radius), _floats(src.volume),
                                 _floats(coll.dpi), _floats(coll.dpi_el), 0.5 * (s + 1.0), 0.5 * w, lo, h, shape, per,
-                                _floats(src.box), np.ascontiguousarray(shift), max_span, P, Pe)
+                                _floats(src.box), np.ascontiguousarray(shift), scratch, cell, val, np.empty((1, d)),
+                                P, Pe)
         out["ik_volume"], out["ik_volume_elastic"] = P, Pe
     return out
 
@@ -186,14 +191,12 @@ def _collision_split(terms: dict[str, np.ndarray]):
 
 def interval_stress(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, coll: Collisions | None,
                     rows: EventRows | None, flights: Flights | None,
-                    row_overlaps: CellOverlaps | None = None,
                     terms: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """Pressure tensors, heat flux and the box's integrated stress of one interval (registry names).
 
-    ``row_overlaps``: the event rows' cell overlaps with their first moments
-    (:func:`granpost.coarse.balance.event_overlaps` with ``"moment"``), and ``terms`` their
-    :func:`~granpost.coarse.balance.row_terms` with ``COLLISIONS | ELASTIC | THESIS_STRESS``,
-    when the caller has them; else they are computed here (with ``pressure``).
+    ``terms``: the event rows' :func:`~granpost.coarse.balance.row_terms` with
+    ``COLLISIONS | ELASTIC | THESIS_STRESS``, when the caller has them; else they are computed
+    here (with ``pressure``).
     """
     F = getattr(src, "replicas", 1)
     dt = cell_times(grid, B.t) - cell_times(grid, A.t)  # per cell when stacked
@@ -204,18 +207,13 @@ def interval_stress(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, col
     out = {}
     if plan.collisional:
         want = set()
-        ov = None
         if plan.pressure:
             want |= {"thesis", "ik", "ik_volume"}
-            if row_overlaps is not None:
-                ov = row_overlaps
-            elif rows.size:
-                ov = overlaps(src, grid, rows.position, rows.particle, "moment")
         if plan.heat_flux:
             want.add("heat")
         if plan.pressure and terms is None:
-            terms = row_terms(src, grid, rows, ov, None, COLLISIONS | ELASTIC | THESIS_STRESS)
-        col = collisional(coll, rows, ov, src, grid, fa, want, terms=terms)
+            terms = row_terms(src, grid, rows, None, COLLISIONS | ELASTIC | THESIS_STRESS)
+        col = collisional(coll, rows, src, grid, fa, want, terms=terms)
         if plan.pressure:
             for name in ("thesis", "ik", "ik_volume"):
                 out[f"pressure_collisional_{name}"] = col[name] / (Ac * dt3)
