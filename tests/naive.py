@@ -622,3 +622,33 @@ def heat_about_flow(E, S, U, P, K, M):
                 out[i, k, a] = (E[i, k, a] - K[i, k] * u[a] - float(S[i, k, a] @ u) + up * u[a]
                                 + 0.5 * uu * P[i, k, a] - 0.5 * uu * M[i, k] * u[a])
     return out
+
+
+def pair_fields(cell, row, grain, vol, vel, density, volume, nc):
+    """Reference for ``_kernels.scatter.pair_fields``: per cell, the sums over its stored
+    (grain, cell) pairs of ``w = δ I``, ``n = I/V`` times the grain's velocity moments, and the
+    kinetic stresses about the cell's number-weighted mean velocity, entry by entry."""
+    d = vel.shape[1]
+    out = dict(mass=np.zeros(nc), momentum=np.zeros((nc, d)), ke_components=np.zeros((nc, d)),
+               number=np.zeros(nc), number_velocity=np.zeros((nc, d)), lab_momentum_flux=np.zeros((nc, d, d)),
+               lab_energy_flux=np.zeros((nc, d)), pressure_kinetic=np.zeros((nc, d, d)),
+               heat_flux_kinetic=np.zeros((nc, d)))
+    for k in range(len(cell)):
+        c, g, v = cell[k], grain[k], vel[row[k]]
+        w, n = density[g] * vol[k], vol[k] / volume[g]
+        out["mass"][c] += w
+        out["number"][c] += n
+        out["momentum"][c] += w * v
+        out["ke_components"][c] += w * v * v / 2
+        out["number_velocity"][c] += n * v
+        out["lab_momentum_flux"][c] += w * np.outer(v, v)
+        out["lab_energy_flux"][c] += w * np.dot(v, v) / 2 * v
+    for k in range(len(cell)):
+        c, g = cell[k], grain[k]
+        N = out["number"][c]
+        U = out["number_velocity"][c] / N if N > 0 else np.zeros(d)
+        C = vel[row[k]] - U
+        w = density[g] * vol[k]
+        out["pressure_kinetic"][c] += w * np.outer(C, C)
+        out["heat_flux_kinetic"][c] += w * np.dot(C, C) / 2 * C
+    return out

@@ -269,3 +269,68 @@ def volume_fields(pos, vel, rad, density, volume, lo, h, shape, periodic, max_sp
         scratch, cell, val = cell_scratch(d, max_span, 1)
         _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, scratch, cell, val, mass, mom, ke,
                          num, numvel)
+
+
+@jit_kernel
+def pair_fields(cell, row, grain, vol, vel, density, volume, want, mass, mom, ke, num, numvel, Vc, P, Q, M, E):
+    """The volume-kernel fields of stored (grain, cell) pairs, and their kinetic stresses, in two passes.
+
+    Pair ``k``: cell ``cell[k]``, grain ``grain[k]`` (its density and volume), velocity
+    ``vel[row[k]]``, ``I = vol[k]``; ``w = δ I``, ``n = I / V``.  First pass: ``mass = Σ w``,
+    ``mom = Σ w v``, ``ke = Σ (w/2) v²`` per component, ``num = Σ n``, ``numvel = Σ n v`` and, with
+    ``want & 1``, ``M = Σ w v ⊗ v``, with ``want & 2``, ``E = Σ w (v²/2) v``.  Then ``Vc`` (scratch,
+    ``(nc, d)``) is each cell's number-weighted mean velocity (0 in an empty cell) and, with
+    ``want & 1``, ``C = v - Vc``: ``P = Σ w C ⊗ C``, ``Q = Σ w (C²/2) C`` (3.15, 3.16).  Each cell
+    adds its pairs in order, the products formed as ``cell_sum``/``cell_sums``/``cell_tensor`` form
+    them on the same rows (outputs zeroed by the caller).
+    """
+    n = cell.shape[0]
+    d = vel.shape[1]
+    for k in range(n):
+        c = cell[k]
+        g = grain[k]
+        i = row[k]
+        w = density[g] * vol[k]
+        nw = vol[k] / volume[g]
+        mass[c] += w
+        num[c] += nw
+        hw = 0.5 * w
+        for a in range(d):
+            v = vel[i, a]
+            mom[c, a] += w * v
+            ke[c, a] += hw * (v * v)
+            numvel[c, a] += nw * v
+        if want & 1:
+            for al in range(d):
+                wa = w * vel[i, al]
+                for be in range(d):
+                    M[c, al, be] += wa * vel[i, be]
+        if want & 2:
+            e = 0.0
+            for a in range(d):
+                e += vel[i, a] * vel[i, a]
+            we = w * (0.5 * e)
+            for a in range(d):
+                E[c, a] += we * vel[i, a]
+    if not want & 1:
+        return
+    for c in range(num.shape[0]):
+        N = num[c]
+        for a in range(d):
+            Vc[c, a] = numvel[c, a] / N if N > 0 else 0.0
+    for k in range(n):
+        c = cell[k]
+        g = grain[k]
+        i = row[k]
+        w = density[g] * vol[k]
+        c2 = 0.0
+        for a in range(d):
+            C = vel[i, a] - Vc[c, a]
+            c2 += C * C
+        wc = w * (0.5 * c2)
+        for al in range(d):
+            Ca = vel[i, al] - Vc[c, al]
+            wa = w * Ca
+            for be in range(d):
+                P[c, al, be] += wa * (vel[i, be] - Vc[c, be])
+            Q[c, al] += wc * Ca

@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
-from .._kernels.scatter import scatter_tensor, scatter_vectors, volume_fields
+from .._kernels.scatter import pair_fields, scatter_tensor, scatter_vectors, volume_fields
 from ..geometry import CellOverlaps, Grid, _grid_overlaps, wrap
 from ..geometry.grid import _max_span
 from .plan import Plan
@@ -84,9 +85,10 @@ class CellFields:
     number_velocity: np.ndarray
     potential_energy: np.ndarray | None = None
 
-    @property
+    @cached_property
     def kinetic_energy(self) -> np.ndarray:
-        """``K_c``, shape ``(nc,)``."""
+        """``K_c``, shape ``(nc,)`` (summed once: the balance, the derived variables and the
+        temperatures each ask for it)."""
         return self.ke_components.sum(-1)
 
     def mean_velocity(self) -> np.ndarray:
@@ -170,25 +172,6 @@ def _cap_near(dist, R, d):
     return out
 
 
-def kinetic_stress(cell, vol, v, delta_p, volume_p, nc):
-    """Cell-integrated kinetic stress ``Σ δ C_α C_β I`` and heat flux ``Σ δ (C²/2) C I`` (3.15, 3.16).
-
-    Per (particle, cell) row: ``cell``, ``vol`` = ``I_c``, ``v`` the particle's velocity,
-    ``delta_p`` its density and ``volume_p`` its volume; ``nc`` cells.
-    ``C = v - V_c`` with ``V_c`` the number-weighted cell mean (2.35) at this instant.
-    """
-    nw = vol / volume_p
-    N = cell_sum(cell, nw, nc)
-    V = cell_sums(cell, nw, v, nc)
-    V = np.where((N > 0)[:, None], V / np.where(N > 0, N, 1.0)[:, None], 0.0)
-    C = v - V[cell]
-    w = delta_p * vol
-    P = cell_tensor(cell, C, C, w, nc)
-    c2 = 0.5 * np.einsum("ka,ka->k", C, C)
-    Q = cell_sums(cell, w * c2, C, nc)
-    return P, Q
-
-
 def _volume_fields(plan: Plan, src: Source, grid: Grid, pos, vel):
     """Volume-kernel fields of ``F`` snapshots at once: ``pos``, ``vel`` of shape ``(F, n, d)``.
 
@@ -208,23 +191,31 @@ def _volume_fields(plan: Plan, src: Source, grid: Grid, pos, vel):
     if plan.potential_energy:
         what.append("moment")
     P = pos.reshape(F * n, d)
-    V = vel.reshape(F * n, d)
+    V = _floats(vel.reshape(F * n, d))
     ov = _grid_overlaps(P, np.tile(src.radius, F) if F > 1 else src.radius, grid, what)
     frame = ov.particle // n
     p = ov.particle - frame * n  # the grain
     cell = ov.cell + frame * nc  # the cell of its snapshot's copy of the grid
     ncs = F * nc
-    delta = src.density[p]
-    w = delta * ov.volume
-    v = V[ov.particle]
-    nw = ov.volume / src.volume[p]
 
     def shaped(a):
         return a.reshape((F, nc) + a.shape[1:])
 
-    f = VolumeFields(mass=shaped(cell_sum(cell, w, ncs)), momentum=shaped(cell_sums(cell, w, v, ncs)),
-                     ke_components=shaped(cell_sums(cell, 0.5 * w, v**2, ncs)),
-                     number=shaped(cell_sum(cell, nw, ncs)), number_velocity=shaped(cell_sums(cell, nw, v, ncs)))
+    # the fields and the kinetic stresses in one kernel over the pairs (two passes)
+    stresses = plan.pressure or plan.heat_flux
+    want = (1 if stresses else 0) | (2 if plan.heat_flux else 0)
+    out = dict(mass=np.zeros(ncs), momentum=np.zeros((ncs, d)), ke_components=np.zeros((ncs, d)),
+               number=np.zeros(ncs), number_velocity=np.zeros((ncs, d)))
+    Pk, Qk, M, E = (np.zeros((ncs, d, d)), np.zeros((ncs, d)), np.zeros((ncs, d, d)), np.zeros((ncs, d))) if stresses \
+        else (np.zeros((0, d, d)), np.zeros((0, d)), np.zeros((0, d, d)), np.zeros((0, d)))
+    pair_fields(np.ascontiguousarray(cell, dtype=np.int64), np.ascontiguousarray(ov.particle, dtype=np.int64),
+                np.ascontiguousarray(p, dtype=np.int64), _floats(ov.volume), V, _floats(src.density),
+                _floats(src.volume), want, out["mass"], out["momentum"], out["ke_components"], out["number"],
+                out["number_velocity"], np.empty((ncs if stresses else 0, d)), Pk, Qk, M, E)
+    f = VolumeFields(**{key: shaped(val) for key, val in out.items()})
+    if plan.potential_energy or plan.euler:
+        delta = src.density[p]
+        v = V[ov.particle]
     if plan.potential_energy:
         z = P[ov.particle, d - 1]
         f.potential_energy = shaped(g * cell_sum(cell, delta * (z * ov.volume + ov.moment[:, d - 1]), ncs))
@@ -234,14 +225,12 @@ def _volume_fields(plan: Plan, src: Source, grid: Grid, pos, vel):
         f.flux_momentum = shaped(np.stack([cell_sum(cell, delta * v[:, a] * vh, ncs) for a in range(d)], -1))
         f.flux_energy = shaped(cell_sum(cell, delta * 0.5 * np.einsum("ka,ka->k", v, v) * vh, ncs))
         if g:
-            f.vz_mass = shaped(cell_sum(cell, w * v[:, d - 1], ncs))
-    if plan.pressure or plan.heat_flux:
-        pk, qk = kinetic_stress(cell, ov.volume, v, delta, src.volume[p], ncs)
-        f.pressure_kinetic, f.heat_flux_kinetic = shaped(pk), shaped(qk)
-        f.lab_momentum_flux = shaped(cell_tensor(cell, v, v, w, ncs))
+            f.vz_mass = shaped(cell_sum(cell, delta * ov.volume * v[:, d - 1], ncs))
+    if stresses:
+        f.pressure_kinetic, f.heat_flux_kinetic = shaped(Pk), shaped(Qk)
+        f.lab_momentum_flux = shaped(M)
         if plan.heat_flux:
-            e = 0.5 * np.einsum("ka,ka->k", v, v)
-            f.lab_energy_flux = shaped(cell_sums(cell, w * e, v, ncs))
+            f.lab_energy_flux = shaped(E)
     return ov, f
 
 

@@ -166,9 +166,24 @@ def flight_stress(B: Frame, rows: EventRows, fl: Flights, src: Source) -> np.nda
     m = np.concatenate([mass[rows.particle], mass])
     h = t1 - t0
     if F > 1:
-        rep = replica_of(src, np.concatenate([rows.particle, np.arange(src.n)]))
-        return np.stack([_flight_sum(m[rep == f], h[rep == f], v0[rep == f], g, d) for f in range(F)])
+        # each part's rows run replica after replica (the event rows by stacked grain, then
+        # every stacked grain), so replica f's rows are one slice of each, in the mask's order
+        ends_rows = _replica_ends(replica_of(src, rows.particle), F)
+        ends_last = _replica_ends(replica_of(src, np.arange(src.n)), F) + rows.size
+        out = []
+        for f in range(F):
+            k = np.r_[ends_rows[f]:ends_rows[f + 1], ends_last[f]:ends_last[f + 1]]
+            out.append(_flight_sum(m[k], h[k], v0[k], g, d))
+        return np.stack(out)
     return _flight_sum(m, h, v0, g, d)
+
+
+def _replica_ends(rep: np.ndarray, F: int) -> np.ndarray:
+    """Where each replica's run of the non-decreasing ``rep`` starts (``F + 1`` offsets, the last
+    ``len(rep)``): replica ``f``'s rows are ``ends[f]:ends[f + 1]``."""
+    if rep.size and np.any(rep[1:] < rep[:-1]):
+        raise ValueError("rep: the rows must run replica after replica")
+    return np.searchsorted(rep, np.arange(F + 1), side="left")
 
 
 def _flight_sum(m, h, v0, g, d):
@@ -234,8 +249,9 @@ def interval_stress(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, col
             S = flight_stress(B, rows, flights, src)
             if F > 1:
                 rep = replica_of(src, coll.i)
+                ends = _replica_ends(rep, F)  # the collisions run in time order: interval after interval
                 for f in range(F):
-                    sel = rep == f
+                    sel = slice(ends[f], ends[f + 1])
                     S[f] += np.einsum("ka,kb->ab", coll.dpi[sel], coll.rij[sel])
                 out["box_collisions"] = np.bincount(rep, minlength=F).astype(float)
             else:
