@@ -55,6 +55,27 @@ def test_batched_equals_one_by_one_3d_gravity(gravity_run):
     xr.testing.assert_identical(a, b)
 
 
+@pytest.mark.parametrize("which", ["2d", "3d"])
+def test_parallel_row_kernels_equal_one_by_one(small_run, gravity_run, which, monkeypatch):
+    """The row kernels (event rows, line-of-centres segments and nodes) run their blocks of whole
+    intervals side by side: every build parallel (no size threshold) on two threads, the
+    batched dataset is still the one-by-one dataset to the bit."""
+    import numba
+
+    import granpost._numba as nb
+
+    monkeypatch.setattr(nb, "PARALLEL_MIN_ITEMS", 0)
+    before = numba.get_num_threads()
+    numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    try:
+        run, cells = (small_run[0], (6, 6)) if which == "2d" else (gravity_run, (3, 3, 4))
+        a, b = _both(run, cells, 8, estimator="both", kernel="both")
+    finally:
+        numba.set_num_threads(before)
+    assert a.sizes["interval"] > 8
+    xr.testing.assert_identical(a, b)
+
+
 def test_batched_with_a_step_and_a_universe(small_run):
     run = granpost.open_run(small_run[0])
     one = CoarseGrain(run, (5, 5), "fields,balance")

@@ -251,7 +251,6 @@ def test_volume_line_of_centres_kernel_matches_the_disc_integrals_at_its_nodes(c
     random contacts in a box periodic in x with walls in y, on cells larger than a diameter and
     smaller (spans of 2 and 3 cells).  Each naive integral is a quadrature good to ~1e-13 of R²
     (naive._QUAD); 1e-10 of the tensors' scale leaves room for the sums of a few hundred."""
-    from granpost._kernels.geometry import cell_scratch
     from granpost._kernels.scatter import line_of_centres_tensors
     from granpost.geometry.grid import _max_span
 
@@ -270,10 +269,9 @@ def test_volume_line_of_centres_kernel_matches_the_disc_integrals_at_its_nodes(c
     lo, h, shape, per = grid._arrays()
     m = rj.shape[0]
     P, Pe = np.zeros((grid.n_cells, 2, 2)), np.zeros((grid.n_cells, 2, 2))
-    scratch, cell, val = cell_scratch(2, _max_span(R, h), 1)
-    line_of_centres_tensors(rj, rij, np.zeros(m, np.int64), np.array([R]), np.array([math.pi * R * R]), dpi, dpi,
-                            nodes, weights, lo, h, shape, per, box, np.zeros(m, np.int64), scratch, cell, val,
-                            np.empty((1, 2)), P, Pe)
+    line_of_centres_tensors(m, np.array([0, m]), _max_span(R, h), rj, rij, np.zeros(m, np.int64), np.array([R]),
+                            np.array([math.pi * R * R]), dpi, dpi, nodes, weights, lo, h, shape, per, box,
+                            np.zeros(m, np.int64), P, Pe)
     ref = naive.line_of_centres_volume(rj, rij, dpi, R, nodes, weights, [grid.edges(0), grid.edges(1)], box, periodic)
     np.testing.assert_allclose(P.reshape(ref.shape), ref, rtol=0, atol=1e-10 * np.abs(ref).max())
     np.testing.assert_array_equal(P, Pe)

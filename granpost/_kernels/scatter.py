@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 
 from numba import prange
 
@@ -39,22 +40,22 @@ def scatter_tensor(cell, a, b, w, out):
 
 
 @jit_kernel
-def line_of_centres_tensors(rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weights, lo, h, shape, periodic, box,
-                            shift, scratch, cell, val, x, P, Pe):
+def _line_of_centres_rows(c0, c1, rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weights, lo, h, shape, periodic, box,
+                          shift, scratch, cell, val, x, P, Pe):
     """The volume-kernel Irving–Kirkwood sums of a set of collisions, in one pass.
 
     For collision ``c`` (grain ``grain[c]``, ``r_j`` = ``rj[c]``, ``r_ij`` = ``rij[c]``) and each
     Gauss–Legendre node ``s`` (weight ``w``): the cells of a disc/sphere of the grain's radius at
     ``r_j + s r_ij`` (wrapped on periodic axes) with their ``I_c``, and
     ``P[c', α, β] += w I_c / V Δp_α r_β`` (``Pe`` with the elastic ``Δp``), ``c' = c + shift[c]``.
-    Nothing is stored per (collision, cell) pair.  ``scratch``, ``cell``, ``val``:
-    :func:`~granpost._kernels.geometry.cell_scratch` with one column; ``x``: ``(1, d)``.
+    Nothing is stored per (collision, cell) pair.  Collisions ``c0:c1``, on ``scratch``, ``cell``,
+    ``val`` (:func:`~granpost._kernels.geometry.cell_scratch` with one column) and ``x`` (``(1, d)``).
     """
-    n, d = rj.shape
+    d = rj.shape[1]
     nv = scratch[2].shape[1]
     lines = scratch[6]
     vert = scratch[3]
-    for c in range(n):
+    for c in range(c0, c1):
         g = grain[c]
         R = rad[g]
         V = vol[g]
@@ -82,8 +83,8 @@ def line_of_centres_tensors(rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weight
 
 
 @jit_kernel
-def segment_terms(a, r, shift, dpi, dpi_el, tau, lo, h, shape, periodic, want, idx, tnext, step, cell, frac, P, Pe,
-                  Q):
+def _segment_rows(i0, i1, a, r, shift, dpi, dpi_el, tau, lo, h, shape, periodic, want, idx, tnext, step, cell, frac,
+                  P, Pe, Q):
     """The Irving–Kirkwood sums over the pieces of the collisions' line-of-centres segments, in
     one pass: nothing is stored per (segment, cell) piece.
 
@@ -93,11 +94,11 @@ def segment_terms(a, r, shift, dpi, dpi_el, tau, lo, h, shape, periodic, want, i
     with ``dpi_el``; with ``want & 2``, ``Q[c, α] += ℓ τ r_α`` (``τ = tau[i]``).  Each cell adds
     its pieces in segment order, the products formed as ``cell_tensor``/``cell_sums`` form them
     on the stored pieces (:func:`granpost.geometry.grid_segments`): the same sums to the bit.
-    Scratch: ``idx``, ``step`` (int) and ``tnext`` of ``d`` entries, ``cell``, ``frac`` of at
-    least the pieces of the longest segment.
+    Segments ``i0:i1``; scratch: ``idx``, ``step`` (int) and ``tnext`` of ``d`` entries, ``cell``,
+    ``frac`` of at least the pieces of the longest segment.
     """
-    n, d = a.shape
-    for i in range(n):
+    d = a.shape[1]
+    for i in range(i0, i1):
         m = _walk(a, r, i, lo, h, shape, periodic, 0, cell, frac, True, idx, tnext, step)
         for j in range(m):
             c = cell[j]
@@ -176,8 +177,8 @@ def _row_cell_terms(c, k, val, r, mq, particle, wall, density, vb, va, dv_el, pr
 
 
 @jit_kernel
-def event_terms(pos, particle, shift, rad, lo, h, shape, periodic, scratch, cell, val, wall, density, vb, va, dv_el, prev_v,
-                prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe):
+def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scratch, cell, val, wall, density, vb, va,
+                dv_el, prev_v, prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe):
     """The per-cell sums over the cells each event row's grain overlaps at its event, in one
     pass: nothing is stored per (row, cell) pair.
 
@@ -196,15 +197,15 @@ def event_terms(pos, particle, shift, rad, lo, h, shape, periodic, scratch, cell
     Each cell adds its rows in row order and a row's cells in the order the overlap routine
     gives them, the order of the stored (row, cell) pairs of ``grid_overlaps`` (a pair whose
     every integral is 0, a touch within round-off, is skipped as they drop it): the sums are
-    those of the stored pairs to the bit.
+    those of the stored pairs to the bit.  Rows ``k0:k1``.
     """
-    n, d = pos.shape
+    d = pos.shape[1]
     nq = val.shape[1]
     nv = scratch[2].shape[1]
     lines = scratch[6]
     vert = scratch[3]
     mq = 1 + d
-    for k in range(n):
+    for k in range(k0, k1):
         R = rad[k]
         if d == 2:
             m = _disc_cells(pos[k, 0], pos[k, 1], R, lo, h, shape, periodic, nq, lines, vert, cell, val, 0)
@@ -269,6 +270,45 @@ def volume_fields(pos, vel, rad, density, volume, lo, h, shape, periodic, max_sp
         scratch, cell, val = cell_scratch(d, max_span, 1)
         _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, scratch, cell, val, mass, mom, ke,
                          num, numvel)
+
+
+@jit_parallel
+def event_terms(bounds, max_span, nq, pos, particle, shift, rad, lo, h, shape, periodic, wall, density, vb, va, dv_el,
+                prev_v, prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe):
+    """:func:`_event_rows` (see there) of the rows in blocks ``bounds[b]:bounds[b + 1]`` side by
+    side: each block a run of whole intervals (replicas), whose cells no other block touches, so
+    every cell's sums are those of one pass in row order to the bit.  ``nq`` columns."""
+    d = pos.shape[1]
+    for b in prange(bounds.shape[0] - 1):
+        scratch, cell, val = cell_scratch(d, max_span, nq)
+        _event_rows(bounds[b], bounds[b + 1], pos, particle, shift, rad, lo, h, shape, periodic, scratch, cell, val,
+                    wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP,
+                    MK, TP, TPe)
+
+
+@jit_parallel
+def line_of_centres_tensors(bounds, max_span, rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weights, lo, h, shape,
+                            periodic, box, shift, P, Pe):
+    """:func:`_line_of_centres_rows` (see there) of the collisions in blocks
+    ``bounds[b]:bounds[b + 1]`` side by side (runs of whole intervals, as :func:`event_terms`)."""
+    d = rj.shape[1]
+    for b in prange(bounds.shape[0] - 1):
+        scratch, cell, val = cell_scratch(d, max_span, 1)
+        x = np.empty((1, d))
+        _line_of_centres_rows(bounds[b], bounds[b + 1], rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weights, lo, h,
+                              shape, periodic, box, shift, scratch, cell, val, x, P, Pe)
+
+
+@jit_parallel
+def segment_terms(bounds, pieces, a, r, shift, dpi, dpi_el, tau, lo, h, shape, periodic, want, P, Pe, Q):
+    """:func:`_segment_rows` (see there) of the segments in blocks ``bounds[b]:bounds[b + 1]``
+    side by side (runs of whole intervals, as :func:`event_terms`); ``pieces``: at least the
+    pieces of the longest segment."""
+    d = a.shape[1]
+    for b in prange(bounds.shape[0] - 1):
+        idx, tnext, step = np.empty(d, np.int64), np.empty(d), np.empty(d, np.int64)
+        _segment_rows(bounds[b], bounds[b + 1], a, r, shift, dpi, dpi_el, tau, lo, h, shape, periodic, want, idx,
+                      tnext, step, np.empty(pieces, np.int64), np.empty(pieces), P, Pe, Q)
 
 
 @jit_kernel

@@ -26,12 +26,11 @@ import numpy as np
 from ..geometry import Grid, wrap
 from ..geometry.grid import _max_span
 from .eventlog import EventRows, Flights
-from .._kernels.geometry import cell_scratch
 from .._kernels.scatter import event_terms
 from .fields import Frame, cell_sum
 from .plan import Plan
 from .source import Source
-from .stack import cell_times, cells_of, n_cells, overlaps, particle_times
+from .stack import cell_times, cells_of, n_cells, overlaps, particle_times, replica_blocks
 
 __all__ = ["interval_balance", "row_terms"]
 
@@ -76,12 +75,12 @@ def row_terms(src: Source, grid: Grid, rows: EventRows, flights: Flights | None,
     rad = f(src.radius[particle], dtype=np.float64)
     lo, h, shape, per = grid._arrays()
     nq = 1 + 2 * d if want & THESIS_STRESS else 1
-    scratch, cell, val = cell_scratch(d, _max_span(float(rad.max()), h), nq)
-    event_terms(f(rows.position, dtype=np.float64), particle, f(cells_of(src, grid, np.zeros(rows.size, np.int64),
-                particle)), rad, lo, h, shape, per, scratch, cell, val, f(rows.wall, dtype=np.int64),
-                f(src.density), f(rows.vb), f(rows.va), f(rows.dv_el), f(pv), f(pt), f(rows.time), g, float(d),
-                int(want), out["CP"], out["CK"], out["FP"], out["FK"], out["XP"], out["XK"], out["MP"], out["MK"],
-                out["TP"], out["TPe"])
+    event_terms(rows.size, replica_blocks(src, particle), _max_span(float(rad.max()), h), nq,
+                f(rows.position, dtype=np.float64), particle,
+                f(cells_of(src, grid, np.zeros(rows.size, np.int64), particle)), rad, lo, h, shape, per,
+                f(rows.wall, dtype=np.int64), f(src.density), f(rows.vb), f(rows.va), f(rows.dv_el), f(pv), f(pt),
+                f(rows.time), g, float(d), int(want), out["CP"], out["CK"], out["FP"], out["FK"], out["XP"],
+                out["XK"], out["MP"], out["MK"], out["TP"], out["TPe"])
     return out
 
 

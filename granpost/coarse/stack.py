@@ -63,3 +63,29 @@ def cell_times(grid: Grid, t):
     if t.ndim == 0:
         return float(t)
     return np.repeat(t, grid.n_cells)
+
+
+def replica_ends(rep: np.ndarray, F: int) -> np.ndarray:
+    """Where each replica's run of the non-decreasing ``rep`` starts (``F + 1`` offsets, the last
+    ``len(rep)``): replica ``f``'s rows are ``ends[f]:ends[f + 1]``."""
+    if rep.size and np.any(rep[1:] < rep[:-1]):
+        raise ValueError("rep: the rows must run replica after replica")
+    return np.searchsorted(rep, np.arange(F + 1), side="left")
+
+
+#: at most this many blocks of whole replicas for the parallel row kernels
+MAX_BLOCKS = 64
+
+
+def replica_blocks(src, particles: np.ndarray) -> np.ndarray:
+    """Bounds of up to :data:`MAX_BLOCKS` runs of whole replicas of rows whose grains are
+    ``particles`` (rows running replica after replica, as the event rows and the collisions
+    do): blocks that write disjoint cells, for the parallel row kernels (``int64``, first 0,
+    last ``len(particles)``).  One block for a single interval."""
+    n = int(len(particles))
+    F = _replicas(src)
+    if F == 1 or n == 0:
+        return np.array([0, n], np.int64)
+    ends = replica_ends(np.asarray(particles) // src.grains, F)
+    nb = min(F, MAX_BLOCKS)
+    return np.ascontiguousarray(ends[np.linspace(0, F, nb + 1).astype(np.int64)], dtype=np.int64)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._kernels.geometry import cell_scratch
 from .._kernels.scatter import line_of_centres_tensors, segment_terms
 from ..geometry import Grid
 from ..geometry.grid import _max_span
@@ -19,7 +18,7 @@ from .eventlog import Collisions, EventRows, Flights
 from .fields import Frame, VolumeFields, _floats
 from .plan import Plan
 from .source import Source
-from .stack import cell_times, cells_of, n_cells, particle_times, replica_of
+from .stack import cell_times, cells_of, n_cells, particle_times, replica_blocks, replica_ends, replica_of
 
 __all__ = ["collisional", "wall_pressure", "flight_stress", "interval_stress", "IK_VOLUME_NODES"]
 
@@ -89,10 +88,11 @@ def collisional(coll: Collisions, rows: EventRows | None, src: Source, grid: Gri
         pieces = 1 + int(np.sum(np.floor(np.abs(rij).max(axis=0) / h) + 1))
         P, Pe, Q = np.zeros((nc, d, d)), np.zeros((nc, d, d)), np.zeros((nc, d))
         shift = cells_of(src, grid, np.zeros(coll.n, np.int64), np.ascontiguousarray(coll.i, dtype=np.int64))
-        segment_terms(_floats(coll.rj), rij, np.ascontiguousarray(shift, dtype=np.int64), _floats(coll.dpi),
-                      _floats(coll.dpi_el), _floats(tau), lo, h, shape, per, (1 if "ik" in want else 0)
-                      | (2 if "heat" in want else 0), np.empty(d, np.int64), np.empty(d), np.empty(d, np.int64),
-                      np.empty(pieces, np.int64), np.empty(pieces), P, Pe, Q)
+        gi = np.ascontiguousarray(coll.i, dtype=np.int64)
+        segment_terms(coll.n, replica_blocks(src, gi), pieces, _floats(coll.rj), rij,
+                      np.ascontiguousarray(shift, dtype=np.int64), _floats(coll.dpi), _floats(coll.dpi_el),
+                      _floats(tau), lo, h, shape, per, (1 if "ik" in want else 0) | (2 if "heat" in want else 0),
+                      P, Pe, Q)
         if "ik" in want:
             out["ik"], out["ik_elastic"] = P, Pe
         if "heat" in want:
@@ -104,11 +104,10 @@ def collisional(coll: Collisions, rows: EventRows | None, src: Source, grid: Gri
         lo, h, shape, per = grid._arrays()
         gi = np.ascontiguousarray(coll.i, dtype=np.int64)
         shift = cells_of(src, grid, np.zeros(coll.n, np.int64), gi)
-        scratch, cell, val = cell_scratch(d, _max_span(float(src.radius.max()), h), 1)
-        line_of_centres_tensors(_floats(coll.rj), _floats(coll.rij), gi, _floats(src.radius), _floats(src.volume),
+        line_of_centres_tensors(coll.n, replica_blocks(src, gi), _max_span(float(src.radius.max()), h),
+                                _floats(coll.rj), _floats(coll.rij), gi, _floats(src.radius), _floats(src.volume),
                                 _floats(coll.dpi), _floats(coll.dpi_el), 0.5 * (s + 1.0), 0.5 * w, lo, h, shape, per,
-                                _floats(src.box), np.ascontiguousarray(shift), scratch, cell, val, np.empty((1, d)),
-                                P, Pe)
+                                _floats(src.box), np.ascontiguousarray(shift), P, Pe)
         out["ik_volume"], out["ik_volume_elastic"] = P, Pe
     return out
 
@@ -168,22 +167,14 @@ def flight_stress(B: Frame, rows: EventRows, fl: Flights, src: Source) -> np.nda
     if F > 1:
         # each part's rows run replica after replica (the event rows by stacked grain, then
         # every stacked grain), so replica f's rows are one slice of each, in the mask's order
-        ends_rows = _replica_ends(replica_of(src, rows.particle), F)
-        ends_last = _replica_ends(replica_of(src, np.arange(src.n)), F) + rows.size
+        ends_rows = replica_ends(replica_of(src, rows.particle), F)
+        ends_last = replica_ends(replica_of(src, np.arange(src.n)), F) + rows.size
         out = []
         for f in range(F):
             k = np.r_[ends_rows[f]:ends_rows[f + 1], ends_last[f]:ends_last[f + 1]]
             out.append(_flight_sum(m[k], h[k], v0[k], g, d))
         return np.stack(out)
     return _flight_sum(m, h, v0, g, d)
-
-
-def _replica_ends(rep: np.ndarray, F: int) -> np.ndarray:
-    """Where each replica's run of the non-decreasing ``rep`` starts (``F + 1`` offsets, the last
-    ``len(rep)``): replica ``f``'s rows are ``ends[f]:ends[f + 1]``."""
-    if rep.size and np.any(rep[1:] < rep[:-1]):
-        raise ValueError("rep: the rows must run replica after replica")
-    return np.searchsorted(rep, np.arange(F + 1), side="left")
 
 
 def _flight_sum(m, h, v0, g, d):
@@ -249,7 +240,7 @@ def interval_stress(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, col
             S = flight_stress(B, rows, flights, src)
             if F > 1:
                 rep = replica_of(src, coll.i)
-                ends = _replica_ends(rep, F)  # the collisions run in time order: interval after interval
+                ends = replica_ends(rep, F)  # the collisions run in time order: interval after interval
                 for f in range(F):
                     sel = slice(ends[f], ends[f + 1])
                     S[f] += np.einsum("ka,kb->ab", coll.dpi[sel], coll.rij[sel])
