@@ -39,6 +39,19 @@ def scatter_tensor(cell, a, b, w, out):
                 out[c, al, be] += wa * b[k, be]
 
 
+@jit_inline
+def _add_outer(P, Pe, c, w, dpi, dpi_el, r, k):
+    """``P[c] += (w Δp) ⊗ r`` and ``Pe[c] += (w Δp_el) ⊗ r`` of collision ``k``, each product
+    formed as ``cell_tensor`` forms it."""
+    d = r.shape[1]
+    for al in range(d):
+        w1 = w * dpi[k, al]
+        w2 = w * dpi_el[k, al]
+        for be in range(d):
+            P[c, al, be] += w1 * r[k, be]
+            Pe[c, al, be] += w2 * r[k, be]
+
+
 @jit_kernel
 def _line_of_centres_rows(c0, c1, rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weights, lo, h, shape, periodic, box,
                           shift, scratch, cell, val, x, P, Pe):
@@ -72,14 +85,7 @@ def _line_of_centres_rows(c0, c1, rj, rij, grain, rad, vol, dpi, dpi_el, nodes, 
             else:
                 m = _particle_cells(x, 0, R, lo, h, shape, periodic, 1, nv, scratch, cell, val, 0)
             for r in range(m):
-                ww = weights[q] * val[r, 0] / V
-                cc = cell[r] + shift[c]
-                for al in range(d):
-                    w1 = ww * dpi[c, al]
-                    w2 = ww * dpi_el[c, al]
-                    for be in range(d):
-                        P[cc, al, be] += w1 * rij[c, be]
-                        Pe[cc, al, be] += w2 * rij[c, be]
+                _add_outer(P, Pe, cell[r] + shift[c], weights[q] * val[r, 0] / V, dpi, dpi_el, rij, c)
 
 
 @jit_kernel
@@ -107,12 +113,7 @@ def _segment_rows(i0, i1, a, r, shift, dpi, dpi_el, tau, lo, h, shape, periodic,
             c += shift[i]
             f = frac[j]
             if want & 1:
-                for al in range(d):
-                    w1 = f * dpi[i, al]
-                    w2 = f * dpi_el[i, al]
-                    for be in range(d):
-                        P[c, al, be] += w1 * r[i, be]
-                        Pe[c, al, be] += w2 * r[i, be]
+                _add_outer(P, Pe, c, f, dpi, dpi_el, r, i)
             if want & 2:
                 w = f * tau[i]
                 for al in range(d):
