@@ -102,16 +102,11 @@ def _base2(kind, n, b, c, s):
 
 
 @jit
-def _above2_given(kind, b, c, s, hb, hc, given, wb=0.0, wc=0.0, tc=0.0):
+def _above2(kind, b, c, s):
     """Integral over the part of the disc of radius ``s`` with ``y > b, z > c``.
 
     Any offsets (±inf included): negative ones are reflected (``{y > b} = all -
-    mirror{y > -b}``), so the closed forms only see offsets in ``[0, s)``.  With ``given``,
-    the one-constraint terms are ``hb`` (the constraint ``y > ±b`` alone) and ``hc``
-    (``z > ±c``) instead of being computed, and for the area the two-constraint term takes
-    the lines' half-chords ``wb``, ``wc`` and the angle ``tc`` of line ``c``
-    (:func:`_line2`): the vertices of a grid share their lines' values, the same terms in the
-    same order, so the same bits.
+    mirror{y > -b}``), so the closed forms only see offsets in ``[0, s)``.
     """
     if s <= 0.0 or b >= s or c >= s:
         return 0.0
@@ -141,54 +136,12 @@ def _above2_given(kind, b, c, s, hb, hc, given, wb=0.0, wc=0.0, tc=0.0):
                 else:
                     sc, uc, nc = -1.0, -c, 1
             n = nb + nc
-            if n == 1 and given:
-                total += sb * sc * (hb if nb == 1 else hc)
-            elif n == 1:
+            if n == 1:
                 u1 = ub if nb == 1 else uc
                 total += sb * sc * _base2(kind, 1, u1, 0.0, s)
-            elif n == 2 and given and kind == AREA:
-                total += sb * sc * _corner_area2(ub, uc, s, wb, wc, tc)
             else:
                 total += sb * sc * _base2(kind, n, ub, uc, s)
     return total
-
-
-@jit
-def _corner_area2(b, c, s, yb, yc, tc):
-    """``_base2(AREA, 2, b, c, s)`` with the half-chords ``yb = sqrt((s - b)(s + b))``,
-    ``yc`` (likewise) and the angle ``tc = atan2(yc, c)`` given: the same operations on the same
-    values, one ``atan2`` instead of two and no square root."""
-    if b * b + c * c >= s * s:
-        return 0.0
-    return 0.5 * s * s * (tc - math.atan2(b, yb)) - 0.5 * (c * yc + b * yb) + b * c
-
-
-@jit
-def _above2(kind, b, c, s):
-    """:func:`_above2_given` computing every term."""
-    return _above2_given(kind, b, c, s, 0.0, 0.0, False)
-
-
-@jit
-def _line2(e, s):
-    """A grid line's values for the disc of radius ``s`` at offset ``e``: its one-constraint
-    area ``_base2(AREA, 1, |e|, 0, s)`` (the cap beyond ``|e|``; what :func:`_above2` computes
-    for one active constraint at offset ``±e``), its half-chord ``w = sqrt((s - |e|)(s + |e|))`` and the angle
-    ``atan2(w, |e|)`` (0, 0, 0 for a line at or beyond the disc), each computed as
-    :func:`_base2` computes it."""
-    u = abs(e)
-    if s <= 0.0 or u >= s:
-        return 0.0, 0.0, 0.0
-    w = math.sqrt((s - u) * (s + u))
-    t = math.atan2(w, u)
-    return s * s * t - u * w, w, t
-
-
-@jit
-def _above2_area(b, c, s, hb, hc, wb, wc, tc):
-    """:func:`_above2` ``(AREA, b, c, s)`` with the lines' values given (:func:`_line2` of
-    ``b`` and ``c``: ``hb``, ``wb``; ``hc``, ``wc``, ``tc``)."""
-    return _above2_given(AREA, b, c, s, hb, hc, True, wb, wc, tc)
 
 
 @jit_inline
@@ -360,22 +313,18 @@ def _slice_radius(a, R):
 
 
 @jit
-def _vertex2(a, b, R, nq, out, ha=0.0, hb=0.0, given=False, wa=0.0, wb=0.0, tb=0.0):
-    """Corner values at a vertex at offset ``(a, b)``: ``out = [I, Hx, Hy, Kx, Ky][:nq]``;
-    with ``given``, the lines' values (:func:`_line2`: ``ha``, ``wa`` of ``a``; ``hb``, ``wb``,
-    ``tb`` of ``b``) are used instead of computed (the same bits)."""
+def _vertex2(a, b, R, nq, out):
+    """Corner values at a vertex at offset ``(a, b)``: ``out = [I, Hx, Hy, Kx, Ky][:nq]``
+    (one box's vertices, :func:`box_integrals`; a grid's are :func:`~.geometry._disc_cells`'s)."""
     if a <= -R or b <= -R:  # the orthant misses the disc
         for q in range(nq):
             out[q] = 0.0
         return
-    out[0] = _above2_given(AREA, -a, -b, R, ha, hb, given, wa, wb, tb)
+    out[0] = _above2(AREA, -a, -b, R)
     if nq == 1:
         return
-    if given:  # the slice radius is the line's half-chord (the same product, 0 beyond the disc)
-        sa, sb = wa, wb
-    else:
-        sa = _slice_radius(a, R)
-        sb = _slice_radius(b, R)
+    sa = _slice_radius(a, R)
+    sb = _slice_radius(b, R)
     out[1] = -_chord_below(b, sa)
     out[2] = -_chord_below(a, sb)
     if nq == 3:

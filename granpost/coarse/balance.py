@@ -30,7 +30,7 @@ from .._kernels.scatter import event_terms
 from .fields import Frame, cell_sum
 from .plan import Plan
 from .source import Source
-from .stack import cell_times, cells_of, n_cells, overlaps, particle_times, replica_blocks
+from .stack import cell_shift, cell_times, n_cells, overlaps, particle_times, replica_blocks
 
 __all__ = ["interval_balance", "row_terms"]
 
@@ -77,7 +77,7 @@ def row_terms(src: Source, grid: Grid, rows: EventRows, flights: Flights | None,
     nq = 1 + 2 * d if want & THESIS_STRESS else 1
     event_terms(rows.size, replica_blocks(src, particle), _max_span(float(rad.max()), h), nq,
                 f(rows.position, dtype=np.float64), particle,
-                f(cells_of(src, grid, np.zeros(rows.size, np.int64), particle)), rad, lo, h, shape, per,
+                cell_shift(src, grid, particle), rad, lo, h, shape, per,
                 f(rows.wall, dtype=np.int64), f(src.density), f(rows.vb), f(rows.va), f(rows.dv_el), f(pv), f(pt),
                 f(rows.time), g, float(d), int(want), out["CP"], out["CK"], out["FP"], out["FK"], out["XP"],
                 out["XK"], out["MP"], out["MK"], out["TP"], out["TPe"])

@@ -42,6 +42,11 @@ def cells_of(src, grid: Grid, cell: np.ndarray, particles: np.ndarray) -> np.nda
     return cell + (particles // src.grains) * grid.n_cells
 
 
+def cell_shift(src, grid: Grid, particles: np.ndarray) -> np.ndarray:
+    """Per row, the offset of the row's grain's copy of the grid (``int64``; 0 for one system)."""
+    return np.ascontiguousarray(cells_of(src, grid, np.zeros(len(particles), np.int64), particles), dtype=np.int64)
+
+
 def overlaps(src, grid: Grid, pos: np.ndarray, particles: np.ndarray, what) -> CellOverlaps:
     """Cell overlaps of grains ``particles`` at ``pos`` (row ``k`` of ``ov.particle`` indexes
     ``particles``), the cells in each grain's copy of the grid."""

@@ -18,7 +18,7 @@ from .eventlog import Collisions, EventRows, Flights
 from .fields import Frame, VolumeFields, _floats
 from .plan import Plan
 from .source import Source
-from .stack import cell_times, cells_of, n_cells, particle_times, replica_blocks, replica_ends, replica_of
+from .stack import cell_shift, cell_times, cells_of, n_cells, particle_times, replica_blocks, replica_ends, replica_of
 
 __all__ = ["collisional", "wall_pressure", "flight_stress", "interval_stress", "IK_VOLUME_NODES"]
 
@@ -72,6 +72,11 @@ def collisional(coll: Collisions, rows: EventRows | None, src: Source, grid: Gri
         if "heat" in want:
             out["heat_ik"] = np.zeros((nc, d))
         return out
+    # each collision's grain, its copy of the grid and the grid's arrays, for the kernels below
+    gi = np.ascontiguousarray(coll.i, dtype=np.int64)
+    shift = cell_shift(src, grid, gi)
+    blocks = replica_blocks(src, gi)
+    lo, h, shape, per = grid._arrays()
     if "ik" in want or "heat" in want:
         tau = np.zeros(coll.n)
         if "heat" in want:
@@ -83,14 +88,10 @@ def collisional(coll: Collisions, rows: EventRows | None, src: Source, grid: Gri
             cj = 0.5 * (coll.vjb + coll.vja) - U
             tau = 0.5 * (np.einsum("ka,ka->k", coll.dpi, ci) + np.einsum("ka,ka->k", coll.dpi, cj))
         # each segment's pieces in the cells it crosses (Amanatides–Woo), summed as they are walked
-        lo, h, shape, per = grid._arrays()
         rij = _floats(coll.rij)
         pieces = 1 + int(np.sum(np.floor(np.abs(rij).max(axis=0) / h) + 1))
         P, Pe, Q = np.zeros((nc, d, d)), np.zeros((nc, d, d)), np.zeros((nc, d))
-        shift = cells_of(src, grid, np.zeros(coll.n, np.int64), np.ascontiguousarray(coll.i, dtype=np.int64))
-        gi = np.ascontiguousarray(coll.i, dtype=np.int64)
-        segment_terms(coll.n, replica_blocks(src, gi), pieces, _floats(coll.rj), rij,
-                      np.ascontiguousarray(shift, dtype=np.int64), _floats(coll.dpi), _floats(coll.dpi_el),
+        segment_terms(coll.n, blocks, pieces, _floats(coll.rj), rij, shift, _floats(coll.dpi), _floats(coll.dpi_el),
                       _floats(tau), lo, h, shape, per, (1 if "ik" in want else 0) | (2 if "heat" in want else 0),
                       P, Pe, Q)
         if "ik" in want:
@@ -101,13 +102,10 @@ def collisional(coll: Collisions, rows: EventRows | None, src: Source, grid: Gri
         P = np.zeros((nc, d, d))
         Pe = np.zeros((nc, d, d))
         s, w = np.polynomial.legendre.leggauss(nodes)
-        lo, h, shape, per = grid._arrays()
-        gi = np.ascontiguousarray(coll.i, dtype=np.int64)
-        shift = cells_of(src, grid, np.zeros(coll.n, np.int64), gi)
-        line_of_centres_tensors(coll.n, replica_blocks(src, gi), _max_span(float(src.radius.max()), h),
+        line_of_centres_tensors(coll.n, blocks, _max_span(float(src.radius.max()), h),
                                 _floats(coll.rj), _floats(coll.rij), gi, _floats(src.radius), _floats(src.volume),
                                 _floats(coll.dpi), _floats(coll.dpi_el), 0.5 * (s + 1.0), 0.5 * w, lo, h, shape, per,
-                                _floats(src.box), np.ascontiguousarray(shift), P, Pe)
+                                _floats(src.box), shift, P, Pe)
         out["ik_volume"], out["ik_volume_elastic"] = P, Pe
     return out
 
