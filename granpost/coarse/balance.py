@@ -133,15 +133,15 @@ def _residuals(out, suffix):
     if "potential_energy_change" in out and not suffix:
         names += ("potential_energy",)
     for name in names:
-        r = out[f"{name}_change"] - out[f"{name}_flux{suffix}"]
+        r = out[f"{name}_change"] - out[f"{name}_flux{suffix}"]  # then subtracted in place, in order
         if name == "potential_energy":
-            r = r - out["potential_energy_gravity"]
+            r -= out["potential_energy_gravity"]
         elif name != "mass":
-            r = r - out[f"{name}_collision"]
+            r -= out[f"{name}_collision"]
             if f"{name}_wall" in out:
-                r = r - out[f"{name}_wall"]
+                r -= out[f"{name}_wall"]
             if f"{name}_gravity{suffix}" in out:
-                r = r - out[f"{name}_gravity{suffix}"]
+                r -= out[f"{name}_gravity{suffix}"]
         out[f"{name}_residual{suffix}"] = r
 
 

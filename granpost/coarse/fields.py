@@ -88,14 +88,21 @@ class CellFields:
     @cached_property
     def kinetic_energy(self) -> np.ndarray:
         """``K_c``, shape ``(nc,)`` (summed once: the balance, the derived variables and the
-        temperatures each ask for it)."""
-        return self.ke_components.sum(-1)
+        temperatures each ask for it).  The components are added one after the other, as
+        ``sum(-1)`` adds them, without its slow reduction over a short last axis."""
+        c = self.ke_components
+        k = c[..., 0].copy()
+        for a in range(1, c.shape[-1]):
+            k += c[..., a]
+        return k
 
     def mean_velocity(self) -> np.ndarray:
         """``V_c`` (2.35), 0 in an empty cell: shape ``(nc, d)`` (``(F, nc, d)`` for a block)."""
         N = self.number
-        Nk = np.where(N > 0, N, 1.0)
-        return np.where((N > 0)[..., None], self.number_velocity / Nk[..., None], 0.0)
+        empty = N <= 0
+        V = self.number_velocity / np.where(empty, 1.0, N)[..., None]
+        V[empty] = 0.0
+        return V
 
 
 @dataclass
@@ -281,9 +288,8 @@ def _centre_of_mass(src: Source, pos):
     """Centre of mass with the volume kernel (4.6) and the point kernel (4.5), of ``(F, n, d)``
     positions: two ``(F, d)`` arrays."""
     M = src.mass.sum()
-    mp = src.mass[None, :, None] * pos
-    com_point = mp.sum(1) / M
-    com = mp.sum(1)
+    com = (src.mass[None, :, None] * pos).sum(1)
+    com_point = com / M
     delta = src.density
     for ax in range(src.dimension):
         if src.periodic[ax]:

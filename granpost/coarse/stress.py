@@ -219,10 +219,16 @@ def interval_stress(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, col
             terms = row_terms(src, grid, rows, None, COLLISIONS | ELASTIC | THESIS_STRESS)
         col = collisional(coll, rows, src, grid, fa, want, terms=terms)
         if plan.pressure:
+            # the sums are this interval's own arrays: divided in place (no fresh memory to
+            # fault in), the inelastic part first, from the undivided sums
+            scale = Ac * dt3
             for name in ("thesis", "ik", "ik_volume"):
-                out[f"pressure_collisional_{name}"] = col[name] / (Ac * dt3)
-                out[f"pressure_collisional_{name}_elastic"] = col[name + "_elastic"] / (Ac * dt3)
-                out[f"pressure_collisional_{name}_inelastic"] = (col[name] - col[name + "_elastic"]) / (Ac * dt3)
+                total, elastic = col[name], col[name + "_elastic"]
+                inelastic = total - elastic
+                inelastic /= scale
+                out[f"pressure_collisional_{name}_inelastic"] = inelastic
+                out[f"pressure_collisional_{name}"] = _divided(total, scale)
+                out[f"pressure_collisional_{name}_elastic"] = _divided(elastic, scale)
             mP, mP_all, mK, mK_all = _collision_split(terms)
             out["momentum_collision_elastic"] = mP
             out["momentum_collision_inelastic"] = mP_all - mP
@@ -233,7 +239,7 @@ def interval_stress(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, col
                 for face, arr in wall_pressure(rows, src, grid, dtw).items():
                     out[f"pressure_wall_{face}"] = arr
         if plan.heat_flux:
-            out["heat_flux_collisional"] = col["heat_ik"] / (Ac * dt2)
+            out["heat_flux_collisional"] = _divided(col["heat_ik"], Ac * dt2)
         if plan.eta_box:
             S = flight_stress(B, rows, flights, src)
             if F > 1:
@@ -248,13 +254,28 @@ def interval_stress(plan: Plan, src: Source, grid: Grid, A: Frame, B: Frame, col
                 out["box_collisions"] = np.array(float(coll.n))
             out["box_stress_integral"] = S
     if plan.pressure:
-        out["pressure_kinetic_mean"] = 0.5 * (fa.pressure_kinetic + fb.pressure_kinetic) / Ac
+        out["pressure_kinetic_mean"] = _mean_density(fa.pressure_kinetic, fb.pressure_kinetic, Ac)
     if plan.pressure or plan.heat_flux:
-        out["momentum_flux_kinetic"] = 0.5 * (fa.lab_momentum_flux + fb.lab_momentum_flux) / Ac
-        out["mass_density_mean"] = 0.5 * (fa.mass + fb.mass) / Ac
-        out["momentum_density_mean"] = 0.5 * (fa.momentum + fb.momentum) / Ac
+        out["momentum_flux_kinetic"] = _mean_density(fa.lab_momentum_flux, fb.lab_momentum_flux, Ac)
+        out["mass_density_mean"] = _mean_density(fa.mass, fb.mass, Ac)
+        out["momentum_density_mean"] = _mean_density(fa.momentum, fb.momentum, Ac)
     if plan.heat_flux:
-        out["heat_flux_kinetic_mean"] = 0.5 * (fa.heat_flux_kinetic + fb.heat_flux_kinetic) / Ac
-        out["energy_flux_kinetic"] = 0.5 * (fa.lab_energy_flux + fb.lab_energy_flux) / Ac
-        out["kinetic_energy_density_mean"] = 0.5 * (fa.kinetic_energy + fb.kinetic_energy) / Ac
+        out["heat_flux_kinetic_mean"] = _mean_density(fa.heat_flux_kinetic, fb.heat_flux_kinetic, Ac)
+        out["energy_flux_kinetic"] = _mean_density(fa.lab_energy_flux, fb.lab_energy_flux, Ac)
+        out["kinetic_energy_density_mean"] = _mean_density(fa.kinetic_energy, fb.kinetic_energy, Ac)
+    return out
+
+
+def _divided(x: np.ndarray, scale) -> np.ndarray:
+    """``x / scale``, in ``x`` (an array of the caller's own)."""
+    x /= scale
+    return x
+
+
+def _mean_density(a: np.ndarray, b: np.ndarray, volume: float) -> np.ndarray:
+    """``0.5 * (a + b) / volume`` (the mean of an interval's two snapshots per unit volume),
+    in one fresh array: the same operations in the same order."""
+    out = a + b
+    out *= 0.5
+    out /= volume
     return out
