@@ -652,3 +652,40 @@ def pair_fields(cell, row, grain, vol, vel, density, volume, nc):
         out["pressure_kinetic"][c] += w * np.outer(C, C)
         out["heat_flux_kinetic"][c] += w * np.dot(C, C) / 2 * C
     return out
+
+
+def participants(ev, d, dpi_el=None, mass=None):
+    """Reference for ``coarse.eventlog.participants`` (``_kernels.flights.event_rows``): the rows
+    of every event's grains (``i``; and ``j`` for a pair), concatenated and sorted with
+    ``np.lexsort`` by grain, time and event; ``dv_el`` from the pairs' ``dpi_el`` (in event order)
+    and the masses, zero for walls or without ``dpi_el``."""
+    t, i, j = ev["time"], ev["i"].astype(np.int64), ev["j"].astype(np.int64)
+    pair = j >= 0
+    dvi_el = np.zeros((t.size, d))
+    dvj_el = np.zeros((int(pair.sum()), d))
+    if dpi_el is not None and np.any(pair):
+        dvi_el[pair] = dpi_el / mass[i[pair]][:, None]
+        dvj_el = -dpi_el / mass[j[pair]][:, None]
+    seq = np.concatenate([np.arange(t.size), np.nonzero(pair)[0]])
+    rows = dict(time=np.concatenate([t, t[pair]]), particle=np.concatenate([i, j[pair]]),
+                position=np.concatenate([ev["position_i"], ev["position_j"][pair]]).reshape(-1, d),
+                vb=np.concatenate([ev["velocity_i_before"], ev["velocity_j_before"][pair]]).reshape(-1, d),
+                va=np.concatenate([ev["velocity_i_after"], ev["velocity_j_after"][pair]]).reshape(-1, d),
+                wall=np.concatenate([np.where(pair, 0, -j), np.zeros(int(pair.sum()), np.int64)]),
+                dv_el=np.concatenate([dvi_el, dvj_el]).reshape(-1, d))
+    order = np.lexsort((seq, rows["time"], rows["particle"]))
+    return {k: v[order] for k, v in rows.items()}
+
+
+def end_sums(cell, particle, vol, density, vel, nc):
+    """Reference for ``_kernels.scatter.end_sums``: per cell, ``Σ δ I``, ``Σ δ I v`` and
+    ``Σ δ I |v|²/2`` over the stored pairs, pair by pair."""
+    d = vel.shape[1]
+    M, P, K = np.zeros(nc), np.zeros((nc, d)), np.zeros(nc)
+    for k in range(len(cell)):
+        c, v = cell[k], vel[particle[k]]
+        w = density[particle[k]] * vol[k]
+        M[c] += w
+        P[c] += w * v
+        K[c] += w * np.dot(v, v) / 2
+    return M, P, K

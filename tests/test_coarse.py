@@ -12,6 +12,7 @@ import xarray as xr
 import granpost
 from granpost import Scene, coarse_grain, coarse_grain_to_netcdf, combine, error_measures
 from granpost.coarse import CoarseGrainError, EventLogError
+from tests import naive
 
 # the exact estimator's residual is a sum of a few hundred terms of the size of the
 # largest term, each exact to round-off: 1e-10 of that size leaves a wide margin
@@ -527,6 +528,10 @@ def _broken_copy(run, tmp_path, how):
             t = ev["time"][:1000]
             t[500], t[501] = t[501], t[500] + 1.0
             ev["time"][:1000] = t
+        elif how == "nan_time":
+            t = ev["time"][:1000]
+            t[700] = np.nan
+            ev["time"][:1000] = t
         elif how == "index":
             i = ev["i"][:10]
             i[3] = 10_000
@@ -541,6 +546,7 @@ def _broken_copy(run, tmp_path, how):
 @pytest.mark.parametrize("how,match", [
     ("truncated", "truncated log"),
     ("order", "out of time order at event"),
+    ("nan_time", "event 700 has time nan"),
     ("index", "event 3 names particle"),
     ("velocity", "velocity before the event differs"),
 ])
@@ -589,12 +595,50 @@ def test_kinetic_pressure_about_the_time_mean_flow_from_snapshots_alone(walls_ru
     assert float(du.p_kinetic_flow_mean.mean()) == pytest.approx(float(ds.p_kinetic_flow_mean.mean()), rel=1e-5)
 
 
+@pytest.mark.parametrize("d", [2, 3])
+@pytest.mark.parametrize("in_order", [True, False])
+@pytest.mark.parametrize("elastic", [True, False])
+def test_event_rows_kernel_matches_the_lexsort_reference(d, in_order, elastic):
+    """``participants`` (the counting-sort kernel ``_kernels.flights.event_rows``) against
+    ``naive.participants`` (concatenate, then ``np.lexsort`` by grain, time and event): random
+    pair and wall events of a few grains, with ties in time (a grain in two events at one
+    instant, and events of different grains at one instant) and, out of order, times shuffled
+    (the kernel's stable insertion pass).  Rows are moved, never computed, but for the elastic
+    velocity change, one division: the same bits."""
+    from types import SimpleNamespace
+
+    from granpost.coarse.eventlog import participants
+
+    rng = np.random.default_rng(11 + d)
+    n, E = 9, 240
+    t = np.round(np.sort(rng.uniform(0.0, 2.0, E)), 1)  # ties
+    if not in_order:
+        rng.shuffle(t)
+    i = rng.integers(0, n, E)
+    j = (i + rng.integers(1, n, E)) % n
+    wall = rng.random(E) < 0.3
+    j[wall] = -rng.integers(1, 2 * d + 1, int(wall.sum()))
+    ev = {"time": t, "i": i.astype(np.int32), "j": j.astype(np.int32)}
+    for k in ("position_i", "position_j", "velocity_i_before", "velocity_i_after", "velocity_j_before",
+              "velocity_j_after"):
+        ev[k] = rng.normal(size=(E, d))
+        if k.endswith("_j") or "_j_" in k:
+            ev[k][wall] = np.nan
+    mass = rng.uniform(0.5, 2.0, n)
+    dpi_el = rng.normal(size=(int((~wall).sum()), d)) if elastic else None
+    got = participants(ev, d, SimpleNamespace(dpi_el=dpi_el) if elastic else None, mass)
+    ref = naive.participants(ev, d, dpi_el, mass)
+    assert got.size == ref["time"].size == E + int((~wall).sum())
+    for key, val in ref.items():
+        np.testing.assert_array_equal(getattr(got, key), val, err_msg=key)
+    assert got.particle.dtype == np.int64 and got.wall.dtype == np.int64
+
+
 @pytest.mark.parametrize("g", [0.0, 1.3])
 def test_chain_kernel_matches_the_row_by_row_reference(g):
     """The flights kernel against ``naive.chain_rows``: flights consistent with free flight
     under gravity ``g`` along y (x periodic), with one row's velocity and a later row's
     position put off; the kernel must give the same flights and name those two rows."""
-    import naive
     from granpost._kernels.flights import chain_rows
 
     rng = np.random.default_rng(7)

@@ -44,6 +44,28 @@ def test_cell_fields_against_quadrature():
 
 
 @pytest.mark.parametrize("d", [2, 3])
+def test_end_sums_kernel_against_the_pair_by_pair_reference(d):
+    """``_kernels.scatter.end_sums`` (the exact balance's terms at an interval's ends) against
+    ``naive.end_sums`` on random pairs of grains of two densities, with a cell no pair reaches.
+    The same sums in the same order, ``|v|²`` grouped as the reference's dot product or not:
+    round-off, 1e-13 of each sum's scale (a few hundred terms of order one)."""
+    from granpost._kernels.scatter import end_sums
+
+    rng = np.random.default_rng(5 + d)
+    nc, n_rows, n_grains = 6, 400, 30
+    cell = rng.integers(0, nc - 1, n_rows)  # the last cell stays empty
+    particle = rng.integers(0, n_grains, n_rows)
+    vol = rng.uniform(0.0, 0.5, n_rows)
+    vel = rng.normal(size=(n_grains, d))
+    density = np.where(np.arange(n_grains) % 2, 1.0, 2.5)
+    got = np.zeros(nc), np.zeros((nc, d)), np.zeros(nc)
+    end_sums(cell, particle, vol, density, vel, *got)
+    for g, r, name in zip(got, naive.end_sums(cell, particle, vol, density, vel, nc), ("M", "P", "K")):
+        np.testing.assert_allclose(g, r, rtol=0, atol=1e-13 * np.abs(r).max(), err_msg=name)
+        assert not np.any(g[-1])
+
+
+@pytest.mark.parametrize("d", [2, 3])
 def test_pair_fields_kernel_against_the_entry_by_entry_reference(d):
     """``_kernels.scatter.pair_fields`` (the fields and kinetic stresses of stored pairs) against
     ``naive.pair_fields`` on random pairs, two grain sizes and a cell no pair reaches.  The same

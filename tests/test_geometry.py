@@ -369,6 +369,29 @@ def test_grid_chunks_and_partial_integrals():
     assert n.shape == (7, 7, 7) and n.sum() == pytest.approx(500, rel=1e-12)
 
 
+@pytest.mark.parametrize("s", [0.5, 1e-3, 7.0])
+def test_disc_line_angle_is_atan2_to_an_ulp(s):
+    """A grid line's angle in the 2D cell routine (``_kernels.integrals._disc_line``: ``atan``
+    of ``w / u``, shifted by ``π`` for ``u < 0``) against ``math.atan2(w, u)`` (the formula it
+    replaced): within one ulp of the angle, on lines across the whole disc and at its edges
+    (through the centre, ``±0``, touching, one ulp inside), and the same area formula."""
+    from granpost._kernels.integrals import _disc_line
+
+    rng = np.random.default_rng(2)
+    e = np.concatenate([rng.uniform(-s, s, 20_000), s * np.array([0.0, -0.0, 1.0, -1.0, 1e-300, -1e-300]),
+                        np.nextafter(s, 0.0) * np.array([1.0, -1.0]), s * rng.uniform(-1, 1, 200) * 1e-9,
+                        s * (1 - rng.uniform(0, 1e-9, 200)), -s * (1 - rng.uniform(0, 1e-9, 200))])
+    for x in e:
+        w, t, A = _disc_line(float(x), s)
+        u, a = -float(x), abs(float(x))
+        w_ref = math.sqrt((s - a) * (s + a)) if a < s else 0.0
+        t_ref = math.atan2(w_ref, u) if a < s else (math.pi if u < 0 else 0.0)
+        assert w == w_ref
+        assert abs(t - t_ref) <= np.spacing(t_ref), (x, t, t_ref)
+        assert 0.0 <= t <= math.pi
+        assert A == s * s * t - u * w
+
+
 def test_pure_python_matches_compiled():
     """The kernels run unchanged as plain Python (NUMBA_DISABLE_JIT=1, for coverage)."""
     code = (

@@ -1,12 +1,82 @@
-"""The free flights between a log's events, in one pass over the event rows (docs/fields.md,
-"Estimators"): each row's incoming flight, each grain's last flight, and the check that the
-log chains with the snapshots."""
+"""The event rows of a log's interval, and the free flights between them, each in one pass
+(docs/fields.md, "Estimators"): the rows of each grain in time order, each row's incoming
+flight, each grain's last flight, and the check that the log chains with the snapshots."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from .._numba import jit_kernel
+
+
+@jit_kernel
+def event_rows(t, i, j, pos_i, pos_j, vib, via, vjb, vja, dpi_el, mass, with_el, start, out_t, out_p, out_pos,
+               out_vb, out_va, out_wall, out_dv):
+    """One row per grain taking part in each event ``e`` (``i[e]``, and ``j[e]`` when ``j[e] >= 0``,
+    a pair collision; else a wall ``-(face + 1)``), ordered by grain, then time, then event:
+    ``np.lexsort((e, t, grain))`` of the rows.
+
+    A counting sort by grain places the rows in event order (``start``: scratch, one more than
+    the grains); where a grain's times fall (a log not in time order), its rows are moved back
+    one by one to their place (stable: ties keep the event order).  Row values: the time, the
+    grain, its contact position, velocities before and after, ``out_wall`` (0 for a pair, else
+    ``face + 1``) and, with ``with_el``, the elastic velocity change ``dpi_el[c] / m_i`` and
+    ``-dpi_el[c] / m_j`` of pair collision ``c`` (the ``c``-th pair event; zero otherwise).
+    """
+    E = t.shape[0]
+    d = pos_i.shape[1]
+    start[:] = 0
+    for e in range(E):
+        start[i[e] + 1] += 1
+        if j[e] >= 0:
+            start[j[e] + 1] += 1
+    for q in range(1, start.shape[0]):
+        start[q] += start[q - 1]
+    c = 0
+    for e in range(E):
+        q = i[e]
+        r = start[q]
+        start[q] = r + 1
+        out_t[r] = t[e]
+        out_p[r] = q
+        pair = j[e] >= 0
+        out_wall[r] = 0 if pair else -j[e]
+        for a in range(d):
+            out_pos[r, a] = pos_i[e, a]
+            out_vb[r, a] = vib[e, a]
+            out_va[r, a] = via[e, a]
+            out_dv[r, a] = dpi_el[c, a] / mass[q] if (pair and with_el) else 0.0
+        if pair:
+            q = j[e]
+            r = start[q]
+            start[q] = r + 1
+            out_t[r] = t[e]
+            out_p[r] = q
+            out_wall[r] = 0
+            for a in range(d):
+                out_pos[r, a] = pos_j[e, a]
+                out_vb[r, a] = vjb[e, a]
+                out_va[r, a] = vja[e, a]
+                out_dv[r, a] = -dpi_el[c, a] / mass[q] if with_el else 0.0
+            c += 1
+    for r in range(1, out_t.shape[0]):  # in time order already for a log written in order
+        k = r
+        while k > 0 and out_p[k - 1] == out_p[k] and out_t[k] < out_t[k - 1]:
+            _swap_rows(k, out_t, out_p, out_pos, out_vb, out_va, out_wall, out_dv)
+            k -= 1
+
+
+@jit_kernel
+def _swap_rows(k, out_t, out_p, out_pos, out_vb, out_va, out_wall, out_dv):
+    """Rows ``k - 1`` and ``k`` of :func:`event_rows`' outputs exchanged."""
+    out_t[k - 1], out_t[k] = out_t[k], out_t[k - 1]
+    out_p[k - 1], out_p[k] = out_p[k], out_p[k - 1]
+    out_wall[k - 1], out_wall[k] = out_wall[k], out_wall[k - 1]
+    for a in range(out_pos.shape[1]):
+        out_pos[k - 1, a], out_pos[k, a] = out_pos[k, a], out_pos[k - 1, a]
+        out_vb[k - 1, a], out_vb[k, a] = out_vb[k, a], out_vb[k - 1, a]
+        out_va[k - 1, a], out_va[k, a] = out_va[k, a], out_va[k - 1, a]
+        out_dv[k - 1, a], out_dv[k, a] = out_dv[k, a], out_dv[k - 1, a]
 
 
 @jit_kernel

@@ -375,3 +375,25 @@ def pair_fields(cell, row, grain, vol, vel, density, volume, want, mass, mom, ke
             for be in range(d):
                 P[c, al, be] += wa * (vel[i, be] - Vc[c, be])
             Q[c, al] += wc * Ca
+
+
+@jit_kernel
+def end_sums(cell, particle, vol, density, vel, M, P, K):
+    """Per cell, the sums over stored (grain, cell) pairs of ``w = δ I``, ``w v`` and
+    ``(w / 2) v²`` (``v = vel[particle[k]]``, ``I = vol[k]``): the exact balance's terms at an
+    interval's ends (docs/fields.md, "Estimators").  Each cell adds its pairs in order, the
+    products formed as ``cell_sum`` forms them from ``δ I``, ``δ I v_a`` and
+    ``δ I · 0.5 · (v · v)`` (outputs zeroed by the caller)."""
+    n = cell.shape[0]
+    d = vel.shape[1]
+    for k in range(n):
+        c = cell[k]
+        i = particle[k]
+        w = density[i] * vol[k]
+        M[c] += w
+        vv = 0.0
+        for a in range(d):
+            v = vel[i, a]
+            P[c, a] += w * v
+            vv += v * v
+        K[c] += w * 0.5 * vv

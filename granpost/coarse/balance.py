@@ -26,7 +26,7 @@ import numpy as np
 from ..geometry import Grid, wrap
 from ..geometry.grid import _max_span
 from .eventlog import EventRows, Flights
-from .._kernels.scatter import event_terms
+from .._kernels.scatter import end_sums, event_terms
 from .fields import Frame, cell_sum
 from .plan import Plan
 from .source import Source
@@ -158,16 +158,12 @@ def _exact(src: Source, grid: Grid, A: Frame, B: Frame, rows: EventRows, terms, 
     flux_K += terms["XK"]
     # the ends of the interval: −v(t_n) I(t_n) for the first segment, +v_end I(t_{n+1})
     # for the last (v_end from the log's last velocity, carried to t_{n+1})
-    oa, ob = A.overlaps, B.overlaps
-    wa = delta[oa.particle] * oa.volume
-    wb = delta[ob.particle] * ob.volume
     v_end = fl.last_v - (g * (particle_times(src, B.t) - fl.last_t))[:, None] * _ez(d) if g else fl.last_v
-    va_, vb_ = A.vel[oa.particle], v_end[ob.particle]
-    flux_M += cell_sum(ob.cell, wb, nc) - cell_sum(oa.cell, wa, nc)
-    for ax in range(d):
-        flux_P[:, ax] += cell_sum(ob.cell, wb * vb_[:, ax], nc) - cell_sum(oa.cell, wa * va_[:, ax], nc)
-    flux_K += (cell_sum(ob.cell, wb * 0.5 * np.einsum("ka,ka->k", vb_, vb_), nc)
-               - cell_sum(oa.cell, wa * 0.5 * np.einsum("ka,ka->k", va_, va_), nc))
+    Ma, Pa, Ka = _end_sums(A.overlaps, delta, A.vel, nc, d)
+    Mb, Pb, Kb = _end_sums(B.overlaps, delta, v_end, nc, d)
+    flux_M += Mb - Ma
+    flux_P += Pb - Pa
+    flux_K += Kb - Ka
     if g:
         # ∫ v dI = [v I] + g ẑ ∫ I dt and ∫ (v²/2) dI = [(v²/2) I] + g ∫ v_z I dt
         Q, Qz = _gravity_quadrature(src, grid, B, rows, fl)
@@ -185,6 +181,16 @@ def _exact(src: Source, grid: Grid, A: Frame, B: Frame, rows: EventRows, terms, 
         out["potential_energy_gravity"] = g * Qz
         out["potential_energy_flux"] = dU - g * Qz
     out["mass_flux"], out["momentum_flux"], out["energy_flux"] = flux_M, flux_P, flux_K
+
+
+def _end_sums(ov, delta, vel, nc: int, d: int):
+    """``Σ δ I``, ``Σ δ I v`` and ``Σ δ I v²/2`` per cell over the stored pairs ``ov`` of one end
+    of the interval, the grains' velocities ``vel`` (one pass: :func:`~granpost._kernels.scatter.end_sums`)."""
+    M, P, K = np.zeros(nc), np.zeros((nc, d)), np.zeros(nc)
+    end_sums(np.ascontiguousarray(ov.cell, dtype=np.int64), np.ascontiguousarray(ov.particle, dtype=np.int64),
+             np.ascontiguousarray(ov.volume, dtype=np.float64), np.ascontiguousarray(delta, dtype=np.float64),
+             np.ascontiguousarray(vel, dtype=np.float64), M, P, K)
+    return M, P, K
 
 
 def _gravity_quadrature(src: Source, grid: Grid, B: Frame, rows: EventRows, fl: Flights):

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .._kernels.flights import chain_rows
+from .._kernels.flights import chain_rows, event_rows
 from ..geometry import min_image
 from ..io import EVENT_FIELDS, Run, h5open
 from .errors import EventLogError
@@ -88,6 +88,9 @@ class EventReader:
             raise EventLogError(f"event log: events {lo}..{stop - 1} of {self.path} cannot be read ({exc}); the file "
                                 "is damaged") from None
         t = b["time"]
+        if not np.all(np.isfinite(t)):
+            k = int(np.argmin(np.isfinite(t)))
+            raise EventLogError(f"event log: event {lo + k} has time {t[k]} (the file is damaged)")
         back = np.diff(t) < 0
         if np.any(back):
             raise EventLogError(f"event log: events are out of time order at event {lo + int(np.argmax(back)) + 1}")
@@ -186,25 +189,27 @@ def participants(ev: dict, d: int, coll: Collisions | None = None, mass=None) ->
     With the pair collisions ``coll``, also ``dv_el``: the velocity change an elastic
     collision would have given the grain (``2μ ((v_j - v_i)·e) e / m``; zero for wall events).
     """
-    t, i, j = ev["time"], ev["i"].astype(np.int64), ev["j"].astype(np.int64)
-    pair = j >= 0
-    dvi_el = np.zeros((t.size, d))
-    dvj_el = np.zeros((int(pair.sum()), d))
-    if coll is not None and np.any(pair):
-        dvi_el[pair] = coll.dpi_el / mass[coll.i][:, None]
-        dvj_el = -coll.dpi_el / mass[coll.j][:, None]
-    time = np.concatenate([t, t[pair]])
-    particle = np.concatenate([i, j[pair]])
-    position = np.concatenate([ev["position_i"], ev["position_j"][pair]]).reshape(-1, d)
-    vb = np.concatenate([ev["velocity_i_before"], ev["velocity_j_before"][pair]]).reshape(-1, d)
-    va = np.concatenate([ev["velocity_i_after"], ev["velocity_j_after"][pair]]).reshape(-1, d)
-    wall = np.concatenate([np.where(pair, 0, -j), np.zeros(int(pair.sum()), np.int64)])
-    dv_el = np.concatenate([dvi_el, dvj_el]).reshape(-1, d)
+    t = _f64(ev["time"])
+    i = np.ascontiguousarray(ev["i"], dtype=np.int64)
+    j = np.ascontiguousarray(ev["j"], dtype=np.int64)
+    E = t.size
+    n_pairs = int(np.count_nonzero(j >= 0))
+    m = E + n_pairs
+    grains = int(max(i.max(initial=-1), j.max(initial=-1))) + 1
+    with_el = coll is not None and n_pairs > 0
+    dpi_el = _f64(coll.dpi_el).reshape(-1, d) if with_el else np.zeros((0, d))
+    out = EventRows(time=np.empty(m), particle=np.empty(m, np.int64), position=np.empty((m, d)), vb=np.empty((m, d)),
+                    va=np.empty((m, d)), wall=np.empty(m, np.int64), dv_el=np.empty((m, d)))
     # ties in time (a grain in two collisions at one instant) keep the log's order
-    seq = np.concatenate([np.arange(t.size), np.nonzero(pair)[0]])
-    order = np.lexsort((seq, time, particle))
-    return EventRows(time=time[order], particle=particle[order], position=position[order], vb=vb[order],
-                     va=va[order], wall=wall[order], dv_el=dv_el[order])
+    event_rows(t, i, j, *(_f64(ev[k]).reshape(-1, d) for k in _ROW_FIELDS), dpi_el,
+               _f64(mass) if with_el else np.ones(1), with_el, np.empty(grains + 1, np.int64), out.time, out.particle,
+               out.position, out.vb, out.va, out.wall, out.dv_el)
+    return out
+
+
+#: the log's columns that :func:`participants` turns into rows
+_ROW_FIELDS = ("position_i", "position_j", "velocity_i_before", "velocity_i_after", "velocity_j_before",
+               "velocity_j_after")
 
 
 @dataclass
