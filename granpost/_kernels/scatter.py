@@ -54,13 +54,15 @@ def _add_outer(P, Pe, c, w, dpi, dpi_el, r, k):
 
 @jit_kernel
 def _line_of_centres_rows(c0, c1, rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weights, lo, h, shape, periodic, box,
-                          shift, scratch, cell, val, x, P, Pe):
+                          shift, scratch, cell, val, x, acc_cell, acc_w, P, Pe):
     """The volume-kernel Irving–Kirkwood sums of a set of collisions, in one pass.
 
     For collision ``c`` (grain ``grain[c]``, ``r_j`` = ``rj[c]``, ``r_ij`` = ``rij[c]``) and each
     Gauss–Legendre node ``s`` (weight ``w``): the cells of a disc/sphere of the grain's radius at
-    ``r_j + s r_ij`` (wrapped on periodic axes) with their ``I_c``, and
-    ``P[c', α, β] += w I_c / V Δp_α r_β`` (``Pe`` with the elastic ``Δp``), ``c' = c + shift[c]``.
+    ``r_j + s r_ij`` (wrapped on periodic axes) with their ``I_c``; each cell's weight
+    ``W_c = Σ_s w I_c / V`` is summed over the nodes first (in node order, ``acc_cell``, ``acc_w``:
+    scratch for the cells of every node), then ``P[c', α, β] += (W_c Δp_α) r_β`` (``Pe`` with the
+    elastic ``Δp``), ``c' = c + shift[c]``, cells in the order the nodes first reach them.
     Nothing is stored per (collision, cell) pair.  Collisions ``c0:c1``, on ``scratch``, ``cell``,
     ``val`` (:func:`~granpost._kernels.geometry.cell_scratch` with one column) and ``x`` (``(1, d)``).
     """
@@ -72,6 +74,7 @@ def _line_of_centres_rows(c0, c1, rj, rij, grain, rad, vol, dpi, dpi_el, nodes, 
         g = grain[c]
         R = rad[g]
         V = vol[g]
+        na = 0
         for q in range(nodes.shape[0]):
             for k in range(d):
                 y = rj[c, k] + nodes[q] * rij[c, k]
@@ -85,7 +88,17 @@ def _line_of_centres_rows(c0, c1, rj, rij, grain, rad, vol, dpi, dpi_el, nodes, 
             else:
                 m = _particle_cells(x, 0, R, lo, h, shape, periodic, 1, nv, scratch, cell, val, 0)
             for r in range(m):
-                _add_outer(P, Pe, cell[r] + shift[c], weights[q] * val[r, 0] / V, dpi, dpi_el, rij, c)
+                cr = cell[r]
+                e = 0
+                while e < na and acc_cell[e] != cr:
+                    e += 1
+                if e == na:
+                    acc_cell[e] = cr
+                    acc_w[e] = 0.0
+                    na += 1
+                acc_w[e] += weights[q] * val[r, 0] / V
+        for e in range(na):
+            _add_outer(P, Pe, acc_cell[e] + shift[c], acc_w[e], dpi, dpi_el, rij, c)
 
 
 @jit_kernel
@@ -296,8 +309,10 @@ def line_of_centres_tensors(bounds, max_span, rj, rij, grain, rad, vol, dpi, dpi
     for b in prange(bounds.shape[0] - 1):
         scratch, cell, val = cell_scratch(d, max_span, 1)
         x = np.empty((1, d))
+        k = nodes.shape[0] * cell.shape[0]
         _line_of_centres_rows(bounds[b], bounds[b + 1], rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weights, lo, h,
-                              shape, periodic, box, shift, scratch, cell, val, x, P, Pe)
+                              shape, periodic, box, shift, scratch, cell, val, x, np.empty(k, np.int64), np.empty(k),
+                              P, Pe)
 
 
 @jit_parallel
