@@ -140,6 +140,15 @@ class Collisions:
         return int(self.i.shape[0])
 
 
+def _row_norm(x: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(x, axis=1)`` for a short second axis: the squares added in the same order,
+    the same bits, without numpy's slow reduction over a short last axis."""
+    s = x[:, 0] * x[:, 0]
+    for k in range(1, x.shape[1]):
+        s += x[:, k] * x[:, k]
+    return np.sqrt(s, out=s)
+
+
 def pair_collisions(ev: dict, d: int, box, periodic, mass) -> Collisions:
     """The pair collisions of an interval's events (``ev`` from :meth:`EventReader.interval`)."""
     pair = ev["j"] >= 0
@@ -151,7 +160,7 @@ def pair_collisions(ev: dict, d: int, box, periodic, mass) -> Collisions:
     dpi = mass[i][:, None] * (ev["velocity_i_after"][pair] - ev["velocity_i_before"][pair]).reshape(-1, d)
     # the elastic part of the same collision (B.5, B.12): Δv_i = ((v_j - v_i)·e) e, e = r_ij/|r_ij|
     # pointing from j to i (equal masses; for unequal masses the reduced mass)
-    e = -rij / np.linalg.norm(rij, axis=1)[:, None]  # from i to j
+    e = -rij / _row_norm(rij)[:, None]  # from i to j
     g = np.einsum("ka,ka->k", (ev["velocity_j_before"][pair] - ev["velocity_i_before"][pair]).reshape(-1, d), e)
     mu = mass[i] * mass[j] / (mass[i] + mass[j])
     dpi_el = (2.0 * mu * g)[:, None] * e
@@ -244,6 +253,15 @@ def _carry(r, v, s, g, d):
     return r_end, v_end
 
 
+def _row_max_abs(x: np.ndarray) -> np.ndarray:
+    """``np.abs(x).max(axis=1)`` for a short second axis, a column at a time (numpy reduces a
+    short last axis slowly); the same values (a maximum is exact), in ``x``'s first column."""
+    out = np.abs(x[:, 0])
+    for k in range(1, x.shape[1]):
+        np.maximum(out, np.abs(x[:, k]), out=out)
+    return out
+
+
 def chain(A: Frame, B: Frame, rows: EventRows, src: Source) -> Flights:
     """The :class:`Flights` of the interval from ``A`` to ``B``.
 
@@ -279,8 +297,8 @@ def chain(A: Frame, B: Frame, rows: EventRows, src: Source) -> Flights:
                                 f"t={rows.time[k]:.12g}: {what} (off by {off[which]:.3g})")
     tb = particle_times(src, B.t)
     expect, v_end = _carry(lr, lv, tb - lt, g, d)
-    dv = np.abs(B.vel - v_end).max(axis=1)
-    dr = np.abs(min_image(B.pos - expect, src.box, src.periodic)).max(axis=1)
+    dv = _row_max_abs(B.vel - v_end)
+    dr = _row_max_abs(min_image(B.pos - expect, src.box, src.periodic))
     if np.any(dv > vel_tol * (1 + np.abs(B.vel).max())) or np.any(dr > pos_tol):
         bad = int(np.argmax(np.maximum(dv, dr)))
         raise EventLogError(
