@@ -93,3 +93,18 @@ def test_pair_fields_kernel_against_the_entry_by_entry_reference(d):
     for key, val in ref.items():
         np.testing.assert_allclose(got[key], val, rtol=0, atol=1e-13 * np.abs(val).max(), err_msg=key)
     assert got["mass"][-1] == 0.0 and not got["pressure_kinetic"][-1].any()
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_by_column_is_numpy_reduction_to_the_bit(d):
+    """``_arrays.by_column`` (a short last axis reduced a column at a time, used for the kinetic
+    energy, the collision normals' lengths and the log's checks) gives numpy's ``sum`` and
+    ``max`` over that axis to the bit, NaN included."""
+    from granpost.coarse._arrays import by_column
+
+    rng = np.random.default_rng(5 + d)
+    x = rng.normal(size=(4, 1000, d)) * 10.0 ** rng.integers(-8, 8, size=(4, 1000, d))
+    x[1, 7, d - 1] = np.nan
+    np.testing.assert_array_equal(by_column(x, np.add), x.sum(-1))
+    np.testing.assert_array_equal(by_column(np.abs(x), np.maximum), np.abs(x).max(-1))
+    np.testing.assert_array_equal(np.sqrt(by_column(x * x, np.add)), np.linalg.norm(x, axis=-1))

@@ -27,6 +27,7 @@ from ..geometry import Grid, wrap
 from ..geometry.grid import _max_span
 from .eventlog import EventRows, Flights
 from .._kernels.scatter import end_sums, event_terms
+from ._arrays import _floats
 from .fields import Frame, cell_sum
 from .plan import Plan
 from .source import Source
@@ -188,8 +189,7 @@ def _end_sums(ov, delta, vel, nc: int, d: int):
     of the interval, the grains' velocities ``vel`` (one pass: :func:`~granpost._kernels.scatter.end_sums`)."""
     M, P, K = np.zeros(nc), np.zeros((nc, d)), np.zeros(nc)
     end_sums(np.ascontiguousarray(ov.cell, dtype=np.int64), np.ascontiguousarray(ov.particle, dtype=np.int64),
-             np.ascontiguousarray(ov.volume, dtype=np.float64), np.ascontiguousarray(delta, dtype=np.float64),
-             np.ascontiguousarray(vel, dtype=np.float64), M, P, K)
+             _floats(ov.volume), _floats(delta), _floats(vel), M, P, K)
     return M, P, K
 
 

@@ -20,6 +20,7 @@ import numpy as np
 from .._kernels.flights import chain_rows, event_rows
 from ..geometry import min_image
 from ..io import EVENT_FIELDS, Run, h5open
+from ._arrays import _floats, by_column
 from .errors import EventLogError
 from .stack import particle_times
 
@@ -140,15 +141,6 @@ class Collisions:
         return int(self.i.shape[0])
 
 
-def _row_norm(x: np.ndarray) -> np.ndarray:
-    """``np.linalg.norm(x, axis=1)`` for a short second axis: the squares added in the same order,
-    the same bits, without numpy's slow reduction over a short last axis."""
-    s = x[:, 0] * x[:, 0]
-    for k in range(1, x.shape[1]):
-        s += x[:, k] * x[:, k]
-    return np.sqrt(s, out=s)
-
-
 def pair_collisions(ev: dict, d: int, box, periodic, mass) -> Collisions:
     """The pair collisions of an interval's events (``ev`` from :meth:`EventReader.interval`)."""
     pair = ev["j"] >= 0
@@ -160,7 +152,7 @@ def pair_collisions(ev: dict, d: int, box, periodic, mass) -> Collisions:
     dpi = mass[i][:, None] * (ev["velocity_i_after"][pair] - ev["velocity_i_before"][pair]).reshape(-1, d)
     # the elastic part of the same collision (B.5, B.12): Δv_i = ((v_j - v_i)·e) e, e = r_ij/|r_ij|
     # pointing from j to i (equal masses; for unequal masses the reduced mass)
-    e = -rij / _row_norm(rij)[:, None]  # from i to j
+    e = -rij / np.sqrt(by_column(rij * rij, np.add))[:, None]  # from i to j
     g = np.einsum("ka,ka->k", (ev["velocity_j_before"][pair] - ev["velocity_i_before"][pair]).reshape(-1, d), e)
     mu = mass[i] * mass[j] / (mass[i] + mass[j])
     dpi_el = (2.0 * mu * g)[:, None] * e
@@ -198,7 +190,7 @@ def participants(ev: dict, d: int, coll: Collisions | None = None, mass=None) ->
     With the pair collisions ``coll``, also ``dv_el``: the velocity change an elastic
     collision would have given the grain (``2μ ((v_j - v_i)·e) e / m``; zero for wall events).
     """
-    t = _f64(ev["time"])
+    t = _floats(ev["time"])
     i = np.ascontiguousarray(ev["i"], dtype=np.int64)
     j = np.ascontiguousarray(ev["j"], dtype=np.int64)
     E = t.size
@@ -206,12 +198,12 @@ def participants(ev: dict, d: int, coll: Collisions | None = None, mass=None) ->
     m = E + n_pairs
     grains = int(max(i.max(initial=-1), j.max(initial=-1))) + 1
     with_el = coll is not None and n_pairs > 0
-    dpi_el = _f64(coll.dpi_el).reshape(-1, d) if with_el else np.zeros((0, d))
+    dpi_el = _floats(coll.dpi_el).reshape(-1, d) if with_el else np.zeros((0, d))
     out = EventRows(time=np.empty(m), particle=np.empty(m, np.int64), position=np.empty((m, d)), vb=np.empty((m, d)),
                     va=np.empty((m, d)), wall=np.empty(m, np.int64), dv_el=np.empty((m, d)))
     # ties in time (a grain in two collisions at one instant) keep the log's order
-    event_rows(t, i, j, *(_f64(ev[k]).reshape(-1, d) for k in _ROW_FIELDS), dpi_el,
-               _f64(mass) if with_el else np.ones(1), with_el, np.empty(grains + 1, np.int64), out.time, out.particle,
+    event_rows(t, i, j, *(_floats(ev[k]).reshape(-1, d) for k in _ROW_FIELDS), dpi_el,
+               _floats(mass) if with_el else np.ones(1), with_el, np.empty(grains + 1, np.int64), out.time, out.particle,
                out.position, out.vb, out.va, out.wall, out.dv_el)
     return out
 
@@ -239,10 +231,6 @@ class Flights:
     last_v: np.ndarray
 
 
-def _f64(a) -> np.ndarray:
-    return np.ascontiguousarray(a, dtype=np.float64)
-
-
 def _carry(r, v, s, g, d):
     """Position and velocity after flights of durations ``s`` from ``(r, v)`` (parabolas under gravity)."""
     r_end = r + v * s[:, None]
@@ -251,15 +239,6 @@ def _carry(r, v, s, g, d):
         v_end[:, d - 1] -= g * s
         r_end[:, d - 1] -= 0.5 * g * s * s
     return r_end, v_end
-
-
-def _row_max_abs(x: np.ndarray) -> np.ndarray:
-    """``np.abs(x).max(axis=1)`` for a short second axis, a column at a time (numpy reduces a
-    short last axis slowly); the same values (a maximum is exact), in ``x``'s first column."""
-    out = np.abs(x[:, 0])
-    for k in range(1, x.shape[1]):
-        np.maximum(out, np.abs(x[:, k]), out=out)
-    return out
 
 
 def chain(A: Frame, B: Frame, rows: EventRows, src: Source) -> Flights:
@@ -286,7 +265,7 @@ def chain(A: Frame, B: Frame, rows: EventRows, src: Source) -> Flights:
     lr = A.pos.copy()  # the snapshot's precision, as the last flights' starts
     lv = A.vel.copy()
     bad, off = np.empty(2, np.int64), np.empty(2)
-    chain_rows(p, _f64(rows.time), _f64(rows.position), _f64(rows.vb), _f64(rows.va), lt.copy(), A.pos, A.vel,
+    chain_rows(p, _floats(rows.time), _floats(rows.position), _floats(rows.vb), _floats(rows.va), lt.copy(), A.pos, A.vel,
                float(g), np.asarray(src.box, np.float64), np.asarray(src.periodic, np.bool_),
                float(vel_tol), float(pos_tol), prev_t, prev_r, prev_v, lt, lr, lv, bad, off)
     for which, what in ((0, "velocity before the event differs from the flight that ends there"),
@@ -297,8 +276,8 @@ def chain(A: Frame, B: Frame, rows: EventRows, src: Source) -> Flights:
                                 f"t={rows.time[k]:.12g}: {what} (off by {off[which]:.3g})")
     tb = particle_times(src, B.t)
     expect, v_end = _carry(lr, lv, tb - lt, g, d)
-    dv = _row_max_abs(B.vel - v_end)
-    dr = _row_max_abs(min_image(B.pos - expect, src.box, src.periodic))
+    dv = by_column(np.abs(B.vel - v_end), np.maximum)
+    dr = by_column(np.abs(min_image(B.pos - expect, src.box, src.periodic)), np.maximum)
     if np.any(dv > vel_tol * (1 + np.abs(B.vel).max())) or np.any(dr > pos_tol):
         bad = int(np.argmax(np.maximum(dv, dr)))
         raise EventLogError(

@@ -19,6 +19,7 @@ import numpy as np
 from .._kernels.scatter import pair_fields, scatter_tensor, scatter_vectors, volume_fields
 from ..geometry import CellOverlaps, Grid, _grid_overlaps, wrap
 from ..geometry.grid import _max_span
+from ._arrays import _floats, by_column
 from .plan import Plan
 from .source import Source
 
@@ -54,10 +55,6 @@ def _cells(cell, n_cells):
     return cell
 
 
-def _floats(x):
-    return np.ascontiguousarray(x, dtype=np.float64)
-
-
 @dataclass
 class CellFields:
     """Per-cell totals of one snapshot with one kernel (flat cells, C order).
@@ -90,11 +87,7 @@ class CellFields:
         """``K_c``, shape ``(nc,)`` (summed once: the balance, the derived variables and the
         temperatures each ask for it).  The components are added one after the other, as
         ``sum(-1)`` adds them, without its slow reduction over a short last axis."""
-        c = self.ke_components
-        k = c[..., 0].copy()
-        for a in range(1, c.shape[-1]):
-            k += c[..., a]
-        return k
+        return by_column(self.ke_components, np.add)
 
     def mean_velocity(self) -> np.ndarray:
         """``V_c`` (2.35), 0 in an empty cell: shape ``(nc, d)`` (``(F, nc, d)`` for a block)."""

@@ -15,7 +15,8 @@ from ..geometry.grid import _max_span
 from ..scene import FACES
 from .balance import COLLISIONS, ELASTIC, THESIS_STRESS, row_terms
 from .eventlog import Collisions, EventRows, Flights
-from .fields import Frame, VolumeFields, _floats
+from ._arrays import _floats
+from .fields import Frame, VolumeFields
 from .plan import Plan
 from .source import Source
 from .stack import cell_shift, cell_times, cells_of, n_cells, particle_times, replica_blocks, replica_ends, replica_of
