@@ -161,15 +161,15 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = temporary(out)
     try:
-        first = True
-        for part in chunks:
-            if first:
-                base = xr.merge([part, xr.Dataset(coords=coords)])
-                unlimited = [dim for dim in ("time", "interval") if dim in base.dims]
-                base.to_netcdf(tmp, engine="netcdf4", encoding=encoding(base), unlimited_dims=unlimited)
-                first = False
-                continue
-            with netCDF4.Dataset(tmp, "a") as nc:
+        nc = None
+        try:
+            for part in chunks:
+                if nc is None:
+                    base = xr.merge([part, xr.Dataset(coords=coords)])
+                    unlimited = [dim for dim in ("time", "interval") if dim in base.dims]
+                    base.to_netcdf(tmp, engine="netcdf4", encoding=encoding(base), unlimited_dims=unlimited)
+                    nc = netCDF4.Dataset(tmp, "a")
+                    continue
                 for dim in ("time", "interval"):
                     if dim not in part.dims:
                         continue
@@ -178,6 +178,9 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
                     for name, var in part.variables.items():
                         if var.dims and var.dims[0] == dim:
                             nc.variables[name][n0 : n0 + m] = var.values
+        finally:
+            if nc is not None:
+                nc.close()
         final, derive = finish()
         attrs = dict(final.attrs)
         final = final.drop_vars(list(final.coords))
