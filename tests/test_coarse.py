@@ -449,6 +449,40 @@ def test_netcdf_streaming_matches_memory(walls_run, tmp_path):
         assert f.mass_residual.encoding.get("zlib")  # mostly zeros: compressed (netcdf.COMPRESS_MIN_RATIO)
     assert [p.name for p in tmp_path.iterdir()] == ["f.nc"]
 
+def test_netcdf_appends_hold_a_bounded_chunk_cache(walls_run, tmp_path, monkeypatch):
+    """The file the chunks are appended to stays open for every append; with netCDF's default
+    chunk cache (64 MB per variable) it held the whole output in memory until closed.  Every
+    variable written by an append or by the derived step keeps a cache of
+    ``netcdf.APPEND_CACHE_BYTES`` (:func:`test_netcdf_streaming_matches_memory` checks the
+    file's values against memory)."""
+    from granpost.coarse import netcdf
+
+    caches = {}
+    opened = netcdf._appending
+
+    def spy(path):
+        nc = opened(path)
+        caches.update({k: v.get_var_chunk_cache()[0] for k, v in nc.variables.items()})
+        return nc
+
+    monkeypatch.setattr(netcdf, "_appending", spy)
+    q = "fields,balance,temperature,pressure,heat_flux,viscosity"
+    out = coarse_grain_to_netcdf(walls_run, tmp_path / "f.nc", (9, 9), q, snapshots=slice(0, 40), chunk=9)
+    assert len(caches) > 30 and set(caches.values()) == {netcdf.APPEND_CACHE_BYTES}
+    assert netcdf.APPEND_CACHE_BYTES < 64 << 20
+    # the derived step creates its per-interval variables through _write_rows, with the same cache
+    created = []
+    write_rows = netcdf._write_rows
+
+    def spy_rows(nc, part, rows, dim="interval"):
+        write_rows(nc, part, rows, dim)
+        created.extend(nc.variables[k].get_var_chunk_cache()[0] for k in part.data_vars)
+
+    monkeypatch.setattr(netcdf, "_write_rows", spy_rows)
+    coarse_grain_to_netcdf(walls_run, out, (9, 9), q, snapshots=slice(0, 40), chunk=9, overwrite=True)
+    assert created and set(created) == {netcdf.APPEND_CACHE_BYTES}
+
+
 
 # --------------------------------------------------------------- MDAnalysis
 def _write_lammps_dump(path, run, frames, with_velocities=True):

@@ -35,6 +35,14 @@ COMPRESS_MIN_RATIO = 2.0
 _SAMPLE_BYTES = 1 << 16
 #: bytes of a stored chunk of a per-snapshot or per-interval variable
 CHUNK_BYTES = 1 << 20
+#: the chunk cache of each variable while chunks are appended: the partly filled chunk an append
+#: ends in stays cached until the next append fills it (written once, not read back), and no
+#: more.  One open file for all appends with netCDF's default cache (64 MB per variable) held
+#: the whole output in memory until it was closed (1.5 GB for the thesis's long run); a file
+#: opened and closed for each append wrote every partly filled chunk and read it back.  39
+#: appends of 256 snapshots of every quantity (thermal-walls-300): 3.5 s reopened per append,
+#: 2.2 s with this cache and 2 MB more memory, 2.6 s with none (docs/fields.md, "Stop 31")
+APPEND_CACHE_BYTES = 2 * CHUNK_BYTES
 
 
 def _compresses(values: np.ndarray, dtype) -> bool:
@@ -128,8 +136,23 @@ def _write_rows(nc, part: xr.Dataset, rows: slice, dim: str = "interval") -> Non
             v = nc.createVariable(name, stored, var.dims, zlib=bool(e.get("zlib", False)), complevel=e.get("complevel", 1),
                                   shuffle=bool(e.get("shuffle", False)), chunksizes=chunks, fill_value=fill)
             v.setncatts({k: x for k, x in var.attrs.items() if x is not None})
+            v.set_var_chunk_cache(size=APPEND_CACHE_BYTES)  # written a block at a time, as the chunks
         at = tuple(rows if x == dim else slice(None) for x in var.dims)
         nc.variables[name][at] = var.values
+
+
+def _appending(path):
+    """``path`` opened for appending, each variable's chunk cache :data:`APPEND_CACHE_BYTES`."""
+    import netCDF4
+
+    nc = netCDF4.Dataset(path, "a")
+    try:
+        for v in nc.variables.values():
+            v.set_var_chunk_cache(size=APPEND_CACHE_BYTES)
+    except BaseException:
+        nc.close()
+        raise
+    return nc
 
 
 def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, finish) -> Path:
@@ -168,7 +191,7 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
                     base = xr.merge([part, xr.Dataset(coords=coords)])
                     unlimited = [dim for dim in ("time", "interval") if dim in base.dims]
                     base.to_netcdf(tmp, engine="netcdf4", encoding=encoding(base), unlimited_dims=unlimited)
-                    nc = netCDF4.Dataset(tmp, "a")
+                    nc = _appending(tmp)
                     continue
                 for dim in ("time", "interval"):
                     if dim not in part.dims:
