@@ -217,12 +217,15 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
             # block of intervals at a time (derived_blocks): each input is read once, in blocks,
             # and no variable is held whole.  The variables read bypass HDF5's chunk cache
             # (each chunk is read once): through the cache every 1 MB chunk took fresh memory,
-            # a page fault per 4 kB, and the derived step took 3.2 s instead of 2.3 s
+            # a page fault per 4 kB, and the derived step took 3.2 s instead of 2.3 s.  They are
+            # read undecoded: the only fill value this writer stores is a float's NaN, so masking
+            # changes no value, and it cost a pass over every block read (0.25 s of the thesis's
+            # long run, one thread)
             per_cell = []
             with netCDF4.Dataset(tmp, "a") as nc:
                 for v in nc.variables.values():
                     v.set_var_chunk_cache(size=0)
-                written = xr.open_dataset(xr.backends.NetCDF4DataStore(nc))
+                written = xr.open_dataset(xr.backends.NetCDF4DataStore(nc), mask_and_scale=False)
                 for rows, part in derive(written):
                     if rows is None:
                         per_cell.append(part.load())
