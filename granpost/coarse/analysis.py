@@ -167,16 +167,20 @@ class CoarseGrain:
         self._prev_k = -1
 
     def _single_frame(self, k: int, first: bool):
-        """Fields of snapshot ``k`` and, with an event log, the terms of the interval it closes."""
-        block, terms = self._block([k], first)
-        return block_frames(block)[0], terms[0]
+        """Fields of snapshot ``k`` and, with an event log, the terms of the interval it closes
+        (``{name: (array, row)}``; None where it closes none)."""
+        block, (terms, opens) = self._block([k], first)
+        return block_frames(block)[0], (None if terms is None or opens else {k: (v, 0) for k, v in terms.items()})
 
-    def _block(self, ks: Sequence[int], first: bool) -> tuple[Frame, list]:
+    def _block(self, ks: Sequence[int], first: bool) -> tuple[Frame, tuple[dict | None, int]]:
         """:meth:`_single_frame` of the consecutive selected snapshots ``ks``: one read and one
         set of field kernels for all of them (``first``: ``ks[0]`` opens the selection).
 
-        Returns the block :class:`Frame` (arrays with a leading snapshot axis) and, per
-        snapshot, the terms of the interval it closes (None where it closes none)."""
+        Returns the block :class:`Frame` (arrays with a leading snapshot axis) and
+        ``(terms, opens)``: the terms of the intervals the block's snapshots close, each
+        variable an array with a leading interval axis, whose row ``f - opens`` is the interval
+        closed by snapshot ``f`` (``opens`` is 1 where the block's first snapshot opens the
+        selection and closes none); ``terms`` is None without an event log."""
         src, plan, grid = self.source, self.plan, self.grid
         pos, vel = src.block(ks)
         self._check_inside(ks, pos)
@@ -196,10 +200,10 @@ class CoarseGrain:
             acc.add(block.kernel(sfx), start=shared)
         F = len(ks)
         if self._reader is None:
-            return block, [None] * F
+            return block, (None, F)
         # the intervals closed by the block's snapshots: A -> B, A the snapshot before each
         opens = 0 if self._prev is not None else 1  # the selection's first snapshot closes none
-        terms = []
+        terms = None
         if F > opens:
             B = block_slice(block, opens, F)
             A = block_slice(block, 0, F - 1)
@@ -209,21 +213,22 @@ class CoarseGrain:
                 ka = [self._prev_k] + ka
             terms = self._intervals(A, B, ka, list(ks[opens:]))
         self._prev, self._prev_k = block_slice(block, F - 1, F), ks[-1]
-        return block, [None] * opens + terms
+        return block, (terms, opens)
 
-    def _intervals(self, A: Frame, B: Frame, ka: list[int], kb: list[int]) -> list[dict[str, tuple[np.ndarray, int]]]:
+    def _intervals(self, A: Frame, B: Frame, ka: list[int], kb: list[int]) -> dict[str, np.ndarray]:
         """The terms of the consecutive intervals ``ka[f] -> kb[f]`` from the snapshots of block
         ``A`` to those of block ``B``, stacked as replicas of one system
         (:mod:`granpost.coarse.stack`): one pass of the interval kernels for all.
 
-        Interval ``f``'s value of a variable is ``(block, f)``: row ``f`` of the block's array
-        (leading axis: the intervals)."""
+        Each variable is one array with a leading axis of the intervals: a chunk takes its
+        rows as slices (:func:`~granpost.coarse.dataset.stack_rows`), none copied where a chunk
+        is the whole block."""
         src, reader = self.source, self._reader
         ev = reader.interval(ka[0], kb[-1])
         F = len(kb)
         if F == 1:
             (a,), (b,) = block_frames(A), block_frames(B)
-            return [{key: (val[None], 0) for key, val in self._interval(src, a, b, ev).items()}]
+            return {key: val[None] for key, val in self._interval(src, a, b, ev).items()}
         n, nc = src.n, self.grid.n_cells
         first = int(reader.counts[ka[0]])
         ends = reader.counts[np.asarray(kb)]
@@ -234,11 +239,8 @@ class CoarseGrain:
         ev["j"] = np.where(j >= 0, j + rep * n, j)
         out = self._interval(src.stacked(F), as_replicas(A, nc), as_replicas(B, nc), ev)
         # per box or wall: a leading replica axis; per cell: the replicas' cells one after another
-        by_replica = {key: (val if lookup(key)[0].dims in ("wall", "box") else val.reshape((F, nc) + val.shape[1:]))
-                      for key, val in out.items()}
-        # each interval refers to its row of the block's arrays: a chunk joins the rows of a
-        # block in one copy (dataset.stack_rows), or none when it is the whole block
-        return [{key: (val, f) for key, val in by_replica.items()} for f in range(F)]
+        return {key: (val if lookup(key)[0].dims in ("wall", "box") else val.reshape((F, nc) + val.shape[1:]))
+                for key, val in out.items()}
 
     #: a grain may reach a wall to round-off of the event times (the run file's walls keep
     #: centres a radius away): beyond that, part of it lies outside the cells
@@ -353,7 +355,7 @@ class CoarseGrain:
             size = self.block_size
             for b in range(0, len(frames), size):
                 ks = frames[b : b + size]
-                block, closed = self._block(ks, first=b == 0)
+                block, (closed, opens) = self._block(ks, first=b == 0)
                 variables = frame_variables(block, self.plan, cv)
                 a = 0
                 while a < len(ks):  # the block's snapshots, cut where a chunk ends
@@ -361,11 +363,12 @@ class CoarseGrain:
                     times.extend(block.t[a:e].tolist())
                     for key, val in variables.items():
                         fields.setdefault(key, []).append(val[a:e])
-                    for f in range(a, e):
-                        if closed[f] is not None:
-                            for key, val in closed[f].items():
-                                terms.setdefault(key, []).append(val)
-                            ivals.append((float(self.source.times[frames[b + f - 1]]), float(block.t[f])))
+                    f0 = max(a, opens)  # snapshots f0:e close the intervals of rows f0 - opens:e - opens
+                    if closed is not None and e > f0:
+                        for key, val in closed.items():
+                            terms.setdefault(key, []).append((val, f0 - opens, e - opens))
+                        starts = self.source.times[np.asarray(frames[b + f0 - 1 : b + e - 1])]
+                        ivals.extend(zip(starts.tolist(), block.t[f0:e].tolist()))
                     if bar is not None:
                         bar.update(e - a)
                     a = e

@@ -69,15 +69,15 @@ def _variable(name: str, arr: np.ndarray, lead: str, n: int, grid: Grid):
     return ((lead,) if lead else ()) + cdims + _COMP_DIMS[len(tail)], arr.reshape(shape), attrs
 
 
-def stack_rows(seq: Sequence[tuple[np.ndarray, int]]) -> np.ndarray:
-    """``np.stack([block[f] for block, f in seq])``, as slices: runs of consecutive rows of one
+def stack_rows(seq: Sequence[tuple[np.ndarray, int, int]]) -> np.ndarray:
+    """``np.concatenate([block[a:b] for block, a, b in seq])``: runs of consecutive rows of one
     block are copied together, and a run that is a whole block is not copied at all."""
     parts = []
-    for block, f in seq:
-        if parts and parts[-1][0] is block and parts[-1][2] == f:
-            parts[-1][2] = f + 1
+    for block, a, b in seq:
+        if parts and parts[-1][0] is block and parts[-1][2] == a:
+            parts[-1][2] = b
         else:
-            parts.append([block, f, f + 1])
+            parts.append([block, a, b])
     if len(parts) == 1:
         block, a, b = parts[0]
         return block if (a, b) == (0, block.shape[0]) else block[a:b]
@@ -89,8 +89,8 @@ def chunk_dataset(grid: Grid, field_series: dict, interval_series: dict, times, 
     """The Dataset of consecutive snapshots (``time``) and the intervals they close (``interval``).
 
     ``field_series``: per variable, arrays of consecutive snapshots (a leading snapshot axis),
-    joined in order; ``interval_series``: per variable, ``(block, f)`` per interval
-    (:func:`stack_rows`)."""
+    joined in order; ``interval_series``: per variable, ``(block, a, b)`` runs of intervals,
+    rows ``a:b`` of a block's array (:func:`stack_rows`)."""
     times = np.asarray(times)
     coords = {"time": ("time", times, {"units": "time", "long_name": "snapshot time", "axis": "T"})}
     data = {key: _variable(key, seq[0] if len(seq) == 1 else np.concatenate(seq), "time", len(times), grid)
