@@ -108,3 +108,26 @@ def test_by_column_is_numpy_reduction_to_the_bit(d):
     np.testing.assert_array_equal(by_column(x, np.add), x.sum(-1))
     np.testing.assert_array_equal(by_column(np.abs(x), np.maximum), np.abs(x).max(-1))
     np.testing.assert_array_equal(np.sqrt(by_column(x * x, np.add)), np.linalg.norm(x, axis=-1))
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_centre_of_mass_sums_the_grains_in_order(d):
+    """The lab-frame part of the centre of mass (no periodic axis) is Σ_i m_i x_i / M, each
+    component summed over the grains in their order: to the bit the plain loop."""
+    from granpost.coarse.fields import _centre_of_mass
+
+    rng = np.random.default_rng(d)
+    F, n = 5, 237
+    box = np.full(d, 20.0)
+    mass = rng.uniform(0.5, 2.0, n)
+    src = Source(name="t", dimension=d, box=box, periodic=(False,) * d, radius=np.full(n, 0.5), mass=mass,
+                 gravity=0.0, walls=True, times=np.arange(F, dtype=float), read_frame=None, run=None)
+    pos = rng.uniform(0.5, 19.5, (F, n, d))
+    com, com_point = _centre_of_mass(src, pos)
+    M = mass.sum()
+    for f in range(F):
+        for a in range(d):
+            s = 0.0
+            for i in range(n):
+                s += mass[i] * pos[f, i, a]
+            assert com[f, a] == s / M and com_point[f, a] == s / M

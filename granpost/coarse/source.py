@@ -185,7 +185,7 @@ def from_run(run: Run) -> Source:
         except (OSError, KeyError) as exc:
             raise RunFileError(f"run file {path} is damaged: snapshot {k} cannot be read ({exc}); "
                                f"snapshots before it read (granpost check {path.name})") from None
-        return pos.astype(np.float64), vel.astype(np.float64)
+        return pos.astype(np.float64, copy=False), vel.astype(np.float64, copy=False)  # h5py gives fresh arrays
 
     def read_block(ks):
         # one hyperslab read of the range, then the selected rows (a step or a list)
@@ -200,7 +200,7 @@ def from_run(run: Run) -> Source:
             raise
         if len(ks) != k1 - k0:
             pos, vel = pos[ks - k0], vel[ks - k0]
-        return pos.astype(np.float64), vel.astype(np.float64)
+        return pos.astype(np.float64, copy=False), vel.astype(np.float64, copy=False)  # h5py gives fresh arrays
 
     n = int(diameter.shape[0])
     return Source(
