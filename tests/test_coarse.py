@@ -449,6 +449,27 @@ def test_netcdf_streaming_matches_memory(walls_run, tmp_path):
         assert f.mass_residual.encoding.get("zlib")  # mostly zeros: compressed (netcdf.COMPRESS_MIN_RATIO)
     assert [p.name for p in tmp_path.iterdir()] == ["f.nc"]
 
+def test_single_frame_steps_give_the_run_rows(walls_run):
+    """The analysis object's per-snapshot step (``_prepare`` / ``_single_frame``): the first
+    snapshot opens the selection and closes no interval; each later one gives the terms of the
+    interval it closes, row for row those of the whole run."""
+    from granpost.coarse import CoarseGrain
+
+    q = "fields,balance,pressure"
+    whole = coarse_grain(walls_run, (9, 9), q, snapshots=slice(0, 4))
+    cg = CoarseGrain(walls_run, (9, 9), q)
+    cg._prepare()
+    frame, terms = cg._single_frame(0, True)
+    assert terms is None and frame.pos.shape == (300, 2)
+    for k in (1, 2, 3):
+        _, terms = cg._single_frame(k, False)
+        assert {"mass_change", "energy_residual", "pressure_collisional_ik"} <= set(terms)
+        for name in ("mass_change", "momentum_flux", "pressure_collisional_ik"):
+            arr, row = terms[name]
+            np.testing.assert_array_equal(arr[row].reshape(whole[name].isel(interval=k - 1).shape),
+                                          whole[name].isel(interval=k - 1).values, err_msg=name)
+
+
 def test_netcdf_appends_hold_a_bounded_chunk_cache(walls_run, tmp_path, monkeypatch):
     """The file the chunks are appended to stays open for every append; with netCDF's default
     chunk cache (64 MB per variable) it held the whole output in memory until closed.  Every
