@@ -369,44 +369,6 @@ def test_grid_chunks_and_partial_integrals():
     assert n.shape == (7, 7, 7) and n.sum() == pytest.approx(500, rel=1e-12)
 
 
-@pytest.mark.parametrize("periodic", [(True, False), (False, True), (True, True)])
-def test_disc_two_by_two_path_is_the_table_to_the_bit(periodic):
-    """The 2D cell routine with the area alone takes a path of its own for a disc spanning two
-    cells by two (``_kernels.geometry._disc_cells_2x2``); with the moments it fills the vertex
-    table.  Its areas are the table's to the bit: the same cells in the same order and the same
-    values, for discs at random, on grid lines and vertices, touching lines from either side, in
-    cells about a diameter wide (most spans two by two) and wider."""
-    rng = np.random.default_rng(11)
-    spans = []
-    for cells, box in (((19, 19), (20.0, 20.0)), ((7, 9), (20.0, 20.0)), ((40, 3), (20.0, 6.0))):
-        grid = G.Grid.from_box(box, cells, periodic)
-        h = grid.spacing
-        pos = rng.uniform(0, box, (3000, 2))
-        xs, ys = grid.edges(0), grid.edges(1)
-        special = []
-        for x in xs[1:4]:
-            for y in ys[1:4]:
-                special += [(x, y), (x + 0.5, y), (x - 0.5, y + 1e-12), (x + 0.5 * (1 + 1e-15), y + 0.3),
-                            (x, y - 0.5), (np.nextafter(x + 0.5, 0.0), y + h[1] / 2)]
-        pos = np.concatenate([pos, np.array(special)])
-        inside = np.ones(len(pos), bool)
-        for ax in range(2):
-            if not periodic[ax]:
-                inside &= (pos[:, ax] >= 0.5) & (pos[:, ax] <= box[ax] - 0.5)
-        pos = pos[inside]
-        area = G.grid_overlaps(pos, 0.5, grid, what="volume")
-        table = G.grid_overlaps(pos, 0.5, grid)
-        # a touch within round-off has I = 0: dropped with the area alone, kept where H is not 0
-        a, t = area.volume != 0, table.volume != 0
-        assert a.all() and (~t).sum() <= 2 * len(special)
-        np.testing.assert_array_equal(area.particle, table.particle[t])
-        np.testing.assert_array_equal(area.cell, table.cell[t])
-        np.testing.assert_array_equal(area.volume, table.volume[t])
-        spans += [(len(np.unique(table.cell[table.particle == i] // cells[1])),
-                   len(np.unique(table.cell[table.particle == i] % cells[1]))) for i in range(0, len(pos), 50)]
-    assert (2, 2) in spans and (3, 2) in spans  # discs spanning two cells by two, and more, are among them
-
-
 @pytest.mark.parametrize("s", [0.5, 1e-3, 7.0])
 def test_disc_line_angle_is_atan2_to_an_ulp(s):
     """A grid line's angle in the 2D cell routine (``_kernels.integrals._disc_line``: ``atan``

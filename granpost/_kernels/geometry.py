@@ -107,8 +107,6 @@ def _disc_cells(cx, cy, R, lo, h, shape, periodic, nq, lines, vert, out_cell, ou
     ny = y1 - y0 + 1
     if nx <= 0 or ny <= 0:
         return row
-    if nq == 1 and nx == 2 and ny == 2:
-        return _disc_cells_2x2(cx, cy, R, lo, h, shape, periodic, x0, y0, out_cell, out_val, row)
     for v in range(nx + 1):
         e = _clip(lo[0] + (x0 + v) * h[0] - cx, R)
         lines[0, 0, v] = e
@@ -148,71 +146,6 @@ def _disc_cells(cx, cy, R, lo, h, shape, periodic, nq, lines, vert, out_cell, ou
                 for q in range(nq):
                     out_val[row, q] = vert[v10 + nq + q] - vert[v00 + nq + q] - vert[v10 + q] + vert[v00 + q]
                 row += 1
-    return row
-
-
-@jit_inline
-def _vertex_or_zero(a, b, R, wa, ta, Aa, wb, tb, Ab):
-    """:func:`~.integrals._disc_vertex`, 0 where the quadrant below-left of the vertex misses
-    the disc (as :func:`_disc_cells` fills its vertex table)."""
-    if a <= -R or b <= -R:
-        return 0.0
-    return _disc_vertex(a, b, R, wa, ta, Aa, wb, tb, Ab)
-
-
-@jit_inline
-def _disc_cells_2x2(cx, cy, R, lo, h, shape, periodic, x0, y0, out_cell, out_val, row):
-    """:func:`_disc_cells` with the area alone for a disc whose span is two cells by two (most
-    grains of a grid of cells about a diameter wide): its three lines per axis and nine vertices
-    in registers instead of the scratch tables, the same operations in the same order, so the
-    same values to the bit (tests/test_geometry.py)."""
-    ex0 = _clip(lo[0] + x0 * h[0] - cx, R)
-    ex1 = _clip(lo[0] + (x0 + 1) * h[0] - cx, R)
-    ex2 = _clip(lo[0] + (x0 + 2) * h[0] - cx, R)
-    ey0 = _clip(lo[1] + y0 * h[1] - cy, R)
-    ey1 = _clip(lo[1] + (y0 + 1) * h[1] - cy, R)
-    ey2 = _clip(lo[1] + (y0 + 2) * h[1] - cy, R)
-    wx0, tx0, ax0 = _disc_line(ex0, R)
-    wx1, tx1, ax1 = _disc_line(ex1, R)
-    wx2, tx2, ax2 = _disc_line(ex2, R)
-    wy0, ty0, ay0 = _disc_line(ey0, R)
-    wy1, ty1, ay1 = _disc_line(ey1, R)
-    wy2, ty2, ay2 = _disc_line(ey2, R)
-    v00 = _vertex_or_zero(ex0, ey0, R, wx0, tx0, ax0, wy0, ty0, ay0)
-    v01 = _vertex_or_zero(ex0, ey1, R, wx0, tx0, ax0, wy1, ty1, ay1)
-    v02 = _vertex_or_zero(ex0, ey2, R, wx0, tx0, ax0, wy2, ty2, ay2)
-    v10 = _vertex_or_zero(ex1, ey0, R, wx1, tx1, ax1, wy0, ty0, ay0)
-    v11 = _vertex_or_zero(ex1, ey1, R, wx1, tx1, ax1, wy1, ty1, ay1)
-    v12 = _vertex_or_zero(ex1, ey2, R, wx1, tx1, ax1, wy2, ty2, ay2)
-    v20 = _vertex_or_zero(ex2, ey0, R, wx2, tx2, ax2, wy0, ty0, ay0)
-    v21 = _vertex_or_zero(ex2, ey1, R, wx2, tx2, ax2, wy1, ty1, ay1)
-    v22 = _vertex_or_zero(ex2, ey2, R, wx2, tx2, ax2, wy2, ty2, ay2)
-    R2 = R * R
-    gx0 = _gap(0.0, ex0, ex1)
-    gx1 = _gap(0.0, ex1, ex2)
-    gy0 = _gap(0.0, ey0, ey1)
-    gy1 = _gap(0.0, ey1, ey2)
-    kx0 = _wrap(x0, shape[0], periodic[0]) * shape[1]
-    kx1 = _wrap(x0 + 1, shape[0], periodic[0]) * shape[1]
-    ky0 = _wrap(y0, shape[1], periodic[1])
-    ky1 = _wrap(y0 + 1, shape[1], periodic[1])
-    # the cells in the order of _disc_cells (x outer, y inner), each by inclusion-exclusion
-    if gx0 * gx0 + gy0 * gy0 < R2:
-        out_cell[row] = kx0 + ky0
-        out_val[row, 0] = v11 - v01 - v10 + v00
-        row += 1
-    if gx0 * gx0 + gy1 * gy1 < R2:
-        out_cell[row] = kx0 + ky1
-        out_val[row, 0] = v12 - v02 - v11 + v01
-        row += 1
-    if gx1 * gx1 + gy0 * gy0 < R2:
-        out_cell[row] = kx1 + ky0
-        out_val[row, 0] = v21 - v11 - v20 + v10
-        row += 1
-    if gx1 * gx1 + gy1 * gy1 < R2:
-        out_cell[row] = kx1 + ky1
-        out_val[row, 0] = v22 - v12 - v21 + v11
-        row += 1
     return row
 
 
