@@ -465,8 +465,7 @@ def test_single_frame_steps_give_the_run_rows(walls_run):
         _, terms = cg._single_frame(k, False)
         assert {"mass_change", "energy_residual", "pressure_collisional_ik"} <= set(terms)
         for name in ("mass_change", "momentum_flux", "pressure_collisional_ik"):
-            arr, row = terms[name]
-            np.testing.assert_array_equal(arr[row].reshape(whole[name].isel(interval=k - 1).shape),
+            np.testing.assert_array_equal(terms[name].reshape(whole[name].isel(interval=k - 1).shape),
                                           whole[name].isel(interval=k - 1).values, err_msg=name)
 
 

@@ -10,6 +10,11 @@ def _floats(x) -> np.ndarray:
     return np.ascontiguousarray(x, dtype=np.float64)
 
 
+def _ints(x) -> np.ndarray:
+    """``x`` as a C-contiguous int64 array (indices for a kernel; no copy when it is one)."""
+    return np.ascontiguousarray(x, dtype=np.int64)
+
+
 def by_column(x: np.ndarray, op) -> np.ndarray:
     """``op.reduce(x, axis=-1)`` for a short last axis, a column at a time from the first:
     ``out = x[..., 0]; out = op(out, x[..., k])`` for ``k = 1, 2, ...`` (numpy reduces a short

@@ -168,9 +168,9 @@ class CoarseGrain:
 
     def _single_frame(self, k: int, first: bool):
         """Fields of snapshot ``k`` and, with an event log, the terms of the interval it closes
-        (``{name: (array, row)}``; None where it closes none)."""
+        (``{name: values}``; None where it closes none)."""
         block, (terms, opens) = self._block([k], first)
-        return block_frames(block)[0], (None if terms is None or opens else {name: (v, 0) for name, v in terms.items()})
+        return block_frames(block)[0], (None if terms is None or opens else {name: v[0] for name, v in terms.items()})
 
     def _block(self, ks: Sequence[int], first: bool) -> tuple[Frame, tuple[dict | None, int]]:
         """:meth:`_single_frame` of the consecutive selected snapshots ``ks``: one read and one

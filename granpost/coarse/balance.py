@@ -27,7 +27,7 @@ from ..geometry import Grid, wrap
 from ..geometry.grid import _max_span
 from .eventlog import EventRows, Flights
 from .._kernels.scatter import end_sums, event_terms
-from ._arrays import _floats
+from ._arrays import _floats, _ints
 from .fields import Frame, cell_sum
 from .plan import Plan
 from .source import Source
@@ -188,8 +188,7 @@ def _end_sums(ov, delta, vel, nc: int, d: int):
     """``Σ δ I``, ``Σ δ I v`` and ``Σ δ I v²/2`` per cell over the stored pairs ``ov`` of one end
     of the interval, the grains' velocities ``vel`` (one pass: :func:`~granpost._kernels.scatter.end_sums`)."""
     M, P, K = np.zeros(nc), np.zeros((nc, d)), np.zeros(nc)
-    end_sums(np.ascontiguousarray(ov.cell, dtype=np.int64), np.ascontiguousarray(ov.particle, dtype=np.int64),
-             _floats(ov.volume), _floats(delta), _floats(vel), M, P, K)
+    end_sums(_ints(ov.cell), _ints(ov.particle), _floats(ov.volume), _floats(delta), _floats(vel), M, P, K)
     return M, P, K
 
 

@@ -20,7 +20,7 @@ import numpy as np
 from .._kernels.flights import chain_rows, event_rows
 from ..geometry import min_image
 from ..io import EVENT_FIELDS, Run, h5open
-from ._arrays import _floats, by_column
+from ._arrays import _floats, _ints, by_column
 from .errors import EventLogError
 from .stack import particle_times
 
@@ -191,8 +191,8 @@ def participants(ev: dict, d: int, coll: Collisions | None = None, mass=None) ->
     collision would have given the grain (``2μ ((v_j - v_i)·e) e / m``; zero for wall events).
     """
     t = _floats(ev["time"])
-    i = np.ascontiguousarray(ev["i"], dtype=np.int64)
-    j = np.ascontiguousarray(ev["j"], dtype=np.int64)
+    i = _ints(ev["i"])
+    j = _ints(ev["j"])
     E = t.size
     n_pairs = int(np.count_nonzero(j >= 0))
     m = E + n_pairs

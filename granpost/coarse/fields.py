@@ -19,7 +19,7 @@ import numpy as np
 from .._kernels.scatter import pair_fields, scatter_tensor, scatter_vectors, volume_fields
 from ..geometry import CellOverlaps, Grid, _grid_overlaps, wrap
 from ..geometry.grid import _max_span
-from ._arrays import _floats, by_column
+from ._arrays import _floats, _ints, by_column
 from .plan import Plan
 from .source import Source
 
@@ -49,7 +49,7 @@ def cell_tensor(cell: np.ndarray, a: np.ndarray, b: np.ndarray, w: np.ndarray, n
 
 def _cells(cell, n_cells):
     """Row cells for the scatter kernels, which index without bounds checks: checked here."""
-    cell = np.ascontiguousarray(cell, dtype=np.int64)
+    cell = _ints(cell)
     if cell.size and (cell.min() < 0 or cell.max() >= n_cells):
         raise ValueError(f"cell: indices must lie in 0..{n_cells - 1}")
     return cell
@@ -208,8 +208,7 @@ def _volume_fields(plan: Plan, src: Source, grid: Grid, pos, vel):
                number=np.zeros(ncs), number_velocity=np.zeros((ncs, d)))
     Pk, Qk, M, E = (np.zeros((ncs, d, d)), np.zeros((ncs, d)), np.zeros((ncs, d, d)), np.zeros((ncs, d))) if stresses \
         else (np.zeros((0, d, d)), np.zeros((0, d)), np.zeros((0, d, d)), np.zeros((0, d)))
-    pair_fields(np.ascontiguousarray(cell, dtype=np.int64), np.ascontiguousarray(ov.particle, dtype=np.int64),
-                np.ascontiguousarray(p, dtype=np.int64), _floats(ov.volume), V, _floats(src.density),
+    pair_fields(_ints(cell), _ints(ov.particle), _ints(p), _floats(ov.volume), V, _floats(src.density),
                 _floats(src.volume), want, out["mass"], out["momentum"], out["ke_components"], out["number"],
                 out["number_velocity"], np.empty((ncs if stresses else 0, d)), Pk, Qk, M, E)
     f = VolumeFields(**{key: shaped(val) for key, val in out.items()})

@@ -15,7 +15,7 @@ from ..geometry.grid import _max_span
 from ..scene import FACES
 from .balance import COLLISIONS, ELASTIC, THESIS_STRESS, row_terms
 from .eventlog import Collisions, EventRows, Flights
-from ._arrays import _floats
+from ._arrays import _floats, _ints
 from .fields import Frame, VolumeFields
 from .plan import Plan
 from .source import Source
@@ -74,7 +74,7 @@ def collisional(coll: Collisions, rows: EventRows | None, src: Source, grid: Gri
             out["heat_ik"] = np.zeros((nc, d))
         return out
     # each collision's grain, its copy of the grid and the grid's arrays, for the kernels below
-    gi = np.ascontiguousarray(coll.i, dtype=np.int64)
+    gi = _ints(coll.i)
     shift = cell_shift(src, grid, gi)
     blocks = replica_blocks(src, gi)
     lo, h, shape, per = grid._arrays()
