@@ -369,6 +369,80 @@ def test_grid_chunks_and_partial_integrals():
     assert n.shape == (7, 7, 7) and n.sum() == pytest.approx(500, rel=1e-12)
 
 
+@pytest.mark.parametrize("periodic", [(True, False), (False, True), (True, True)])
+def test_disc_two_by_two_path_against_the_per_cell_routine(periodic):
+    """The 2D cell routine takes a path of its own for a disc spanning two cells by two
+    (``_kernels.geometry._two_by_two``, and ``_two_by_two_moments`` with ``H`` and ``K``),
+    the general path (the vertex table) for wider spans.  Every (disc, cell) pair of a grid is
+    checked against the independent per-cell routine (``cell_integrals``: one box's eight
+    corner functions), for discs at random, on grid lines and vertices, touching lines from
+    either side, in cells about a diameter wide (most spans two by two) and wider; the area
+    alone gives the same cells in the same order as the full table, and a sample of areas
+    is checked against the quadrature of tests/naive.py.
+
+    Tolerances: against the per-cell routine, ROUND as in :func:`test_grid_against_scalar`
+    (a vertex offset ``lo + k h - x`` carries the rounding of positions of size ``L``, which a
+    half-chord's square root amplifies near a tangent line: 3e-14 for ``H`` here, in the
+    general path as much as in the two-by-two one).  The sums over a disc's cells telescope
+    (``Σ I = πR²``, ``Σ H = Σ K = 0``) with a few roundings at the scale of each column's
+    largest term: 32 ulps of ``2πR²`` for ``I`` and of ``2R`` (``R³``) for ``H`` (``K``)."""
+    R = 0.5
+    ulps = 32 * np.finfo(float).eps
+    tol = ulps * 2 * math.pi * R * R
+    rng = np.random.default_rng(11)
+    spans = []
+    for cells, box in (((19, 19), (20.0, 20.0)), ((7, 9), (20.0, 20.0)), ((40, 3), (20.0, 6.0))):
+        grid = G.Grid.from_box(box, cells, periodic)
+        h = grid.spacing
+        pos = rng.uniform(0, box, (600, 2))
+        xs, ys = grid.edges(0), grid.edges(1)
+        special = []
+        for x in xs[1:4]:
+            for y in ys[1:4]:
+                special += [(x, y), (x + R, y), (x - R, y + 1e-12), (x + R * (1 + 1e-15), y + 0.3),
+                            (x, y - R), (np.nextafter(x + R, 0.0), y + h[1] / 2), (x + 1e-300, y - 1e-300)]
+        pos = np.concatenate([pos, np.array(special)])
+        inside = np.ones(len(pos), bool)
+        for ax in range(2):
+            if not periodic[ax]:
+                inside &= (pos[:, ax] >= R) & (pos[:, ax] <= box[ax] - R)
+        pos = pos[inside]
+        area = G.grid_overlaps(pos, R, grid, what="volume")
+        table = G.grid_overlaps(pos, R, grid)
+        # a touch within round-off has I = 0: dropped with the area alone, kept where H is not 0
+        a, t = area.volume != 0, table.volume != 0
+        assert a.all() and (~t).sum() <= 2 * len(special)
+        np.testing.assert_array_equal(area.particle, table.particle[t])
+        np.testing.assert_array_equal(area.cell, table.cell[t])
+        np.testing.assert_allclose(area.volume, table.volume[t], rtol=0, atol=tol)
+        # every disc's areas add up to the disc (the telescoping sum of docs/geometry.md)
+        np.testing.assert_allclose(np.bincount(area.particle, area.volume), math.pi * R * R, rtol=0, atol=tol)
+        got = np.column_stack([table.volume, table.normal, table.moment])
+        want = np.zeros_like(got)
+        for k in range(len(table)):
+            lo, hi = grid.cell_box(table.cell[k])
+            c = pos[table.particle[k]].copy()
+            for ax in range(2):  # the image of the disc that reaches the cell
+                if periodic[ax]:
+                    c[ax] += box[ax] * np.round(((lo[ax] + hi[ax]) / 2 - c[ax]) / box[ax])
+            I, H, K = G.cell_integrals(c, R, lo, hi)
+            want[k] = I, *H, *K
+        np.testing.assert_allclose(got, want, rtol=0, atol=ROUND)
+        for col, scale in ((table.normal, 2 * R), (table.moment, R**3)):
+            for ax in range(2):
+                np.testing.assert_allclose(np.bincount(table.particle, col[:, ax]), 0.0, rtol=0, atol=ulps * scale)
+        for k in rng.choice(len(area), 20, replace=False):
+            lo, hi = grid.cell_box(area.cell[k])
+            c = pos[area.particle[k]].copy()
+            for ax in range(2):
+                if periodic[ax]:
+                    c[ax] += box[ax] * np.round(((lo[ax] + hi[ax]) / 2 - c[ax]) / box[ax])
+            assert area.volume[k] == pytest.approx(naive.disc_box(c, R, lo, hi)[0], abs=1e-10)
+        spans += [(len(np.unique(table.cell[table.particle == i] // cells[1])),
+                   len(np.unique(table.cell[table.particle == i] % cells[1]))) for i in range(len(pos))]
+    assert (2, 2) in spans and (3, 2) in spans  # discs spanning two cells by two, and more, are among them
+
+
 @pytest.mark.parametrize("s", [0.5, 1e-3, 7.0])
 def test_disc_line_angle_is_atan2_to_an_ulp(s):
     """A grid line's angle in the 2D cell routine (``_kernels.integrals._disc_line``: ``atan``

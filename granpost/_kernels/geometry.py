@@ -8,9 +8,9 @@ import math
 import numpy as np
 from numba import prange
 
-from .._numba import jit, jit_inline, jit_parallel
-from .integrals import (_chord_below, _clip, _disc_line, _disc_vertex, _parabola_below, _vertex3,  # noqa: F401
-                        _vertex_volumes3, box_integrals)
+from .._numba import jit, jit_inline, jit_kernel, jit_parallel
+from .integrals import (PI, _chord_below, _clip, _disc_line, _disc_vertex, _parabola_below,  # noqa: F401
+                        _vertex3, _vertex_volumes3, box_integrals)
 
 # --------------------------------------------------------------- grid kernels
 @jit
@@ -107,6 +107,10 @@ def _disc_cells(cx, cy, R, lo, h, shape, periodic, nq, lines, vert, out_cell, ou
     ny = y1 - y0 + 1
     if nx <= 0 or ny <= 0:
         return row
+    if nx == 2 and ny == 2:
+        r = _two_by_two_rows(cx, cy, R, lo, h, shape, periodic, nq, x0, y0, out_cell, out_val, row)
+        if r >= 0:
+            return r
     for v in range(nx + 1):
         e = _clip(lo[0] + (x0 + v) * h[0] - cx, R)
         lines[0, 0, v] = e
@@ -147,6 +151,154 @@ def _disc_cells(cx, cy, R, lo, h, shape, periodic, nq, lines, vert, out_cell, ou
                     out_val[row, q] = vert[v10 + nq + q] - vert[v00 + nq + q] - vert[v10 + q] + vert[v00 + q]
                 row += 1
     return row
+
+
+@jit_kernel
+def _two_by_two_rows(cx, cy, R, lo, h, shape, periodic, nq, x0, y0, out_cell, out_val, row):
+    """:func:`_disc_cells` for a disc whose span is two cells by two (:func:`_two_by_two`, or
+    :func:`_two_by_two_moments` with more than the area): its rows from ``row`` on, the cells in
+    the order of the general path (x outer, y inner); returns the next row, or -1 where an
+    outer line of the span cuts the disc (a non-periodic edge: the general path then).
+    Compiled on its own and without reference counting, so the kernels that inline
+    :func:`_disc_cells` grow by a call."""
+    kx0 = _wrap(x0, shape[0], periodic[0]) * shape[1]
+    kx1 = _wrap(x0 + 1, shape[0], periodic[0]) * shape[1]
+    ky0 = _wrap(y0, shape[1], periodic[1])
+    ky1 = _wrap(y0 + 1, shape[1], periodic[1])
+    if nq == 1:
+        ok, i00, i01, i10, i11, n00, n01, n10, n11 = _two_by_two(cx, cy, R, lo[0], lo[1], h[0], h[1], x0, y0)
+        if not ok:
+            return -1
+        if n00:
+            out_cell[row] = kx0 + ky0
+            out_val[row, 0] = i00
+            row += 1
+        if n01:
+            out_cell[row] = kx0 + ky1
+            out_val[row, 0] = i01
+            row += 1
+        if n10:
+            out_cell[row] = kx1 + ky0
+            out_val[row, 0] = i10
+            row += 1
+        if n11:
+            out_cell[row] = kx1 + ky1
+            out_val[row, 0] = i11
+            row += 1
+        return row
+    (ok, i00, i01, i10, i11, n00, n01, n10, n11, hx00, hx01, hx10, hx11, hy00, hy01, hy10, hy11, kx00, kx01,
+     kx10, kx11, ky00, ky01, ky10, ky11) = _two_by_two_moments(cx, cy, R, lo[0], lo[1], h[0], h[1], x0, y0)
+    if not ok:
+        return -1
+    if n00:
+        _moment_row(out_cell, out_val, row, nq, kx0 + ky0, i00, hx00, hy00, kx00, ky00)
+        row += 1
+    if n01:
+        _moment_row(out_cell, out_val, row, nq, kx0 + ky1, i01, hx01, hy01, kx01, ky01)
+        row += 1
+    if n10:
+        _moment_row(out_cell, out_val, row, nq, kx1 + ky0, i10, hx10, hy10, kx10, ky10)
+        row += 1
+    if n11:
+        _moment_row(out_cell, out_val, row, nq, kx1 + ky1, i11, hx11, hy11, kx11, ky11)
+        row += 1
+    return row
+
+
+@jit_inline
+def _moment_row(out_cell, out_val, row, nq, cell, I, Hx, Hy, Kx, Ky):
+    """Row ``row``: ``cell`` and its ``nq`` columns of ``[I, Hx, Hy, Kx, Ky]``."""
+    out_cell[row] = cell
+    out_val[row, 0] = I
+    out_val[row, 1] = Hx
+    out_val[row, 2] = Hy
+    if nq > 3:
+        out_val[row, 3] = Kx
+        out_val[row, 4] = Ky
+
+
+@jit
+def _two_by_two(cx, cy, R, lox, loy, hx, hy, x0, y0):
+    """The areas of the four cells of a disc whose span is two cells by two, the area alone:
+    ``(ok, I_00, I_01, I_10, I_11, touches_00, ..., touches_11)``, cell ``(i, j)`` being
+    ``(x0 + i, y0 + j)``; ``ok`` is False where an outer line of the span cuts the disc (a
+    non-periodic edge), and :func:`_disc_cells` then takes its general path.
+
+    Only the middle line of each axis crosses the disc, so of the span's nine vertices only the
+    middle one is a corner (:func:`~.integrals._disc_vertex`): a vertex on an outer line left
+    or below is 0, one on the right or the top line is the area below or left of the other
+    line (:func:`~.integrals._disc_line`'s ``A``), and the top right one is the disc.  The
+    inclusion–exclusion of the general path then reduces to ``I_00 = V``, ``I_01 = A_x - V``,
+    ``I_10 = A_y - V``, ``I_11 = (πR² - A_x - A_y) + V``: the same values to round-off, with
+    two square roots and two arc tangents, no tables, and compiled on its own (scalars in and
+    out, so the kernels that inline :func:`_disc_cells` grow by a call, not by this body).
+    The touching test is the general path's, on the same clipped offsets."""
+    ex0 = lox + x0 * hx - cx
+    ex2 = lox + (x0 + 2) * hx - cx
+    ey0 = loy + y0 * hy - cy
+    ey2 = loy + (y0 + 2) * hy - cy
+    if ex0 > -R or ey0 > -R or ex2 < R or ey2 < R:
+        return False, 0.0, 0.0, 0.0, 0.0, False, False, False, False
+    a = _clip(lox + (x0 + 1) * hx - cx, R)
+    b = _clip(loy + (y0 + 1) * hy - cy, R)
+    wa, ta, Aa = _disc_line(a, R)
+    wb, tb, Ab = _disc_line(b, R)
+    V = 0.0 if (a <= -R or b <= -R) else _disc_vertex(a, b, R, wa, ta, Aa, wb, tb, Ab)
+    R2 = R * R
+    gx0 = -a if a < 0.0 else 0.0  # _gap(0, -R, a) and _gap(0, a, R)
+    gx1 = a if a > 0.0 else 0.0
+    gy0 = -b if b < 0.0 else 0.0
+    gy1 = b if b > 0.0 else 0.0
+    return (True, V, Aa - V, Ab - V, (R2 * PI - Aa - Ab) + V, gx0 * gx0 + gy0 * gy0 < R2,
+            gx0 * gx0 + gy1 * gy1 < R2, gx1 * gx1 + gy0 * gy0 < R2, gx1 * gx1 + gy1 * gy1 < R2)
+
+
+@jit
+def _two_by_two_moments(cx, cy, R, lox, loy, hx, hy, x0, y0):
+    """:func:`_two_by_two` with the normal integrals ``H`` and first moments ``K`` of the four
+    cells: ``(ok, I_00, I_01, I_10, I_11, touches_00, ..., touches_11, Hx_00, ..., Hx_11, Hy_..,
+    Kx_.., Ky_..)``.  The vertex values are those of the general path (:func:`_disc_cells`):
+    at the middle vertex ``H_x = -chord below b`` of the middle x line's chord, ``K_x`` the
+    same with the parabola, and the same for ``y``; on the right line (half-chord 0) ``H_x``
+    and ``K_x`` vanish and ``H_y``, ``K_y`` are those of the whole chord of the middle y
+    line; on the top line the same with the axes swapped; 0 at the top right and on the left
+    and bottom lines."""
+    ex0 = lox + x0 * hx - cx
+    ex2 = lox + (x0 + 2) * hx - cx
+    ey0 = loy + y0 * hy - cy
+    ey2 = loy + (y0 + 2) * hy - cy
+    if ex0 > -R or ey0 > -R or ex2 < R or ey2 < R:
+        return (False, 0.0, 0.0, 0.0, 0.0, False, False, False, False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    a = _clip(lox + (x0 + 1) * hx - cx, R)
+    b = _clip(loy + (y0 + 1) * hy - cy, R)
+    wa, ta, Aa = _disc_line(a, R)
+    wb, tb, Ab = _disc_line(b, R)
+    if a <= -R or b <= -R:
+        V = 0.0
+        hx = 0.0
+        hy = 0.0
+        kx = 0.0
+        ky = 0.0
+    else:
+        V = _disc_vertex(a, b, R, wa, ta, Aa, wb, tb, Ab)
+        hx = -_chord_below(b, wa)
+        hy = -_chord_below(a, wb)
+        kx = -_parabola_below(b, wa)
+        ky = -_parabola_below(a, wb)
+    Hx = _chord_below(R, wa)  # the whole chords and their parabolas (minus the outer vertices' values)
+    Hy = _chord_below(R, wb)
+    Kx = _parabola_below(R, wa)
+    Ky = _parabola_below(R, wb)
+    R2 = R * R
+    gx0 = -a if a < 0.0 else 0.0
+    gx1 = a if a > 0.0 else 0.0
+    gy0 = -b if b < 0.0 else 0.0
+    gy1 = b if b > 0.0 else 0.0
+    return (True, V, Aa - V, Ab - V, (R2 * PI - Aa - Ab) + V, gx0 * gx0 + gy0 * gy0 < R2,
+            gx0 * gx0 + gy1 * gy1 < R2, gx1 * gx1 + gy0 * gy0 < R2, gx1 * gx1 + gy1 * gy1 < R2,
+            hx, -Hx - hx, -hx, Hx + hx, hy, -hy, -Hy - hy, Hy + hy,
+            kx, -Kx - kx, -kx, Kx + kx, ky, -ky, -Ky - ky, Ky + ky)
 
 
 @jit
