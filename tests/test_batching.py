@@ -128,3 +128,27 @@ def test_fields_without_pairs_equal_the_pairs_sums(small_run, make_periodic, tmp
         monkeypatch.setattr(F, "_needs_pairs", lambda _plan: True)
         pairs = granpost.coarse_grain(run, cells, "fields,temperature")
     xr.testing.assert_identical(fused, pairs)
+
+
+def test_blocks_keep_to_their_budgets_and_a_chunk(small_run, tmp_path, monkeypatch):
+    """A block holds about 2^18 grains and 2^19 cell-snapshots, and never more snapshots than
+    a chunk of the netCDF writer (its memory bound); the blocks read are those sizes."""
+    run = small_run[0]
+    coarse = CoarseGrain(run, (6, 6), "fields")
+    assert coarse.block_size == min((1 << 18) // 100, (1 << 19) // 36)
+    fine = CoarseGrain(run, (400, 400), "fields")  # 1.6e5 cells: the cell budget binds
+    assert fine.block_size == (1 << 19) // 160_000 < (1 << 18) // 100
+    sizes = []
+    block = CoarseGrain._block
+
+    def spy(self, ks, first):
+        sizes.append(len(ks))
+        return block(self, ks, first)
+
+    monkeypatch.setattr(CoarseGrain, "_block", spy)
+    n = granpost.open_run(run).n_snapshots
+    CoarseGrain(run, (6, 6), "fields").run(progress=False)
+    assert sizes == [n]  # the whole run in one block: under both budgets
+    sizes.clear()
+    CoarseGrain(run, (6, 6), "fields").to_netcdf(tmp_path / "f.nc", chunk=7, progress=False)
+    assert max(sizes) == 7 and sum(sizes) == n

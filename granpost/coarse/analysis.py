@@ -116,8 +116,12 @@ class CoarseGrain:
         self.plan = plan if isinstance(plan, Plan) else resolve_plan(plan, estimator, kernel, self.source)
         self._results: xr.Dataset | None = None
         self._warned_outside = False
-        #: snapshots read and turned into fields together (about 2^18 grains at a time)
-        self.block_size = max(1, min(256, (1 << 18) // self.source.n))
+        #: snapshots read and turned into fields together: about 2^18 grains and 2^19 cell-snapshots
+        #: at a time (a block's interval terms are per cell), and no more than a chunk
+        #: (:meth:`iter_chunks`).  Up to 2026-12 at most 256: the thesis system's block then held
+        #: arrays under numpy's 4 MB threshold for huge pages, each freshly faulted in, and a run of
+        #: 1001 snapshots was cut into four blocks joined by copies (4-10 % of every quantity)
+        self.block_size = max(1, min((1 << 18) // self.source.n, (1 << 19) // self.grid.n_cells))
         run = self.source.run
         if run is not None and not run.complete:
             warnings.warn(f"run: {run.path} is incomplete (its writer stopped): it holds {run.n_snapshots} of the "
@@ -352,7 +356,7 @@ class CoarseGrain:
             return chunk_dataset(self.grid, fields, terms, times, ivals, n_interval, with_intervals)
 
         try:
-            size = self.block_size
+            size = max(1, min(self.block_size, chunk))
             for b in range(0, len(frames), size):
                 ks = frames[b : b + size]
                 block, (closed, opens) = self._block(ks, first=b == 0)
