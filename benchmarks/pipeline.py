@@ -17,7 +17,8 @@ Systems:
 then the threads rows: the full set on the thesis system's long run (``--threads-time`` time
 units, 1000 as the thesis's runs), written to netCDF as the workflow and the CLI do, with 1
 and with ``--threads`` threads (the run cut into time chunks coarse-grained side by side), on
-an idle machine and with a second process spinning on one core ("loaded").
+an idle machine and with a second process spinning on one core ("loaded"); each timing in a
+fresh process, as a workflow job runs it (best of ``--repeat``, the thread counts alternated).
 
 Every timing is the best of ``--repeat`` runs in this process (the first also compiles or
 loads the cached kernels, and noise only ever slows a run down); compare ratios, not times:
@@ -34,13 +35,15 @@ import argparse
 import math
 import os
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 import warnings
 from pathlib import Path
 
 import granpost
-from granpost import Scene, coarse_grain, coarse_grain_to_netcdf, load_scene, simulate
+from granpost import Scene, coarse_grain, load_scene, simulate
 from granpost.limits import snapshot_bytes
 from _report import spinning, write_json  # noqa: E402  (benchmarks/ is on sys.path)
 
@@ -74,6 +77,33 @@ def best(f, repeat, before=None):
     return t
 
 
+#: one timing of the long run in a fresh process (warmed on 200 snapshots first), as a workflow
+#: job or a CLI call runs it: in one process, a run after others reuses their grown heap, and the
+#: two-thread run gained most (7.15 s against 8.3 s fresh, stop 32: the page faults of its
+#: workers' fresh memory)
+_FRESH = r"""
+import json, sys, time, warnings
+warnings.simplefilter("ignore")
+from granpost import coarse_grain, coarse_grain_to_netcdf
+run, out, threads = sys.argv[1], sys.argv[2], int(sys.argv[3])
+ALL = "fields,balance,temperature,pressure,heat_flux,viscosity"
+coarse_grain(run, (19, 19), ALL, snapshots=slice(0, 200), threads=threads)
+t0 = time.perf_counter()
+coarse_grain_to_netcdf(run, out, (19, 19), ALL, threads=threads)
+print(json.dumps(time.perf_counter() - t0))
+"""
+
+
+def fresh_long_run(run_path: Path, out: Path, threads: int) -> float:
+    """Seconds of :data:`_FRESH` (``out`` deleted before, untimed: replacing a 1.8 GB file
+    costs about 1 s, freeing its blocks)."""
+    out.unlink(missing_ok=True)
+    done = subprocess.run([sys.executable, "-c", _FRESH, str(run_path), str(out), str(threads)], check=True,
+                          capture_output=True, text=True)
+    out.unlink(missing_ok=True)
+    return float(done.stdout.strip().splitlines()[-1])
+
+
 def threads_table(tmp: Path, args) -> list[dict]:
     """The full set on the thesis system's long run, to netCDF, 1 against ``args.threads``
     threads, idle and with one spinning process."""
@@ -86,12 +116,10 @@ def threads_table(tmp: Path, args) -> list[dict]:
     rows = []
     for load in ("idle", "loaded"):
         with spinning(1 if load == "loaded" else 0):
-            t = {}
-            for th in (1, args.threads):
-                # the previous output is deleted before each run, untimed: replacing a 1.8 GB file
-                # costs about 1 s (freeing its blocks), the same for every thread count
-                t[th] = best(lambda th=th: coarse_grain_to_netcdf(run_path, out, cells, ALL, threads=th),
-                             args.repeat, before=lambda: out.unlink(missing_ok=True))
+            t = {th: math.inf for th in (1, args.threads)}
+            for _ in range(args.repeat):
+                for th in t:
+                    t[th] = min(t[th], fresh_long_run(run_path, out, th))
         tn = t[args.threads]
         rows.append(dict(system="tw300", time=args.threads_time, snapshots=n_snap, load=load,
                          threads=args.threads, one_thread=t[1], seconds=tn, speedup=t[1] / tn,
