@@ -169,45 +169,35 @@ def _two_by_two_rows(cx, cy, R, lo, h, shape, periodic, nq, x0, y0, out_cell, ou
         ok, i00, i01, i10, i11, n00, n01, n10, n11 = _two_by_two(cx, cy, R, lo[0], lo[1], h[0], h[1], x0, y0)
         if not ok:
             return -1
-        if n00:
-            out_cell[row] = kx0 + ky0
-            out_val[row, 0] = i00
-            row += 1
-        if n01:
-            out_cell[row] = kx0 + ky1
-            out_val[row, 0] = i01
-            row += 1
-        if n10:
-            out_cell[row] = kx1 + ky0
-            out_val[row, 0] = i10
-            row += 1
-        if n11:
-            out_cell[row] = kx1 + ky1
-            out_val[row, 0] = i11
-            row += 1
-        return row
+        row = _area_row(out_cell, out_val, row, n00, kx0 + ky0, i00)
+        row = _area_row(out_cell, out_val, row, n01, kx0 + ky1, i01)
+        row = _area_row(out_cell, out_val, row, n10, kx1 + ky0, i10)
+        return _area_row(out_cell, out_val, row, n11, kx1 + ky1, i11)
     (ok, i00, i01, i10, i11, n00, n01, n10, n11, hx00, hx01, hx10, hx11, hy00, hy01, hy10, hy11, kx00, kx01,
      kx10, kx11, ky00, ky01, ky10, ky11) = _two_by_two_moments(cx, cy, R, lo[0], lo[1], h[0], h[1], x0, y0)
     if not ok:
         return -1
-    if n00:
-        _moment_row(out_cell, out_val, row, nq, kx0 + ky0, i00, hx00, hy00, kx00, ky00)
-        row += 1
-    if n01:
-        _moment_row(out_cell, out_val, row, nq, kx0 + ky1, i01, hx01, hy01, kx01, ky01)
-        row += 1
-    if n10:
-        _moment_row(out_cell, out_val, row, nq, kx1 + ky0, i10, hx10, hy10, kx10, ky10)
-        row += 1
-    if n11:
-        _moment_row(out_cell, out_val, row, nq, kx1 + ky1, i11, hx11, hy11, kx11, ky11)
-        row += 1
-    return row
+    row = _moment_row(out_cell, out_val, row, nq, n00, kx0 + ky0, i00, hx00, hy00, kx00, ky00)
+    row = _moment_row(out_cell, out_val, row, nq, n01, kx0 + ky1, i01, hx01, hy01, kx01, ky01)
+    row = _moment_row(out_cell, out_val, row, nq, n10, kx1 + ky0, i10, hx10, hy10, kx10, ky10)
+    return _moment_row(out_cell, out_val, row, nq, n11, kx1 + ky1, i11, hx11, hy11, kx11, ky11)
 
 
 @jit_inline
-def _moment_row(out_cell, out_val, row, nq, cell, I, Hx, Hy, Kx, Ky):
-    """Row ``row``: ``cell`` and its ``nq`` columns of ``[I, Hx, Hy, Kx, Ky]``."""
+def _area_row(out_cell, out_val, row, keep, cell, I):
+    """Row ``row``: ``cell`` and its area ``I``, if ``keep`` (the disc touches the cell); the next row."""
+    if not keep:
+        return row
+    out_cell[row] = cell
+    out_val[row, 0] = I
+    return row + 1
+
+
+@jit_inline
+def _moment_row(out_cell, out_val, row, nq, keep, cell, I, Hx, Hy, Kx, Ky):
+    """Row ``row``: ``cell`` and its ``nq`` columns of ``[I, Hx, Hy, Kx, Ky]``, if ``keep``; the next row."""
+    if not keep:
+        return row
     out_cell[row] = cell
     out_val[row, 0] = I
     out_val[row, 1] = Hx
@@ -215,6 +205,7 @@ def _moment_row(out_cell, out_val, row, nq, cell, I, Hx, Hy, Kx, Ky):
     if nq > 3:
         out_val[row, 3] = Kx
         out_val[row, 4] = Ky
+    return row + 1
 
 
 @jit
