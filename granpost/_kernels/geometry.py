@@ -97,7 +97,8 @@ def _disc_cells(cx, cy, R, lo, h, shape, periodic, nq, lines, vert, out_cell, ou
     and one ``atan2`` for a line through the disc, none for a line clipped to its edge), each
     vertex's from its two lines (:func:`~.integrals._disc_vertex`; ``H`` and ``K`` are
     polynomials of the half-chords), and each cell's by inclusion–exclusion of its four vertices,
-    so the sums over cells telescope.  Scratch: ``lines`` ``(2, 4, nv)`` (offset, half-chord,
+    so the sums over cells telescope.  A span of two cells by two takes :func:`_two_by_two_rows`
+    (one corner, no tables).  Scratch: ``lines`` ``(2, 4, nv)`` (offset, half-chord,
     angle, area per axis and line), ``vert`` ``nv * nv * nq``.
     """
     nv = lines.shape[2]
@@ -208,6 +209,35 @@ def _moment_row(out_cell, out_val, row, nq, keep, cell, I, Hx, Hy, Kx, Ky):
     return row + 1
 
 
+@jit_inline
+def _middle_lines(cx, cy, R, lox, loy, hx, hy, x0, y0):
+    """The middle line of each axis of a span of two cells by two: ``(ok, a, b, w_a, θ_a, A_a,
+    w_b, θ_b, A_b)``, the clipped offsets and their :func:`~.integrals._disc_line` values;
+    ``ok`` is False where an outer line of the span cuts the disc (a non-periodic edge)."""
+    if lox + x0 * hx - cx > -R or loy + y0 * hy - cy > -R or lox + (x0 + 2) * hx - cx < R or \
+            loy + (y0 + 2) * hy - cy < R:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    a = _clip(lox + (x0 + 1) * hx - cx, R)
+    b = _clip(loy + (y0 + 1) * hy - cy, R)
+    wa, ta, Aa = _disc_line(a, R)
+    wb, tb, Ab = _disc_line(b, R)
+    return True, a, b, wa, ta, Aa, wb, tb, Ab
+
+
+@jit_inline
+def _four_areas(a, b, R, wa, ta, Aa, wb, tb, Ab):
+    """The four cells' areas from the middle lines (:func:`_middle_lines`) and whether the disc
+    touches each: ``(I_00, I_01, I_10, I_11, touches_00, ..., touches_11)``."""
+    V = 0.0 if (a <= -R or b <= -R) else _disc_vertex(a, b, R, wa, ta, Aa, wb, tb, Ab)
+    R2 = R * R
+    gx0 = -a if a < 0.0 else 0.0  # _gap(0, -R, a) and _gap(0, a, R)
+    gx1 = a if a > 0.0 else 0.0
+    gy0 = -b if b < 0.0 else 0.0
+    gy1 = b if b > 0.0 else 0.0
+    return (V, Aa - V, Ab - V, (R2 * PI - Aa - Ab) + V, gx0 * gx0 + gy0 * gy0 < R2, gx0 * gx0 + gy1 * gy1 < R2,
+            gx1 * gx1 + gy0 * gy0 < R2, gx1 * gx1 + gy1 * gy1 < R2)
+
+
 @jit
 def _two_by_two(cx, cy, R, lox, loy, hx, hy, x0, y0):
     """The areas of the four cells of a disc whose span is two cells by two, the area alone:
@@ -224,24 +254,11 @@ def _two_by_two(cx, cy, R, lox, loy, hx, hy, x0, y0):
     two square roots and two arc tangents, no tables, and compiled on its own (scalars in and
     out, so the kernels that inline :func:`_disc_cells` grow by a call, not by this body).
     The touching test is the general path's, on the same clipped offsets."""
-    ex0 = lox + x0 * hx - cx
-    ex2 = lox + (x0 + 2) * hx - cx
-    ey0 = loy + y0 * hy - cy
-    ey2 = loy + (y0 + 2) * hy - cy
-    if ex0 > -R or ey0 > -R or ex2 < R or ey2 < R:
+    ok, a, b, wa, ta, Aa, wb, tb, Ab = _middle_lines(cx, cy, R, lox, loy, hx, hy, x0, y0)
+    if not ok:
         return False, 0.0, 0.0, 0.0, 0.0, False, False, False, False
-    a = _clip(lox + (x0 + 1) * hx - cx, R)
-    b = _clip(loy + (y0 + 1) * hy - cy, R)
-    wa, ta, Aa = _disc_line(a, R)
-    wb, tb, Ab = _disc_line(b, R)
-    V = 0.0 if (a <= -R or b <= -R) else _disc_vertex(a, b, R, wa, ta, Aa, wb, tb, Ab)
-    R2 = R * R
-    gx0 = -a if a < 0.0 else 0.0  # _gap(0, -R, a) and _gap(0, a, R)
-    gx1 = a if a > 0.0 else 0.0
-    gy0 = -b if b < 0.0 else 0.0
-    gy1 = b if b > 0.0 else 0.0
-    return (True, V, Aa - V, Ab - V, (R2 * PI - Aa - Ab) + V, gx0 * gx0 + gy0 * gy0 < R2,
-            gx0 * gx0 + gy1 * gy1 < R2, gx1 * gx1 + gy0 * gy0 < R2, gx1 * gx1 + gy1 * gy1 < R2)
+    i00, i01, i10, i11, n00, n01, n10, n11 = _four_areas(a, b, R, wa, ta, Aa, wb, tb, Ab)
+    return True, i00, i01, i10, i11, n00, n01, n10, n11
 
 
 @jit
@@ -254,42 +271,25 @@ def _two_by_two_moments(cx, cy, R, lox, loy, hx, hy, x0, y0):
     and ``K_x`` vanish and ``H_y``, ``K_y`` are those of the whole chord of the middle y
     line; on the top line the same with the axes swapped; 0 at the top right and on the left
     and bottom lines."""
-    ex0 = lox + x0 * hx - cx
-    ex2 = lox + (x0 + 2) * hx - cx
-    ey0 = loy + y0 * hy - cy
-    ey2 = loy + (y0 + 2) * hy - cy
-    if ex0 > -R or ey0 > -R or ex2 < R or ey2 < R:
+    ok, a, b, wa, ta, Aa, wb, tb, Ab = _middle_lines(cx, cy, R, lox, loy, hx, hy, x0, y0)
+    if not ok:
         return (False, 0.0, 0.0, 0.0, 0.0, False, False, False, False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
                 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    a = _clip(lox + (x0 + 1) * hx - cx, R)
-    b = _clip(loy + (y0 + 1) * hy - cy, R)
-    wa, ta, Aa = _disc_line(a, R)
-    wb, tb, Ab = _disc_line(b, R)
-    if a <= -R or b <= -R:
-        V = 0.0
-        hx = 0.0
-        hy = 0.0
-        kx = 0.0
-        ky = 0.0
-    else:
-        V = _disc_vertex(a, b, R, wa, ta, Aa, wb, tb, Ab)
-        hx = -_chord_below(b, wa)
-        hy = -_chord_below(a, wb)
-        kx = -_parabola_below(b, wa)
-        ky = -_parabola_below(a, wb)
+    i00, i01, i10, i11, n00, n01, n10, n11 = _four_areas(a, b, R, wa, ta, Aa, wb, tb, Ab)
+    if a <= -R or b <= -R:  # the middle vertex misses the disc
+        vx = vy = mx = my = 0.0
+    else:  # its H and K
+        vx = -_chord_below(b, wa)
+        vy = -_chord_below(a, wb)
+        mx = -_parabola_below(b, wa)
+        my = -_parabola_below(a, wb)
     Hx = _chord_below(R, wa)  # the whole chords and their parabolas (minus the outer vertices' values)
     Hy = _chord_below(R, wb)
     Kx = _parabola_below(R, wa)
     Ky = _parabola_below(R, wb)
-    R2 = R * R
-    gx0 = -a if a < 0.0 else 0.0
-    gx1 = a if a > 0.0 else 0.0
-    gy0 = -b if b < 0.0 else 0.0
-    gy1 = b if b > 0.0 else 0.0
-    return (True, V, Aa - V, Ab - V, (R2 * PI - Aa - Ab) + V, gx0 * gx0 + gy0 * gy0 < R2,
-            gx0 * gx0 + gy1 * gy1 < R2, gx1 * gx1 + gy0 * gy0 < R2, gx1 * gx1 + gy1 * gy1 < R2,
-            hx, -Hx - hx, -hx, Hx + hx, hy, -hy, -Hy - hy, Hy + hy,
-            kx, -Kx - kx, -kx, Kx + kx, ky, -ky, -Ky - ky, Ky + ky)
+    return (True, i00, i01, i10, i11, n00, n01, n10, n11,
+            vx, -Hx - vx, -vx, Hx + vx, vy, -vy, -Hy - vy, Hy + vy,
+            mx, -Kx - mx, -mx, Kx + mx, my, -my, -Ky - my, Ky + my)
 
 
 @jit
