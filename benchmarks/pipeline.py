@@ -20,7 +20,7 @@ and with ``--threads`` threads (the run cut into time chunks coarse-grained side
 an idle machine and with a second process spinning on one core ("loaded"); each timing in a
 fresh process, as a workflow job runs it (best of ``--repeat``, the thread counts alternated).
 
-Every timing is the best of ``--repeat`` runs in this process (the first also compiles or
+Every other timing is the best of ``--repeat`` runs in this process (the first also compiles or
 loads the cached kernels, and noise only ever slows a run down); compare ratios, not times:
 the machines are shared.
 
@@ -35,8 +35,6 @@ import argparse
 import math
 import os
 import shutil
-import subprocess
-import sys
 import tempfile
 import time
 import warnings
@@ -46,6 +44,7 @@ import granpost
 from granpost import Scene, coarse_grain, load_scene, simulate
 from granpost.limits import snapshot_bytes
 from _report import spinning, write_json  # noqa: E402  (benchmarks/ is on sys.path)
+from ab import _LONG, ROOT, _time  # noqa: E402
 
 GROUPS = ["fields", "balance", "temperature", "pressure", "heat_flux", "viscosity"]
 ALL = ",".join(GROUPS)
@@ -77,31 +76,14 @@ def best(f, repeat, before=None):
     return t
 
 
-#: one timing of the long run in a fresh process (warmed on 200 snapshots first), as a workflow
-#: job or a CLI call runs it: in one process, a run after others reuses their grown heap, and the
-#: two-thread run gained most (7.15 s against 8.3 s fresh, stop 32: the page faults of its
-#: workers' fresh memory)
-_FRESH = r"""
-import json, sys, time, warnings
-warnings.simplefilter("ignore")
-from granpost import coarse_grain, coarse_grain_to_netcdf
-run, out, threads = sys.argv[1], sys.argv[2], int(sys.argv[3])
-ALL = "fields,balance,temperature,pressure,heat_flux,viscosity"
-coarse_grain(run, (19, 19), ALL, snapshots=slice(0, 200), threads=threads)
-t0 = time.perf_counter()
-coarse_grain_to_netcdf(run, out, (19, 19), ALL, threads=threads)
-print(json.dumps(time.perf_counter() - t0))
-"""
-
-
-def fresh_long_run(run_path: Path, out: Path, threads: int) -> float:
-    """Seconds of :data:`_FRESH` (``out`` deleted before, untimed: replacing a 1.8 GB file
-    costs about 1 s, freeing its blocks)."""
-    out.unlink(missing_ok=True)
-    done = subprocess.run([sys.executable, "-c", _FRESH, str(run_path), str(out), str(threads)], check=True,
-                          capture_output=True, text=True)
-    out.unlink(missing_ok=True)
-    return float(done.stdout.strip().splitlines()[-1])
+def fresh_long_run(run_path: Path, out: Path, threads: int) -> tuple[float, float]:
+    """Seconds and peak memory (MB) of the long run to netCDF in a fresh process (warmed on 200
+    snapshots first; ``out`` deleted before, untimed: replacing a 1.8 GB file costs about 1 s),
+    as a workflow job or a CLI call runs it: ``benchmarks/ab.py``'s ``--long`` child on this
+    tree.  In one process a run after others reuses their grown heap, and the two-thread run
+    gained most (7.15 s against 8.3 s fresh, stop 32: the page faults of its workers' fresh memory)."""
+    got = _time(ROOT, run_path, _LONG, str(out), str(threads))
+    return got[f"long run, {threads} thread(s) (s)"], got[f"long run, {threads} thread(s), peak memory (MB)"]
 
 
 def threads_table(tmp: Path, args) -> list[dict]:
@@ -117,13 +99,16 @@ def threads_table(tmp: Path, args) -> list[dict]:
     for load in ("idle", "loaded"):
         with spinning(1 if load == "loaded" else 0):
             t = {th: math.inf for th in (1, args.threads)}
+            peak = dict.fromkeys(t, 0.0)
             for _ in range(args.repeat):
                 for th in t:
-                    t[th] = min(t[th], fresh_long_run(run_path, out, th))
+                    seconds, mb = fresh_long_run(run_path, out, th)
+                    t[th], peak[th] = min(t[th], seconds), max(peak[th], mb)
         tn = t[args.threads]
         rows.append(dict(system="tw300", time=args.threads_time, snapshots=n_snap, load=load,
                          threads=args.threads, one_thread=t[1], seconds=tn, speedup=t[1] / tn,
-                         per_core=t[1] / tn / args.threads, simulate_seconds=t_sim))
+                         per_core=t[1] / tn / args.threads, simulate_seconds=t_sim,
+                         peak_memory_mb={str(th): mb for th, mb in peak.items()}))
         print(f"{load}: 1 thread {t[1]:.2f} s, {args.threads} threads {tn:.2f} s: speed-up {t[1] / tn:.2f} "
               f"({t[1] / tn / args.threads:.2f} per core); analysis / simulation {tn / t_sim:.1f}", flush=True)
     out.unlink(missing_ok=True)
