@@ -221,7 +221,13 @@ def combine(parts: Sequence[xr.Dataset], threads: int = 1) -> xr.Dataset:
 
 def join_summaries(parts: Sequence[xr.Dataset]) -> dict[str, xr.DataArray]:
     """The variables of time chunks ``parts`` (in time order) that join by summed accumulators
-    (``recompute``: the temperatures and their sums) or by a mean weighted by snapshots."""
+    (``recompute``: the temperatures and their sums) or by a mean weighted by snapshots.
+
+    The sums run over the chunks' :class:`xarray.Variable` objects, which broadcast by
+    dimension name without aligning coordinates (every chunk has the grid's): the same numpy
+    operations in the same order as on the DataArrays, to the bit, at a tenth of their cost
+    (xarray's alignment took 0.2 s of the thesis's long run in 40 chunks, in the serial tail
+    after the last one)."""
     first = parts[0]
     by = {}
     for v in first.data_vars:
@@ -229,22 +235,31 @@ def join_summaries(parts: Sequence[xr.Dataset]) -> dict[str, xr.DataArray]:
     ds = {}
     d = int(first.attrs.get("dimension", first.sizes.get("component", 2)))
     m = float(first.attrs.get("mean_grain_mass", 1.0))
+
+    def total(name):
+        return sum(p[name].variable for p in parts)
+
+    def array(name, var, named=True):
+        ref = first[name]
+        return xr.DataArray(var.transpose(*ref.dims), coords=ref.coords, attrs=ref.attrs, name=name if named else None)
+
     for tn in [v for v in by.get("recompute", []) if v.startswith("temperature_samples")]:
         sfx = tn[len("temperature_samples"):]
-        n = sum(p[tn] for p in parts)
-        ke = sum(p["kinetic_temperature_sum" + sfx] for p in parts)
-        t1 = sum(p["t1_sum" + sfx] for p in parts)
-        v = sum(p["velocity_time_mean" + sfx] * p[tn] for p in parts) / n.where(n > 0, 1)
+        vn = "velocity_time_mean" + sfx
+        n = total(tn)
+        ke = total("kinetic_temperature_sum" + sfx)
+        t1 = total("t1_sum" + sfx)
+        v = sum(p[vn].variable * p[tn].variable for p in parts) / xr.Variable(n.dims, np.where(n.values > 0, n.values, 1))
         v = v.transpose(*ke.dims)
         for name, arr in temperatures(n.values, ke.values, t1.values, v.values, m, d).items():
             if name + sfx in first:
                 ds[name + sfx] = xr.DataArray(arr, dims=n.dims, attrs=first[name + sfx].attrs)
-        for name, val in ((tn, n), ("kinetic_temperature_sum" + sfx, ke), ("t1_sum" + sfx, t1),
-                          ("velocity_time_mean" + sfx, v)):
-            ds[name] = val.assign_attrs(first[name].attrs)
+        for name, val in ((tn, n), ("kinetic_temperature_sum" + sfx, ke), ("t1_sum" + sfx, t1)):
+            ds[name] = array(name, val)
+        ds[vn] = array(vn, v, named=False)  # a product of two variables has no name
     for name in by.get("weighted_mean", []):
         cnt = [int(p[name].attrs.get("snapshots", 0)) for p in parts]
-        ds[name] = sum(p[name] * c for p, c in zip(parts, cnt)) / max(sum(cnt), 1)
+        ds[name] = array(name, sum(p[name].variable * c for p, c in zip(parts, cnt)) / max(sum(cnt), 1))
         ds[name].attrs = dict(first[name].attrs, snapshots=sum(cnt))
     return ds
 
