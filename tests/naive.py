@@ -689,3 +689,27 @@ def end_sums(cell, particle, vol, density, vel, nc):
         P[c] += w * v
         K[c] += w * np.dot(v, v) / 2
     return M, P, K
+
+
+def pair_collisions(ev, d, box, periodic, mass):
+    """Reference for ``coarse.eventlog.pair_collisions`` (``_kernels.flights.pair_columns``):
+    event by event, the pair collisions' grains, contact positions and velocities, the
+    minimum-image ``r_ij = r_i - r_j``, ``Δp_i = m_i (v_i' - v_i)`` and the elastic
+    ``Δp_el = 2 μ ((v_j - v_i)·e) e``, ``e = -r_ij/|r_ij|`` (B.5, B.12)."""
+    out = {k: [] for k in ("i", "j", "ri", "rj", "rij", "dpi", "dpi_el", "vib", "via", "vjb", "vja")}
+    for e in range(len(ev["i"])):
+        i, j = int(ev["i"][e]), int(ev["j"][e])
+        if j < 0:
+            continue
+        ri, rj = np.asarray(ev["position_i"][e], float), np.asarray(ev["position_j"][e], float)
+        vib, via = np.asarray(ev["velocity_i_before"][e], float), np.asarray(ev["velocity_i_after"][e], float)
+        vjb, vja = np.asarray(ev["velocity_j_before"][e], float), np.asarray(ev["velocity_j_after"][e], float)
+        rij = min_image(ri - rj, box, periodic)
+        unit = -rij / math.sqrt(float(np.sum(rij * rij)))
+        mu = mass[i] * mass[j] / (mass[i] + mass[j])
+        for k, v in (("i", i), ("j", j), ("ri", ri), ("rj", rj), ("rij", rij), ("dpi", mass[i] * (via - vib)),
+                     ("dpi_el", 2.0 * mu * float(np.dot(vjb - vib, unit)) * unit), ("vib", vib), ("via", via),
+                     ("vjb", vjb), ("vja", vja)):
+            out[k].append(v)
+    return {k: np.array(v, dtype=np.int64 if k in ("i", "j") else float).reshape((-1,) if k in ("i", "j") else (-1, d))
+            for k, v in out.items()}

@@ -688,6 +688,50 @@ def test_event_rows_kernel_matches_the_lexsort_reference(d, in_order, elastic):
     assert got.particle.dtype == np.int64 and got.wall.dtype == np.int64
 
 
+@pytest.mark.parametrize("d", [2, 3])
+def test_pair_collisions_kernel_matches_the_event_by_event_reference(d):
+    """``pair_collisions`` (one pass, ``_kernels.flights.pair_columns``) against
+    ``naive.pair_collisions``: random pair and wall events of unequal grains in a box periodic
+    on every axis but the last, with separations across the periodic edges.  The rows, the
+    contact positions, the velocities, ``r_ij`` and ``Δp_i`` are moved or formed by the same
+    operations: equal to the bit.  ``Δp_el`` is a dot product and a division: its error is a
+    few ulps of ``2 μ |v_j - v_i|``, its largest possible size; 8 ulps of it are allowed."""
+    from granpost.coarse.eventlog import pair_collisions
+
+    rng = np.random.default_rng(5 + d)
+    n, E = 12, 400
+    box = np.array([4.0, 5.0, 6.0][:d])
+    periodic = [True] * (d - 1) + [False]
+    i = rng.integers(0, n, E)
+    j = (i + rng.integers(1, n, E)) % n
+    wall = rng.random(E) < 0.25
+    j[wall] = -rng.integers(1, 2 * d + 1, int(wall.sum()))
+    ev = {"time": np.sort(rng.uniform(0, 1, E)), "i": i.astype(np.int32), "j": j.astype(np.int32)}
+    ev["position_i"] = rng.uniform(0, 1, (E, d)) * box
+    # contacts across the periodic edges as well as inside the box: r_j = r_i - r_ij, wrapped
+    sep = rng.normal(size=(E, d))
+    sep *= 1.0 / np.linalg.norm(sep, axis=1)[:, None]
+    pj = ev["position_i"] - sep
+    for ax in range(d - 1):
+        pj[:, ax] %= box[ax]
+    ev["position_j"] = pj
+    for k in ("velocity_i_before", "velocity_i_after", "velocity_j_before", "velocity_j_after"):
+        ev[k] = rng.normal(size=(E, d))
+    for k in ("position_j", "velocity_j_before", "velocity_j_after"):
+        ev[k][wall] = np.nan
+    mass = rng.uniform(0.5, 2.0, n)
+    got = pair_collisions(ev, d, box, periodic, mass)
+    ref = naive.pair_collisions(ev, d, box, periodic, mass)
+    assert got.n == int((~wall).sum())
+    assert np.max(np.abs(np.abs(got.rij) - np.abs(sep[~wall]))) < 1e-12  # the minimum image is the contact
+    for key in ("i", "j", "ri", "rj", "rij", "dpi", "vib", "via", "vjb", "vja"):
+        np.testing.assert_array_equal(getattr(got, key), ref[key], err_msg=key)
+    mu = mass[ref["i"]] * mass[ref["j"]] / (mass[ref["i"]] + mass[ref["j"]])
+    scale = 2.0 * mu * np.linalg.norm(ref["vjb"] - ref["vib"], axis=1)
+    assert np.all(np.abs(got.dpi_el - ref["dpi_el"]) <= 8 * np.finfo(float).eps * scale[:, None])
+    assert got.i.dtype == got.j.dtype == np.int64
+
+
 @pytest.mark.parametrize("g", [0.0, 1.3])
 def test_chain_kernel_matches_the_row_by_row_reference(g):
     """The flights kernel against ``naive.chain_rows``: flights consistent with free flight

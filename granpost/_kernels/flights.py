@@ -10,6 +10,51 @@ from .._numba import jit_kernel
 
 
 @jit_kernel
+def pair_columns(i, j, pos_i, pos_j, vib, via, vjb, vja, mass, box, periodic, out_i, out_j, ri, rj, rij, dpi, dpi_el,
+                 o_vib, o_via, o_vjb, o_vja):
+    """The pair collisions among events ``i``, ``j`` (``j[e] >= 0``), in event order, in one
+    pass: the grains, contact positions, velocities, the minimum-image ``r_ij = r_i - r_j``
+    (``dx - L rint(dx / L)`` on periodic axes), ``Δp_i = m_i (v_i' - v_i)`` and the elastic
+    ``Δp_el = (2 μ g) e`` with ``e = -r_ij / |r_ij|`` and ``g = (v_j - v_i) · e`` (the products added in the order numpy's ``einsum`` adds them: ``x0 y0 + x1 y1`` in 2D,
+    ``(x0 y0 + x2 y2) + x1 y1`` in 3D).  One row per pair collision, each value formed as the
+    numpy expressions on the gathered columns formed it (``min_image``, ``einsum``), to the bit
+    (tested)."""
+    d = pos_i.shape[1]
+    c = 0
+    for e in range(i.shape[0]):
+        if j[e] < 0:
+            continue
+        a = i[e]
+        b = j[e]
+        out_i[c] = a
+        out_j[c] = b
+        r2 = 0.0
+        for ax in range(d):
+            ri[c, ax] = pos_i[e, ax]
+            rj[c, ax] = pos_j[e, ax]
+            dx = pos_i[e, ax] - pos_j[e, ax]
+            if periodic[ax]:
+                dx -= box[ax] * np.rint(dx / box[ax])
+            rij[c, ax] = dx
+            r2 = dx * dx if ax == 0 else r2 + dx * dx
+            o_vib[c, ax] = vib[e, ax]
+            o_via[c, ax] = via[e, ax]
+            o_vjb[c, ax] = vjb[e, ax]
+            o_vja[c, ax] = vja[e, ax]
+            dpi[c, ax] = mass[a] * (via[e, ax] - vib[e, ax])
+        r = np.sqrt(r2)
+        g = 0.0
+        for ax in range(0, d, 2):  # 3D: (x0 y0 + x2 y2) + x1 y1, as numpy's einsum adds them
+            g += (vjb[e, ax] - vib[e, ax]) * (-rij[c, ax] / r)
+        for ax in range(1, d, 2):
+            g += (vjb[e, ax] - vib[e, ax]) * (-rij[c, ax] / r)
+        w = 2.0 * (mass[a] * mass[b] / (mass[a] + mass[b])) * g
+        for ax in range(d):
+            dpi_el[c, ax] = w * (-rij[c, ax] / r)
+        c += 1
+
+
+@jit_kernel
 def event_rows(t, i, j, pos_i, pos_j, vib, via, vjb, vja, dpi_el, mass, with_el, start, out_t, out_p, out_pos,
                out_vb, out_va, out_wall, out_dv):
     """One row per grain taking part in each event ``e`` (``i[e]``, and ``j[e]`` when ``j[e] >= 0``,

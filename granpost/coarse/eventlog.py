@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .._kernels.flights import chain_rows, event_rows
+from .._kernels.flights import chain_rows, event_rows, pair_columns
 from ..geometry import min_image
 from ..io import EVENT_FIELDS, Run, h5open
 from ._arrays import _floats, _ints, by_column
@@ -142,23 +142,19 @@ class Collisions:
 
 
 def pair_collisions(ev: dict, d: int, box, periodic, mass) -> Collisions:
-    """The pair collisions of an interval's events (``ev`` from :meth:`EventReader.interval`)."""
-    pair = ev["j"] >= 0
-    i = ev["i"][pair].astype(np.int64)
-    j = ev["j"][pair].astype(np.int64)
-    ri = ev["position_i"][pair].reshape(-1, d)
-    rj = ev["position_j"][pair].reshape(-1, d)
-    rij = min_image(ri - rj, box, periodic)
-    dpi = mass[i][:, None] * (ev["velocity_i_after"][pair] - ev["velocity_i_before"][pair]).reshape(-1, d)
-    # the elastic part of the same collision (B.5, B.12): Δv_i = ((v_j - v_i)·e) e, e = r_ij/|r_ij|
-    # pointing from j to i (equal masses; for unequal masses the reduced mass)
-    e = -rij / np.sqrt(by_column(rij * rij, np.add))[:, None]  # from i to j
-    g = np.einsum("ka,ka->k", (ev["velocity_j_before"][pair] - ev["velocity_i_before"][pair]).reshape(-1, d), e)
-    mu = mass[i] * mass[j] / (mass[i] + mass[j])
-    dpi_el = (2.0 * mu * g)[:, None] * e
-    return Collisions(i=i, j=j, ri=ri, rj=rj, rij=rij, dpi=dpi, dpi_el=dpi_el,
-                      vib=ev["velocity_i_before"][pair].reshape(-1, d), via=ev["velocity_i_after"][pair].reshape(-1, d),
-                      vjb=ev["velocity_j_before"][pair].reshape(-1, d), vja=ev["velocity_j_after"][pair].reshape(-1, d))
+    """The pair collisions of an interval's events (``ev`` from :meth:`EventReader.interval`),
+    in one pass (:func:`granpost._kernels.flights.pair_columns`): ``r_ij`` the minimum image,
+    ``Δp_i = m_i (v_i' - v_i)`` and the elastic part of the same collision (B.5, B.12),
+    ``Δv_i = ((v_j - v_i)·e) e`` with ``e = r_ji/|r_ij|`` from i to j (equal masses; for
+    unequal masses the reduced mass)."""
+    i, j = _ints(ev["i"]), _ints(ev["j"])
+    n = int(np.count_nonzero(j >= 0))
+    out = [np.empty(n, np.int64), np.empty(n, np.int64)] + [np.empty((n, d)) for _ in range(9)]
+    vec = [_floats(ev[k]).reshape(-1, d) for k in ("position_i", "position_j", "velocity_i_before",
+                                                   "velocity_i_after", "velocity_j_before", "velocity_j_after")]
+    pair_columns(i, j, *vec, _floats(mass), _floats(box), np.asarray(periodic, np.bool_), *out)
+    oi, oj, ri, rj, rij, dpi, dpi_el, vib, via, vjb, vja = out
+    return Collisions(i=oi, j=oj, ri=ri, rj=rj, rij=rij, dpi=dpi, dpi_el=dpi_el, vib=vib, via=via, vjb=vjb, vja=vja)
 
 
 @dataclass
