@@ -443,6 +443,51 @@ def test_disc_two_by_two_path_against_the_per_cell_routine(periodic):
     assert (2, 2) in spans and (3, 2) in spans  # discs spanning two cells by two, and more, are among them
 
 
+@pytest.mark.parametrize("periodic", [(True, True, False), (False, False, False)])
+def test_sphere_inside_one_cell_path_against_the_per_cell_routine(periodic):
+    """A sphere that no grid plane cuts (every offset clipped to ``±R``) takes a path of its own
+    in the 3D cell routine (``_kernels.geometry._inside_one_cell``): one row, the whole sphere
+    and its ``H``, ``K`` at the top vertex.  Spheres well inside their cells, touching one,
+    two or three of a cell's planes from inside (exactly at ``R``, and an ulp inside), and
+    crossing a plane by an ulp (the general path), on a grid periodic or not; every (sphere,
+    cell) pair is checked against the independent per-cell routine (``cell_integrals``) at
+    ROUND (:func:`test_grid_against_scalar`), a sphere that no plane cuts has exactly one cell,
+    and every sphere's volumes add up to the sphere (32 ulps of ``2 V``, as in the 2D test)."""
+    R = 0.5
+    box = np.array([12.0, 10.0, 9.0])
+    grid = G.Grid.from_box(box, (5, 4, 3), periodic)
+    h, V = grid.spacing, 4.0 / 3.0 * math.pi * R**3
+    rng = np.random.default_rng(3)
+    cell = rng.integers(0, (5, 4, 3), (300, 3))
+    pos = (cell + 0.5) * h + rng.uniform(-1, 1, (300, 3)) * (h / 2 - R)  # inside a cell
+    lo = cell[:40] * h
+    touch = []
+    for k in range(40):  # a sphere touching one, two or three of its cell's lower planes
+        c = lo[k] + h / 2
+        m = k % 3 + 1
+        c[:m] = lo[k][:m] + R
+        touch.append(c)
+        touch.append(np.nextafter(c, c + 1))  # an ulp inside
+        cut = c.copy()
+        cut[0] = np.nextafter(lo[k][0] + R, 0.0)  # crossing the plane by an ulp: two cells
+        touch.append(cut)
+    pos = np.concatenate([pos, np.array(touch)])
+    ov = G.grid_overlaps(pos, R, grid)
+    count = np.bincount(ov.particle, minlength=len(pos))
+    offsets = pos - np.floor(pos / h) * h
+    clear = np.all((offsets >= R) & (h - offsets >= R), axis=1)  # no plane cuts the sphere
+    assert clear[:300].all() and clear.sum() >= 300 + 40
+    assert np.all(count[clear] == 1) and np.all(ov.volume[clear[ov.particle]] == V)
+    got = np.column_stack([ov.volume, ov.normal, ov.moment])
+    want = np.zeros_like(got)
+    for k in range(len(ov)):
+        c_lo, c_hi = grid.cell_box(ov.cell[k])
+        I, H, K = G.cell_integrals(pos[ov.particle[k]], R, c_lo, c_hi)
+        want[k] = I, *H, *K
+    np.testing.assert_allclose(got, want, rtol=0, atol=ROUND)
+    np.testing.assert_allclose(np.bincount(ov.particle, ov.volume), V, rtol=0, atol=32 * np.finfo(float).eps * 2 * V)
+
+
 @pytest.mark.parametrize("s", [0.5, 1e-3, 7.0])
 def test_disc_line_angle_is_atan2_to_an_ulp(s):
     """A grid line's angle in the 2D cell routine (``_kernels.integrals._disc_line``: ``atan``

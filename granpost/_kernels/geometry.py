@@ -42,7 +42,9 @@ def _gap(c, a, b):
 
 @jit
 def _wrap(k, n, periodic):
-    if periodic:
+    """Cell ``k`` of an axis of ``n`` cells, wrapped where it is periodic: ``k % n``, without
+    the integer division for a cell inside the grid (where it changes nothing)."""
+    if periodic and (k < 0 or k >= n):
         return k % n
     return k
 
@@ -324,6 +326,25 @@ def cell_scratch(d, max_span, nq):
     return _scratch(d, max_span + 1, nq), np.empty(rows, np.int64), np.empty((rows, nq))
 
 
+@jit_inline
+def _inside_one_cell(k0, R, shape, periodic, nq, tmp, out_cell, out_val, row):
+    """:func:`_particle_cells` for a sphere inside one cell (no grid plane cuts it: every
+    offset clipped to ``±R``): of the cell's eight vertices only the top one, ``(R, R, R)``,
+    is not 0, so its row is that vertex's values (the whole sphere, and its ``H``, ``K``),
+    less the seven zeros in the general path's order: the same bits, without the vertex tables."""
+    kx = _wrap(k0[0], shape[0], periodic[0])
+    ky = _wrap(k0[1], shape[1], periodic[1])
+    kz = _wrap(k0[2], shape[2], periodic[2])
+    out_cell[row] = (kx * shape[1] + ky) * shape[2] + kz
+    v = 4.0 / 3.0 * PI * R**3
+    out_val[row, 0] = (v - 0.0 - 0.0 - 0.0) + 0.0 + 0.0 + 0.0 - 0.0
+    if nq > 1:
+        _vertex3(R, R, R, R, nq, tmp, False)
+        for q in range(1, nq):
+            out_val[row, q] = (tmp[q] - 0.0 - 0.0 - 0.0) + 0.0 + 0.0 + 0.0 - 0.0
+    return row + 1
+
+
 @jit
 def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell, out_val, row):
     """The cells particle ``i`` (at ``pos[i]``, radius ``R``) touches, with their integrals,
@@ -342,6 +363,9 @@ def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell
     nz = k1[2] - k0[2] + 1
     if nx <= 0 or ny <= 0 or nz <= 0:
         return row
+    if nx == 1 and ny == 1 and nz == 1 and ex[0, 0] == -R and ex[1, 0] == -R and ex[2, 0] == -R and \
+            ex[0, 1] == R and ex[1, 1] == R and ex[2, 1] == R:
+        return _inside_one_cell(k0, R, shape, periodic, nq, tmp, out_cell, out_val, row)
     _vertex_volumes3(ex, nx + 1, ny + 1, nz + 1, R, cap, edge, wc, vol)
     for vx in range(nx + 1):
         for vy in range(ny + 1):
