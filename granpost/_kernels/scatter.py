@@ -78,7 +78,7 @@ def _line_of_centres_rows(c0, c1, rj, rij, grain, rad, vol, dpi, dpi_el, nodes, 
         for q in range(nodes.shape[0]):
             for k in range(d):
                 y = rj[c, k] + nodes[q] * rij[c, k]
-                if periodic[k]:
+                if periodic[k] and (y < 0.0 or y >= box[k]):  # inside the box the wrap changes nothing
                     y = y - box[k] * math.floor(y / box[k])
                     if y >= box[k]:
                         y = 0.0
@@ -87,16 +87,21 @@ def _line_of_centres_rows(c0, c1, rj, rij, grain, rad, vol, dpi, dpi_el, nodes, 
                 m = _disc_cells(x[0, 0], x[0, 1], R, lo, h, shape, periodic, 1, lines, vert, cell, val, 0)
             else:
                 m = _particle_cells(x, 0, R, lo, h, shape, periodic, 1, nv, scratch, cell, val, 0)
+            # a node's cells mostly follow the previous node's in the same order: try the
+            # entry after the last one matched before searching them all
+            e = 0
             for r in range(m):
                 cr = cell[r]
-                e = 0
-                while e < na and acc_cell[e] != cr:
-                    e += 1
-                if e == na:
-                    acc_cell[e] = cr
-                    acc_w[e] = 0.0
-                    na += 1
+                if e >= na or acc_cell[e] != cr:
+                    e = 0
+                    while e < na and acc_cell[e] != cr:
+                        e += 1
+                    if e == na:
+                        acc_cell[e] = cr
+                        acc_w[e] = 0.0
+                        na += 1
                 acc_w[e] += weights[q] * val[r, 0] / V
+                e += 1
         for e in range(na):
             _add_outer(P, Pe, acc_cell[e] + shift[c], acc_w[e], dpi, dpi_el, rij, c)
 
