@@ -398,6 +398,10 @@ def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell
             for vz in range(nz + 1):
                 base = ((vx * nv + vy) * nv + vz) * nq
                 vert[base] = vol[vx, vy, vz]
+                if ex[0, vx] <= -R or ex[1, vy] <= -R or ex[2, vz] <= -R:  # _vertex3's zeros, without the call
+                    for q in range(1, nq):
+                        vert[base + q] = 0.0
+                    continue
                 _vertex3(ex[0, vx], ex[1, vy], ex[2, vz], R, nq, tmp, False)
                 for q in range(1, nq):
                     vert[base + q] = tmp[q]
