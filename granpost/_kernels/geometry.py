@@ -345,30 +345,6 @@ def _inside_one_cell(k0, R, shape, periodic, nq, tmp, out_cell, out_val, row):
     return row + 1
 
 
-@jit_inline
-def _cells_from_volumes(k0, nx, ny, nz, ex, R, shape, periodic, vol, out_cell, out_val, row):
-    """:func:`_particle_cells`' rows with the volume alone, each cell the inclusion–exclusion
-    of its eight vertex volumes ``vol`` in the order of the general loop (the same bits,
-    without copying the volumes into the vertex table)."""
-    R2 = R * R
-    for cx in range(nx):
-        gx = _gap(0.0, ex[0, cx], ex[0, cx + 1])
-        for cy in range(ny):
-            gy = _gap(0.0, ex[1, cy], ex[1, cy + 1])
-            for cz in range(nz):
-                gz = _gap(0.0, ex[2, cz], ex[2, cz + 1])
-                if gx * gx + gy * gy + gz * gz < R2:
-                    kx = _wrap(k0[0] + cx, shape[0], periodic[0])
-                    ky = _wrap(k0[1] + cy, shape[1], periodic[1])
-                    kz = _wrap(k0[2] + cz, shape[2], periodic[2])
-                    out_cell[row] = (kx * shape[1] + ky) * shape[2] + kz
-                    out_val[row, 0] = (vol[cx + 1, cy + 1, cz + 1] - vol[cx, cy + 1, cz + 1] - vol[cx + 1, cy, cz + 1]
-                                       - vol[cx + 1, cy + 1, cz] + vol[cx, cy, cz + 1] + vol[cx, cy + 1, cz]
-                                       + vol[cx + 1, cy, cz] - vol[cx, cy, cz])
-                    row += 1
-    return row
-
-
 @jit
 def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell, out_val, row):
     """The cells particle ``i`` (at ``pos[i]``, radius ``R``) touches, with their integrals,
@@ -391,9 +367,9 @@ def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell
             ex[0, 1] == R and ex[1, 1] == R and ex[2, 1] == R:
         return _inside_one_cell(k0, R, shape, periodic, nq, tmp, out_cell, out_val, row)
     _vertex_volumes3(ex, nx + 1, ny + 1, nz + 1, R, cap, edge, wc, vol)
-    if nq == 1:  # the volumes alone: the cells straight from the vertex volumes
-        return _cells_from_volumes(k0, nx, ny, nz, ex, R, shape, periodic, vol, out_cell, out_val, row)
-    for vx in range(nx + 1):
+    # with the volume alone each cell comes straight from the vertex volumes; else they are
+    # copied into the vertex table beside H and K
+    for vx in range(nx + 1 if nq > 1 else 0):
         for vy in range(ny + 1):
             for vz in range(nz + 1):
                 base = ((vx * nv + vy) * nv + vz) * nq
@@ -416,6 +392,12 @@ def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell
                     ky = _wrap(k0[1] + cy, shape[1], periodic[1])
                     kz = _wrap(k0[2] + cz, shape[2], periodic[2])
                     out_cell[row] = (kx * shape[1] + ky) * shape[2] + kz
+                    if nq == 1:  # the eight terms below, in their order, on the volumes themselves
+                        out_val[row, 0] = (vol[cx + 1, cy + 1, cz + 1] - vol[cx, cy + 1, cz + 1]
+                                           - vol[cx + 1, cy, cz + 1] - vol[cx + 1, cy + 1, cz] + vol[cx, cy, cz + 1]
+                                           + vol[cx, cy + 1, cz] + vol[cx + 1, cy, cz] - vol[cx, cy, cz])
+                        row += 1
+                        continue
                     sx = nv * nv * nq
                     sy = nv * nq
                     v000 = ((cx * nv + cy) * nv + cz) * nq
