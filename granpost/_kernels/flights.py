@@ -15,10 +15,10 @@ def pair_columns(i, j, pos_i, pos_j, vib, via, vjb, vja, mass, box, periodic, ou
     """The pair collisions among events ``i``, ``j`` (``j[e] >= 0``), in event order, in one
     pass: the grains, contact positions, velocities, the minimum-image ``r_ij = r_i - r_j``
     (``dx - L rint(dx / L)`` on periodic axes), ``Δp_i = m_i (v_i' - v_i)`` and the elastic
-    ``Δp_el = (2 μ g) e`` with ``e = -r_ij / |r_ij|`` and ``g = (v_j - v_i) · e`` (the products added in the order numpy's ``einsum`` adds them: ``x0 y0 + x1 y1`` in 2D,
+    ``Δp_el = (2 μ g) e`` with ``e = -r_ij / |r_ij|`` and ``g = (v_j - v_i) · e``, its products
+    added in the order numpy's ``einsum`` adds them (``x0 y0 + x1 y1`` in 2D,
     ``(x0 y0 + x2 y2) + x1 y1`` in 3D).  One row per pair collision, each value formed as the
-    numpy expressions on the gathered columns formed it (``min_image``, ``einsum``), to the bit
-    (tested)."""
+    numpy expressions on the gathered columns formed it (``min_image``, ``einsum``), to the bit."""
     d = pos_i.shape[1]
     c = 0
     for e in range(i.shape[0]):
