@@ -34,6 +34,14 @@ from _report import write_json  # noqa: E402  (benchmarks/ is on sys.path)
 CASES = [(2, (19, 19)), (2, (200, 200)), (3, (19, 19, 1)), (3, (50, 50, 50))]
 
 
+def case_particles(d, cells, n, rng):
+    """A case's periodic box side, ``n`` particles of diameter 1 placed uniformly (phi = 0.5 in
+    2D, 0.3 in 3D) and its grid."""
+    phi = 0.5 if d == 2 else 0.3
+    L = (n * G.particle_volume(0.5, d) / phi) ** (1 / d)
+    return L, rng.uniform(0, L, (n, d)), G.Grid.from_box((L,) * d, cells, (True,) * d)
+
+
 def median_time(f, repeat):
     f()  # warm-up: compilation and first-touch page faults stay out
     ts = []
@@ -55,10 +63,7 @@ def main():
     rng = np.random.default_rng(args.seed)
     rows = []
     for d, cells in CASES:
-        phi = 0.5 if d == 2 else 0.3
-        L = (args.n * G.particle_volume(0.5, d) / phi) ** (1 / d)
-        pos = rng.uniform(0, L, (args.n, d))
-        grid = G.Grid.from_box((L,) * d, cells, (True,) * d)
+        L, pos, grid = case_particles(d, cells, args.n, rng)
         pairs = len(G.grid_overlaps(pos, 0.5, grid, what="volume"))
         t_vol = median_time(lambda pos=pos, grid=grid: G.grid_overlaps(pos, 0.5, grid, what="volume"), args.repeat)
         t_all = median_time(lambda pos=pos, grid=grid: G.grid_overlaps(pos, 0.5, grid), args.repeat)
@@ -96,10 +101,7 @@ def span_table(args, rng) -> list[dict]:
     rows = []
     print(f"\n{'case':>14} {'span':>6} {'share':>6} {'volume ns':>10} {'all ns':>8}   (one thread, ns per particle)")
     for d, cells in CASES:
-        phi = 0.5 if d == 2 else 0.3
-        L = (args.n * G.particle_volume(0.5, d) / phi) ** (1 / d)
-        pos = rng.uniform(0, L, (args.n, d))
-        grid = G.Grid.from_box((L,) * d, cells, (True,) * d)
+        L, pos, grid = case_particles(d, cells, args.n, rng)
         cls = span_classes(pos, 0.5, L / np.array(cells))
         for c in sorted(set(cls)):
             sel = np.ascontiguousarray(pos[cls == c])

@@ -43,14 +43,16 @@ def pair_columns(i, j, pos_i, pos_j, vib, via, vjb, vja, mass, box, periodic, ou
             o_vja[c, ax] = vja[e, ax]
             dpi[c, ax] = mass[a] * (via[e, ax] - vib[e, ax])
         r = np.sqrt(r2)
+        for ax in range(d):  # the unit vector e, kept in dpi_el until it is scaled
+            dpi_el[c, ax] = -rij[c, ax] / r
         g = 0.0
         for ax in range(0, d, 2):  # 3D: (x0 y0 + x2 y2) + x1 y1, as numpy's einsum adds them
-            g += (vjb[e, ax] - vib[e, ax]) * (-rij[c, ax] / r)
+            g += (vjb[e, ax] - vib[e, ax]) * dpi_el[c, ax]
         for ax in range(1, d, 2):
-            g += (vjb[e, ax] - vib[e, ax]) * (-rij[c, ax] / r)
+            g += (vjb[e, ax] - vib[e, ax]) * dpi_el[c, ax]
         w = 2.0 * (mass[a] * mass[b] / (mass[a] + mass[b])) * g
         for ax in range(d):
-            dpi_el[c, ax] = w * (-rij[c, ax] / r)
+            dpi_el[c, ax] = w * dpi_el[c, ax]
         c += 1
 
 

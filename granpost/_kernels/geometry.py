@@ -327,15 +327,22 @@ def cell_scratch(d, max_span, nq):
 
 
 @jit_inline
+def _cell3(k0, cx, cy, cz, shape, periodic):
+    """The flat index of cell ``(cx, cy, cz)`` of a 3D span starting at cell ``k0``, wrapped on
+    the periodic axes."""
+    kx = _wrap(k0[0] + cx, shape[0], periodic[0])
+    ky = _wrap(k0[1] + cy, shape[1], periodic[1])
+    kz = _wrap(k0[2] + cz, shape[2], periodic[2])
+    return (kx * shape[1] + ky) * shape[2] + kz
+
+
+@jit_inline
 def _inside_one_cell(k0, R, shape, periodic, nq, tmp, out_cell, out_val, row):
     """:func:`_particle_cells` for a sphere inside one cell (no grid plane cuts it: every
     offset clipped to ``±R``): of the cell's eight vertices only the top one, ``(R, R, R)``,
     is not 0, so its row is that vertex's values (the whole sphere, and its ``H``, ``K``),
     less the seven zeros in the general path's order: the same bits, without the vertex tables."""
-    kx = _wrap(k0[0], shape[0], periodic[0])
-    ky = _wrap(k0[1], shape[1], periodic[1])
-    kz = _wrap(k0[2], shape[2], periodic[2])
-    out_cell[row] = (kx * shape[1] + ky) * shape[2] + kz
+    out_cell[row] = _cell3(k0, 0, 0, 0, shape, periodic)
     v = 4.0 / 3.0 * PI * R**3
     out_val[row, 0] = (v - 0.0 - 0.0 - 0.0) + 0.0 + 0.0 + 0.0 - 0.0
     if nq > 1:
@@ -388,10 +395,7 @@ def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell
             for cz in range(nz):
                 gz = _gap(0.0, ex[2, cz], ex[2, cz + 1])
                 if gx * gx + gy * gy + gz * gz < R2:
-                    kx = _wrap(k0[0] + cx, shape[0], periodic[0])
-                    ky = _wrap(k0[1] + cy, shape[1], periodic[1])
-                    kz = _wrap(k0[2] + cz, shape[2], periodic[2])
-                    out_cell[row] = (kx * shape[1] + ky) * shape[2] + kz
+                    out_cell[row] = _cell3(k0, cx, cy, cz, shape, periodic)
                     if nq == 1:  # the eight terms below, in their order, on the volumes themselves
                         out_val[row, 0] = (vol[cx + 1, cy + 1, cz + 1] - vol[cx, cy + 1, cz + 1]
                                            - vol[cx + 1, cy, cz + 1] - vol[cx + 1, cy + 1, cz] + vol[cx, cy, cz + 1]
