@@ -104,30 +104,66 @@ def jit_kernel(func):
     return jit(func, **NRT_FREE)
 
 
-#: below this many items (particles, segments) a parallel kernel runs its serial build:
-#: waking sleeping worker threads costs more than the work. Measured on a 2-core machine,
-#: grid_overlaps at phi = 0.5 with one-diameter cells, serial/parallel time: 300 discs 0.67,
-#: 1000 discs 1.2, 3000 discs 1.7, 10^4 discs 1.9 (so about 1000 is the crossover)
+#: below this many items (particles, segments) a parallel kernel runs on the calling thread
+#: alone: waking sleeping worker threads costs more than the work. Measured on a 2-core
+#: machine, grid_overlaps at phi = 0.5 with one-diameter cells, serial/parallel time: 300 discs
+#: 0.67, 1000 discs 1.2, 3000 discs 1.7, 10^4 discs 1.9 (so about 1000 is the crossover)
 PARALLEL_MIN_ITEMS = int(os.environ.get("GRANPOST_PARALLEL_MIN_ITEMS", "1000"))
 
-#: per thread: whether this thread runs the parallel kernels' serial builds only (the worker
+#: per thread: whether this thread runs every parallel kernel on itself alone (the worker
 #: threads of a coarse-graining split in time, one core each: :func:`serial_only`)
 _LOCAL = threading.local()
 
+#: the threading layers that let several threads run parallel kernels at the same time
+#: (numba's workqueue layer does not: a second thread's launch aborts the process)
+SHARED_LAYERS = ("omp", "tbb")
+_ONE_THREAD_PARALLEL = None
+
+
+def one_thread_parallel() -> bool:
+    """Whether a parallel kernel that should run on its calling thread alone runs its parallel
+    build limited to one thread (rather than its serial build).
+
+    The parallel build is the faster one even on one thread: numba compiles the ``prange``
+    body into a function of its own, which LLVM optimises better than the serial build's one
+    large loop nest.  On one thread, 200 000 discs on 19 x 19 cells, ``fill_cells`` took
+    14.5 ms parallel and 39 ms serial; 300 discs, ``count_cells`` 17.8 us against 23.1 us
+    (docs/fields.md, "One thread").  It needs a threading layer that lets several threads
+    launch kernels at once (:data:`SHARED_LAYERS`), compiled parallel builds
+    (``GRANPOST_NUMBA_PARALLEL`` not ``0``) and the JIT on.
+    """
+    global _ONE_THREAD_PARALLEL
+    if _ONE_THREAD_PARALLEL is None:
+        ok = PARALLEL and not numba.config.DISABLE_JIT
+        if ok:
+            try:
+                numba.get_num_threads()  # starts the threading layer, so that it can be named
+                ok = numba.threading_layer() in SHARED_LAYERS
+            except (ValueError, RuntimeError):
+                ok = False
+        _ONE_THREAD_PARALLEL = ok
+    return _ONE_THREAD_PARALLEL
+
 
 def serial_only() -> None:
-    """Run every parallel kernel's serial build from now on, in the calling thread."""
+    """Run every parallel kernel on the calling thread alone from now on: the parallel build
+    limited to one thread in this thread (:func:`one_thread_parallel`), else the serial build."""
     _LOCAL.serial = True
+    if one_thread_parallel():
+        numba.set_num_threads(1)  # numba's thread count is the calling thread's own
 
 
 class ParallelKernel:
-    """A ``prange`` kernel compiled twice, parallel and serial; a call picks one by size.
+    """A ``prange`` kernel compiled parallel (and serial where needed); a call picks by size.
 
-    ``kernel(n, *args)`` runs the serial build when ``n < PARALLEL_MIN_ITEMS`` (or when
-    ``GRANPOST_NUMBA_PARALLEL=0``), the parallel one otherwise.  numba's on-disk cache is
-    keyed by the function's qualified name and signature, not by its flags, so the serial
-    build is compiled from a copy of the function under a name of its own: otherwise a
-    cached parallel build would be loaded in its place.
+    ``kernel(n, *args)`` runs the parallel build on the threads set (:func:`set_threads`) when
+    ``n >= PARALLEL_MIN_ITEMS``, and on the calling thread alone otherwise, or in a thread of
+    :func:`serial_only`: the parallel build limited to one thread where
+    :func:`one_thread_parallel` allows, else the serial build (also with
+    ``GRANPOST_NUMBA_PARALLEL=0``).  numba's on-disk cache is keyed by the function's qualified
+    name and signature, not by its flags, so the serial build is compiled from a copy of the
+    function under a name of its own: otherwise a cached parallel build would be loaded in its
+    place.  A build is compiled at its first call.
     """
 
     def __init__(self, func):
@@ -141,9 +177,19 @@ class ParallelKernel:
         self.__name__ = func.__name__
 
     def __call__(self, n_items: int, *args):
-        if n_items < PARALLEL_MIN_ITEMS or getattr(_LOCAL, "serial", False):
+        alone = getattr(_LOCAL, "serial", False)
+        if n_items >= PARALLEL_MIN_ITEMS and not alone:
+            return self.parallel(*args)
+        if not one_thread_parallel():
             return self.serial(*args)
-        return self.parallel(*args)
+        before = numba.get_num_threads()
+        if before == 1:  # a thread of serial_only, or threads=1
+            return self.parallel(*args)
+        numba.set_num_threads(1)
+        try:
+            return self.parallel(*args)
+        finally:
+            numba.set_num_threads(before)
 
 
 def jit_parallel(func) -> ParallelKernel:

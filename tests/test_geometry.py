@@ -573,7 +573,8 @@ def test_bad_grid_input():
 def test_parallel_switch_and_serial_builds_cache_apart():
     """GRANPOST_NUMBA_PARALLEL=0 gives serial kernels even when a parallel build is cached (the
     serial build has a name of its own, so the cache cannot hand back the parallel one); small
-    calls run the serial build, and both give the same pairs."""
+    calls run on one thread (the serial build, or the parallel one limited to one thread), and
+    both settings give the same pairs."""
     code = ("import json, numpy as np; from granpost._kernels import geometry as k; from granpost import geometry as G;"
             "p = np.random.default_rng(1).uniform(0, 20, (6000, 2));"
             "g = G.Grid.from_box((20.0, 20.0), (19, 19), (True, False));"
@@ -590,3 +591,63 @@ def test_parallel_switch_and_serial_builds_cache_apart():
     assert par_off is False
     assert name_on == name_off == "count_cells__serial"
     assert (n_on, v_on, small_on) == (n_off, v_off, small_off)
+
+
+def _cells_on_one_thread(pos, rad, grid):
+    """count_cells and fill_cells in a thread of serial_only: its thread count, the counts, and
+    the pairs from the serial build and from the call (the build it picks)."""
+    import numba
+
+    import granpost._numba as nb
+    from granpost._kernels import geometry as k
+    from granpost.geometry.grid import _max_span
+
+    nb.serial_only()
+    n = len(rad)
+    lo, h, shape, per = grid._arrays()
+    counts = np.empty(n, np.int64)
+    k.count_cells(n, pos, rad, lo, h, shape, per, counts)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    span = _max_span(float(rad.max()), h)
+    pairs = []
+    for call in (k.fill_cells.serial, lambda *a: k.fill_cells(n, *a)):
+        cell, val = np.empty(offsets[-1], np.int64), np.empty((offsets[-1], 5))
+        call(pos, rad, lo, h, shape, per, offsets, span, cell, val)
+        pairs.append((cell, val))
+    return numba.get_num_threads(), counts, pairs
+
+
+@pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1", reason="runs the compiled builds")
+def test_one_thread_runs_the_parallel_build_with_the_serial_builds_values():
+    """A kernel call that must stay on its thread (below PARALLEL_MIN_ITEMS, or in a thread of
+    serial_only) runs the parallel build limited to one thread where the threading layer lets
+    several threads launch kernels at once: it gives the serial build's pairs to the bit, a
+    serial_only thread keeps one thread for itself, and the caller's thread count is restored."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import numba
+
+    import granpost._numba as nb
+    from granpost._kernels import geometry as k
+
+    if not nb.one_thread_parallel():
+        pytest.skip(f"threading layer {numba.threading_layer()!r} runs the serial builds")
+    rng = np.random.default_rng(5)
+    grid = G.Grid.from_box((12.0, 9.0), (7, 5), (True, False))
+    lo, h, shape, per = grid._arrays()
+    before = numba.get_num_threads()
+    for n in (40, 3000):  # below and above the threshold
+        pos = rng.uniform(0, (12.0, 9.0), (n, 2))
+        rad = rng.uniform(0.3, 0.9, n)
+        counts = np.empty(n, np.int64)
+        k.count_cells.serial(pos, rad, lo, h, shape, per, counts)
+        with ThreadPoolExecutor(1) as pool:
+            threads, counted, (serial, picked) = pool.submit(_cells_on_one_thread, pos, rad, grid).result()
+        assert threads == 1
+        np.testing.assert_array_equal(counted, counts)
+        for a, b in zip(serial, picked):
+            np.testing.assert_array_equal(a, b)
+        small = np.empty(40, np.int64)
+        k.count_cells(40, pos[:40], rad[:40], lo, h, shape, per, small)  # below the threshold, this thread
+        np.testing.assert_array_equal(small, counts[:40])
+        assert numba.get_num_threads() == before

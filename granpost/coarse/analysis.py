@@ -540,9 +540,10 @@ def _in_threads(cg: CoarseGrain, pieces: list, workers: int, progress: bool) -> 
     in order, computed by ``workers`` threads.
 
     Each thread coarse-grains its piece with a copy of ``cg`` (its own accumulators and event
-    reader) and the kernels' serial builds: the kernels release the GIL, so the threads run
-    side by side on one core each, never more threads than asked, and none spins waiting.  At
-    most ``2 workers`` pieces are in flight, so memory stays bounded by them.
+    reader) and the kernels on its own thread alone (:func:`granpost._numba.serial_only`): the
+    kernels release the GIL, so the threads run side by side on one core each, never more
+    threads than asked, and none spins waiting.  At most ``2 workers`` pieces are in flight, so
+    memory stays bounded by them.
 
     The caller, while it holds a chunk (writing it to a file), holds one of the ``workers``
     cores (:class:`_Cores`): a worker that finishes a piece hands its core over and waits.
