@@ -607,6 +607,16 @@ def stress_about_flow(F, U, g, M):
     return out
 
 
+def add_rows(acc, rows):
+    """Reference for ``_kernels.flow.add_rows``: ``acc`` plus each row of ``rows`` in turn, one
+    entry at a time, in double precision (a new array)."""
+    out = np.array(acc, dtype=float)
+    for row in np.asarray(rows, dtype=float):
+        for j in range(out.shape[0]):
+            out[j] = out[j] + row[j]
+    return out
+
+
 def heat_about_flow(E, S, U, P, K, M):
     """Reference for ``_kernels.flow.heat_about_flow``: the kinetic heat flux about ``U``,
     ``E - K U - S·U + (U·P) U + (U²/2) P - (U²/2) M U``, entry by entry, in double precision."""

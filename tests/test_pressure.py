@@ -279,6 +279,25 @@ def test_volume_line_of_centres_kernel_matches_the_disc_integrals_at_its_nodes(c
     np.testing.assert_allclose(P.sum(0), np.einsum("ka,kb->ab", dpi, rij), rtol=1e-12)
 
 
+def test_running_sums_continue_row_after_row_as_numpy_sums_the_whole_series():
+    """_kernels.flow.add_rows continues a running sum block after block: against the entry by
+    entry reference, and to the bit against numpy's sum of the whole series along its leading
+    axis (what Derivation.add had computed by joining the running sum and the block), for
+    float64 blocks and for float32 ones as a file stores them."""
+    from granpost._kernels import flow
+
+    rng = np.random.default_rng(3)
+    series = rng.normal(size=(700, 9, 2)) * 10.0 ** rng.integers(-3, 4, size=(700, 1, 1))
+    for blocks in ([series], np.array_split(series, 5), np.array_split(series.astype(np.float32), 3)):
+        total = np.asarray(np.add.reduce(blocks[0].astype(float), axis=0))
+        ref = total.copy()
+        for blk in blocks[1:]:
+            ref = naive.add_rows(ref.reshape(-1), blk.reshape(len(blk), -1)).reshape(total.shape)
+            flow.add_rows(total.reshape(-1), np.ascontiguousarray(blk, dtype=float).reshape(len(blk), -1))
+        np.testing.assert_array_equal(total, ref)
+        whole = np.add.reduce(np.concatenate(blocks).astype(float), axis=0)
+        np.testing.assert_array_equal(total, whole)
+
 @pytest.mark.parametrize("d", [2, 3])
 def test_fluxes_about_the_flow_match_the_entry_by_entry_reference(d):
     """The derived step's kernels (docs/pressure.md, about the flow) against naive loops, on

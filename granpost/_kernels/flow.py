@@ -53,3 +53,14 @@ def heat_about_flow(E, S, U, P, K, M, out):
                 for b in range(1, d):
                     su += S[i, k, a, b] * U[k, b]
                 out[i, k, a] = ((((E[i, k, a] - kk * ua) - su) + up * ua) + h * P[i, k, a]) - hm * ua
+
+
+@jit_kernel
+def add_rows(acc, rows):
+    """``acc += rows[0]``, then ``rows[1]``, ..., in row order, in place (``acc``: ``(m,)``,
+    ``rows``: ``(n, m)``): a running sum continued row after row, as numpy's ``add.reduce``
+    along a leading axis adds the rows of ``[acc, *rows]``, to the bit, without joining them
+    into a new array first (the derived step's time sums, :meth:`Derivation.add`)."""
+    for i in range(rows.shape[0]):
+        for j in range(acc.shape[0]):
+            acc[j] += rows[i, j]

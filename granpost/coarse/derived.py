@@ -323,9 +323,12 @@ class Derivation:
             values = values.astype(float, copy=False)
             if key in self._sums:
                 # numpy sums along a leading axis row after row, from the first: continued
-                # from the running sum, the sum of the whole series to the bit
-                values = np.concatenate([self._sums[key][1][None], values])
-            self._sums[key] = (dims, np.add.reduce(values, axis=0))
+                # from the running sum in the same order (in place: joining the running sum
+                # and the block first copied every block, 0.3 s of the thesis's long run)
+                total = self._sums[key][1]
+                flow.add_rows(total.reshape(-1), np.ascontiguousarray(values).reshape(len(values), -1))
+            else:
+                self._sums[key] = (dims, np.asarray(np.add.reduce(values, axis=0)))  # an array to add to
         m = part["intervals"]
         if self._rows + m > self.n:
             raise ValueError(f"intervals: {self._rows + m} added to a run of {self.n}")
