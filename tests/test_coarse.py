@@ -275,6 +275,30 @@ def _assert_same(a, b, single=()):
         np.testing.assert_allclose(y, x, rtol=rtol, atol=rtol * scale, equal_nan=True, err_msg=v)
 
 
+def test_event_reads_stop_at_the_selections_last_snapshot(walls_run, monkeypatch):
+    """The event reader reads ahead in chunks of 2^18 events, but never past the last snapshot
+    of the selection (each time chunk of a run split in time is such a selection): every read
+    ends at the selection's last event."""
+    from granpost import CoarseGrain
+    from granpost.coarse import eventlog
+
+    ends = []
+    load = eventlog.EventReader._load
+
+    def recording(self, e0, e1):
+        load(self, e0, e1)
+        ends.append((self.b1, self.last))
+
+    monkeypatch.setattr(eventlog.EventReader, "_load", recording)
+    cg = CoarseGrain(walls_run, (5, 5), "fields,balance")
+    counts = eventlog.EventReader(walls_run, cg.source.n, 2).counts
+    for stop in (12, 40):
+        ends.clear()
+        cg.run(stop=stop, progress=False)
+        assert ends and all(b1 == last == counts[stop - 1] for b1, last in ends)
+    assert counts[39] < walls_run.n_events  # the whole log would have been one read before
+
+
 def test_threads_split_the_run_in_time_and_give_the_one_thread_result(walls_run, tmp_path):
     from granpost import CoarseGrain
 

@@ -340,6 +340,8 @@ class CoarseGrain:
         After the last one, :meth:`_conclude` gives the time means and attributes.
         """
         self._prepare()
+        if self._reader is not None and len(frames):
+            self._reader.read_until(max(frames))
         bar = None
         if progress:
             from tqdm.auto import tqdm

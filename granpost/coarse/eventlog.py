@@ -77,10 +77,21 @@ class EventReader:
             raise EventLogError("event log: the per-snapshot event counts decrease (corrupt file)")
         self.buf: dict[str, np.ndarray] | None = None
         self.b0 = self.b1 = 0
+        #: the events a read ahead may reach (:meth:`read_until`)
+        self.last = self.total
+
+    def read_until(self, k: int) -> None:
+        """Read ahead no further than snapshot ``k``, the last one a caller will ask for.
+
+        A read of the events from snapshot ``k0`` on takes ``chunk`` events (2^18) at once.  Of
+        a run split in time, each piece needs about 47 000 of them (the thesis's long run in
+        40 pieces): without this limit, the pieces read and decompressed 5.5 times the log
+        between them."""
+        self.last = min(self.total, int(self.counts[k]))
 
     def _load(self, e0: int, e1: int) -> None:
         lo = max(e0 - 1, 0)  # one event before, to check the order across reads
-        stop = min(self.total, max(e1, e0 + self.chunk))
+        stop = min(self.total, max(e1, min(e0 + self.chunk, self.last)))
         try:
             with h5open(self.path) as f:
                 ev = f["granpost/events"]
