@@ -106,8 +106,9 @@ def jit_kernel(func):
 
 #: below this many items (particles, segments) a parallel kernel runs on the calling thread
 #: alone: waking sleeping worker threads costs more than the work. Measured on a 2-core
-#: machine, grid_overlaps at phi = 0.5 with one-diameter cells, serial/parallel time: 300 discs
-#: 0.67, 1000 discs 1.2, 3000 discs 1.7, 10^4 discs 1.9 (so about 1000 is the crossover)
+#: machine, grid_overlaps at phi = 0.5 with one-diameter cells, serial/parallel time (the serial
+#: build then): 300 discs 0.67, 1000 discs 1.2, 3000 discs 1.7, 10^4 discs 1.9 (so about 1000
+#: is the crossover)
 PARALLEL_MIN_ITEMS = int(os.environ.get("GRANPOST_PARALLEL_MIN_ITEMS", "1000"))
 
 #: per thread: whether this thread runs every parallel kernel on itself alone (the worker
@@ -128,7 +129,7 @@ def one_thread_parallel() -> bool:
     body into a function of its own, which LLVM optimises better than the serial build's one
     large loop nest.  On one thread, 200 000 discs on 19 x 19 cells, ``fill_cells`` took
     14.5 ms parallel and 39 ms serial; 300 discs, ``count_cells`` 17.8 us against 23.1 us
-    (docs/fields.md, "One thread").  It needs a threading layer that lets several threads
+    (docs/fields.md, "Stop 34").  It needs a threading layer that lets several threads
     launch kernels at once (:data:`SHARED_LAYERS`), compiled parallel builds
     (``GRANPOST_NUMBA_PARALLEL`` not ``0``) and the JIT on.
     """
