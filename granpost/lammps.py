@@ -83,6 +83,28 @@ def import_lammps():
     return lammps
 
 
+#: whether this process finalizes MPI at exit (:func:`_instance`)
+_MPI_FINALIZE_AT_EXIT = False
+
+
+def _instance(lammps, at_exit: bool = True):
+    """A LAMMPS instance (no log, no screen output).
+
+    MPICH leaves its shared-memory segment in ``/dev/shm`` (1-2 MB) when a process exits
+    without ``MPI_Finalize``, one per process that ran LAMMPS; ``close`` alone does not
+    finalize, and after ``finalize`` no instance can be made in the process again.  So the
+    first instance of a process registers its ``finalize`` to run at exit (``at_exit``), and
+    a one-shot rank of :func:`run_lammps` finalizes when it is done."""
+    global _MPI_FINALIZE_AT_EXIT
+    lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    if at_exit and not _MPI_FINALIZE_AT_EXIT:
+        import atexit
+
+        atexit.register(lmp.finalize)  # closes it if still open, then MPI
+        _MPI_FINALIZE_AT_EXIT = True
+    return lmp
+
+
 @dataclass(frozen=True)
 class SoftSpheres:
     """The soft-sphere contact of a LAMMPS run: a linear spring of contact time ``contact_time``."""
@@ -243,8 +265,7 @@ def run_lammps(scene: Scene | str, out: str | os.PathLike, *, soft: SoftSpheres 
     tmp = temporary(out)
     try:
         if ranks == 1:
-            lammps = import_lammps()
-            lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+            lmp = _instance(import_lammps())
             try:
                 _simulate(lmp, sc, soft, tmp, progress, writes=True)
             finally:
@@ -376,15 +397,14 @@ def _worker(argv: list[str]) -> int:
     scene_file, tmp, contact_time, steps, progress = argv
     sc = load_scene(scene_file)
     soft = SoftSpheres(contact_time=float(contact_time), steps_per_contact=int(steps))
-    lammps = import_lammps()
-    lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    lmp = _instance(import_lammps(), at_exit=False)
     try:
         rank = int(lmp.extract_setting("world_rank"))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", LammpsWarning)  # the parent warned
             _simulate(lmp, sc, soft, Path(tmp), progress == "1", writes=rank == 0)
     finally:
-        lmp.close()
+        lmp.finalize()  # this rank's process ends here: close it and MPI (see _instance)
     return 0
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import sys
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -191,6 +192,26 @@ def test_a_run_on_two_mpi_ranks_gathers_every_grain(tmp_path):
     np.testing.assert_allclose(total, virial, rtol=0, atol=1e-12 * np.abs(virial).max())
     with pytest.raises(LammpsError, match="ranks: must be a whole number >= 1"):
         run_lammps(sc, tmp_path / "r0.h5md", ranks=0, progress=False)
+
+
+@pytest.mark.skipif(not Path("/dev/shm").is_dir(), reason="MPICH's shared memory lives in /dev/shm (Linux)")
+def test_a_process_that_ran_lammps_leaves_no_shared_memory(tmp_path):
+    """MPICH's segment in /dev/shm is removed when MPI is finalized: a process that ran LAMMPS
+    in itself (twice) and one that ran it on two MPI ranks leave none behind."""
+    import subprocess
+
+    def segments():
+        return {p.name for p in Path("/dev/shm").glob("mpich_shm_*")}
+
+    before = segments()
+    code = ("import sys; from granpost import load_scene; from granpost.lammps import run_lammps, SoftSpheres;"
+            "sc = load_scene('thermal-walls-300').with_updates({'time': {'equilibrate': 0.0, 'end': 0.2,"
+            " 'snapshot_every': 0.1}});"
+            "[run_lammps(sc, sys.argv[1] + f'/{r}-{k}.h5md', soft=SoftSpheres(contact_time=5e-3), ranks=r,"
+            " progress=False) for r, k in ((1, 0), (1, 1), (2, 0))]")
+    subprocess.run([sys.executable, "-c", code, str(tmp_path)], check=True, capture_output=True, text=True)
+    assert len(list(tmp_path.glob("*.h5md"))) == 3
+    assert segments() - before == set()
 
 
 def test_a_lammps_command_that_fails_shows_lammps_error_and_leaves_nothing(tmp_path, monkeypatch):
