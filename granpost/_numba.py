@@ -183,14 +183,10 @@ class ParallelKernel:
             return self.parallel(*args)
         if not one_thread_parallel():
             return self.serial(*args)
-        before = numba.get_num_threads()
-        if before == 1:  # a thread of serial_only, or threads=1
+        if numba.get_num_threads() == 1:  # a thread of serial_only, or threads=1
             return self.parallel(*args)
-        numba.set_num_threads(1)
-        try:
+        with threads(1):
             return self.parallel(*args)
-        finally:
-            numba.set_num_threads(before)
 
 
 def jit_parallel(func) -> ParallelKernel:

@@ -600,14 +600,14 @@ def _cells_on_one_thread(pos, rad, grid):
 
     import granpost._numba as nb
     from granpost._kernels import geometry as k
-    from granpost.geometry.grid import _max_span
+    from granpost.geometry.grid import _max_span, _offsets
 
     nb.serial_only()
     n = len(rad)
     lo, h, shape, per = grid._arrays()
     counts = np.empty(n, np.int64)
     k.count_cells(n, pos, rad, lo, h, shape, per, counts)
-    offsets = np.concatenate([[0], np.cumsum(counts)])
+    offsets = _offsets(counts)
     span = _max_span(float(rad.max()), h)
     pairs = []
     for call in (k.fill_cells.serial, lambda *a: k.fill_cells(n, *a)):
