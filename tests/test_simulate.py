@@ -10,6 +10,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+import xarray as xr
 
 import granpost
 from granpost import Scene
@@ -149,6 +150,56 @@ def test_event_log_written_incrementally_and_resumable_twice(tmp_path):
             for k in EVENT_FIELDS:
                 stored = f["granpost/events"][k][:]
                 np.testing.assert_array_equal(stored, log[k].astype(stored.dtype))
+
+
+def test_event_indices_keep_every_bit_and_lzf_files_read_as_before(tmp_path, monkeypatch):
+    """``i`` and ``j`` go through HDF5's integer scale-offset filter (each chunk packed to the
+    bits its range needs): indices over the whole int32 range, wall ids and a chunk of one
+    value come back exact through partial writes (checkpoints rewrite the chunk they end in).
+    A run written with the former lzf filter on time, i and j reads the same events and
+    coarse-grains to the same fields."""
+    from granpost.io import _EVENT_CHUNK, EVENT_FIELDS, RunWriter
+    import granpost.io.writer as writer_module
+
+    sc = periodic_scene(2, 10, 0.3)
+    rng = np.random.default_rng(1)
+    total = _EVENT_CHUNK + 9000
+    big = np.iinfo(np.int32)
+    i = rng.integers(big.min, big.max, total, endpoint=True).astype(np.int32)
+    i[:8192] = 7  # one whole chunk of a single value: zero bits per entry
+    i[8192:8200] = [big.min, big.max, 0, -1, 1, big.max, big.min, 0]
+    j = np.where(rng.random(total) < 0.1, -rng.integers(1, 7, total), rng.integers(0, 256000, total)).astype(np.int32)
+    log = {"time": np.cumsum(rng.random(total)), "i": i, "j": j,
+           **{k: rng.normal(size=(total, 2)) for k in EVENT_FIELDS[3:]}}
+    path = tmp_path / "w.h5md"
+    w = RunWriter(path, sc)
+    w.add_snapshot(0.0, np.zeros((10, 2)), np.zeros((10, 2)), 0)
+    for upto in (1, 5000, 8191, 8193, _EVENT_CHUNK - 1):
+        w.write_partial({k: v[:upto] for k, v in log.items()})
+        w.sync()
+    w.add_events({k: v[:_EVENT_CHUNK] for k, v in log.items()})
+    w.write_partial({k: v[_EVENT_CHUNK:] for k, v in log.items()})
+    w.close()
+    with h5py.File(path) as f:
+        ev = f["granpost/events"]
+        assert ev["i"].scaleoffset == 0 and ev["time"].compression is None  # the filters in use
+        for k in EVENT_FIELDS:
+            np.testing.assert_array_equal(ev[k][:], log[k])
+
+    scene = granpost.load_scene("thermal-walls-300")
+    upd = {"time.equilibrate": 0.0, "time.end": 3.0}
+    granpost.simulate(scene, tmp_path / "new.h5md", updates=upd, progress=False)
+    lzf = dict(compression="lzf", shuffle=True)
+    monkeypatch.setattr(writer_module, "_EVENT_COMPRESSION",
+                        {k: ({} if k in EVENT_FIELDS[3:] else lzf) for k in EVENT_FIELDS})
+    granpost.simulate(scene, tmp_path / "old.h5md", updates=upd, progress=False)
+    with h5py.File(tmp_path / "old.h5md") as f:
+        assert f["granpost/events/i"].compression == "lzf"
+    new, old = granpost.open_run(tmp_path / "new.h5md"), granpost.open_run(tmp_path / "old.h5md")
+    assert new.n_events > 1000
+    xr.testing.assert_identical(new.events.load(), old.events.load())
+    xr.testing.assert_equal(granpost.coarse_grain(new, (4, 4), "fields,balance"),
+                            granpost.coarse_grain(old, (4, 4), "fields,balance"))
 
 
 def test_checkpoints_by_wall_clock_do_not_change_the_run(tmp_path, monkeypatch):

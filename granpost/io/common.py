@@ -17,15 +17,20 @@ EVENT_FIELDS = ("time", "i", "j", "position_i", "position_j", "velocity_i_before
 _VECTOR_FIELDS = EVENT_FIELDS[3:]
 _EVENT_CHUNK = 1 << 14  # events per log buffer and per chunk of the vectors (see below)
 _COMPRESSION = dict(compression="lzf", shuffle=True)
-#: event positions and velocities are stored without a filter: lzf + shuffle
-#: shrinks them by only 3-7 % and writes them at about 130 MB/s, slower than the
-#: engine logs them (benchmarks/generator.py); time, i and j still compress
-#: (1.5x and 4x) at little cost. A vector dataset of the log is thus 5 % larger.
-_EVENT_COMPRESSION = {name: ({} if name in _VECTOR_FIELDS else _COMPRESSION)
-                      for name in EVENT_FIELDS}
-#: the compressed fields use small chunks: a checkpoint writes the events logged
-#: since the last one, and HDF5 rewrites (decompresses, recompresses) the partial
-#: chunk they end in. Unfiltered chunks are written in place. A log buffer of
+#: the event log is written without compression work in the writer thread, which on a
+#: machine whose every core is busy takes its time from the engine: positions and
+#: velocities unfiltered (lzf + shuffle shrank them by only 3-7 % at about 130 MB/s,
+#: slower than the engine logs them), ``time`` unfiltered (lzf shrank it 1.45x and was
+#: half the writer's CPU time with i and j), ``i`` and ``j`` through HDF5's lossless
+#: integer scale-offset filter (each chunk stored with the bits its range needs: 1.1 bytes
+#: per index for 300 grains, against 1.4 with lzf, at the cost of an unfiltered write).
+#: The writer's CPU time fell from 0.65-0.74 s to 0.34-0.50 s per 3·10^6 events
+#: (docs/generator.md, "How it is fast"). Files written with lzf read as before.
+_INDEX_FILTER = dict(scaleoffset=0)
+_EVENT_COMPRESSION = {name: (_INDEX_FILTER if name in ("i", "j") else {}) for name in EVENT_FIELDS}
+#: the filtered fields use small chunks: a checkpoint writes the events logged
+#: since the last one, and HDF5 rewrites (decodes, encodes) the partial chunk they
+#: end in. Unfiltered chunks are written in place. A log buffer of
 #: 2^14 events (2-3 MB) stays in cache while the writer takes it and the engine
 #: reuses it: the log cost 4-7 % with it and 12-26 % with 2^16 (2D, phi = 0.6).
 _EVENT_CHUNKS = {name: (_EVENT_CHUNK if name in _VECTOR_FIELDS else 1 << 13)
