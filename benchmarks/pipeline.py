@@ -20,6 +20,12 @@ and with ``--threads`` threads (the run cut into time chunks coarse-grained side
 an idle machine and with a second process spinning on one core ("loaded"); each timing in a
 fresh process, as a workflow job runs it (best of ``--repeat``, the thread counts alternated).
 
+The "in kernels" column is the time spent inside the compiled kernels (``granpost/_kernels``)
+during one more call of each quantity group, from ``cProfile``'s own time of each kernel call
+(the compiled code runs inside that one call, so the profiler's cost per Python call does not
+enter it), and its ratio to the simulation: the floor of the analysis as the kernels are
+written today, with no Python, numpy or file reading at all.
+
 Every other timing is the best of ``--repeat`` runs in this process (the first also compiles or
 loads the cached kernels, and noise only ever slows a run down); compare ratios, not times:
 the machines are shared.
@@ -32,8 +38,11 @@ the machines are shared.
 from __future__ import annotations
 
 import argparse
+import cProfile
+import io
 import math
 import os
+import pstats
 import shutil
 import tempfile
 import time
@@ -74,6 +83,18 @@ def best(f, repeat, before=None):
         f()
         t = min(t, time.perf_counter() - t0)
     return t
+
+
+def kernel_seconds(f) -> float:
+    """Seconds inside the compiled kernels of ``granpost/_kernels`` during one call of ``f``."""
+    pr = cProfile.Profile()
+    pr.enable()
+    try:
+        f()
+    finally:
+        pr.disable()
+    kernels = os.sep + os.path.join("granpost", "_kernels") + os.sep
+    return sum(v[2] for k, v in pstats.Stats(pr, stream=io.StringIO()).stats.items() if kernels in k[0])
 
 
 def fresh_long_run(run_path: Path, out: Path, threads: int) -> tuple[float, float]:
@@ -146,15 +167,17 @@ def main() -> None:
                   f"simulated in {t_sim:.3f} s, run file {size / 1e6:.1f} MB "
                   f"({snap_bytes / 1e3:.1f} kB per snapshot, {per_mevent / 1e6:.0f} MB per million events); "
                   f"cells {cells}")
-            print(f"{'quantities':<58} {'time (s)':>9} {'/ sim':>7} {'us/event':>9}")
+            print(f"{'quantities':<58} {'time (s)':>9} {'/ sim':>7} {'us/event':>9} {'in kernels':>11} {'/ sim':>7}")
             for q in GROUPS + [ALL]:
-                t = best(lambda run=run, cells=cells, q=q: coarse_grain(run, cells, q, threads=1), args.repeat)
+                call = (lambda run=run, cells=cells, q=q: coarse_grain(run, cells, q, threads=1))
+                t = best(call, args.repeat)
+                tk = min(kernel_seconds(call) for _ in range(args.repeat))
                 r = dict(system=key, n=sc.count, snapshots=n_snap, events=n_ev, cells=list(cells),
                          quantities=q, seconds=t, simulate_seconds=t_sim, ratio=t / t_sim,
-                         us_per_event=1e6 * t / max(n_ev, 1), run_file_bytes=size,
-                         bytes_per_snapshot=snap_bytes, bytes_per_million_events=per_mevent)
+                         us_per_event=1e6 * t / max(n_ev, 1), kernel_seconds=tk, kernel_ratio=tk / t_sim,
+                         run_file_bytes=size, bytes_per_snapshot=snap_bytes, bytes_per_million_events=per_mevent)
                 rows.append(r)
-                print(f"{q:<58} {t:9.3f} {r['ratio']:7.2f} {r['us_per_event']:9.2f}")
+                print(f"{q:<58} {t:9.3f} {r['ratio']:7.2f} {r['us_per_event']:9.2f} {tk:11.3f} {r['kernel_ratio']:7.2f}")
             run_path.unlink()
         if args.threads > 1 and args.threads_time > 0:
             threads_rows = threads_table(tmp, args)
