@@ -17,6 +17,10 @@ Three rates per case, measured in the same run, each the best of --repeat runs
     .venv/bin/python benchmarks/generator.py [--collisions 3e6] [--repeat 3] [--out benchmarks/results/generator.json]
     .venv/bin/python benchmarks/generator.py --scaling 4000,32000,256000   # engine rate against N
 
+A row measures the log's cost with every core busy (one spinning process per core; 3D
+phi = 0.5, N = --n): simulate with and without the log in six or more rounds, the order reversed
+every round, and the median of the rounds' paired costs with its quartiles.
+
 A row times the vibrating plates: the thesis's vibrated box (elastic grains) with its plates
 vibrating against the same box with fixed hard plates, collisions (pair and wall) per second.
 
@@ -135,23 +139,31 @@ def scaling(sizes, collisions, repeat):
     return rows
 
 
-def loaded_log_cost(n, collisions, repeat):
+def loaded_log_cost(n, collisions, repeat, rounds=6):
     """The event log's cost when other jobs hold every core: simulate with and without the log,
-    alternated, while one spinning process per core loads the machine (the writer thread then
-    competes for a core instead of taking the idle one)."""
+    while one spinning process per core loads the machine (the writer thread then competes for
+    a core instead of taking the idle one).  ``max(rounds, repeat)`` rounds, each running both
+    one after the other (the order reversed every round): on a loaded machine the best of a
+    few runs each moved between 0 % and 14 % (2026-12-24), so the cost reported is the median
+    of the rounds' paired costs, with their quartiles (``log_cost``), beside the cost of the
+    best rates (``log_cost_of_best``)."""
     import os
 
     from _report import spinning
 
     rate, _eng, _ = collision_rate(3, n, 0.5)
     span = collisions / rate
+    rates = {False: [], True: []}
     with spinning(os.cpu_count() or 1) as loaders:
-        off = on = 0.0
-        for _ in range(repeat):
-            off = max(off, simulate_rate(3, n, 0.5, span, False))
-            on = max(on, simulate_rate(3, n, 0.5, span, True))
-    return dict(dimension=3, phi=0.5, n=n, loaders=len(loaders), simulate_log_off=off, simulate_log_on=on,
-                log_cost=1 - on / off)
+        for k in range(max(rounds, repeat)):
+            for log in ((False, True) if k % 2 == 0 else (True, False)):
+                rates[log].append(simulate_rate(3, n, 0.5, span, log))
+    paired = [1 - on / off for off, on in zip(rates[False], rates[True])]
+    q = [float(x) for x in np.percentile(paired, [25, 50, 75])]
+    off, on = max(rates[False]), max(rates[True])
+    return dict(dimension=3, phi=0.5, n=n, loaders=len(loaders), rounds=len(paired), simulate_log_off=off,
+                simulate_log_on=on, log_cost_of_best=1 - on / off, log_cost=q[1], log_cost_quartiles=q,
+                rates_log_off=rates[False], rates_log_on=rates[True])
 
 
 def _plate_scenes():
@@ -262,7 +274,9 @@ def main():
     loaded = loaded_log_cost(args.n, args.collisions, args.repeat)
     print(f"\nlog cost with every core busy (3D phi = 0.5, {loaded['loaders']} spinning processes): "
           f"{loaded['simulate_log_off']:.3e}/s without the log, {loaded['simulate_log_on']:.3e}/s with it: "
-          f"{100 * loaded['log_cost']:.1f} %", flush=True)
+          f"{100 * loaded['log_cost_of_best']:.1f} % between the best rates; the median of {loaded['rounds']} "
+          f"rounds' paired costs {100 * loaded['log_cost']:.1f} % (quartiles "
+          f"{100 * loaded['log_cost_quartiles'][0]:.1f}-{100 * loaded['log_cost_quartiles'][2]:.1f} %)", flush=True)
     scenes = scene_rates()
     print()
     print(f"{'embedded scene':<22}{'N':>6}{'snapshots':>11}{'collisions /s':>15}{'engine share':>14}")
