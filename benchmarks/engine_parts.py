@@ -31,7 +31,7 @@ from granpost._kernels.ed import (EV_PAIR, S_EVENTS, S_PAIR, S_SHELL, S_STALE, S
                                   _advance, _collide_pair, _largest, _prefetch_next, _prefetch_particle,
                                   _rebuild_one, predict, queue_top, queue_update)
 from granpost._numba import jit_kernel
-from granpost.engine import _PARTICLE_ARRAYS, Engine
+from granpost.engine import Engine
 from _report import write_json  # noqa: E402  (benchmarks/ is on sys.path)
 from generator import collision_rate, scene  # noqa: E402
 
@@ -143,9 +143,9 @@ def _run_parts(t_stop, max_events, box, periodic, state, cells, events, walls, r
 
 def _separate(e: Engine) -> None:
     """Give each per-particle array an allocation of its own again (as before ``_one_block``)."""
-    for k in _PARTICLE_ARRAYS:
-        if getattr(e, k).size:
-            setattr(e, k, getattr(e, k).copy())
+    for k in e._packed_names():
+        setattr(e, k, getattr(e, k).copy())
+    e._carve_record()  # 3D: the views of the record's copy
     e.queue = (*(a.copy() for a in e.queue[:6]), *e.queue[6:])
 
 

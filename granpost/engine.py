@@ -77,9 +77,12 @@ def morton_order(pos: np.ndarray, box, cell: float) -> np.ndarray:
     return np.argsort(key, kind="stable")
 
 
-#: the per-particle arrays of the kernels, carved out of one allocation (:func:`_one_block`)
-_PARTICLE_ARRAYS = ("pos", "vel", "tp", "rad", "mass", "last", "counter", "ident", "cpos", "nbr", "nnbr", "cnext",
-                    "cprev", "cof", "ev_time", "ev_type", "ev_partner", "ev_pcount", "pcache")
+#: the per-particle arrays of the kernels, carved out of one allocation (:func:`_one_block`);
+#: in 3D ``pos``, ``vel``, ``tp`` and ``rad`` are views of one record per particle, ``rec``
+#: (:meth:`Engine._carve_record`; empty in 2D)
+_PARTICLE_ARRAYS = ("pos", "vel", "tp", "rad", "rec", "mass", "last", "counter", "ident", "cpos", "nbr", "nnbr",
+                    "cnext", "cprev", "cof", "ev_time", "ev_type", "ev_partner", "ev_pcount", "pcache")
+_RECORD = ("pos", "vel", "tp", "rad")
 
 
 def _one_block(arrays: list[np.ndarray]) -> list[np.ndarray]:
@@ -213,12 +216,18 @@ class Engine:
         self.ev_partner = np.zeros(n, np.int64)
         self.ev_pcount = np.zeros(n, np.int64)
         self.queue = ed.queue_arrays(n)
+        # in 3D what a pair prediction reads of a neighbour, in one record per particle (_carve_record)
+        self.rec = np.zeros((n, 2 * d + 2) if d == 3 else (0, 0))
+        if d == 3:
+            self.rec[:, :d], self.rec[:, d:2 * d], self.rec[:, 2 * d], self.rec[:, 2 * d + 1] = \
+                self.pos, self.vel, self.tp, self.rad
         # one allocation for every per-particle array and the calendar's (huge pages for a large system)
-        arrays = {k: getattr(self, k) for k in _PARTICLE_ARRAYS if getattr(self, k).size}
+        arrays = {k: getattr(self, k) for k in self._packed_names()}
         packed = _one_block([*arrays.values(), *self.queue[:6]])
         for k, a in zip(arrays, packed):
             setattr(self, k, a)
         self.queue = (*packed[len(arrays):], *self.queue[6:])
+        self._carve_record()
         self.rng = _seed_rng(scene.initial["seed"])
         self.fpar = np.array([scene.restitution, scene.tc, scene.gravity, shell, scene.elastic_below])
         self.stats = np.zeros(ed.N_STATS, np.int64)
@@ -242,6 +251,26 @@ class Engine:
             self._permuted = bool(np.any(self.ident != np.arange(n)))
         # a checkpoint holds a state renumbered at its own rebuild: continue with that numbering
         self.rebuild(renumber=state is None)
+
+    def _carve_record(self) -> None:
+        """``pos``, ``vel``, ``tp`` and ``rad`` as views of ``rec``.
+
+        In 3D a particle's position, velocity, time and radius are the eight float64 of one
+        64-byte record on a cache-line boundary (:func:`_one_block`), so a pair prediction
+        reads one line of each neighbour instead of four, one from each array: at N = 256 000
+        (phi = 0.5, memory-bound) the engine ran 1.16x faster (median of ten alternated
+        rounds), and at 4 000 and 32 000 1.01x (docs/generator.md).  In 2D the arrays stay
+        separate (``rec`` is empty): there a line of positions holds four discs, which the
+        Morton numbering makes neighbours, and a record per disc measured 0.94-0.99x.  The views
+        change no value, so no event changes."""
+        d, r = self.d, self.rec
+        if d == 3:
+            self.pos, self.vel, self.tp, self.rad = r[:, :d], r[:, d:2 * d], r[:, 2 * d], r[:, 2 * d + 1]
+
+    def _packed_names(self) -> list[str]:
+        """The per-particle arrays that own their memory in the engine's block (the others
+        are views of ``rec``)."""
+        return [k for k in _PARTICLE_ARRAYS if getattr(self, k).size and not (self.d == 3 and k in _RECORD)]
 
     # ------------------------------------------------------------------ state
     @property

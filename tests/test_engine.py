@@ -196,15 +196,16 @@ def test_morton_order_sorts_along_the_z_curve():
 @pytest.mark.parametrize("plates", [False, True])
 def test_particle_arrays_stay_in_one_block(plates, monkeypatch):
     """Every per-particle array (and the calendar's) lives in one allocation, on cache-line
-    boundaries, without overlaps, and a renumbering rebuild permutes them in place."""
-    from granpost.engine import _PARTICLE_ARRAYS
+    boundaries, without overlaps, and a renumbering rebuild permutes them in place. In 3D a
+    particle's position, velocity, time and radius are one 64-byte record on a cache line."""
+    from granpost.engine import _PARTICLE_ARRAYS, _RECORD
 
     monkeypatch.setattr(granpost.engine, "RENUMBER_MIN", 0)
     sc = granpost.load_scene("vibrated-box-400") if plates else periodic_scene(3, 300, 0.4)
     e = Engine(sc, *initial_state(sc))
 
     def arrays():
-        named = [getattr(e, k) for k in _PARTICLE_ARRAYS if getattr(e, k).size]
+        named = [getattr(e, k) for k in _PARTICLE_ARRAYS if getattr(e, k).size and k not in _RECORD]
         return named + list(e.queue[:6])
 
     blocks = {id(a.base) for a in arrays()}
@@ -212,7 +213,14 @@ def test_particle_arrays_stay_in_one_block(plates, monkeypatch):
     spans = sorted((a.ctypes.data, a.ctypes.data + a.nbytes) for a in arrays())
     assert all(lo % 64 == 0 for lo, _ in spans)
     assert all(hi <= lo for (_, hi), (lo, _) in zip(spans, spans[1:]))
-    assert len(spans) == len(_PARTICLE_ARRAYS) + 6 - (0 if plates else 1)  # no plates: pcache is empty
+    # the record replaces its four arrays; no plates: pcache is empty
+    assert len(spans) == len(_PARTICLE_ARRAYS) - len(_RECORD) + 6 - (0 if plates else 1)
+    rec = e.rec
+    assert rec.strides == (64, 8) and rec.ctypes.data % 64 == 0
+    for name in _RECORD:
+        a = getattr(e, name)
+        assert np.shares_memory(a, rec) and a.strides[0] == 64
+        assert rec.ctypes.data <= a.ctypes.data < rec.ctypes.data + 64  # particle 0's line
     before = e.state_at(0.0)
     e.run_until(1.0, log_on=False)
     e.tnow[0] = 1.0
