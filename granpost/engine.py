@@ -93,7 +93,8 @@ def _one_block(arrays: list[np.ndarray]) -> list[np.ndarray]:
     (one value per particle) on 4 KiB pages otherwise: a random particle's event then misses
     the address-translation cache on nearly every array it reads.  In one block they share
     huge pages (2D phi = 0.5, N = 256 000: docs/generator.md).  The copies are plain C-ordered
-    arrays, so the kernels see the same types.
+    arrays; in 3D the kernels' ``pos``, ``vel``, ``tp`` and ``rad`` are then strided views of the
+    record's copy (:meth:`Engine._carve_record`).
     """
     line = 64
     offsets, total = [], 0
