@@ -23,9 +23,9 @@ _COMPRESSION = dict(compression="lzf", shuffle=True)
 #: slower than the engine logs them), ``time`` unfiltered (lzf shrank it 1.45x and was
 #: half the writer's CPU time with i and j), ``i`` and ``j`` through HDF5's lossless
 #: integer scale-offset filter (each chunk stored with the bits its range needs: 1.1 bytes
-#: per index for 300 grains, against 1.4 with lzf, at the cost of an unfiltered write).
-#: The writer's CPU time fell from 0.65-0.74 s to 0.34-0.50 s per 3·10^6 events
-#: (docs/generator.md, "How it is fast"). Files written with lzf read as before.
+#: per index for 300 grains, against 1.4-1.7 with lzf, at the cost of an unfiltered write).
+#: The writer's CPU time per 3·10^6 events fell from 0.65-0.74 s to 0.45-0.50 s on an idle
+#: machine and from 0.60-0.67 s to 0.34-0.35 s on a loaded one (docs/generator.md, "How it is fast"). Files written with lzf read as before.
 _INDEX_FILTER = dict(scaleoffset=0)
 _EVENT_COMPRESSION = {name: (_INDEX_FILTER if name in ("i", "j") else {}) for name in EVENT_FIELDS}
 #: the filtered fields use small chunks: a checkpoint writes the events logged
