@@ -85,6 +85,12 @@ _PARTICLE_ARRAYS = ("pos", "vel", "tp", "rad", "rec", "mass", "last", "counter",
 _RECORD = ("pos", "vel", "tp", "rad")
 
 
+def _record_columns(d: int) -> dict:
+    """Where each of :data:`_RECORD` lies in a 3D record (``rec[:, cols]``): position,
+    velocity, time, radius, eight float64."""
+    return dict(zip(_RECORD, (np.s_[:, :d], np.s_[:, d:2 * d], np.s_[:, 2 * d], np.s_[:, 2 * d + 1])))
+
+
 def _one_block(arrays: list[np.ndarray]) -> list[np.ndarray]:
     """Copies of ``arrays`` laid out in one allocation, each on a cache-line boundary.
 
@@ -220,8 +226,8 @@ class Engine:
         # in 3D what a pair prediction reads of a neighbour, in one record per particle (_carve_record)
         self.rec = np.zeros((n, 2 * d + 2) if d == 3 else (0, 0))
         if d == 3:
-            self.rec[:, :d], self.rec[:, d:2 * d], self.rec[:, 2 * d], self.rec[:, 2 * d + 1] = \
-                self.pos, self.vel, self.tp, self.rad
+            for k, cols in _record_columns(d).items():
+                self.rec[cols] = getattr(self, k)
         # one allocation for every per-particle array and the calendar's (huge pages for a large system)
         arrays = {k: getattr(self, k) for k in self._packed_names()}
         packed = _one_block([*arrays.values(), *self.queue[:6]])
@@ -264,9 +270,9 @@ class Engine:
         separate (``rec`` is empty): there a line of positions holds four discs, which the
         Morton numbering makes neighbours, and a record per disc measured 0.94-0.99x.  The views
         change no value, so no event changes."""
-        d, r = self.d, self.rec
-        if d == 3:
-            self.pos, self.vel, self.tp, self.rad = r[:, :d], r[:, d:2 * d], r[:, 2 * d], r[:, 2 * d + 1]
+        if self.d == 3:
+            for k, cols in _record_columns(self.d).items():
+                setattr(self, k, self.rec[cols])
 
     def _packed_names(self) -> list[str]:
         """The per-particle arrays that own their memory in the engine's block (the others

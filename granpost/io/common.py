@@ -25,12 +25,13 @@ _COMPRESSION = dict(compression="lzf", shuffle=True)
 #: integer scale-offset filter (each chunk stored with the bits its range needs: 1.1 bytes
 #: per index for 300 grains, against 1.4-1.7 with lzf, at the cost of an unfiltered write).
 #: The writer's CPU time per 3·10^6 events fell from 0.65-0.74 s to 0.45-0.50 s on an idle
-#: machine and from 0.60-0.67 s to 0.34-0.35 s on a loaded one (docs/generator.md, "How it is fast"). Files written with lzf read as before.
+#: machine and from 0.60-0.67 s to 0.34-0.35 s on a loaded one (docs/generator.md, "How it is
+#: fast"). Files written with lzf read as before.
 _INDEX_FILTER = dict(scaleoffset=0)
 _EVENT_COMPRESSION = {name: (_INDEX_FILTER if name in ("i", "j") else {}) for name in EVENT_FIELDS}
-#: the filtered fields use small chunks: a checkpoint writes the events logged
-#: since the last one, and HDF5 rewrites (decodes, encodes) the partial chunk they
-#: end in. Unfiltered chunks are written in place. A log buffer of
+#: time, i and j keep the small chunks of when they were compressed: a checkpoint writes
+#: the events logged since the last one, and HDF5 rewrites (decodes, encodes) the partial
+#: chunk a filtered field ends in. Unfiltered chunks are written in place. A log buffer of
 #: 2^14 events (2-3 MB) stays in cache while the writer takes it and the engine
 #: reuses it: the log cost 4-7 % with it and 12-26 % with 2^16 (2D, phi = 0.6).
 _EVENT_CHUNKS = {name: (_EVENT_CHUNK if name in _VECTOR_FIELDS else 1 << 13)
