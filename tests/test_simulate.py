@@ -202,6 +202,37 @@ def test_event_indices_keep_every_bit_and_lzf_files_read_as_before(tmp_path, mon
                             granpost.coarse_grain(old, (4, 4), "fields,balance"))
 
 
+def test_whole_buffers_written_after_checkpoints_rewrite_their_chunks_in_place(tmp_path):
+    """A full log buffer goes to the file chunk by chunk (HDF5's direct chunk write for the
+    unfiltered fields), also when checkpoints already wrote part of it: the events read back
+    exact, and the chunks written twice take no new space (a second copy of a chunk would
+    add at least one vector chunk, 16 384 x 3 float64, to the file)."""
+    from granpost.io import _EVENT_CHUNK, EVENT_FIELDS, RunWriter
+
+    sc = granpost.load_scene("periodic-elastic-3d")
+    rng = np.random.default_rng(3)
+    total = 3 * _EVENT_CHUNK
+    log = {"time": np.cumsum(rng.random(total)), "i": rng.integers(0, sc.count, total),
+           "j": rng.integers(-6, sc.count, total), **{k: rng.normal(size=(total, 3)) for k in EVENT_FIELDS[3:]}}
+    sizes = {}
+    for partial in (False, True):
+        path = tmp_path / f"p{partial}.h5md"
+        w = RunWriter(path, sc)
+        w.add_snapshot(0.0, np.zeros((sc.count, 3)), np.zeros((sc.count, 3)), 0)
+        for b in range(3):
+            e0 = b * _EVENT_CHUNK
+            for upto in ((1, 8192, 9000) if partial else ()):
+                w.write_partial({k: v[e0:e0 + upto] for k, v in log.items()})
+                w.sync()
+            w.add_events({k: v[e0:e0 + _EVENT_CHUNK] for k, v in log.items()})
+        w.close()
+        with h5py.File(path) as f:
+            for k in EVENT_FIELDS:
+                np.testing.assert_array_equal(f["granpost/events"][k][:], log[k])
+        sizes[partial] = path.stat().st_size
+    assert abs(sizes[True] - sizes[False]) < _EVENT_CHUNK * 3 * 8, sizes
+
+
 def test_checkpoints_by_wall_clock_do_not_change_the_run(tmp_path, monkeypatch):
     """The lists are rebuilt at every time.checkpoint_every whether or not a checkpoint is
     saved there, so the wall-clock policy (a checkpoint a minute) cannot change the events."""

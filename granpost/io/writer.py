@@ -21,7 +21,7 @@ class RunWriter:
     """Append snapshots and events to a run file from a background thread.
 
     All HDF5 calls go through one worker thread, so the event loop (numba,
-    GIL released) keeps running while chunks are compressed and written.
+    GIL released) keeps running while chunks are written.
 
     Parameters
     ----------
@@ -98,6 +98,7 @@ class RunWriter:
         f.flush()
         self.f = f
         self._open = {}
+        self._raw = {}
         self.n_frames = 0
         self.n_events = 0  # events in the file or queued for it
 
@@ -177,6 +178,7 @@ class RunWriter:
         self.path = final
         self.f = h5py.File(self.path, "r+", libver="latest", rdcc_nbytes=0)
         self._open = {}
+        self._raw = {}
 
     # -- appending (queued to the worker thread)
     def add_snapshot(self, t: float, pos: np.ndarray, vel: np.ndarray, n_events: int, buffer: int = 64):
@@ -262,8 +264,7 @@ class RunWriter:
             if recycle is not None:
                 recycle(buf)
             return
-        part = buf if skip == 0 else {k: v[skip:] for k, v in buf.items()}
-        self._submit(self._write_events, e0 + skip, part, buf, recycle)
+        self._submit(self._write_events, e0, buf, skip, recycle)
 
     def _dataset(self, name: str):
         """An open dataset of the file being written (looking a dataset up by path
@@ -273,13 +274,34 @@ class RunWriter:
             ds = self._open[name] = self.f[name]
         return ds
 
-    def _write_events(self, e0, part, buf=None, recycle=None):
-        n = len(part["time"])
+    def _raw_rows(self, ds) -> int:
+        """Rows per chunk of ``ds`` if its chunks are stored as written (no filter), else 0."""
+        rows = self._raw.get(ds.name)
+        if rows is None:
+            rows = self._raw[ds.name] = ds.chunks[0] if ds.id.get_create_plist().get_nfilters() == 0 else 0
+        return rows
+
+    def _write_events(self, e0, buf, skip=0, recycle=None):
+        """Write events ``e0 + skip:e0 + n`` of ``buf`` (events ``e0:e0 + n``).
+
+        An unfiltered field whose rows ``e0:e0 + n`` are whole chunks is written chunk by chunk
+        straight to the file (``write_direct_chunk``; the events already written by a partial
+        call are written again, unchanged): with an ordinary write's selection and copy the writer
+        thread took 0.71-0.75 s of CPU per 3·10^6 3D events instead of 0.56-0.63 s
+        (docs/generator.md)."""
+        n = len(buf["time"])
         for name in EVENT_FIELDS:
             ds = self._dataset(f"granpost/events/{name}")
             if ds.shape[0] < e0 + n:
                 ds.resize(e0 + n, axis=0)
-            ds[e0:e0 + n] = part[name]
+            a = buf[name]
+            rows = self._raw_rows(ds)
+            if rows and e0 % rows == 0 and n % rows == 0 and a.dtype == ds.dtype and a.flags.c_contiguous:
+                tail = (0,) * (a.ndim - 1)
+                for k in range(0, n, rows):
+                    ds.id.write_direct_chunk((e0 + k,) + tail, a[k:k + rows])
+            else:
+                ds[e0 + skip:e0 + n] = a[skip:]
         if recycle is not None:
             recycle(buf)
 
