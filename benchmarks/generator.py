@@ -146,7 +146,15 @@ def loaded_log_cost(n, collisions, repeat, rounds=6):
     one after the other (the order reversed every round): on a loaded machine the best of a
     few runs each moved between 0 % and 14 % (2026-12-24), so the cost reported is the median
     of the rounds' paired costs, with their quartiles (``log_cost``), beside the cost of the
-    best rates (``log_cost_of_best``)."""
+    best rates (``log_cost_of_best``).
+
+    The rates of a loaded machine move by 20-40 % from run to run (twelve rounds at stop 36:
+    paired costs from -15 % to +30 %), more than the cost itself, so the rounds also give the
+    log's cost in CPU time (``log_cpu_cost``: the median of the rounds' paired
+    ``cpu_on / cpu_off - 1``, the process's CPU time for the same events, writer thread
+    included), what a machine whose every core is busy pays for the log.  It is noisy too
+    (a loaded machine's CPU time per event moved by 35 % between rounds: eight rounds at
+    stop 36 gave quartiles 3-21 %)."""
     import os
 
     from _report import spinning
@@ -154,16 +162,21 @@ def loaded_log_cost(n, collisions, repeat, rounds=6):
     rate, _eng, _ = collision_rate(3, n, 0.5)
     span = collisions / rate
     rates = {False: [], True: []}
+    cpu = {False: [], True: []}
     with spinning(os.cpu_count() or 1) as loaders:
         for k in range(max(rounds, repeat)):
             for log in ((False, True) if k % 2 == 0 else (True, False)):
+                c0 = time.process_time()
                 rates[log].append(simulate_rate(3, n, 0.5, span, log))
+                cpu[log].append(time.process_time() - c0)
     paired = [1 - on / off for off, on in zip(rates[False], rates[True])]
     q = [float(x) for x in np.percentile(paired, [25, 50, 75])]
+    cq = [float(x) for x in np.percentile([on / off - 1 for off, on in zip(cpu[False], cpu[True])], [25, 50, 75])]
     off, on = max(rates[False]), max(rates[True])
     return dict(dimension=3, phi=0.5, n=n, loaders=len(loaders), rounds=len(paired), simulate_log_off=off,
                 simulate_log_on=on, log_cost_of_best=1 - on / off, log_cost=q[1], log_cost_quartiles=q,
-                rates_log_off=rates[False], rates_log_on=rates[True])
+                rates_log_off=rates[False], rates_log_on=rates[True], log_cpu_cost=cq[1],
+                log_cpu_cost_quartiles=cq, cpu_log_off=cpu[False], cpu_log_on=cpu[True])
 
 
 def _plate_scenes():
@@ -276,7 +289,9 @@ def main():
           f"{loaded['simulate_log_off']:.3e}/s without the log, {loaded['simulate_log_on']:.3e}/s with it: "
           f"{100 * loaded['log_cost_of_best']:.1f} % between the best rates; the median of {loaded['rounds']} "
           f"rounds' paired costs {100 * loaded['log_cost']:.1f} % (quartiles "
-          f"{100 * loaded['log_cost_quartiles'][0]:.1f}-{100 * loaded['log_cost_quartiles'][2]:.1f} %)", flush=True)
+          f"{100 * loaded['log_cost_quartiles'][0]:.1f}-{100 * loaded['log_cost_quartiles'][2]:.1f} %); in CPU time "
+          f"{100 * loaded['log_cpu_cost']:.1f} % (quartiles {100 * loaded['log_cpu_cost_quartiles'][0]:.1f}-"
+          f"{100 * loaded['log_cpu_cost_quartiles'][2]:.1f} %)", flush=True)
     scenes = scene_rates()
     print()
     print(f"{'embedded scene':<22}{'N':>6}{'snapshots':>11}{'collisions /s':>15}{'engine share':>14}")
