@@ -16,20 +16,34 @@ __all__ = ["autocov_fft", "autocorr_thesis_unbiased", "autocorr_thesis_biased", 
            "running_green_kubo", "thesis_correlations"]
 
 
+#: series transformed together by :func:`_lagged_sums` (about 2.5 MB of spectra at 10^4 steps)
+LAG_BLOCK = 16
+
+
 def _lagged_sums(y):
     """``S(τ) = Σ_{v < N-τ} y_v y_{v+τ}`` along axis 0, by zero-padded FFT.
 
     The padding is the shortest fast length (factors 2, 3, 5) of at least ``2N - 1``, enough
     for no lag to wrap around, and the transforms run along contiguous rows (each series
     copied once into a row): 2.5 times faster than a power of two along axis 0 for 10^4 steps
-    of 361 cells, the same sums to round-off (8e-16 of their largest)."""
+    of 361 cells, the same sums to round-off (8e-16 of their largest).
+
+    :data:`LAG_BLOCK` series at a time, each block's spectra a few MB: the whole set at once
+    made four temporaries of 30-60 MB, which a fresh process (a workflow job) maps and faults
+    in, huge page by huge page with compaction: 1.0 s of system time of the 1.3 s the thesis's
+    long run spent here.  Blocks give the same sums to round-off (9e-16 of the largest: the FFT's
+    vector code takes the rows of a block in groups), docs/fields.md, "Stop 36"."""
     from scipy.fft import next_fast_len
 
     n = y.shape[0]
     m = next_fast_len(max(2 * n - 1, 1), real=True)
-    rows = np.ascontiguousarray(np.moveaxis(y, 0, -1))
-    f = np.fft.rfft(rows, n=m, axis=-1)
-    return np.moveaxis(np.fft.irfft(f * np.conj(f), n=m, axis=-1)[..., :n], -1, 0)
+    series = y.reshape(n, -1)
+    out = np.empty(series.shape)
+    for a in range(0, series.shape[1], LAG_BLOCK):
+        rows = np.ascontiguousarray(series[:, a:a + LAG_BLOCK].T)
+        f = np.fft.rfft(rows, n=m, axis=-1)
+        out[:, a:a + LAG_BLOCK] = np.fft.irfft(f * np.conj(f), n=m, axis=-1)[:, :n].T
+    return out.reshape(y.shape)
 
 
 def _per_pair(s, n, ndim):
@@ -118,12 +132,15 @@ def thesis_correlations(x) -> dict[str, np.ndarray]:
     """
     x = np.asarray(x, float)
     n = x.shape[0]
-    raw = _lagged_sums(x)
+    pairs = (n - np.arange(n)).reshape((n,) + (1,) * (x.ndim - 1))
+    unbiased = _lagged_sums(x)
+    unbiased /= pairs  # in place: the values of _per_pair, one fresh array fewer
     centred = _lagged_sums(x - x.mean(axis=0))
-    biased = centred / n
-    var = biased[0]
-    return {"unbiased": _per_pair(raw, n, x.ndim), "biased": biased / np.where(var > 0, var, 1.0),
-            "covariance": _per_pair(centred, n, x.ndim)}
+    covariance = centred / pairs
+    biased = centred
+    biased /= n
+    biased /= np.where(biased[0] > 0, biased[0], 1.0)
+    return {"unbiased": unbiased, "biased": biased, "covariance": covariance}
 
 
 def green_kubo(c, dt: float, kappa: float = 0.5, half_first: bool = False) -> np.ndarray:

@@ -193,6 +193,21 @@ def test_stresses_against_naive_references():
     np.testing.assert_allclose(th.reshape(ref.shape), ref, atol=1e-9)
 
 
+def test_correlations_of_more_series_than_a_block_against_direct_loops():
+    """The lagged sums run over the series in blocks of ``LAG_BLOCK``: 3 x 13 cells (39 series,
+    the last block partly filled) each give the direct loops' correlations (the FFT's
+    round-off, as for one series)."""
+    assert 39 % st.LAG_BLOCK and 39 > 2 * st.LAG_BLOCK
+    rng = np.random.default_rng(5)
+    x = np.cumsum(rng.normal(size=(48, 3, 13)), axis=0) * 0.1 + rng.normal(size=(48, 3, 13))
+    got = st.thesis_correlations(x)
+    for a in range(3):
+        for b in range(13):
+            unb, bia, cov = naive.autocorrelations(list(x[:, a, b]))
+            for key, ref in (("unbiased", unb), ("biased", bia), ("covariance", cov)):
+                np.testing.assert_allclose(got[key][:, a, b], ref, rtol=1e-10, atol=1e-12, err_msg=key)
+
+
 def test_green_kubo_and_helfand_against_direct_loops():
     rng = np.random.default_rng(2)
     x = np.cumsum(rng.normal(size=64)) * 0.1 + rng.normal(size=64)
