@@ -37,7 +37,7 @@ def _lagged_sums(y):
 
     n = y.shape[0]
     m = next_fast_len(max(2 * n - 1, 1), real=True)
-    series = y.reshape(n, -1)
+    series = y.reshape(n, math.prod(y.shape[1:]))  # (steps, series); also for none of either
     out = np.empty(series.shape)
     for a in range(0, series.shape[1], LAG_BLOCK):
         rows = np.ascontiguousarray(series[:, a:a + LAG_BLOCK].T)
