@@ -206,6 +206,9 @@ def test_correlations_of_more_series_than_a_block_against_direct_loops():
             unb, bia, cov = naive.autocorrelations(list(x[:, a, b]))
             for key, ref in (("unbiased", unb), ("biased", bia), ("covariance", cov)):
                 np.testing.assert_allclose(got[key][:, a, b], ref, rtol=1e-10, atol=1e-12, err_msg=key)
+    # no steps, or no series: empty, in the input's shape
+    for shape in ((0, 3), (0,), (5, 0)):
+        assert st.autocorr_thesis_unbiased(np.zeros(shape)).shape == shape
 
 
 def test_green_kubo_and_helfand_against_direct_loops():
