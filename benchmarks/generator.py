@@ -139,6 +139,11 @@ def scaling(sizes, collisions, repeat):
     return rows
 
 
+def _quartiles(xs) -> list[float]:
+    """The 25th, 50th and 75th percentiles of ``xs``."""
+    return [float(x) for x in np.percentile(xs, [25, 50, 75])]
+
+
 def loaded_log_cost(n, collisions, repeat, rounds=6):
     """The event log's cost when other jobs hold every core: simulate with and without the log,
     while one spinning process per core loads the machine (the writer thread then competes for
@@ -170,8 +175,8 @@ def loaded_log_cost(n, collisions, repeat, rounds=6):
                 rates[log].append(simulate_rate(3, n, 0.5, span, log))
                 cpu[log].append(time.process_time() - c0)
     paired = [1 - on / off for off, on in zip(rates[False], rates[True])]
-    q = [float(x) for x in np.percentile(paired, [25, 50, 75])]
-    cq = [float(x) for x in np.percentile([on / off - 1 for off, on in zip(cpu[False], cpu[True])], [25, 50, 75])]
+    q = _quartiles(paired)
+    cq = _quartiles([on / off - 1 for off, on in zip(cpu[False], cpu[True])])
     off, on = max(rates[False]), max(rates[True])
     return dict(dimension=3, phi=0.5, n=n, loaders=len(loaders), rounds=len(paired), simulate_log_off=off,
                 simulate_log_on=on, log_cost_of_best=1 - on / off, log_cost=q[1], log_cost_quartiles=q,
@@ -217,7 +222,7 @@ def plate_cost(contacts, rounds):
         ratios["vibrating"].append(r["vibrated-box-400"] / r["fixed-plates-400"])
         ratios["slowed"].append(r["slow-plates-400"] / r["fixed-plates-400"])
     walls = {name: e.n_wall_events / max(e.n_collisions + e.n_wall_events, 1) for name, e in engines.items()}
-    q = {k: [float(x) for x in np.percentile(v, [25, 50, 75])] for k, v in ratios.items()}
+    q = {k: _quartiles(v) for k, v in ratios.items()}
     return dict(n=400, rounds=rounds, contacts_per_round=contacts, vibrating=best["vibrated-box-400"],
                 fixed=best["fixed-plates-400"], slowed=best["slow-plates-400"],
                 ratio=q["vibrating"][1], ratio_quartiles=q["vibrating"], slowed_ratio=q["slowed"][1],

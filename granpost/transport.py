@@ -46,9 +46,14 @@ def _lagged_sums(y):
     return out.reshape(y.shape)
 
 
+def _pairs(n, ndim):
+    """Each lag's number of pairs, ``N - τ``, shaped to divide sums of ``ndim`` dimensions."""
+    return (n - np.arange(n)).reshape((n,) + (1,) * (ndim - 1))
+
+
 def _per_pair(s, n, ndim):
     """Divide each lag's sum by its number of pairs, ``N - τ``."""
-    return s / (n - np.arange(n)).reshape((n,) + (1,) * (ndim - 1))
+    return s / _pairs(n, ndim)
 
 
 def autocov_fft(x, axis: int = 0) -> np.ndarray:
@@ -132,7 +137,7 @@ def thesis_correlations(x) -> dict[str, np.ndarray]:
     """
     x = np.asarray(x, float)
     n = x.shape[0]
-    pairs = (n - np.arange(n)).reshape((n,) + (1,) * (x.ndim - 1))
+    pairs = _pairs(n, x.ndim)
     unbiased = _lagged_sums(x)
     unbiased /= pairs  # in place: the values of _per_pair, one fresh array fewer
     centred = _lagged_sums(x - x.mean(axis=0))
