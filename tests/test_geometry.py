@@ -511,6 +511,66 @@ def test_disc_line_angle_is_atan2_to_an_ulp(s):
         assert A == s * s * t - u * w
 
 
+def test_angle_is_atan2_to_an_ulp():
+    """``_kernels.integrals._angle`` (fdlibm's arc tangent without branches, for vector loops)
+    against ``math.atan2(w, u)`` for ``w >= 0``: within one ulp, on ratios ``w / |u|`` over 40
+    decades, on each side of the reduction's breakpoints (7/16, 11/16, 19/16, 39/16), and at
+    ``u = ±0``, ``w = 0``."""
+    from granpost._kernels.integrals import _angle
+
+    rng = np.random.default_rng(5)
+    u = rng.choice([-1.0, 1.0], 30_000) * 10.0 ** rng.uniform(-20, 20, 30_000)
+    w = np.abs(u) * 10.0 ** rng.uniform(-20, 20, 30_000)
+    bp = np.array([7 / 16, 11 / 16, 19 / 16, 39 / 16])
+    near = (bp * (1 + rng.uniform(-1e-6, 1e-6, (500, 4)))).ravel()
+    t = np.concatenate([bp, np.nextafter(bp, 0), np.nextafter(bp, 9), near])
+    sign = rng.choice([-1.0, 1.0], t.size)
+    u = np.concatenate([u, sign * 0.7, [0.0, -0.0, 1.0, -1.0, 0.0, -0.0]])
+    w = np.concatenate([w, t * 0.7, [1.0, 1.0, 0.0, 0.0, 1e-300, 3.0]])
+    for wi, ui in zip(w.tolist(), u.tolist()):
+        got, want = _angle(wi, ui), math.atan2(wi, ui)
+        assert abs(got - want) <= np.spacing(want), (wi, ui, got, want)
+
+
+@pytest.mark.parametrize("periodic", [(True, True), (False, True)])
+def test_vector_areas_equal_the_scalar_two_by_two_and_quadrature(periodic):
+    """The discs whose span is two cells by two, in one vector loop
+    (``_kernels.geometry.two_by_two_areas`` after ``_two_by_two_span``): the areas and touches
+    of the scalar ``_two_by_two`` to the bit (the same inlined code, so the fields without
+    stored pairs are the pairs' sums to the bit), with the half-chords that give
+    ``_two_by_two_moments``'s ``H`` and ``K``; the quadrature's areas of the four cells (QUAD);
+    each disc's four cells."""
+    from granpost._kernels import geometry as K
+
+    rng = np.random.default_rng(6)
+    lo, h, shape = np.array([0.5, -1.0]), np.array([1.3, 1.1]), np.array([5, 4])
+    per = np.array(periodic)
+    n = 400
+    R = rng.uniform(0.3, 0.55, n)
+    c = lo + rng.uniform(-0.5, 1.0, (n, 2)) * shape * h
+    spans = [K._two_by_two_span(c[i, 0], c[i, 1], R[i], lo, h, shape, per) for i in range(n)]
+    ok = np.array([s[0] for s in spans])
+    assert 0.2 < ok.mean() < 0.95  # the sample holds both kinds of disc
+    ex, ey = np.array([s[1] for s in spans]), np.array([s[2] for s in spans])
+    I, touch, W = np.empty((4, n)), np.empty((4, n), np.bool_), np.empty((2, n))
+    K.two_by_two_areas(ex, ey, R, I, touch, W)
+    for i in np.flatnonzero(ok):
+        x0 = int(math.floor((c[i, 0] - R[i] - lo[0]) / h[0]))
+        y0 = int(math.floor((c[i, 1] - R[i] - lo[1]) / h[1]))
+        got = K._two_by_two(c[i, 0], c[i, 1], R[i], lo[0], lo[1], h[0], h[1], x0, y0)
+        assert got[0]
+        assert tuple(I[:, i]) == got[1:5] and tuple(touch[:, i]) == got[5:9]
+        # the normal integrals and first moments from the stored half-chords: _two_by_two_moments's
+        a, b = K._clip(ex[i], R[i]), K._clip(ey[i], R[i])
+        moments = K._two_by_two_moments(c[i, 0], c[i, 1], R[i], lo[0], lo[1], h[0], h[1], x0, y0)
+        assert moments[:9] == got and K._two_by_two_hk(a, b, R[i], W[0, i], W[1, i]) == moments[9:]
+        for k, (a, b) in enumerate([(0, 0), (0, 1), (1, 0), (1, 1)]):
+            cell_lo = lo + np.array([x0 + a, y0 + b]) * h
+            assert I[k, i] == pytest.approx(naive.disc_box(c[i], R[i], cell_lo, cell_lo + h)[0], abs=QUAD)
+            cell = spans[i][3 + k]
+            assert cell == (x0 + a) % shape[0] * shape[1] + (y0 + b) % shape[1]
+
+
 def test_pure_python_matches_compiled():
     """The kernels run unchanged as plain Python (NUMBA_DISABLE_JIT=1, for coverage)."""
     code = (

@@ -263,17 +263,19 @@ def test_viscosity_fields_2d(tmp_path):
     assert np.all(ds.eta_enskog > 2 * ds.eta_theory)
 
 
-@pytest.mark.parametrize("cells", [(5, 4), (9, 7)])
-def test_volume_line_of_centres_kernel_matches_the_disc_integrals_at_its_nodes(cells):
+@pytest.mark.parametrize("cells,n", [((5, 4), 40), ((9, 7), 40), ((5, 4), 200)])
+def test_volume_line_of_centres_kernel_matches_the_disc_integrals_at_its_nodes(cells, n):
     """``line_of_centres_tensors`` (2D, the lean disc routine) against ``naive.line_of_centres_volume``:
     random contacts in a box periodic in x with walls in y, on cells larger than a diameter and
-    smaller (spans of 2 and 3 cells).  Each naive integral is a quadrature good to ~1e-13 of R²
-    (naive._QUAD); 1e-10 of the tensors' scale leaves room for the sums of a few hundred."""
+    smaller (spans of 2 and 3 cells); 200 contacts make several of the kernel's batches of nodes
+    (``scatter.NODE_BATCH``) and a short last one.  Each naive integral is a quadrature good to
+    ~1e-13 of R² (naive._QUAD); 1e-10 of the tensors' scale leaves room for the sums of a few
+    hundred."""
     from granpost._kernels.scatter import line_of_centres_tensors
     from granpost.geometry.grid import _max_span
 
     rng = np.random.default_rng(11)
-    box, periodic, R, n = np.array([6.0, 5.0]), np.array([True, False]), 0.5, 40
+    box, periodic, R = np.array([6.0, 5.0]), np.array([True, False]), 0.5
     rj = np.column_stack([rng.uniform(0, box[0], n), rng.uniform(R, box[1] - R, n)])
     ang = rng.uniform(0, 2 * math.pi, n)
     rij = 2 * R * np.column_stack([np.cos(ang), np.sin(ang)])

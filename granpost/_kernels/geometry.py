@@ -216,21 +216,23 @@ def _middle_lines(cx, cy, R, lox, loy, hx, hy, x0, y0):
     """The middle line of each axis of a span of two cells by two: ``(ok, a, b, w_a, θ_a, A_a,
     w_b, θ_b, A_b)``, the clipped offsets and their :func:`~.integrals._disc_line` values;
     ``ok`` is False where an outer line of the span cuts the disc (a non-periodic edge)."""
-    if lox + x0 * hx - cx > -R or loy + y0 * hy - cy > -R or lox + (x0 + 2) * hx - cx < R or \
-            loy + (y0 + 2) * hy - cy < R:
-        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    # one return (the values computed either way): an inlined function returning its tuple
+    # from several places cost several times its arithmetic (_two_by_two_span)
+    ok = (lox + x0 * hx - cx <= -R) & (loy + y0 * hy - cy <= -R) & (lox + (x0 + 2) * hx - cx >= R) & \
+        (loy + (y0 + 2) * hy - cy >= R)
     a = _clip(lox + (x0 + 1) * hx - cx, R)
     b = _clip(loy + (y0 + 1) * hy - cy, R)
     wa, ta, Aa = _disc_line(a, R)
     wb, tb, Ab = _disc_line(b, R)
-    return True, a, b, wa, ta, Aa, wb, tb, Ab
+    return ok, a, b, wa, ta, Aa, wb, tb, Ab
 
 
 @jit_inline
 def _four_areas(a, b, R, wa, ta, Aa, wb, tb, Ab):
     """The four cells' areas from the middle lines (:func:`_middle_lines`) and whether the disc
     touches each: ``(I_00, I_01, I_10, I_11, touches_00, ..., touches_11)``."""
-    V = 0.0 if (a <= -R or b <= -R) else _disc_vertex(a, b, R, wa, ta, Aa, wb, tb, Ab)
+    miss = (a <= -R) | (b <= -R)  # not `or`: no branch, so a loop of these stays vector code
+    V = 0.0 if miss else _disc_vertex(a, b, R, wa, ta, Aa, wb, tb, Ab)
     R2 = R * R
     gx0 = -a if a < 0.0 else 0.0  # _gap(0, -R, a) and _gap(0, a, R)
     gx1 = a if a > 0.0 else 0.0
@@ -257,41 +259,96 @@ def _two_by_two(cx, cy, R, lox, loy, hx, hy, x0, y0):
     out, so the kernels that inline :func:`_disc_cells` grow by a call, not by this body).
     The touching test is the general path's, on the same clipped offsets."""
     ok, a, b, wa, ta, Aa, wb, tb, Ab = _middle_lines(cx, cy, R, lox, loy, hx, hy, x0, y0)
-    if not ok:
-        return False, 0.0, 0.0, 0.0, 0.0, False, False, False, False
     i00, i01, i10, i11, n00, n01, n10, n11 = _four_areas(a, b, R, wa, ta, Aa, wb, tb, Ab)
-    return True, i00, i01, i10, i11, n00, n01, n10, n11
+    return ok, i00, i01, i10, i11, n00, n01, n10, n11
+
+
+@jit_inline
+def _two_by_two_hk(a, b, R, wa, wb):
+    """The normal integrals ``H`` and first moments ``K`` of the four cells of a two-by-two
+    span from its middle lines (clipped offsets ``a``, ``b``, half-chords ``w_a``, ``w_b``):
+    ``(Hx_00, Hx_01, Hx_10, Hx_11, Hy_.., Kx_.., Ky_..)``.  The vertex values are those of the
+    general path (:func:`_disc_cells`): at the middle vertex ``H_x = -chord below b`` of the
+    middle x line's chord, ``K_x`` the same with the parabola, and the same for ``y``; on the
+    right line (half-chord 0) ``H_x`` and ``K_x`` vanish and ``H_y``, ``K_y`` are those of the
+    whole chord of the middle y line; on the top line the same with the axes swapped; 0 at the
+    top right and on the left and bottom lines."""
+    miss = (a <= -R) | (b <= -R)  # the middle vertex misses the disc: H and K 0 there
+    vx = 0.0 if miss else -_chord_below(b, wa)
+    vy = 0.0 if miss else -_chord_below(a, wb)
+    mx = 0.0 if miss else -_parabola_below(b, wa)
+    my = 0.0 if miss else -_parabola_below(a, wb)
+    Hx = _chord_below(R, wa)  # the whole chords and their parabolas (minus the outer vertices' values)
+    Hy = _chord_below(R, wb)
+    Kx = _parabola_below(R, wa)
+    Ky = _parabola_below(R, wb)
+    return (vx, -Hx - vx, -vx, Hx + vx, vy, -vy, -Hy - vy, Hy + vy,
+            mx, -Kx - mx, -mx, Kx + mx, my, -my, -Ky - my, Ky + my)
 
 
 @jit
 def _two_by_two_moments(cx, cy, R, lox, loy, hx, hy, x0, y0):
     """:func:`_two_by_two` with the normal integrals ``H`` and first moments ``K`` of the four
-    cells: ``(ok, I_00, I_01, I_10, I_11, touches_00, ..., touches_11, Hx_00, ..., Hx_11, Hy_..,
-    Kx_.., Ky_..)``.  The vertex values are those of the general path (:func:`_disc_cells`):
-    at the middle vertex ``H_x = -chord below b`` of the middle x line's chord, ``K_x`` the
-    same with the parabola, and the same for ``y``; on the right line (half-chord 0) ``H_x``
-    and ``K_x`` vanish and ``H_y``, ``K_y`` are those of the whole chord of the middle y
-    line; on the top line the same with the axes swapped; 0 at the top right and on the left
-    and bottom lines."""
+    cells (:func:`_two_by_two_hk`): ``(ok, I_00, I_01, I_10, I_11, touches_00, ..., touches_11,
+    Hx_00, ..., Hx_11, Hy_.., Kx_.., Ky_..)``."""
     ok, a, b, wa, ta, Aa, wb, tb, Ab = _middle_lines(cx, cy, R, lox, loy, hx, hy, x0, y0)
-    if not ok:
-        return (False, 0.0, 0.0, 0.0, 0.0, False, False, False, False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     i00, i01, i10, i11, n00, n01, n10, n11 = _four_areas(a, b, R, wa, ta, Aa, wb, tb, Ab)
-    if a <= -R or b <= -R:  # the middle vertex misses the disc
-        vx = vy = mx = my = 0.0
-    else:  # its H and K
-        vx = -_chord_below(b, wa)
-        vy = -_chord_below(a, wb)
-        mx = -_parabola_below(b, wa)
-        my = -_parabola_below(a, wb)
-    Hx = _chord_below(R, wa)  # the whole chords and their parabolas (minus the outer vertices' values)
-    Hy = _chord_below(R, wb)
-    Kx = _parabola_below(R, wa)
-    Ky = _parabola_below(R, wb)
-    return (True, i00, i01, i10, i11, n00, n01, n10, n11,
-            vx, -Hx - vx, -vx, Hx + vx, vy, -vy, -Hy - vy, Hy + vy,
-            mx, -Kx - mx, -mx, Kx + mx, my, -my, -Ky - my, Ky + my)
+    (hx00, hx01, hx10, hx11, hy00, hy01, hy10, hy11, kx00, kx01, kx10, kx11, ky00, ky01, ky10,
+     ky11) = _two_by_two_hk(a, b, R, wa, wb)
+    return (ok, i00, i01, i10, i11, n00, n01, n10, n11, hx00, hx01, hx10, hx11, hy00, hy01, hy10, hy11, kx00, kx01,
+            kx10, kx11, ky00, ky01, ky10, ky11)
+
+
+@jit_inline
+def _two_by_two_span(cx, cy, R, lo, h, shape, periodic):
+    """Whether the disc at ``(cx, cy)`` takes :func:`_two_by_two` (its span two cells by two,
+    no outer line of the span cutting it), and then its middle lines' offsets (not clipped)
+    and its four cells ``(x0 + i, y0 + j)`` in the order ``00, 01, 10, 11``:
+    ``(ok, e_x, e_y, c_00, c_01, c_10, c_11)``.  The first pass of :func:`two_by_two_areas`."""
+    x0, x1 = _span(cx, R, lo[0], h[0], shape[0], periodic[0])
+    y0, y1 = _span(cy, R, lo[1], h[1], shape[1], periodic[1])
+    # one return, the conditions as `&` of bools: with early returns of the tuple this
+    # took 56 ns per disc against 7.5 (numba inlines each return's tuple)
+    ok = (x1 - x0 == 1) & (y1 - y0 == 1)
+    ok &= (lo[0] + x0 * h[0] - cx <= -R) & (lo[1] + y0 * h[1] - cy <= -R) & (lo[0] + (x0 + 2) * h[0] - cx >= R) & \
+        (lo[1] + (y0 + 2) * h[1] - cy >= R)  # no outer line cuts the disc (as _middle_lines)
+    kx0 = _wrap(x0, shape[0], periodic[0]) * shape[1]
+    kx1 = _wrap(x0 + 1, shape[0], periodic[0]) * shape[1]
+    ky0 = _wrap(y0, shape[1], periodic[1])
+    ky1 = _wrap(y0 + 1, shape[1], periodic[1])
+    return (ok, lo[0] + (x0 + 1) * h[0] - cx, lo[1] + (y0 + 1) * h[1] - cy, kx0 + ky0, kx0 + ky1, kx1 + ky0,
+            kx1 + ky1)
+
+
+@jit_kernel
+def two_by_two_areas(ex, ey, rad, I, touch, W):
+    """The four cells' areas ``I[:, k]`` and touches ``touch[:, k]`` of discs ``k`` whose middle
+    lines lie at offsets ``ex[k]``, ``ey[k]`` (:func:`_two_by_two_span`), and the lines'
+    half-chords ``W[:, k]`` (for :func:`_two_by_two_hk`): :func:`_two_by_two`'s values to the
+    bit (the same inlined code), in one loop without branches or calls, which compiles to vector
+    code (several discs per instruction; docs/geometry.md).  ``I``, ``touch``: ``(4, n)``, rows
+    in the order ``00, 01, 10, 11``; ``W``: ``(2, n)``.
+
+    The normal integrals and first moments stay out of this loop: with their 16 more rows of
+    output it no longer compiles to vector code (LLVM's runtime checks that the outputs do not
+    overlap grow with the square of their count)."""
+    for k in range(ex.shape[0]):
+        R = rad[k]
+        a = _clip(ex[k], R)
+        b = _clip(ey[k], R)
+        wa, ta, Aa = _disc_line(a, R)
+        wb, tb, Ab = _disc_line(b, R)
+        i00, i01, i10, i11, n00, n01, n10, n11 = _four_areas(a, b, R, wa, ta, Aa, wb, tb, Ab)
+        I[0, k] = i00
+        I[1, k] = i01
+        I[2, k] = i10
+        I[3, k] = i11
+        touch[0, k] = n00
+        touch[1, k] = n01
+        touch[2, k] = n10
+        touch[3, k] = n11
+        W[0, k] = wa
+        W[1, k] = wb
 
 
 @jit

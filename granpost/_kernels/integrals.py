@@ -43,22 +43,19 @@ PARABOLOID = 1  # ∫ (s² - ρ²)/2
 
 
 # --------------------------------------------------------------------------- 1D
-@jit
+@jit_inline
 def _chord_below(b, s):
-    """Length of the chord ``[-s, s]`` below ``b``."""
-    if s <= 0.0:
-        return 0.0
+    """Length of the chord ``[-s, s]`` below ``b`` (0 for ``s ≤ 0``; a select, not a branch:
+    inlined into vector loops)."""
     u = min(max(b, -s), s)
-    return u + s
+    return 0.0 if s <= 0.0 else u + s
 
 
-@jit
+@jit_inline
 def _parabola_below(b, s):
-    """``∫_{-s}^{min(b, s)} (s² - y²)/2 dy``."""
-    if s <= 0.0:
-        return 0.0
+    """``∫_{-s}^{min(b, s)} (s² - y²)/2 dy`` (0 for ``s ≤ 0``, as :func:`_chord_below`)."""
     u = min(max(b, -s), s)
-    return 0.5 * s * s * u - u * u * u / 6.0 + s * s * s / 3.0
+    return 0.0 if s <= 0.0 else 0.5 * s * s * u - u * u * u / 6.0 + s * s * s / 3.0
 
 
 # --------------------------------------------------------------------------- 2D
@@ -144,6 +141,46 @@ def _above2(kind, b, c, s):
     return total
 
 
+#: fdlibm's arc tangent (``s_atan.c``): the breakpoints of its argument reduction, ``atan``
+#: of the reduction points (high and low parts) and the odd polynomial on ``[0, 7/16]``
+_ATAN_HI = (4.63647609000806093515e-01, 7.85398163397448278999e-01, 9.82793723247329054082e-01,
+            1.57079632679489655800e+00)
+_ATAN_LO = (2.26987774529616870924e-17, 3.06161699786838301793e-17, 1.39033110312309984516e-17,
+            6.12323399573676603587e-17)
+_AT = (3.33333333333329318027e-01, -1.99999999998764832476e-01, 1.42857142725034663711e-01,
+       -1.11111104054623557880e-01, 9.09088713343650656196e-02, -7.69187620504482999495e-02,
+       6.66107313738753120669e-02, -5.83357013379057348645e-02, 4.97687799461593236017e-02,
+       -3.65315727442169155270e-02, 1.62858201153657823623e-02)
+_PI_LO = 1.2246467991473531772e-16  # π - fl(π)
+
+
+@jit_inline
+def _angle(w, u):
+    """``atan2(w, u)`` for ``w ≥ 0`` (in ``[0, π]``), within an ulp of it, written without
+    branches or calls so that a loop over many lines compiles to vector code.
+
+    fdlibm's arc tangent of ``t = w / |u|`` (its argument reduction to ``|x| < 7/16`` by one of
+    four points, chosen by selects, in one division; the odd polynomial of degree 23), then
+    ``π - atan(t)`` for ``u < 0`` with ``π`` in two parts, as fdlibm's ``atan2`` forms it.
+    ``u = ±0`` gives ``t = ∞`` and ``π/2``; ``w = 0`` gives 0 or ``π``."""
+    t = w / abs(u) if u != 0.0 else math.inf  # a select, not a branch (and no ZeroDivisionError without numba)
+    c1 = t < 0.4375
+    c2 = t < 0.6875
+    c3 = t < 1.1875
+    c4 = t < 2.4375
+    num = t if c1 else (2.0 * t - 1.0 if c2 else (t - 1.0 if c3 else (t - 1.5 if c4 else -1.0)))
+    den = 1.0 if c1 else (2.0 + t if c2 else (t + 1.0 if c3 else (1.0 + 1.5 * t if c4 else t)))
+    hi = 0.0 if c1 else (_ATAN_HI[0] if c2 else (_ATAN_HI[1] if c3 else (_ATAN_HI[2] if c4 else _ATAN_HI[3])))
+    lo = 0.0 if c1 else (_ATAN_LO[0] if c2 else (_ATAN_LO[1] if c3 else (_ATAN_LO[2] if c4 else _ATAN_LO[3])))
+    x = num / den
+    z = x * x
+    q = z * z
+    s1 = z * (_AT[0] + q * (_AT[2] + q * (_AT[4] + q * (_AT[6] + q * (_AT[8] + q * _AT[10])))))
+    s2 = q * (_AT[1] + q * (_AT[3] + q * (_AT[5] + q * (_AT[7] + q * _AT[9]))))
+    r = hi - ((x * (s1 + s2) - lo) - x)
+    return PI - (r - _PI_LO) if u < 0.0 else r
+
+
 @jit_inline
 def _disc_line(e, s):
     """A grid line at offset ``e`` (clipped to ``[-s, s]``) of the disc of radius ``s``, seen
@@ -151,19 +188,12 @@ def _disc_line(e, s):
     ``θ = atan2(w, u)`` in ``[0, π]`` and the area ``A = s² θ - u w`` of the disc's part with
     ``x > u`` (``{x < e}`` reflected).  See :func:`_disc_vertex`.
 
-    ``θ`` is ``atan(w / u)``, plus ``π`` for ``u < 0`` (``π/2`` at ``u = 0``): the same angle
-    as ``atan2`` to within an ulp (``tests/test_geometry.py``), at about 60 % of its cost."""
+    ``θ`` is :func:`_angle`'s (within an ulp of ``atan2``, ``tests/test_geometry.py``); with
+    no branch, a loop over many discs' lines compiles to vector code (docs/geometry.md)."""
     u = -e
     a = abs(e)
-    if a >= s:
-        w = 0.0
-        t = PI if u < 0.0 else 0.0
-    else:
-        w = math.sqrt((s - a) * (s + a))
-        if u == 0.0:
-            t = 0.5 * PI
-        else:
-            t = math.atan(w / u) + (PI if u < 0.0 else 0.0)
+    w = math.sqrt((s - a) * (s + a))  # 0 for a line clipped to the edge (|e| = s)
+    t = _angle(w, u)
     return w, t, s * s * t - u * w
 
 
@@ -177,13 +207,12 @@ def _disc_vertex(ea, eb, s, wa, ta, Aa, wb, tb, Ab):
     outside, the part is empty, one cap or the disc less two disjoint caps."""
     u = -ea
     v = -eb
-    if u * u + v * v < s * s:
-        return 0.5 * s * s * (ta + tb - 0.5 * PI) - 0.5 * (u * wa + v * wb) + u * v
-    if u >= 0.0:
-        return 0.0 if v >= 0.0 else Aa
-    if v >= 0.0:
-        return Ab
-    return Aa + Ab - PI * s * s
+    # each case's value, chosen by selects (no branch: the caller's loop stays vector code)
+    inner = 0.5 * s * s * (ta + tb - 0.5 * PI) - 0.5 * (u * wa + v * wb) + u * v
+    right = 0.0 if v >= 0.0 else Aa
+    left = Ab if v >= 0.0 else Aa + Ab - PI * s * s
+    outer = right if u >= 0.0 else left
+    return inner if u * u + v * v < s * s else outer
 
 
 # --------------------------------------------------------------------------- 3D

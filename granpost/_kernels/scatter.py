@@ -14,7 +14,8 @@ import numpy as np
 from numba import prange
 
 from .._numba import jit_inline, jit_kernel, jit_parallel
-from .geometry import _disc_cells, _particle_cells, _walk, cell_scratch
+from .geometry import (_area_row, _clip, _disc_cells, _moment_row, _particle_cells, _two_by_two_hk,
+                       _two_by_two_span, _walk, cell_scratch, two_by_two_areas)
 
 
 @jit_kernel
@@ -52,9 +53,42 @@ def _add_outer(P, Pe, c, w, dpi, dpi_el, r, k):
             Pe[c, al, be] += w2 * r[k, be]
 
 
+@jit_inline
+def _node_cell(cr, wv, acc_cell, acc_w, na, e):
+    """Add ``wv`` to the weight of cell ``cr`` in a collision's cells (``acc_cell[:na]``,
+    ``acc_w``), appending it if new; ``e``: the entry after the last one matched (a node's cells
+    mostly follow the previous node's in the same order: tried first).  Returns ``(na, e)``."""
+    if e >= na or acc_cell[e] != cr:
+        e = 0
+        while e < na and acc_cell[e] != cr:
+            e += 1
+        if e == na:
+            acc_cell[e] = cr
+            acc_w[e] = 0.0
+            na += 1
+    acc_w[e] += wv
+    return na, e + 1
+
+
+@jit_inline
+def _node_position(rj, rij, c, s, k, periodic, box):
+    """Axis ``k`` of the point ``r_j + s r_ij`` of collision ``c``, wrapped on a periodic axis."""
+    y = rj[c, k] + s * rij[c, k]
+    if periodic[k] and (y < 0.0 or y >= box[k]):  # inside the box the wrap changes nothing
+        y = y - box[k] * math.floor(y / box[k])
+        if y >= box[k]:
+            y = 0.0
+    return y
+
+
+#: collisions whose line-of-centres nodes go through one vector pass together (2D)
+NODE_BATCH = 32
+
+
 @jit_kernel
 def _line_of_centres_rows(c0, c1, rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weights, lo, h, shape, periodic, box,
-                          shift, scratch, cell, val, x, acc_cell, acc_w, P, Pe):
+                          shift, scratch, cell, val, x, acc_cell, acc_w, P, Pe, nx, ny, nr, ex, ey, two, kc, I4, touch,
+                          W):
     """The volume-kernel Irving–Kirkwood sums of a set of collisions, in one pass.
 
     For collision ``c`` (grain ``grain[c]``, ``r_j`` = ``rj[c]``, ``r_ij`` = ``rij[c]``) and each
@@ -65,43 +99,71 @@ def _line_of_centres_rows(c0, c1, rj, rij, grain, rad, vol, dpi, dpi_el, nodes, 
     elastic ``Δp``), ``c' = c + shift[c]``, cells in the order the nodes first reach them.
     Nothing is stored per (collision, cell) pair.  Collisions ``c0:c1``, on ``scratch``, ``cell``,
     ``val`` (:func:`~granpost._kernels.geometry.cell_scratch` with one column) and ``x`` (``(1, d)``).
+
+    In 2D the nodes of :data:`NODE_BATCH` collisions at a time go through
+    :func:`~granpost._kernels.geometry.two_by_two_areas` (one vector loop; scratch ``nx``, ``ny``,
+    ``nr``, ``ex``, ``ey``, ``two`` of ``NODE_BATCH`` times the nodes, ``kc``, ``I4``, ``touch``
+    four rows of as many, ``W`` two), a node whose disc spans another shape through
+    :func:`~granpost._kernels.geometry._disc_cells`: the same cells and values as one node at a
+    time, to the bit.
     """
     d = rj.shape[1]
     nv = scratch[2].shape[1]
     lines = scratch[6]
     vert = scratch[3]
+    nn = nodes.shape[0]
+    if d == 2:
+        for b0 in range(c0, c1, NODE_BATCH):
+            b1 = min(b0 + NODE_BATCH, c1)
+            j = 0
+            for c in range(b0, b1):
+                R = rad[grain[c]]
+                for q in range(nn):
+                    px = _node_position(rj, rij, c, nodes[q], 0, periodic, box)
+                    py = _node_position(rj, rij, c, nodes[q], 1, periodic, box)
+                    ok, a, b, c00, c01, c10, c11 = _two_by_two_span(px, py, R, lo, h, shape, periodic)
+                    nx[j] = px
+                    ny[j] = py
+                    nr[j] = R
+                    two[j] = ok
+                    ex[j] = a
+                    ey[j] = b
+                    kc[0, j] = c00
+                    kc[1, j] = c01
+                    kc[2, j] = c10
+                    kc[3, j] = c11
+                    j += 1
+            two_by_two_areas(ex, ey, nr, I4, touch, W)  # the whole scratch: a short last batch reuses old rows
+            j = 0
+            for c in range(b0, b1):
+                V = vol[grain[c]]
+                na = 0
+                for q in range(nn):
+                    e = 0
+                    if two[j]:
+                        for k in range(4):
+                            if touch[k, j]:
+                                na, e = _node_cell(kc[k, j], weights[q] * I4[k, j] / V, acc_cell, acc_w, na, e)
+                    else:
+                        m = _disc_cells(nx[j], ny[j], nr[j], lo, h, shape, periodic, 1, lines, vert, cell, val, 0)
+                        for r in range(m):
+                            na, e = _node_cell(cell[r], weights[q] * val[r, 0] / V, acc_cell, acc_w, na, e)
+                    j += 1
+                for e in range(na):
+                    _add_outer(P, Pe, acc_cell[e] + shift[c], acc_w[e], dpi, dpi_el, rij, c)
+        return
     for c in range(c0, c1):
         g = grain[c]
         R = rad[g]
         V = vol[g]
         na = 0
-        for q in range(nodes.shape[0]):
+        for q in range(nn):
             for k in range(d):
-                y = rj[c, k] + nodes[q] * rij[c, k]
-                if periodic[k] and (y < 0.0 or y >= box[k]):  # inside the box the wrap changes nothing
-                    y = y - box[k] * math.floor(y / box[k])
-                    if y >= box[k]:
-                        y = 0.0
-                x[0, k] = y
-            if d == 2:
-                m = _disc_cells(x[0, 0], x[0, 1], R, lo, h, shape, periodic, 1, lines, vert, cell, val, 0)
-            else:
-                m = _particle_cells(x, 0, R, lo, h, shape, periodic, 1, nv, scratch, cell, val, 0)
-            # a node's cells mostly follow the previous node's in the same order: try the
-            # entry after the last one matched before searching them all
+                x[0, k] = _node_position(rj, rij, c, nodes[q], k, periodic, box)
+            m = _particle_cells(x, 0, R, lo, h, shape, periodic, 1, nv, scratch, cell, val, 0)
             e = 0
             for r in range(m):
-                cr = cell[r]
-                if e >= na or acc_cell[e] != cr:
-                    e = 0
-                    while e < na and acc_cell[e] != cr:
-                        e += 1
-                    if e == na:
-                        acc_cell[e] = cr
-                        acc_w[e] = 0.0
-                        na += 1
-                acc_w[e] += weights[q] * val[r, 0] / V
-                e += 1
+                na, e = _node_cell(cell[r], weights[q] * val[r, 0] / V, acc_cell, acc_w, na, e)
         for e in range(na):
             _add_outer(P, Pe, acc_cell[e] + shift[c], acc_w[e], dpi, dpi_el, rij, c)
 
@@ -195,9 +257,28 @@ def _row_cell_terms(c, k, val, r, mq, particle, wall, density, vb, va, dv_el, pr
                 TPe[c, al, be] += w2 * val[r, mq + be]
 
 
+@jit_inline
+def _batched_rows(j, R, nq, ex, ey, kc, I4, touch, W, cell, val):
+    """The rows of :func:`~granpost._kernels.geometry._disc_cells` (``nq`` columns, from row 0)
+    of disc ``j`` of a batch through :func:`~granpost._kernels.geometry.two_by_two_areas`, as
+    :func:`~granpost._kernels.geometry._two_by_two_rows` writes them; returns their count."""
+    if nq == 1:
+        m = _area_row(cell, val, 0, touch[0, j], kc[0, j], I4[0, j])
+        m = _area_row(cell, val, m, touch[1, j], kc[1, j], I4[1, j])
+        m = _area_row(cell, val, m, touch[2, j], kc[2, j], I4[2, j])
+        return _area_row(cell, val, m, touch[3, j], kc[3, j], I4[3, j])
+    (hx00, hx01, hx10, hx11, hy00, hy01, hy10, hy11, kx00, kx01, kx10, kx11, ky00, ky01, ky10,
+     ky11) = _two_by_two_hk(_clip(ex[j], R), _clip(ey[j], R), R, W[0, j], W[1, j])
+    m = _moment_row(cell, val, 0, nq, touch[0, j], kc[0, j], I4[0, j], hx00, hy00, kx00, ky00)
+    m = _moment_row(cell, val, m, nq, touch[1, j], kc[1, j], I4[1, j], hx01, hy01, kx01, ky01)
+    m = _moment_row(cell, val, m, nq, touch[2, j], kc[2, j], I4[2, j], hx10, hy10, kx10, ky10)
+    return _moment_row(cell, val, m, nq, touch[3, j], kc[3, j], I4[3, j], hx11, hy11, kx11, ky11)
+
+
 @jit_kernel
 def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scratch, cell, val, wall, density, vb, va,
-                dv_el, prev_v, prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe):
+                dv_el, prev_v, prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe, nr, ex, ey, two,
+                kc, I4, touch, W):
     """The per-cell sums over the cells each event row's grain overlaps at its event, in one
     pass: nothing is stored per (row, cell) pair.
 
@@ -217,6 +298,12 @@ def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scrat
     gives them, the order of the stored (row, cell) pairs of ``grid_overlaps`` (a pair whose
     every integral is 0, a touch within round-off, is skipped as they drop it): the sums are
     those of the stored pairs to the bit.  Rows ``k0:k1``.
+
+    In 2D the rows go :data:`NODE_BATCH` at a time through
+    :func:`~granpost._kernels.geometry.two_by_two_areas` (one vector loop; scratch ``nr``, ``ex``,
+    ``ey``, ``two`` of ``NODE_BATCH`` rows, ``kc``, ``I4``, ``touch`` four rows of as many, ``W`` two),
+    their ``H`` and ``K`` from :func:`~granpost._kernels.geometry._two_by_two_hk`: the cells and
+    values of :func:`~granpost._kernels.geometry._disc_cells`, to the bit.
     """
     d = pos.shape[1]
     nq = val.shape[1]
@@ -227,7 +314,25 @@ def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scrat
     for k in range(k0, k1):
         R = rad[k]
         if d == 2:
-            m = _disc_cells(pos[k, 0], pos[k, 1], R, lo, h, shape, periodic, nq, lines, vert, cell, val, 0)
+            j = (k - k0) % NODE_BATCH
+            if j == 0:  # the next batch's spans and areas
+                for jj in range(min(NODE_BATCH, k1 - k)):
+                    kk = k + jj
+                    ok, a, b, c00, c01, c10, c11 = _two_by_two_span(pos[kk, 0], pos[kk, 1], rad[kk], lo, h, shape,
+                                                                    periodic)
+                    nr[jj] = rad[kk]
+                    two[jj] = ok
+                    ex[jj] = a
+                    ey[jj] = b
+                    kc[0, jj] = c00
+                    kc[1, jj] = c01
+                    kc[2, jj] = c10
+                    kc[3, jj] = c11
+                two_by_two_areas(ex, ey, nr, I4, touch, W)  # a short last batch recomputes old rows
+            if two[j]:
+                m = _batched_rows(j, R, nq, ex, ey, kc, I4, touch, W, cell, val)
+            else:
+                m = _disc_cells(pos[k, 0], pos[k, 1], R, lo, h, shape, periodic, nq, lines, vert, cell, val, 0)
         else:
             m = _particle_cells(pos, k, R, lo, h, shape, periodic, nq, nv, scratch, cell, val, 0)
         for r in range(m):
@@ -241,35 +346,61 @@ def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scrat
                             prev_v, prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe)
 
 
+@jit_inline
+def _add_grain(f, c, i, I, vel, density, volume, mass, mom, ke, num, numvel):
+    """Grain ``i``'s part ``I`` of cell ``c`` added to snapshot ``f``'s fields (:func:`volume_fields`)."""
+    w = density[i] * I
+    nw = I / volume[i]
+    mass[f, c] += w
+    num[f, c] += nw
+    hw = 0.5 * w
+    for a in range(vel.shape[2]):
+        v = vel[f, i, a]
+        mom[f, c, a] += w * v
+        ke[f, c, a] += hw * (v * v)
+        numvel[f, c, a] += nw * v
+
+
 @jit_kernel
-def _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, scratch, cell, val, mass, mom, ke, num,
-                     numvel):
+def _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, scratch, cell, val, ex, ey, two, kc,
+                     I4, touch, W, mass, mom, ke, num, numvel):
     """:func:`volume_fields` of snapshot ``f``, on the scratch of
-    :func:`~granpost._kernels.geometry.cell_scratch` (one column)."""
+    :func:`~granpost._kernels.geometry.cell_scratch` (one column) and, in 2D, that of
+    :func:`~granpost._kernels.geometry.two_by_two_areas` (``ex``, ``ey``, ``two``: ``(n,)``;
+    ``kc``, ``I4``, ``touch``: ``(4, n)``; ``W``: ``(2, n)``).
+
+    In 2D the discs whose span is two cells by two (most of them with cells about a diameter
+    wide) take three passes: their spans, their areas in one vector loop, then every grain's
+    sums in grain order (the others through :func:`_disc_cells`)."""
     n, d = pos.shape[1], pos.shape[2]
     nv = scratch[2].shape[1]
     lines = scratch[6]
     vert = scratch[3]
+    if d == 2:
+        for i in range(n):
+            ok, a, b, c00, c01, c10, c11 = _two_by_two_span(pos[f, i, 0], pos[f, i, 1], rad[i], lo, h, shape,
+                                                            periodic)
+            two[i] = ok
+            ex[i] = a
+            ey[i] = b
+            kc[0, i] = c00
+            kc[1, i] = c01
+            kc[2, i] = c10
+            kc[3, i] = c11
+        two_by_two_areas(ex, ey, rad, I4, touch, W)
     for i in range(n):
+        if d == 2 and two[i]:
+            for k in range(4):
+                if touch[k, i] and I4[k, i] != 0.0:  # a touch within round-off: the stored pairs drop it
+                    _add_grain(f, kc[k, i], i, I4[k, i], vel, density, volume, mass, mom, ke, num, numvel)
+            continue
         if d == 2:
             m = _disc_cells(pos[f, i, 0], pos[f, i, 1], rad[i], lo, h, shape, periodic, 1, lines, vert, cell, val, 0)
         else:
             m = _particle_cells(pos[f], i, rad[i], lo, h, shape, periodic, 1, nv, scratch, cell, val, 0)
         for r in range(m):
-            I = val[r, 0]
-            if I == 0.0:  # a touch within round-off: the stored pairs drop it
-                continue
-            c = cell[r]
-            w = density[i] * I
-            nw = I / volume[i]
-            mass[f, c] += w
-            num[f, c] += nw
-            hw = 0.5 * w
-            for a in range(d):
-                v = vel[f, i, a]
-                mom[f, c, a] += w * v
-                ke[f, c, a] += hw * (v * v)
-                numvel[f, c, a] += nw * v
+            if val[r, 0] != 0.0:  # a touch within round-off: the stored pairs drop it
+                _add_grain(f, cell[r], i, val[r, 0], vel, density, volume, mass, mom, ke, num, numvel)
 
 
 @jit_parallel
@@ -285,10 +416,12 @@ def volume_fields(pos, vel, rad, density, volume, lo, h, shape, periodic, max_sp
     its loop).
     """
     F, n, d = pos.shape
+    m = n if d == 2 else 0
     for f in prange(F):
         scratch, cell, val = cell_scratch(d, max_span, 1)
-        _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, scratch, cell, val, mass, mom, ke,
-                         num, numvel)
+        _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, scratch, cell, val, np.empty(m),
+                         np.empty(m), np.empty(m, np.bool_), np.empty((4, m), np.int64), np.empty((4, m)),
+                         np.empty((4, m), np.bool_), np.empty((2, m)), mass, mom, ke, num, numvel)
 
 
 @jit_parallel
@@ -300,9 +433,11 @@ def event_terms(bounds, max_span, nq, pos, particle, shift, rad, lo, h, shape, p
     d = pos.shape[1]
     for b in prange(bounds.shape[0] - 1):
         scratch, cell, val = cell_scratch(d, max_span, nq)
+        m = NODE_BATCH if d == 2 else 0
         _event_rows(bounds[b], bounds[b + 1], pos, particle, shift, rad, lo, h, shape, periodic, scratch, cell, val,
                     wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP,
-                    MK, TP, TPe)
+                    MK, TP, TPe, np.ones(m), np.zeros(m), np.zeros(m), np.zeros(m, np.bool_), np.zeros((4, m), np.int64),
+                    np.empty((4, m)), np.empty((4, m), np.bool_), np.empty((2, m)))
 
 
 @jit_parallel
@@ -315,9 +450,12 @@ def line_of_centres_tensors(bounds, max_span, rj, rij, grain, rad, vol, dpi, dpi
         scratch, cell, val = cell_scratch(d, max_span, 1)
         x = np.empty((1, d))
         k = nodes.shape[0] * cell.shape[0]
+        m = NODE_BATCH * nodes.shape[0] if d == 2 else 0
         _line_of_centres_rows(bounds[b], bounds[b + 1], rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weights, lo, h,
                               shape, periodic, box, shift, scratch, cell, val, x, np.empty(k, np.int64), np.empty(k),
-                              P, Pe)
+                              P, Pe, np.zeros(m), np.zeros(m), np.ones(m), np.zeros(m), np.zeros(m),
+                              np.zeros(m, np.bool_), np.zeros((4, m), np.int64), np.empty((4, m)),
+                              np.empty((4, m), np.bool_), np.empty((2, m)))
 
 
 @jit_parallel
