@@ -351,6 +351,59 @@ def two_by_two_areas(ex, ey, rad, I, touch, W):
         W[1, k] = wb
 
 
+@jit_inline
+def _batched_rows(j, R, nq, ex, ey, kc, I4, touch, W, cell, val, row):
+    """The rows of :func:`_disc_cells` (``nq`` columns, from row ``row`` on) of disc ``j`` of a
+    batch through :func:`two_by_two_areas`, as :func:`_two_by_two_rows` writes them; returns the
+    next row."""
+    if nq == 1:
+        m = _area_row(cell, val, row, touch[0, j], kc[0, j], I4[0, j])
+        m = _area_row(cell, val, m, touch[1, j], kc[1, j], I4[1, j])
+        m = _area_row(cell, val, m, touch[2, j], kc[2, j], I4[2, j])
+        return _area_row(cell, val, m, touch[3, j], kc[3, j], I4[3, j])
+    (hx00, hx01, hx10, hx11, hy00, hy01, hy10, hy11, kx00, kx01, kx10, kx11, ky00, ky01, ky10,
+     ky11) = _two_by_two_hk(_clip(ex[j], R), _clip(ey[j], R), R, W[0, j], W[1, j])
+    m = _moment_row(cell, val, row, nq, touch[0, j], kc[0, j], I4[0, j], hx00, hy00, kx00, ky00)
+    m = _moment_row(cell, val, m, nq, touch[1, j], kc[1, j], I4[1, j], hx01, hy01, kx01, ky01)
+    m = _moment_row(cell, val, m, nq, touch[2, j], kc[2, j], I4[2, j], hx10, hy10, kx10, ky10)
+    return _moment_row(cell, val, m, nq, touch[3, j], kc[3, j], I4[3, j], hx11, hy11, kx11, ky11)
+
+
+#: discs whose spans and areas go through one vector pass together (:func:`two_by_two_areas`)
+BATCH = 32
+
+
+@jit_kernel
+def _fill_discs(i0, i1, pos, rad, lo, h, shape, periodic, offsets, nq, lines, vert, out_cell, out_val, nr, ex, ey, two,
+                kc, I4, touch, W):
+    """:func:`fill_cells`'s rows of discs ``i0:i1``, :data:`BATCH` at a time: their spans
+    (:func:`_two_by_two_span`), the two-by-two ones' values in one vector pass
+    (:func:`two_by_two_areas`, :func:`_batched_rows`), the others through :func:`_disc_cells`:
+    the same rows to the bit.  Scratch as :func:`_disc_cells`'s and ``nr``, ``ex``, ``ey``, ``two``
+    of ``BATCH``, ``kc``, ``I4``, ``touch`` of four rows of as many, ``W`` two."""
+    for b0 in range(i0, i1, BATCH):
+        b1 = min(b0 + BATCH, i1)
+        for i in range(b0, b1):
+            j = i - b0
+            ok, a, b, c00, c01, c10, c11 = _two_by_two_span(pos[i, 0], pos[i, 1], rad[i], lo, h, shape, periodic)
+            nr[j] = rad[i]
+            two[j] = ok
+            ex[j] = a
+            ey[j] = b
+            kc[0, j] = c00
+            kc[1, j] = c01
+            kc[2, j] = c10
+            kc[3, j] = c11
+        two_by_two_areas(ex, ey, nr, I4, touch, W)  # a short last batch recomputes old rows
+        for i in range(b0, b1):
+            j = i - b0
+            if two[j]:
+                _batched_rows(j, rad[i], nq, ex, ey, kc, I4, touch, W, out_cell, out_val, offsets[i])
+            else:
+                _disc_cells(pos[i, 0], pos[i, 1], rad[i], lo, h, shape, periodic, nq, lines, vert, out_cell, out_val,
+                            offsets[i])
+
+
 @jit
 def _scratch(d, nv, nq):
     """Per-worker scratch of :func:`_particle_cells` (``nv``: vertices per axis, ``nq`` columns)."""
@@ -499,12 +552,15 @@ def fill_cells(pos, rad, lo, h, shape, periodic, offsets, max_span, out_cell, ou
         scratch = _scratch(d, nv, nq)
         lines = scratch[6]
         vert = scratch[3]
-        for i in range(blk * N // nblk, (blk + 1) * N // nblk):
-            if d == 2:  # inlined: a call passes the scratch's nine arrays, each reference-counted
-                _disc_cells(pos[i, 0], pos[i, 1], rad[i], lo, h, shape, periodic, nq, lines, vert, out_cell, out_val,
-                            offsets[i])
-            else:
-                _particle_cells(pos, i, rad[i], lo, h, shape, periodic, nq, nv, scratch, out_cell, out_val, offsets[i])
+        i0, i1 = blk * N // nblk, (blk + 1) * N // nblk
+        if d == 2:  # one call per block, without reference counting
+            _fill_discs(i0, i1, pos, rad, lo, h, shape, periodic, offsets, nq, lines, vert, out_cell, out_val,
+                        np.ones(BATCH), np.zeros(BATCH), np.zeros(BATCH), np.zeros(BATCH, np.bool_),
+                        np.zeros((4, BATCH), np.int64), np.empty((4, BATCH)), np.empty((4, BATCH), np.bool_),
+                        np.empty((2, BATCH)))
+            continue
+        for i in range(i0, i1):
+            _particle_cells(pos, i, rad[i], lo, h, shape, periodic, nq, nv, scratch, out_cell, out_val, offsets[i])
 
 
 # ------------------------------------------------------------------ segments

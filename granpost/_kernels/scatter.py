@@ -14,8 +14,8 @@ import numpy as np
 from numba import prange
 
 from .._numba import jit_inline, jit_kernel, jit_parallel
-from .geometry import (_area_row, _clip, _disc_cells, _moment_row, _particle_cells, _two_by_two_hk,
-                       _two_by_two_span, _walk, cell_scratch, two_by_two_areas)
+from .geometry import (BATCH, _batched_rows, _disc_cells, _particle_cells, _two_by_two_span, _walk, cell_scratch,
+                       two_by_two_areas)
 
 
 @jit_kernel
@@ -257,24 +257,6 @@ def _row_cell_terms(c, k, val, r, mq, particle, wall, density, vb, va, dv_el, pr
                 TPe[c, al, be] += w2 * val[r, mq + be]
 
 
-@jit_inline
-def _batched_rows(j, R, nq, ex, ey, kc, I4, touch, W, cell, val):
-    """The rows of :func:`~granpost._kernels.geometry._disc_cells` (``nq`` columns, from row 0)
-    of disc ``j`` of a batch through :func:`~granpost._kernels.geometry.two_by_two_areas`, as
-    :func:`~granpost._kernels.geometry._two_by_two_rows` writes them; returns their count."""
-    if nq == 1:
-        m = _area_row(cell, val, 0, touch[0, j], kc[0, j], I4[0, j])
-        m = _area_row(cell, val, m, touch[1, j], kc[1, j], I4[1, j])
-        m = _area_row(cell, val, m, touch[2, j], kc[2, j], I4[2, j])
-        return _area_row(cell, val, m, touch[3, j], kc[3, j], I4[3, j])
-    (hx00, hx01, hx10, hx11, hy00, hy01, hy10, hy11, kx00, kx01, kx10, kx11, ky00, ky01, ky10,
-     ky11) = _two_by_two_hk(_clip(ex[j], R), _clip(ey[j], R), R, W[0, j], W[1, j])
-    m = _moment_row(cell, val, 0, nq, touch[0, j], kc[0, j], I4[0, j], hx00, hy00, kx00, ky00)
-    m = _moment_row(cell, val, m, nq, touch[1, j], kc[1, j], I4[1, j], hx01, hy01, kx01, ky01)
-    m = _moment_row(cell, val, m, nq, touch[2, j], kc[2, j], I4[2, j], hx10, hy10, kx10, ky10)
-    return _moment_row(cell, val, m, nq, touch[3, j], kc[3, j], I4[3, j], hx11, hy11, kx11, ky11)
-
-
 @jit_kernel
 def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scratch, cell, val, wall, density, vb, va,
                 dv_el, prev_v, prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe, nr, ex, ey, two,
@@ -299,9 +281,9 @@ def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scrat
     every integral is 0, a touch within round-off, is skipped as they drop it): the sums are
     those of the stored pairs to the bit.  Rows ``k0:k1``.
 
-    In 2D the rows go :data:`NODE_BATCH` at a time through
+    In 2D the rows go :data:`~granpost._kernels.geometry.BATCH` at a time through
     :func:`~granpost._kernels.geometry.two_by_two_areas` (one vector loop; scratch ``nr``, ``ex``,
-    ``ey``, ``two`` of ``NODE_BATCH`` rows, ``kc``, ``I4``, ``touch`` four rows of as many, ``W`` two),
+    ``ey``, ``two`` of ``BATCH`` rows, ``kc``, ``I4``, ``touch`` four rows of as many, ``W`` two),
     their ``H`` and ``K`` from :func:`~granpost._kernels.geometry._two_by_two_hk`: the cells and
     values of :func:`~granpost._kernels.geometry._disc_cells`, to the bit.
     """
@@ -314,9 +296,9 @@ def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scrat
     for k in range(k0, k1):
         R = rad[k]
         if d == 2:
-            j = (k - k0) % NODE_BATCH
+            j = (k - k0) % BATCH
             if j == 0:  # the next batch's spans and areas
-                for jj in range(min(NODE_BATCH, k1 - k)):
+                for jj in range(min(BATCH, k1 - k)):
                     kk = k + jj
                     ok, a, b, c00, c01, c10, c11 = _two_by_two_span(pos[kk, 0], pos[kk, 1], rad[kk], lo, h, shape,
                                                                     periodic)
@@ -330,7 +312,7 @@ def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scrat
                     kc[3, jj] = c11
                 two_by_two_areas(ex, ey, nr, I4, touch, W)  # a short last batch recomputes old rows
             if two[j]:
-                m = _batched_rows(j, R, nq, ex, ey, kc, I4, touch, W, cell, val)
+                m = _batched_rows(j, R, nq, ex, ey, kc, I4, touch, W, cell, val, 0)
             else:
                 m = _disc_cells(pos[k, 0], pos[k, 1], R, lo, h, shape, periodic, nq, lines, vert, cell, val, 0)
         else:
@@ -433,7 +415,7 @@ def event_terms(bounds, max_span, nq, pos, particle, shift, rad, lo, h, shape, p
     d = pos.shape[1]
     for b in prange(bounds.shape[0] - 1):
         scratch, cell, val = cell_scratch(d, max_span, nq)
-        m = NODE_BATCH if d == 2 else 0
+        m = BATCH if d == 2 else 0
         _event_rows(bounds[b], bounds[b + 1], pos, particle, shift, rad, lo, h, shape, periodic, scratch, cell, val,
                     wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP,
                     MK, TP, TPe, np.ones(m), np.zeros(m), np.zeros(m), np.zeros(m, np.bool_), np.zeros((4, m), np.int64),
