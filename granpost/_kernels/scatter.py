@@ -201,31 +201,24 @@ def _segment_rows(i0, i1, a, r, shift, dpi, dpi_el, tau, lo, h, shape, periodic,
 
 
 @jit_inline
-def _row_cell_terms(c, k, val, r, mq, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want,
-                    CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe):
-    """Add event row ``k``'s terms in cell ``c`` (its grain's ``I_c`` is ``val[r, 0]``, its first
-    moments ``val[r, mq:]``): the products formed as the per-variable numpy expressions formed
-    them.  See :func:`event_terms`."""
+def _row_values(k, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want):
+    """Event row ``k``'s factors of its terms in every cell (:func:`_row_cell_terms`), into
+    ``rv`` (16 entries): ``Δv = va - vb`` at ``[0:d]`` and ``Δk`` at 3 (want & 1),
+    ``v_in - v_out`` at ``[4:4+d]`` and ``(v_in² - v_out²)/2`` at 7 (want & 2), the elastic
+    ``Δk`` at 11 (want & 4, pairs), the thesis stress's ``(-δ/d) Δv`` at ``[12:12+d]`` (want & 8,
+    pairs).  Each formed once per row as the per-cell code formed it in every cell, so every
+    product ``w x`` has the same bits; the cells' sums no longer reload the row's velocities
+    after each store."""
     d = vb.shape[1]
     z = d - 1
-    a = particle[k]
-    w = density[a] * val[r, 0]
-    pair = wall[k] == 0
     if want & 1:
         s_a = 0.0
         s_b = 0.0
         for ax in range(d):
             s_a += va[k, ax] * va[k, ax]
             s_b += vb[k, ax] * vb[k, ax]
-        dk = 0.5 * (s_a - s_b)
-        if pair:
-            for ax in range(d):
-                CP[c, ax] += w * (va[k, ax] - vb[k, ax])
-            CK[c] += w * dk
-        else:
-            for ax in range(d):
-                FP[c, ax] += w * (va[k, ax] - vb[k, ax])
-            FK[c] += w * dk
+            rv[ax] = va[k, ax] - vb[k, ax]
+        rv[3] = 0.5 * (s_a - s_b)
     if want & 2:
         s_in = 0.0
         s_out = 0.0
@@ -234,23 +227,55 @@ def _row_cell_terms(c, k, val, r, mq, particle, wall, density, vb, va, dv_el, pr
             if g != 0.0 and ax == z:
                 vi = vi - g * (time[k] - prev_t[k])
             vo = va[k, ax]
-            XP[c, ax] += w * (vi - vo)
+            rv[4 + ax] = vi - vo
             s_in += vi * vi
             s_out += vo * vo
-        XK[c] += w * (0.5 * s_in - 0.5 * s_out)
-    if pair and (want & 4):
+        rv[7] = 0.5 * s_in - 0.5 * s_out
+    if wall[k] == 0 and (want & 4):
         s_e = 0.0
         s_b = 0.0
         for ax in range(d):
             ve = vb[k, ax] + dv_el[k, ax]
             s_e += ve * ve
             s_b += vb[k, ax] * vb[k, ax]
+        rv[11] = 0.5 * (s_e - s_b)
+    if wall[k] == 0 and (want & 8):
+        wt = -density[particle[k]] / d_div
+        for al in range(d):
+            rv[12 + al] = wt * (va[k, al] - vb[k, al])
+
+
+@jit_inline
+def _row_cell_terms(c, k, val, r, mq, rv, particle, wall, density, dv_el, d_div, want, CP, CK, FP, FK, XP, XK, MP,
+                    MK, TP, TPe):
+    """Add event row ``k``'s terms in cell ``c`` (its grain's ``I_c`` is ``val[r, 0]``, its first
+    moments ``val[r, mq:]``; its factors ``rv`` from :func:`_row_values`): the products formed
+    as the per-variable numpy expressions formed them.  See :func:`event_terms`."""
+    d = dv_el.shape[1]
+    a = particle[k]
+    w = density[a] * val[r, 0]
+    pair = wall[k] == 0
+    if want & 1:
+        if pair:
+            for ax in range(d):
+                CP[c, ax] += w * rv[ax]
+            CK[c] += w * rv[3]
+        else:
+            for ax in range(d):
+                FP[c, ax] += w * rv[ax]
+            FK[c] += w * rv[3]
+    if want & 2:
+        for ax in range(d):
+            XP[c, ax] += w * rv[4 + ax]
+        XK[c] += w * rv[7]
+    if pair and (want & 4):
+        for ax in range(d):
             MP[c, ax] += w * dv_el[k, ax]
-        MK[c] += w * (0.5 * (s_e - s_b))
+        MK[c] += w * rv[11]
     if pair and (want & 8):
         wt = -density[a] / d_div
         for al in range(d):
-            w1 = wt * (va[k, al] - vb[k, al])
+            w1 = rv[12 + al]
             w2 = wt * dv_el[k, al]
             for be in range(d):
                 TP[c, al, be] += w1 * val[r, mq + be]
@@ -259,8 +284,8 @@ def _row_cell_terms(c, k, val, r, mq, particle, wall, density, vb, va, dv_el, pr
 
 @jit_kernel
 def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scratch, cell, val, wall, density, vb, va,
-                dv_el, prev_v, prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe, nr, ex, ey, two,
-                kc, I4, touch, W):
+                dv_el, prev_v, prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe, rv, nr, ex, ey,
+                two, kc, I4, touch, W):
     """The per-cell sums over the cells each event row's grain overlaps at its event, in one
     pass: nothing is stored per (row, cell) pair.
 
@@ -285,7 +310,8 @@ def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scrat
     :func:`~granpost._kernels.geometry.two_by_two_areas` (one vector loop; scratch ``nr``, ``ex``,
     ``ey``, ``two`` of ``BATCH`` rows, ``kc``, ``I4``, ``touch`` four rows of as many, ``W`` two),
     their ``H`` and ``K`` from :func:`~granpost._kernels.geometry._two_by_two_hk`: the cells and
-    values of :func:`~granpost._kernels.geometry._disc_cells`, to the bit.
+    values of :func:`~granpost._kernels.geometry._disc_cells`, to the bit.  ``rv``: 16 entries
+    of scratch for a row's factors (:func:`_row_values`).
     """
     d = pos.shape[1]
     nq = val.shape[1]
@@ -295,6 +321,7 @@ def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scrat
     mq = 1 + d
     for k in range(k0, k1):
         R = rad[k]
+        have = False  # the row's factors (_row_values) formed, at its first cell
         if d == 2:
             j = (k - k0) % BATCH
             if j == 0:  # the next batch's spans and areas
@@ -324,8 +351,11 @@ def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scrat
                     nonzero = True
             if not nonzero:
                 continue
-            _row_cell_terms(cell[r] + shift[k], k, val, r, mq, particle, wall, density, vb, va, dv_el,
-                            prev_v, prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe)
+            if not have:
+                _row_values(k, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want)
+                have = True
+            _row_cell_terms(cell[r] + shift[k], k, val, r, mq, rv, particle, wall, density, dv_el, d_div, want, CP, CK,
+                            FP, FK, XP, XK, MP, MK, TP, TPe)
 
 
 @jit_inline
@@ -418,8 +448,8 @@ def event_terms(bounds, max_span, nq, pos, particle, shift, rad, lo, h, shape, p
         m = BATCH if d == 2 else 0
         _event_rows(bounds[b], bounds[b + 1], pos, particle, shift, rad, lo, h, shape, periodic, scratch, cell, val,
                     wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP,
-                    MK, TP, TPe, np.ones(m), np.zeros(m), np.zeros(m), np.zeros(m, np.bool_), np.zeros((4, m), np.int64),
-                    np.empty((4, m)), np.empty((4, m), np.bool_), np.empty((2, m)))
+                    MK, TP, TPe, np.zeros(16), np.ones(m), np.zeros(m), np.zeros(m), np.zeros(m, np.bool_),
+                    np.zeros((4, m), np.int64), np.empty((4, m)), np.empty((4, m), np.bool_), np.empty((2, m)))
 
 
 @jit_parallel
