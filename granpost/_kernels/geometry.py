@@ -320,6 +320,22 @@ def _two_by_two_span(cx, cy, R, lo, h, shape, periodic):
             kx1 + ky1)
 
 
+@jit_inline
+def _batch_span(j, cx, cy, R, lo, h, shape, periodic, nr, two, ex, ey, kc):
+    """Entry ``j`` of a batch for :func:`two_by_two_areas`: the disc's radius and
+    :func:`_two_by_two_span` (whether it is a two-by-two disc, its middle lines' offsets, its
+    four cells) into ``nr``, ``two``, ``ex``, ``ey``, ``kc``."""
+    ok, a, b, c00, c01, c10, c11 = _two_by_two_span(cx, cy, R, lo, h, shape, periodic)
+    nr[j] = R
+    two[j] = ok
+    ex[j] = a
+    ey[j] = b
+    kc[0, j] = c00
+    kc[1, j] = c01
+    kc[2, j] = c10
+    kc[3, j] = c11
+
+
 @jit_kernel
 def two_by_two_areas(ex, ey, rad, I, touch, W):
     """The four cells' areas ``I[:, k]`` and touches ``touch[:, k]`` of discs ``k`` whose middle
@@ -384,16 +400,7 @@ def _fill_discs(i0, i1, pos, rad, lo, h, shape, periodic, offsets, nq, lines, ve
     for b0 in range(i0, i1, BATCH):
         b1 = min(b0 + BATCH, i1)
         for i in range(b0, b1):
-            j = i - b0
-            ok, a, b, c00, c01, c10, c11 = _two_by_two_span(pos[i, 0], pos[i, 1], rad[i], lo, h, shape, periodic)
-            nr[j] = rad[i]
-            two[j] = ok
-            ex[j] = a
-            ey[j] = b
-            kc[0, j] = c00
-            kc[1, j] = c01
-            kc[2, j] = c10
-            kc[3, j] = c11
+            _batch_span(i - b0, pos[i, 0], pos[i, 1], rad[i], lo, h, shape, periodic, nr, two, ex, ey, kc)
         two_by_two_areas(ex, ey, nr, I4, touch, W)  # a short last batch recomputes old rows
         for i in range(b0, b1):
             j = i - b0

@@ -14,7 +14,7 @@ import numpy as np
 from numba import prange
 
 from .._numba import jit_inline, jit_kernel, jit_parallel
-from .geometry import (BATCH, _batched_rows, _disc_cells, _particle_cells, _two_by_two_span, _walk, cell_scratch,
+from .geometry import (BATCH, _batch_span, _batched_rows, _disc_cells, _particle_cells, _walk, cell_scratch,
                        two_by_two_areas)
 
 
@@ -121,17 +121,9 @@ def _line_of_centres_rows(c0, c1, rj, rij, grain, rad, vol, dpi, dpi_el, nodes, 
                 for q in range(nn):
                     px = _node_position(rj, rij, c, nodes[q], 0, periodic, box)
                     py = _node_position(rj, rij, c, nodes[q], 1, periodic, box)
-                    ok, a, b, c00, c01, c10, c11 = _two_by_two_span(px, py, R, lo, h, shape, periodic)
                     nx[j] = px
                     ny[j] = py
-                    nr[j] = R
-                    two[j] = ok
-                    ex[j] = a
-                    ey[j] = b
-                    kc[0, j] = c00
-                    kc[1, j] = c01
-                    kc[2, j] = c10
-                    kc[3, j] = c11
+                    _batch_span(j, px, py, R, lo, h, shape, periodic, nr, two, ex, ey, kc)
                     j += 1
             two_by_two_areas(ex, ey, nr, I4, touch, W)  # the whole scratch: a short last batch reuses old rows
             j = 0
@@ -327,16 +319,7 @@ def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scrat
             if j == 0:  # the next batch's spans and areas
                 for jj in range(min(BATCH, k1 - k)):
                     kk = k + jj
-                    ok, a, b, c00, c01, c10, c11 = _two_by_two_span(pos[kk, 0], pos[kk, 1], rad[kk], lo, h, shape,
-                                                                    periodic)
-                    nr[jj] = rad[kk]
-                    two[jj] = ok
-                    ex[jj] = a
-                    ey[jj] = b
-                    kc[0, jj] = c00
-                    kc[1, jj] = c01
-                    kc[2, jj] = c10
-                    kc[3, jj] = c11
+                    _batch_span(jj, pos[kk, 0], pos[kk, 1], rad[kk], lo, h, shape, periodic, nr, two, ex, ey, kc)
                 two_by_two_areas(ex, ey, nr, I4, touch, W)  # a short last batch recomputes old rows
             if two[j]:
                 m = _batched_rows(j, R, nq, ex, ey, kc, I4, touch, W, cell, val, 0)
@@ -374,11 +357,11 @@ def _add_grain(f, c, i, I, vel, density, volume, mass, mom, ke, num, numvel):
 
 
 @jit_kernel
-def _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, scratch, cell, val, ex, ey, two, kc,
-                     I4, touch, W, mass, mom, ke, num, numvel):
+def _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, scratch, cell, val, nr, ex, ey, two,
+                     kc, I4, touch, W, mass, mom, ke, num, numvel):
     """:func:`volume_fields` of snapshot ``f``, on the scratch of
     :func:`~granpost._kernels.geometry.cell_scratch` (one column) and, in 2D, that of
-    :func:`~granpost._kernels.geometry.two_by_two_areas` (``ex``, ``ey``, ``two``: ``(n,)``;
+    :func:`~granpost._kernels.geometry.two_by_two_areas` (``nr``, ``ex``, ``ey``, ``two``: ``(n,)``;
     ``kc``, ``I4``, ``touch``: ``(4, n)``; ``W``: ``(2, n)``).
 
     In 2D the discs whose span is two cells by two (most of them with cells about a diameter
@@ -390,16 +373,8 @@ def _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, 
     vert = scratch[3]
     if d == 2:
         for i in range(n):
-            ok, a, b, c00, c01, c10, c11 = _two_by_two_span(pos[f, i, 0], pos[f, i, 1], rad[i], lo, h, shape,
-                                                            periodic)
-            two[i] = ok
-            ex[i] = a
-            ey[i] = b
-            kc[0, i] = c00
-            kc[1, i] = c01
-            kc[2, i] = c10
-            kc[3, i] = c11
-        two_by_two_areas(ex, ey, rad, I4, touch, W)
+            _batch_span(i, pos[f, i, 0], pos[f, i, 1], rad[i], lo, h, shape, periodic, nr, two, ex, ey, kc)
+        two_by_two_areas(ex, ey, nr, I4, touch, W)
     for i in range(n):
         if d == 2 and two[i]:
             for k in range(4):
@@ -432,7 +407,7 @@ def volume_fields(pos, vel, rad, density, volume, lo, h, shape, periodic, max_sp
     for f in prange(F):
         scratch, cell, val = cell_scratch(d, max_span, 1)
         _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, scratch, cell, val, np.empty(m),
-                         np.empty(m), np.empty(m, np.bool_), np.empty((4, m), np.int64), np.empty((4, m)),
+                         np.empty(m), np.empty(m), np.empty(m, np.bool_), np.empty((4, m), np.int64), np.empty((4, m)),
                          np.empty((4, m), np.bool_), np.empty((2, m)), mass, mom, ke, num, numvel)
 
 
