@@ -389,6 +389,17 @@ def _batched_rows(j, R, nq, ex, ey, kc, I4, touch, W, cell, val, row):
 BATCH = 32
 
 
+@jit
+def batch_scratch(m):
+    """Scratch for a batch of ``m`` discs through :func:`two_by_two_areas`: ``(nr, ex, ey, two,
+    kc, I4, touch, W)`` (radii, middle-line offsets and flags of :func:`_batch_span`; four rows
+    of cells, areas and touches; two of half-chords), allocated by the caller of a kernel
+    compiled without reference counting.  The inputs start finite (radius 1, offsets 0), so a
+    short batch's unused tail computes harmless values."""
+    return (np.ones(m), np.zeros(m), np.zeros(m), np.zeros(m, np.bool_), np.zeros((4, m), np.int64),
+            np.empty((4, m)), np.empty((4, m), np.bool_), np.empty((2, m)))
+
+
 @jit_kernel
 def _fill_discs(i0, i1, pos, rad, lo, h, shape, periodic, offsets, nq, lines, vert, out_cell, out_val, nr, ex, ey, two,
                 kc, I4, touch, W):
@@ -561,10 +572,9 @@ def fill_cells(pos, rad, lo, h, shape, periodic, offsets, max_span, out_cell, ou
         vert = scratch[3]
         i0, i1 = blk * N // nblk, (blk + 1) * N // nblk
         if d == 2:  # one call per block, without reference counting
-            _fill_discs(i0, i1, pos, rad, lo, h, shape, periodic, offsets, nq, lines, vert, out_cell, out_val,
-                        np.ones(BATCH), np.zeros(BATCH), np.zeros(BATCH), np.zeros(BATCH, np.bool_),
-                        np.zeros((4, BATCH), np.int64), np.empty((4, BATCH)), np.empty((4, BATCH), np.bool_),
-                        np.empty((2, BATCH)))
+            nr, ex, ey, two, kc, I4, touch, W = batch_scratch(BATCH)
+            _fill_discs(i0, i1, pos, rad, lo, h, shape, periodic, offsets, nq, lines, vert, out_cell, out_val, nr, ex,
+                        ey, two, kc, I4, touch, W)
             continue
         for i in range(i0, i1):
             _particle_cells(pos, i, rad[i], lo, h, shape, periodic, nq, nv, scratch, out_cell, out_val, offsets[i])

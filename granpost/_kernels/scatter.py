@@ -14,8 +14,8 @@ import numpy as np
 from numba import prange
 
 from .._numba import jit_inline, jit_kernel, jit_parallel
-from .geometry import (BATCH, _batch_span, _batched_rows, _disc_cells, _particle_cells, _walk, cell_scratch,
-                       two_by_two_areas)
+from .geometry import (BATCH, _batch_span, _batched_rows, _disc_cells, _particle_cells, _walk, batch_scratch,
+                       cell_scratch, two_by_two_areas)
 
 
 @jit_kernel
@@ -125,7 +125,7 @@ def _line_of_centres_rows(c0, c1, rj, rij, grain, rad, vol, dpi, dpi_el, nodes, 
                     ny[j] = py
                     _batch_span(j, px, py, R, lo, h, shape, periodic, nr, two, ex, ey, kc)
                     j += 1
-            two_by_two_areas(ex, ey, nr, I4, touch, W)  # the whole scratch: a short last batch reuses old rows
+            two_by_two_areas(ex, ey, nr, I4, touch, W)  # a short last batch recomputes old rows
             j = 0
             for c in range(b0, b1):
                 V = vol[grain[c]]
@@ -197,8 +197,8 @@ def _row_values(k, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, t
     """Event row ``k``'s factors of its terms in every cell (:func:`_row_cell_terms`), into
     ``rv`` (16 entries): ``Δv = va - vb`` at ``[0:d]`` and ``Δk`` at 3 (want & 1),
     ``v_in - v_out`` at ``[4:4+d]`` and ``(v_in² - v_out²)/2`` at 7 (want & 2), the elastic
-    ``Δk`` at 11 (want & 4, pairs), the thesis stress's ``(-δ/d) Δv`` at ``[12:12+d]`` (want & 8,
-    pairs).  Each formed once per row as the per-cell code formed it in every cell, so every
+    ``Δk`` at 11 (want & 4, pairs), the thesis stress's ``(-δ/d) Δv`` at ``[12:12+d]`` and
+    ``(-δ/d) Δv_el`` at ``[8:8+d]`` (want & 8, pairs).  Each formed once per row as the per-cell code formed it in every cell, so every
     product ``w x`` has the same bits; the cells' sums no longer reload the row's velocities
     after each store."""
     d = vb.shape[1]
@@ -235,11 +235,12 @@ def _row_values(k, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, t
         wt = -density[particle[k]] / d_div
         for al in range(d):
             rv[12 + al] = wt * (va[k, al] - vb[k, al])
+            rv[8 + al] = wt * dv_el[k, al]
 
 
 @jit_inline
-def _row_cell_terms(c, k, val, r, mq, rv, particle, wall, density, dv_el, d_div, want, CP, CK, FP, FK, XP, XK, MP,
-                    MK, TP, TPe):
+def _row_cell_terms(c, k, val, r, mq, rv, particle, wall, density, dv_el, want, CP, CK, FP, FK, XP, XK, MP, MK, TP,
+                    TPe):
     """Add event row ``k``'s terms in cell ``c`` (its grain's ``I_c`` is ``val[r, 0]``, its first
     moments ``val[r, mq:]``; its factors ``rv`` from :func:`_row_values`): the products formed
     as the per-variable numpy expressions formed them.  See :func:`event_terms`."""
@@ -265,10 +266,9 @@ def _row_cell_terms(c, k, val, r, mq, rv, particle, wall, density, dv_el, d_div,
             MP[c, ax] += w * dv_el[k, ax]
         MK[c] += w * rv[11]
     if pair and (want & 8):
-        wt = -density[a] / d_div
         for al in range(d):
             w1 = rv[12 + al]
-            w2 = wt * dv_el[k, al]
+            w2 = rv[8 + al]
             for be in range(d):
                 TP[c, al, be] += w1 * val[r, mq + be]
                 TPe[c, al, be] += w2 * val[r, mq + be]
@@ -337,8 +337,8 @@ def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scrat
             if not have:
                 _row_values(k, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want)
                 have = True
-            _row_cell_terms(cell[r] + shift[k], k, val, r, mq, rv, particle, wall, density, dv_el, d_div, want, CP, CK,
-                            FP, FK, XP, XK, MP, MK, TP, TPe)
+            _row_cell_terms(cell[r] + shift[k], k, val, r, mq, rv, particle, wall, density, dv_el, want, CP, CK, FP, FK,
+                            XP, XK, MP, MK, TP, TPe)
 
 
 @jit_inline
@@ -406,9 +406,9 @@ def volume_fields(pos, vel, rad, density, volume, lo, h, shape, periodic, max_sp
     m = n if d == 2 else 0
     for f in prange(F):
         scratch, cell, val = cell_scratch(d, max_span, 1)
-        _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, scratch, cell, val, np.empty(m),
-                         np.empty(m), np.empty(m), np.empty(m, np.bool_), np.empty((4, m), np.int64), np.empty((4, m)),
-                         np.empty((4, m), np.bool_), np.empty((2, m)), mass, mom, ke, num, numvel)
+        nr, ex, ey, two, kc, I4, touch, W = batch_scratch(m)
+        _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, scratch, cell, val, nr, ex, ey, two,
+                         kc, I4, touch, W, mass, mom, ke, num, numvel)
 
 
 @jit_parallel
@@ -420,11 +420,10 @@ def event_terms(bounds, max_span, nq, pos, particle, shift, rad, lo, h, shape, p
     d = pos.shape[1]
     for b in prange(bounds.shape[0] - 1):
         scratch, cell, val = cell_scratch(d, max_span, nq)
-        m = BATCH if d == 2 else 0
+        nr, ex, ey, two, kc, I4, touch, W = batch_scratch(BATCH if d == 2 else 0)
         _event_rows(bounds[b], bounds[b + 1], pos, particle, shift, rad, lo, h, shape, periodic, scratch, cell, val,
                     wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want, CP, CK, FP, FK, XP, XK, MP,
-                    MK, TP, TPe, np.zeros(16), np.ones(m), np.zeros(m), np.zeros(m), np.zeros(m, np.bool_),
-                    np.zeros((4, m), np.int64), np.empty((4, m)), np.empty((4, m), np.bool_), np.empty((2, m)))
+                    MK, TP, TPe, np.zeros(16), nr, ex, ey, two, kc, I4, touch, W)
 
 
 @jit_parallel
@@ -438,11 +437,10 @@ def line_of_centres_tensors(bounds, max_span, rj, rij, grain, rad, vol, dpi, dpi
         x = np.empty((1, d))
         k = nodes.shape[0] * cell.shape[0]
         m = NODE_BATCH * nodes.shape[0] if d == 2 else 0
+        nr, ex, ey, two, kc, I4, touch, W = batch_scratch(m)
         _line_of_centres_rows(bounds[b], bounds[b + 1], rj, rij, grain, rad, vol, dpi, dpi_el, nodes, weights, lo, h,
                               shape, periodic, box, shift, scratch, cell, val, x, np.empty(k, np.int64), np.empty(k),
-                              P, Pe, np.zeros(m), np.zeros(m), np.ones(m), np.zeros(m), np.zeros(m),
-                              np.zeros(m, np.bool_), np.zeros((4, m), np.int64), np.empty((4, m)),
-                              np.empty((4, m), np.bool_), np.empty((2, m)))
+                              P, Pe, np.zeros(m), np.zeros(m), nr, ex, ey, two, kc, I4, touch, W)
 
 
 @jit_parallel
