@@ -534,19 +534,20 @@ def test_angle_is_atan2_to_an_ulp():
 
 @pytest.mark.parametrize("periodic", [(True, True), (False, True)])
 def test_vector_areas_equal_the_scalar_two_by_two_and_quadrature(periodic):
-    """The discs whose span is two cells by two, in one vector loop
+    """The discs whose span is at most two cells by two, in one vector loop
     (``_kernels.geometry.two_by_two_areas`` after ``_two_by_two_span``): the areas and touches
     of the scalar ``_two_by_two`` to the bit (the same inlined code, so the fields without
     stored pairs are the pairs' sums to the bit), with the half-chords that give
     ``_two_by_two_moments``'s ``H`` and ``K``; the quadrature's areas of the four cells (QUAD);
-    each disc's four cells."""
+    each disc's four cells (on a one-cell axis the second column or row is named as the first,
+    with area 0 and untouched)."""
     from granpost._kernels import geometry as K
 
     rng = np.random.default_rng(6)
     lo, h, shape = np.array([0.5, -1.0]), np.array([1.3, 1.1]), np.array([5, 4])
     per = np.array(periodic)
     n = 400
-    R = rng.uniform(0.3, 0.55, n)
+    R = rng.uniform(0.3, 0.8, n)  # spans of one, two and three cells on each axis
     c = lo + rng.uniform(-0.5, 1.0, (n, 2)) * shape * h
     spans = [K._two_by_two_span(c[i, 0], c[i, 1], R[i], lo, h, shape, per) for i in range(n)]
     ok = np.array([s[0] for s in spans])
@@ -554,9 +555,13 @@ def test_vector_areas_equal_the_scalar_two_by_two_and_quadrature(periodic):
     ex, ey = np.array([s[1] for s in spans]), np.array([s[2] for s in spans])
     I, touch, W = np.empty((4, n)), np.empty((4, n), np.bool_), np.empty((2, n))
     K.two_by_two_areas(ex, ey, R, I, touch, W)
+    one_cell = np.zeros(2, int)
     for i in np.flatnonzero(ok):
         x0 = int(math.floor((c[i, 0] - R[i] - lo[0]) / h[0]))
         y0 = int(math.floor((c[i, 1] - R[i] - lo[1]) / h[1]))
+        # a one-cell axis: the disc's far edge short of the cell's (QUAD-free: offsets of >= 1e-9)
+        wide = [x0 + 1 - (c[i, 0] + R[i] - lo[0]) / h[0] > 1e-9, y0 + 1 - (c[i, 1] + R[i] - lo[1]) / h[1] > 1e-9]
+        one_cell += wide
         got = K._two_by_two(c[i, 0], c[i, 1], R[i], lo[0], lo[1], h[0], h[1], x0, y0)
         assert got[0]
         assert tuple(I[:, i]) == got[1:5] and tuple(touch[:, i]) == got[5:9]
@@ -568,7 +573,11 @@ def test_vector_areas_equal_the_scalar_two_by_two_and_quadrature(periodic):
             cell_lo = lo + np.array([x0 + a, y0 + b]) * h
             assert I[k, i] == pytest.approx(naive.disc_box(c[i], R[i], cell_lo, cell_lo + h)[0], abs=QUAD)
             cell = spans[i][3 + k]
+            if (a and wide[0]) or (b and wide[1]):  # beyond a one-cell axis: area 0 (above), untouched
+                assert not touch[k, i]
+                a, b = (0 if wide[0] else a), (0 if wide[1] else b)
             assert cell == (x0 + a) % shape[0] * shape[1] + (y0 + b) % shape[1]
+    assert one_cell.min() > 10  # the sample holds one-cell axes of both kinds
 
 
 def test_pure_python_matches_compiled():

@@ -99,9 +99,11 @@ def _disc_cells(cx, cy, R, lo, h, shape, periodic, nq, lines, vert, out_cell, ou
     and one ``atan2`` for a line through the disc, none for a line clipped to its edge), each
     vertex's from its two lines (:func:`~.integrals._disc_vertex`; ``H`` and ``K`` are
     polynomials of the half-chords), and each cell's by inclusion–exclusion of its four vertices,
-    so the sums over cells telescope.  A span of two cells by two takes :func:`_two_by_two_rows`
-    (one corner, no tables).  Scratch: ``lines`` ``(2, 4, nv)`` (offset, half-chord,
-    angle, area per axis and line), ``vert`` ``nv * nv * nq``.
+    so the sums over cells telescope.  A span of at most two cells by two whose outer lines miss
+    the disc takes :func:`_two_by_two_rows` (one corner, no tables; a one-cell axis as a
+    two-cell one whose middle line, the span's far edge, is clipped to the disc's edge).
+    Scratch: ``lines`` ``(2, 4, nv)`` (offset, half-chord, angle, area per axis and line),
+    ``vert`` ``nv * nv * nq``.
     """
     nv = lines.shape[2]
     x0, x1 = _span(cx, R, lo[0], h[0], shape[0], periodic[0])
@@ -110,8 +112,9 @@ def _disc_cells(cx, cy, R, lo, h, shape, periodic, nq, lines, vert, out_cell, ou
     ny = y1 - y0 + 1
     if nx <= 0 or ny <= 0:
         return row
-    if nx == 2 and ny == 2:
-        r = _two_by_two_rows(cx, cy, R, lo, h, shape, periodic, nq, x0, y0, out_cell, out_val, row)
+    # a one-cell axis only where its far edge misses the disc (not a span clipped at a wall)
+    if nx <= 2 and ny <= 2 and lo[0] + (x1 + 1) * h[0] - cx >= R and lo[1] + (y1 + 1) * h[1] - cy >= R:
+        r = _two_by_two_rows(cx, cy, R, lo, h, shape, periodic, nq, x0, y0, x1, y1, out_cell, out_val, row)
         if r >= 0:
             return r
     for v in range(nx + 1):
@@ -157,17 +160,19 @@ def _disc_cells(cx, cy, R, lo, h, shape, periodic, nq, lines, vert, out_cell, ou
 
 
 @jit_kernel
-def _two_by_two_rows(cx, cy, R, lo, h, shape, periodic, nq, x0, y0, out_cell, out_val, row):
-    """:func:`_disc_cells` for a disc whose span is two cells by two (:func:`_two_by_two`, or
-    :func:`_two_by_two_moments` with more than the area): its rows from ``row`` on, the cells in
-    the order of the general path (x outer, y inner); returns the next row, or -1 where an
-    outer line of the span cuts the disc (a non-periodic edge: the general path then).
-    Compiled on its own and without reference counting, so the kernels that inline
-    :func:`_disc_cells` grow by a call."""
+def _two_by_two_rows(cx, cy, R, lo, h, shape, periodic, nq, x0, y0, x1, y1, out_cell, out_val, row):
+    """:func:`_disc_cells` for a disc whose span ``x0..x1``, ``y0..y1`` is at most two cells by
+    two (:func:`_two_by_two`, or :func:`_two_by_two_moments` with more than the area): its rows
+    from ``row`` on, the cells in the order of the general path (x outer, y inner); returns the
+    next row, or -1 where an outer line of the span cuts the disc (a non-periodic edge: the
+    general path then).  On a one-cell axis (``x1 == x0``) the middle line is the span's far
+    edge, clipped to the disc's edge: the second column's areas are 0 and untouched, so it
+    writes no row (its cell is named ``x0``, inside the grid either way).  Compiled on its own
+    and without reference counting, so the kernels that inline :func:`_disc_cells` grow by a call."""
     kx0 = _wrap(x0, shape[0], periodic[0]) * shape[1]
-    kx1 = _wrap(x0 + 1, shape[0], periodic[0]) * shape[1]
+    kx1 = _wrap(x1, shape[0], periodic[0]) * shape[1]
     ky0 = _wrap(y0, shape[1], periodic[1])
-    ky1 = _wrap(y0 + 1, shape[1], periodic[1])
+    ky1 = _wrap(y1, shape[1], periodic[1])
     if nq == 1:
         ok, i00, i01, i10, i11, n00, n01, n10, n11 = _two_by_two(cx, cy, R, lo[0], lo[1], h[0], h[1], x0, y0)
         if not ok:
@@ -301,21 +306,23 @@ def _two_by_two_moments(cx, cy, R, lox, loy, hx, hy, x0, y0):
 
 @jit_inline
 def _two_by_two_span(cx, cy, R, lo, h, shape, periodic):
-    """Whether the disc at ``(cx, cy)`` takes :func:`_two_by_two` (its span two cells by two,
-    no outer line of the span cutting it), and then its middle lines' offsets (not clipped)
-    and its four cells ``(x0 + i, y0 + j)`` in the order ``00, 01, 10, 11``:
-    ``(ok, e_x, e_y, c_00, c_01, c_10, c_11)``.  The first pass of :func:`two_by_two_areas`."""
+    """Whether the disc at ``(cx, cy)`` takes :func:`_two_by_two` (its span at most two cells by
+    two, no outer line of the span cutting it: :func:`_disc_cells`'s test), and then its middle
+    lines' offsets (not clipped) and its four cells ``(x0 + i, y0 + j)`` in the order
+    ``00, 01, 10, 11``: ``(ok, e_x, e_y, c_00, c_01, c_10, c_11)``.  On a one-cell axis the
+    second column (row) is named as the first (:func:`_two_by_two_rows`): its areas are 0 and
+    it is not touched.  The first pass of :func:`two_by_two_areas`."""
     x0, x1 = _span(cx, R, lo[0], h[0], shape[0], periodic[0])
     y0, y1 = _span(cy, R, lo[1], h[1], shape[1], periodic[1])
     # one return, the conditions as `&` of bools: with early returns of the tuple this
     # took 56 ns per disc against 7.5 (numba inlines each return's tuple)
-    ok = (x1 - x0 == 1) & (y1 - y0 == 1)
-    ok &= (lo[0] + x0 * h[0] - cx <= -R) & (lo[1] + y0 * h[1] - cy <= -R) & (lo[0] + (x0 + 2) * h[0] - cx >= R) & \
-        (lo[1] + (y0 + 2) * h[1] - cy >= R)  # no outer line cuts the disc (as _middle_lines)
+    ok = (x1 >= x0) & (x1 - x0 <= 1) & (y1 >= y0) & (y1 - y0 <= 1)
+    ok &= (lo[0] + x0 * h[0] - cx <= -R) & (lo[1] + y0 * h[1] - cy <= -R) & (lo[0] + (x1 + 1) * h[0] - cx >= R) & \
+        (lo[1] + (y1 + 1) * h[1] - cy >= R)  # no outer line cuts the disc (as _middle_lines)
     kx0 = _wrap(x0, shape[0], periodic[0]) * shape[1]
-    kx1 = _wrap(x0 + 1, shape[0], periodic[0]) * shape[1]
+    kx1 = _wrap(x1, shape[0], periodic[0]) * shape[1]
     ky0 = _wrap(y0, shape[1], periodic[1])
-    ky1 = _wrap(y0 + 1, shape[1], periodic[1])
+    ky1 = _wrap(y1, shape[1], periodic[1])
     return (ok, lo[0] + (x0 + 1) * h[0] - cx, lo[1] + (y0 + 1) * h[1] - cy, kx0 + ky0, kx0 + ky1, kx1 + ky0,
             kx1 + ky1)
 
