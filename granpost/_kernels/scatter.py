@@ -342,35 +342,44 @@ def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scrat
 
 
 @jit_inline
-def _add_grain(f, c, i, I, vel, density, volume, mass, mom, ke, num, numvel):
-    """Grain ``i``'s part ``I`` of cell ``c`` added to snapshot ``f``'s fields (:func:`volume_fields`)."""
+def _add_grain(acc, c, f, i, I, vel, density, volume):
+    """Grain ``i``'s part ``I`` of cell ``c`` added to the row ``acc[c]`` of one snapshot's sums
+    (:func:`volume_fields`: mass, number, then ``d`` columns each of momentum, kinetic energy
+    and number velocity)."""
     w = density[i] * I
     nw = I / volume[i]
-    mass[f, c] += w
-    num[f, c] += nw
+    acc[c, 0] += w
+    acc[c, 1] += nw
     hw = 0.5 * w
-    for a in range(vel.shape[2]):
+    d = vel.shape[2]
+    for a in range(d):
         v = vel[f, i, a]
-        mom[f, c, a] += w * v
-        ke[f, c, a] += hw * (v * v)
-        numvel[f, c, a] += nw * v
+        acc[c, 2 + a] += w * v
+        acc[c, 2 + d + a] += hw * (v * v)
+        acc[c, 2 + 2 * d + a] += nw * v
 
 
 @jit_kernel
 def _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, scratch, cell, val, nr, ex, ey, two,
-                     kc, I4, touch, W, mass, mom, ke, num, numvel):
+                     kc, I4, touch, W, acc, mass, mom, ke, num, numvel):
     """:func:`volume_fields` of snapshot ``f``, on the scratch of
-    :func:`~granpost._kernels.geometry.cell_scratch` (one column) and, in 2D, that of
+    :func:`~granpost._kernels.geometry.cell_scratch` (one column), ``acc`` ``(nc, 2 + 3 d)``
+    (one row of sums per cell, in one or two cache lines: five output arrays updated grain by
+    grain cost 1.4 times as much) and, in 2D, that of
     :func:`~granpost._kernels.geometry.two_by_two_areas` (``nr``, ``ex``, ``ey``, ``two``: ``(n,)``;
     ``kc``, ``I4``, ``touch``: ``(4, n)``; ``W``: ``(2, n)``).
 
-    In 2D the discs whose span is two cells by two (most of them with cells about a diameter
-    wide) take three passes: their spans, their areas in one vector loop, then every grain's
-    sums in grain order (the others through :func:`_disc_cells`)."""
+    In 2D the discs whose span is at most two cells by two (nearly all of them with cells about
+    a diameter wide) take three passes: their spans, their areas in one vector loop, then every
+    grain's sums in grain order (the others through :func:`_disc_cells`)."""
     n, d = pos.shape[1], pos.shape[2]
     nv = scratch[2].shape[1]
     lines = scratch[6]
     vert = scratch[3]
+    nc, nq = acc.shape
+    for c in range(nc):
+        for q in range(nq):
+            acc[c, q] = 0.0
     if d == 2:
         for i in range(n):
             _batch_span(i, pos[f, i, 0], pos[f, i, 1], rad[i], lo, h, shape, periodic, nr, two, ex, ey, kc)
@@ -379,7 +388,7 @@ def _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, 
         if d == 2 and two[i]:
             for k in range(4):
                 if touch[k, i] and I4[k, i] != 0.0:  # a touch within round-off: the stored pairs drop it
-                    _add_grain(f, kc[k, i], i, I4[k, i], vel, density, volume, mass, mom, ke, num, numvel)
+                    _add_grain(acc, kc[k, i], f, i, I4[k, i], vel, density, volume)
             continue
         if d == 2:
             m = _disc_cells(pos[f, i, 0], pos[f, i, 1], rad[i], lo, h, shape, periodic, 1, lines, vert, cell, val, 0)
@@ -387,7 +396,14 @@ def _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, 
             m = _particle_cells(pos[f], i, rad[i], lo, h, shape, periodic, 1, nv, scratch, cell, val, 0)
         for r in range(m):
             if val[r, 0] != 0.0:  # a touch within round-off: the stored pairs drop it
-                _add_grain(f, cell[r], i, val[r, 0], vel, density, volume, mass, mom, ke, num, numvel)
+                _add_grain(acc, cell[r], f, i, val[r, 0], vel, density, volume)
+    for c in range(nc):
+        mass[f, c] = acc[c, 0]
+        num[f, c] = acc[c, 1]
+        for a in range(d):
+            mom[f, c, a] = acc[c, 2 + a]
+            ke[f, c, a] = acc[c, 2 + d + a]
+            numvel[f, c, a] = acc[c, 2 + 2 * d + a]
 
 
 @jit_parallel
@@ -396,19 +412,20 @@ def volume_fields(pos, vel, rad, density, volume, lo, h, shape, periodic, max_sp
 
     ``pos``, ``vel``: ``(F, n, d)``; per snapshot ``f`` and cell ``c``: ``mass[f, c] = Σ δ I``,
     ``mom[f, c] = Σ δ I v``, ``ke[f, c] = Σ (δ I / 2) v²`` per component, ``num[f, c] = Σ I / V``,
-    ``numvel[f, c] = Σ (I / V) v`` (outputs zeroed by the caller).  Each cell adds its grains in
-    grain order with the products formed as :func:`granpost.coarse.fields._volume_fields` forms
-    them, so the fields are those of the stored pairs to the bit; snapshots run in parallel
-    (their cells are disjoint), each through :func:`_snapshot_fields` (no reference counting in
-    its loop).
+    ``numvel[f, c] = Σ (I / V) v`` (every output written).  Each cell adds its grains in grain
+    order with the products formed as :func:`granpost.coarse.fields._volume_fields` forms them,
+    so the fields are those of the stored pairs to the bit; snapshots run in parallel (their
+    cells are disjoint), each through :func:`_snapshot_fields` (no reference counting in its loop).
     """
     F, n, d = pos.shape
     m = n if d == 2 else 0
+    nc = mass.shape[1]
     for f in prange(F):
         scratch, cell, val = cell_scratch(d, max_span, 1)
         nr, ex, ey, two, kc, I4, touch, W = batch_scratch(m)
+        acc = np.empty((nc, 2 + 3 * d))
         _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, scratch, cell, val, nr, ex, ey, two,
-                         kc, I4, touch, W, mass, mom, ke, num, numvel)
+                         kc, I4, touch, W, acc, mass, mom, ke, num, numvel)
 
 
 @jit_parallel
