@@ -723,3 +723,37 @@ def pair_collisions(ev, d, box, periodic, mass):
             out[k].append(v)
     return {k: np.array(v, dtype=np.int64 if k in ("i", "j") else float).reshape((-1,) if k in ("i", "j") else (-1, d))
             for k, v in out.items()}
+
+
+def prepared_block(pos, vel, box, periodic, R, mass, density, inside_tol, slack):
+    """``coarse.fields.prepare_block``, grain by grain: the positions wrapped with Python's
+    float ``%``; the volume-kernel centre of mass (4.6) as ``Σ_i m_i x_i`` plus, on a periodic
+    axis, ``L δ_i`` times the part of grain ``i`` below 0 (it lies near ``L``) less the part
+    beyond ``L`` (it lies near 0), those parts by quadrature (:func:`disc_box`,
+    :func:`sphere_box`); ``½ Σ m v²``; the first snapshot with a grain reaching beyond a wall of
+    a non-periodic axis by more than ``inside_tol R + slack``."""
+    F, n, d = pos.shape
+    part = disc_box if d == 2 else sphere_box
+    out = np.array(pos, dtype=float)
+    com, com_point, ke = np.zeros((F, d)), np.zeros((F, d)), np.zeros(F)
+    outside = -1
+    M = float(np.sum(mass))
+    for f in range(F):
+        for i in range(n):
+            x = out[f, i]
+            for a in range(d):
+                if periodic[a]:
+                    x[a] = float(x[a]) % box[a]
+                elif max(R[i] - x[a], x[a] + R[i] - box[a]) > inside_tol * R[i] + slack[a] and outside < 0:
+                    outside = f
+            com_point[f] += mass[i] * x
+            com[f] += mass[i] * x
+            for a in range(d):
+                if periodic[a]:
+                    lo, hi = x - R[i] - 1.0, x + R[i] + 1.0  # a box around the grain
+                    on = np.arange(d) == a
+                    below = part(x, R[i], lo, np.where(on, 0.0, hi))
+                    beyond = part(x, R[i], np.where(on, box[a], lo), np.where(on, max(hi[a], box[a] + 1.0), hi))
+                    com[f, a] += box[a] * density[i] * (below[0] - beyond[0])
+            ke[f] += 0.5 * mass[i] * float(np.dot(vel[f, i], vel[f, i]))
+    return out, com / M, com_point / M, ke, outside

@@ -111,10 +111,47 @@ def test_by_column_is_numpy_reduction_to_the_bit(d):
 
 
 @pytest.mark.parametrize("d", [2, 3])
+def test_prepared_block_against_grain_by_grain(d):
+    """``prepare_block`` (one kernel pass per block) against ``naive.prepared_block``: the
+    wrapped positions to the bit (``np.mod`` is Python's float ``%``); the centre of mass with
+    the periodic caps by quadrature, to 1e-12 of the box (the quadrature's 1e-13 and the sums'
+    round-off over 40 grains of ~10); the kinetic energy to 1e-14 relative (summation order);
+    the walls' check naming the same first snapshot."""
+    from granpost.coarse.fields import prepare_block
+
+    rng = np.random.default_rng(10 + d)
+    F, n = 4, 40
+    box = np.array([6.0, 5.0, 7.0][:d])
+    periodic = (True, False, True)[:d]
+    R = rng.uniform(0.3, 0.6, n)
+    mass = rng.uniform(0.5, 2.0, n)
+    src = Source(name="t", dimension=d, box=box, periodic=periodic, radius=R, mass=mass, gravity=0.0, walls=True,
+                 times=np.arange(F, dtype=float), read_frame=None, run=None)
+    pos = np.empty((F, n, d))
+    for a in range(d):  # periodic: unwrapped (images and grains across the boundary); walls: inside
+        pos[:, :, a] = rng.uniform(-box[a], 2 * box[a], (F, n)) if periodic[a] else rng.uniform(R, box[a] - R, (F, n))
+    pos[:, :5, 0] = rng.uniform(-0.5, 0.5, (F, 5))  # across x = 0 (= L) once wrapped
+    pos[2, 7, 1] = box[1] - R[7] + 1e-3  # snapshot 2 reaches beyond the top wall of y
+    pos[3, 8, 1] = R[8] - 1e-3  # and snapshot 3 the bottom one
+    vel = rng.normal(size=(F, n, d))
+    got = prepare_block(src, pos, vel, 1e-9)
+    out, com, com_point, ke, outside = naive.prepared_block(pos, vel, box, periodic, R, mass, src.density, 1e-9,
+                                                           np.zeros(d))
+    np.testing.assert_array_equal(got.pos, out)
+    np.testing.assert_allclose(got.com, com, rtol=0, atol=1e-12 * box.max())
+    np.testing.assert_allclose(got.com_point, com_point, rtol=0, atol=1e-14 * box.max())
+    np.testing.assert_allclose(got.kinetic_energy, ke, rtol=1e-14)
+    assert got.outside == outside == 2
+    # the caps matter: without them the volume-kernel centre differs
+    assert np.abs(got.com - got.com_point)[:, 0].min() > 1e-6
+    assert prepare_block(src, pos[:2], vel[:2], 1e-9).outside == -1
+
+
+@pytest.mark.parametrize("d", [2, 3])
 def test_centre_of_mass_sums_the_grains_in_order(d):
     """The lab-frame part of the centre of mass (no periodic axis) is Σ_i m_i x_i / M, each
     component summed over the grains in their order: to the bit the plain loop."""
-    from granpost.coarse.fields import _centre_of_mass
+    from granpost.coarse.fields import prepare_block
 
     rng = np.random.default_rng(d)
     F, n = 5, 237
@@ -123,7 +160,8 @@ def test_centre_of_mass_sums_the_grains_in_order(d):
     src = Source(name="t", dimension=d, box=box, periodic=(False,) * d, radius=np.full(n, 0.5), mass=mass,
                  gravity=0.0, walls=True, times=np.arange(F, dtype=float), read_frame=None, run=None)
     pos = rng.uniform(0.5, 19.5, (F, n, d))
-    com, com_point = _centre_of_mass(src, pos)
+    p = prepare_block(src, pos, rng.normal(size=pos.shape))
+    com, com_point = p.com, p.com_point
     M = mass.sum()
     for f in range(F):
         for a in range(d):

@@ -32,7 +32,8 @@ from .dataset import AXES, chunk_dataset, combine, describe_selection, final_dat
 from .derived import derived, derived_blocks
 from .errors import CoarseGrainError
 from .eventlog import EventReader, chain, check_event_count, pair_collisions, participants
-from .fields import Frame, as_replicas, block_frames, block_slice, frame_variables, join_blocks, snapshot_block
+from .fields import (Frame, as_replicas, block_frames, block_slice, frame_variables, join_blocks, prepare_block,
+                     snapshot_block)
 from .netcdf import join_chunks, write_chunks
 from .plan import Plan, resolve_plan
 from .registry import lookup
@@ -187,11 +188,14 @@ class CoarseGrain:
         selection and closes none); ``terms`` is None without an event log."""
         src, plan, grid = self.source, self.plan, self.grid
         pos, vel = src.block(ks)
-        self._check_inside(ks, pos)
-        block = snapshot_block(plan, src, grid, src.times[np.asarray(ks)], pos, vel)
+        prep = prepare_block(src, pos, vel, self._INSIDE_TOL)
+        if prep.outside >= 0:  # the message from that snapshot
+            f = prep.outside
+            self._check_inside(ks[f:f + 1], pos[f:f + 1])
+        block = snapshot_block(plan, src, grid, src.times[np.asarray(ks)], pos, vel, prep)
         if block.volume is not None:
             self._check_mass(ks, block.volume.mass)
-        ke = 0.5 * np.sum(src.mass[None, :, None] * vel * vel, axis=(1, 2))
+        ke = prep.kinetic_energy
         # a chunk that starts after snapshot 0 shares its first snapshot with the previous
         # chunk, which already counted it in the time averages
         shared = 1 if first and ks[0] > 0 else 0

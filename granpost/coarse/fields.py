@@ -10,14 +10,14 @@ modules read the :class:`Frame` and its :class:`CellFields`; nothing else does.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
 from .._kernels.scatter import pair_fields, scatter_tensor, scatter_vectors, volume_fields
-from ..geometry import CellOverlaps, Grid, _grid_overlaps, wrap
+from .._kernels.snapshots import prepare_block as _prepare_block
+from ..geometry import CellOverlaps, Grid, _grid_overlaps
 from ..geometry.grid import _max_span
 from ._arrays import _floats, _ints, by_column
 from .plan import Plan
@@ -91,11 +91,8 @@ class CellFields:
 
     def mean_velocity(self) -> np.ndarray:
         """``V_c`` (2.35), 0 in an empty cell: shape ``(nc, d)`` (``(F, nc, d)`` for a block)."""
-        N = self.number
-        empty = N <= 0
-        V = self.number_velocity / np.where(empty, 1.0, N)[..., None]
-        V[empty] = 0.0
-        return V
+        N = self.number[..., None]
+        return np.divide(self.number_velocity, N, out=np.zeros(self.number_velocity.shape), where=N > 0)
 
 
 @dataclass
@@ -151,25 +148,6 @@ class Frame:
     def kernel(self, suffix: str) -> CellFields:
         """The fields of the kernel named by a variable suffix (``""`` volume, ``"_point"`` point)."""
         return self.point if suffix == "_point" else self.volume
-
-
-def _cap(dist, R, d):
-    """Part of a particle beyond a plane at signed distance ``dist`` (≥ R: nothing)."""
-    u = np.clip(dist / R, -1.0, 1.0)
-    if d == 2:
-        return R * R * (np.arccos(u) - u * np.sqrt(1 - u * u))
-    return math.pi * R**3 * (1 - u) ** 2 * (2 + u) / 3.0
-
-
-def _cap_near(dist, R, d):
-    """:func:`_cap` of ``(F, n)`` distances of grains of radii ``R`` (``(n,)``), evaluated only
-    where it is not 0 (``dist < R``; the distances of wrapped positions are ``≥ 0``): the same
-    values, without the transcendental functions for every grain of every snapshot."""
-    out = np.zeros(dist.shape)
-    near = dist < R
-    if near.any():
-        out[near] = _cap(dist[near], np.broadcast_to(R, dist.shape)[near], d)
-    return out
 
 
 def _volume_fields(plan: Plan, src: Source, grid: Grid, pos, vel):
@@ -246,8 +224,9 @@ def _fused_volume_fields(src: Source, grid: Grid, pos, vel) -> VolumeFields:
     nc = grid.n_cells
     lo, h, shape, per = grid._arrays()
     max_span = _max_span(float(src.radius.max()), h)
-    out = dict(mass=np.zeros((F, nc)), momentum=np.zeros((F, nc, d)), ke_components=np.zeros((F, nc, d)),
-               number=np.zeros((F, nc)), number_velocity=np.zeros((F, nc, d)))
+    # every output written by the kernel
+    out = dict(mass=np.empty((F, nc)), momentum=np.empty((F, nc, d)), ke_components=np.empty((F, nc, d)),
+               number=np.empty((F, nc)), number_velocity=np.empty((F, nc, d)))
     volume_fields(F * n, _floats(pos), _floats(vel), _floats(src.radius), _floats(src.density), _floats(src.volume),
                   lo, h, shape, per, max_span, out["mass"], out["momentum"], out["ke_components"], out["number"],
                   out["number_velocity"])
@@ -276,40 +255,69 @@ def _point_fields(plan: Plan, src: Source, grid: Grid, pos, vel) -> CellFields:
     return f
 
 
-def _centre_of_mass(src: Source, pos):
-    """Centre of mass with the volume kernel (4.6) and the point kernel (4.5), of ``(F, n, d)``
-    positions: two ``(F, d)`` arrays."""
+@dataclass
+class Prepared:
+    """One pass over a block of ``F`` snapshots before the cell kernels
+    (:func:`prepare_block`).
+
+    Attributes
+    ----------
+    pos, vel : (F, n, d)
+        The positions wrapped into ``[0, L)`` on the periodic axes (``np.mod``) and the
+        velocities, fresh C-contiguous arrays.
+    com, com_point : (F, d)
+        The centre of mass with the volume kernel (4.6) and the point kernel (4.5).
+    kinetic_energy : (F,)
+        ``½ Σ_i m_i v_i²``.
+    outside : int
+        The first snapshot (its index in the block) with a grain reaching beyond a wall of a
+        non-periodic axis by more than ``inside_tol R`` plus the file's rounding, or -1.
+    """
+
+    pos: np.ndarray
+    vel: np.ndarray
+    com: np.ndarray
+    com_point: np.ndarray
+    kinetic_energy: np.ndarray
+    outside: int
+
+
+def prepare_block(src: Source, pos, vel, inside_tol: float = 0.0) -> Prepared:
+    """:class:`Prepared` of ``(F, n, d)`` snapshots in one kernel
+    (:func:`granpost._kernels.snapshots.prepare_block`): the wrapped positions and the sums of
+    the centre of mass in grain order, the periodic axes' caps (the part of a grain beyond
+    ``x = L`` lies near 0, the part below 0 near ``L``), the kinetic energy, the walls' check
+    (``max(R - x, x + R - L) > inside_tol R + 2 ε L``, ``ε`` the stored precision)."""
+    F, n, d = pos.shape
+    box = _floats(src.box)
+    out, vout, lab, caps = np.empty((F, n, d)), np.empty((F, n, d)), np.empty((F, d)), np.empty((F, d))
+    ke, beyond = np.empty(F), np.empty(F, np.bool_)
+    # pos, vel as they come (a run file's block: views of its three columns), no copy first
+    _prepare_block(np.asarray(pos, np.float64), np.asarray(vel, np.float64), box, np.asarray(src.periodic, np.bool_),
+                   _floats(src.radius), _floats(src.mass), _floats(src.density), float(inside_tol),
+                   2 * src.snapshot_eps * box, out, vout, lab, caps, ke, beyond)
     M = src.mass.sum()
-    # Σ_i m_i x_i in grain order, without an (F, n, d) temporary: a quarter of the time of
-    # (m x).sum(1), the same sums (tests/test_fields.py)
-    com = np.einsum("i,fia->fa", src.mass, pos)
-    com_point = com / M
-    delta = src.density
-    for ax in range(src.dimension):
-        if src.periodic[ax]:
-            L = src.box[ax]
-            R = src.radius
-            hi = _cap_near(L - pos[:, :, ax], R, src.dimension)  # the part beyond x = L lies near 0
-            lo = _cap_near(pos[:, :, ax], R, src.dimension)  # the part below 0 lies near L
-            com[:, ax] += L * (np.sum(delta * lo, axis=1) - np.sum(delta * hi, axis=1))
-    return com / M, com_point
+    com = (lab + box * caps) / M
+    return Prepared(out, vout, com, lab / M, ke, int(np.argmax(beyond)) if beyond.any() else -1)
 
 
-def snapshot_block(plan: Plan, src: Source, grid: Grid, times, pos, vel) -> Frame:
+def snapshot_block(plan: Plan, src: Source, grid: Grid, times, pos, vel, prepared: Prepared | None = None) -> Frame:
     """The fields of ``F`` snapshots, computed together, as one block :class:`Frame`.
 
     ``times`` has shape ``(F,)``, ``pos`` and ``vel`` ``(F, n, d)``; positions are wrapped
-    into the box first.  Row ``f`` of each array is what :func:`snapshot_fields` gives for
-    snapshot ``f``, to the bit; :func:`block_frames` cuts the block into its frames.
+    into the box first (by :func:`prepare_block`, or given as ``prepared``).  Row ``f`` of each
+    array is what :func:`snapshot_fields` gives for snapshot ``f``, to the bit;
+    :func:`block_frames` cuts the block into its frames.
     """
-    F, n, d = pos.shape
-    pos = wrap(pos.reshape(F * n, d), src.box, src.periodic).reshape(F, n, d)
+    if prepared is None:
+        prepared = prepare_block(src, pos, vel)
+    pos, vel = prepared.pos, prepared.vel
     ov, vol = _volume_fields(plan, src, grid, pos, vel) if plan.volume_kernel else (None, None)
     point = _point_fields(plan, src, grid, pos, vel) if plan.point_kernel else None
     com = com_point = None
     if plan.fields:
-        com, com_point = _centre_of_mass(src, pos)
-    return Frame(np.asarray(times, dtype=float).reshape(F), pos, vel, ov, vol, point, com, com_point)
+        com, com_point = prepared.com, prepared.com_point
+    return Frame(np.asarray(times, dtype=float).reshape(len(pos)), pos, vel, ov, vol, point, com, com_point)
 
 
 def block_frames(block: Frame) -> list[Frame]:
