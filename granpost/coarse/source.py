@@ -148,6 +148,16 @@ class Source:
         return pos, vel
 
 
+def _read_rows(ds, k0: int, k1: int) -> np.ndarray:
+    """Rows ``k0:k1`` of a snapshot dataset as a fresh float64 array (HDF5 converts a float32
+    file); as a slice, fewer past the dataset's end (the caller's shape check names them)."""
+    k1 = max(min(k1, ds.shape[0]), k0)
+    out = np.empty((k1 - k0,) + ds.shape[1:], np.float64)
+    if k1 > k0:
+        ds.read_direct(out, np.s_[k0:k1])
+    return out
+
+
 def _per_particle(value, n: int, name: str) -> np.ndarray:
     """A number or ``(n,)`` array of positive finite values (the boundary check)."""
     arr = np.asarray(value, dtype=np.float64)
@@ -188,19 +198,21 @@ def from_run(run: Run) -> Source:
         return pos.astype(np.float64, copy=False), vel.astype(np.float64, copy=False)  # h5py gives fresh arrays
 
     def read_block(ks):
-        # one hyperslab read of the range, then the selected rows (a step or a list)
+        # one read of the range's whole rows into float64 (every column: a read of two of a
+        # 2D run's three columns, through the chunk cache, cost 1.6 times as much), then views
+        # of the first d columns and the selected rows (a step or a list)
         k0, k1 = int(ks[0]), int(ks[-1]) + 1
         try:
-            with h5open(path) as f:
-                pos = f["particles/trajectory/position/value"][k0:k1, :, :d]
-                vel = f["particles/trajectory/velocity/value"][k0:k1, :, :d]
+            with h5open(path, rdcc_nbytes=0) as f:
+                pos, vel = (_read_rows(f[f"particles/trajectory/{name}/value"], k0, k1)[:, :, :d]
+                            for name in ("position", "velocity"))
         except (OSError, KeyError):
             for k in ks:  # one by one: the error names the first damaged snapshot
                 read_frame(int(k))
             raise
         if len(ks) != k1 - k0:
             pos, vel = pos[ks - k0], vel[ks - k0]
-        return pos.astype(np.float64, copy=False), vel.astype(np.float64, copy=False)  # h5py gives fresh arrays
+        return pos, vel
 
     n = int(diameter.shape[0])
     return Source(

@@ -90,8 +90,9 @@ def _stored_eof(path: Path) -> tuple[int, int] | None:
     return None
 
 
-def h5open(path) -> h5py.File:
-    """Open a run file for reading, also one whose writer was killed (SWMR read).
+def h5open(path, **options) -> h5py.File:
+    """Open a run file for reading, also one whose writer was killed (SWMR read); ``options``
+    go to :class:`h5py.File` (``rdcc_nbytes=0``: no chunk cache, for one read of whole chunks).
 
     Never hangs on a damaged file: a file shorter than its superblock records (truncated,
     or copied only in part) is refused at once, and the SWMR fallback is used only for the
@@ -112,13 +113,13 @@ def h5open(path) -> h5py.File:
         raise RunFileError(f"{path} is truncated: it has {size} bytes, but its HDF5 superblock records "
                            f"{stored[0] + stored[1]} (a copy or a transfer that did not finish?); it cannot be read")
     try:
-        return h5py.File(path, "r")
+        return h5py.File(path, "r", **options)
     except OSError as exc:
         msg = str(exc)
         if "already open for write" not in msg:
             raise RunFileError(f"{path} cannot be opened as an HDF5 run file: {msg}") from None
     # a killed writer's file: the SWMR reader skips the consistency flags it left set
-    return h5py.File(path, "r", swmr=True)
+    return h5py.File(path, "r", swmr=True, **options)
 
 
 def atomic_save_npz(path: str | Path, **arrays) -> None:
