@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import h5py
 import numpy as np
@@ -800,3 +801,17 @@ def test_chain_kernel_matches_the_row_by_row_reference(g):
     np.testing.assert_array_equal(out[2], ref_v)
     for q, k in ref_last.items():
         assert last[0][q] == t[k] and np.array_equal(last[1][q], pos[k]) and np.array_equal(last[2][q], va[k])
+
+
+def test_keep_freed_memory_is_set_once_and_can_be_declined():
+    """granpost/_allocator.py: glibc's thresholds are set (mallopt returns 1 for each) unless
+    GRANPOST_KEEP_FREED_MEMORY=0; each in a fresh process (the setting is once per process)."""
+    import platform
+    import subprocess
+    import sys
+
+    code = "from granpost._allocator import keep_freed_memory as k; print(k(), k())"
+    for value, expected in (("1", platform.libc_ver()[0] == "glibc"), ("0", False)):
+        env = dict(os.environ, GRANPOST_KEEP_FREED_MEMORY=value)
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+        assert out.stdout.split() == [str(expected)] * 2, (value, out.stdout, out.stderr)

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from .._allocator import keep_freed_memory
 from .._files import check_output
 from ..limits import check_grid
 from .._numba import serial_only
@@ -160,6 +161,7 @@ class CoarseGrain:
 
     # ------------------------------------------------------- the frame loop
     def _prepare(self) -> None:
+        keep_freed_memory()  # a block's freed arrays serve the next (granpost/_allocator.py)
         src, plan = self.source, self.plan
         self._reader = None
         if plan.reads_events:
