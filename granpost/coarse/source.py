@@ -148,13 +148,14 @@ class Source:
         return pos, vel
 
 
-def _read_rows(ds, k0: int, k1: int) -> np.ndarray:
-    """Rows ``k0:k1`` of a snapshot dataset as a fresh float64 array (HDF5 converts a float32
-    file); as a slice, fewer past the dataset's end (the caller's shape check names them)."""
+def _read_rows(ds, k0: int, k1: int, d: int) -> np.ndarray:
+    """Rows ``k0:k1`` of a snapshot dataset, its first ``d`` columns, as a fresh C-contiguous
+    float64 array (HDF5 converts a float32 file); as a slice, fewer past the dataset's end (the
+    caller's shape check names them)."""
     k1 = max(min(k1, ds.shape[0]), k0)
-    out = np.empty((k1 - k0,) + ds.shape[1:], np.float64)
+    out = np.empty((k1 - k0, ds.shape[1], d), np.float64)
     if k1 > k0:
-        ds.read_direct(out, np.s_[k0:k1])
+        ds.read_direct(out, np.s_[k0:k1, :, :d], np.s_[:, :, :])
     return out
 
 
@@ -198,13 +199,14 @@ def from_run(run: Run) -> Source:
         return pos.astype(np.float64, copy=False), vel.astype(np.float64, copy=False)  # h5py gives fresh arrays
 
     def read_block(ks):
-        # one read of the range's whole rows into float64 (every column: a read of two of a
-        # 2D run's three columns, through the chunk cache, cost 1.6 times as much), then views
-        # of the first d columns and the selected rows (a step or a list)
+        # one read of the range's first d columns straight into contiguous float64 (no chunk
+        # cache: each chunk is read once), then the selected rows (a step or a list).  1001
+        # snapshots of 300 discs: 9.2-9.7 ms, against 11.6-12.3 for whole rows (a view of two
+        # columns, which the kernels then read 2.7 times slower) and 15 for h5py's slicing
         k0, k1 = int(ks[0]), int(ks[-1]) + 1
         try:
             with h5open(path, rdcc_nbytes=0) as f:
-                pos, vel = (_read_rows(f[f"particles/trajectory/{name}/value"], k0, k1)[:, :, :d]
+                pos, vel = (_read_rows(f[f"particles/trajectory/{name}/value"], k0, k1, d)
                             for name in ("position", "velocity"))
         except (OSError, KeyError):
             for k in ks:  # one by one: the error names the first damaged snapshot
