@@ -35,6 +35,12 @@ import yaml
 
 __all__ = ["Scene", "SceneError", "embedded_scenes", "load_scene", "FACES"]
 
+#: libyaml's emitter and parser where PyYAML has them (5-9 times faster than PyYAML's own: a run
+#: file's scene is read and written at every coarse-graining; the same text and objects for
+#: every embedded scene, tests/test_scene.py)
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
 AXES = ("x", "y", "z")
 FACES = tuple(f"{a}_{s}" for a in AXES for s in ("low", "high"))
 
@@ -340,7 +346,18 @@ class Scene:
 
     def to_yaml(self) -> str:
         """The scene as YAML (what the run file stores)."""
-        return yaml.safe_dump(self.to_dict(), sort_keys=False)
+        return yaml.dump(self.to_dict(), Dumper=_DUMPER, sort_keys=False)
+
+    @classmethod
+    def from_stored_yaml(cls, text: str) -> Scene:
+        """The scene of a run file's stored :meth:`to_yaml` text (libyaml's parser where PyYAML
+        has it; text that is not YAML raises PyYAML's own error, whose message says what it
+        expected where)."""
+        try:
+            d = yaml.load(text, Loader=_LOADER)
+        except yaml.YAMLError:
+            d = yaml.safe_load(text)  # raises again, with PyYAML's message
+        return cls.from_dict(d)
 
     def with_updates(self, updates: dict[str, Any]) -> Scene:
         """A new scene with the dotted-path ``updates`` applied, e.g. ``{"time.end": 200}``."""

@@ -71,6 +71,19 @@ def test_embedded_scenes_load():
         assert sc.name == name
 
 
+def test_stored_yaml_is_pyyamls_own_text_and_objects():
+    """``to_yaml`` and ``from_stored_yaml`` go through libyaml where PyYAML has it: for every
+    embedded scene the same text as PyYAML's pure-Python emitter and the same scene back."""
+    import yaml
+
+    for name in embedded_scenes():
+        sc = load_scene(name)
+        text = sc.to_yaml()
+        assert text == yaml.safe_dump(sc.to_dict(), sort_keys=False), name
+        assert yaml.safe_load(text) == sc.to_dict(), name
+        assert Scene.from_stored_yaml(text).to_dict() == sc.to_dict(), name
+
+
 def test_unknown_scene_name_suggests():
     with pytest.raises(SceneError, match="thermal-walls-300"):
         load_scene("thermal-wall-300")

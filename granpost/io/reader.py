@@ -62,7 +62,7 @@ class Run:
                     raise RunFileError(f"{self.path} is not a granpost run file "
                                        "(no /granpost or /particles/trajectory/position)")
                 g = f["granpost"]
-                self.scene = Scene.from_dict(yaml.safe_load(g.attrs["scene"]))
+                self.scene = Scene.from_stored_yaml(g.attrs["scene"])
                 self.attrs = {k: (v.item() if getattr(v, "size", 0) == 1 else v) for k, v in g.attrs.items()}
                 # a killed writer may have grown some datasets before others:
                 # what is readable is the prefix that every dataset holds
