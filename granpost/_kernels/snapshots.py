@@ -16,7 +16,10 @@ from .integrals import PI
 def _mod(x, L):
     """``np.mod(x, L)``: Python's float ``%``, which numba forms as CPython and numpy do (the
     remainder of ``fmod`` moved into ``[0, L)`` for ``L > 0``, ``+0.0`` for a zero remainder;
-    ``tests/test_fields.py`` checks the bits against ``np.mod``)."""
+    ``tests/test_fields.py`` checks the bits against ``np.mod``).  A value inside ``(0, L)`` is
+    its own remainder (``fmod`` is exact), and takes no ``fmod``: most wrapped positions are."""
+    if 0.0 < x < L:
+        return x
     return x % L
 
 
@@ -31,12 +34,10 @@ def _cap(dist, R, d):
 
 
 @jit_kernel
-def prepare_block(pos, vel, box, periodic, rad, mass, density, inside_tol, slack, out, vout, lab, caps, ke, beyond):
-    """Per snapshot ``f`` of ``pos``, ``vel`` ``(F, n, d)`` (any strides: a run file's
-    three columns read whole, viewed as two in 2D):
+def prepare_block(pos, vel, box, periodic, rad, mass, density, inside_tol, slack, out, lab, caps, ke, beyond):
+    """Per snapshot ``f`` of ``pos``, ``vel`` ``(F, n, d)``:
 
     * ``out[f]``: the positions wrapped into ``[0, L)`` on the periodic axes (``np.mod``);
-      ``vout[f]`` the velocities (``out``, ``vout`` C-contiguous);
     * ``lab[f, a] = Σ_i m_i x_ia`` over the wrapped positions, in grain order;
     * ``caps[f, a] = Σ_i δ_i cap(x_ia) - Σ_i δ_i cap(L_a - x_ia)`` on a periodic axis (the parts
       of the grains beyond ``x = 0`` and ``x = L``, which lie across the boundary; 0 elsewhere);
@@ -51,7 +52,6 @@ def prepare_block(pos, vel, box, periodic, rad, mass, density, inside_tol, slack
             m = mass[i]
             for a in range(d):
                 v = vel[f, i, a]
-                vout[f, i, a] = v
                 k += (m * v) * v
         ke[f] = 0.5 * k
         bad = False

@@ -91,8 +91,10 @@ class CellFields:
 
     def mean_velocity(self) -> np.ndarray:
         """``V_c`` (2.35), 0 in an empty cell: shape ``(nc, d)`` (``(F, nc, d)`` for a block)."""
-        N = self.number[..., None]
-        return np.divide(self.number_velocity, N, out=np.zeros(self.number_velocity.shape), where=N > 0)
+        # divided by inf where the cell holds nothing: 0 (its number velocity is 0), in one
+        # pass (a masked divide cost 2.6 times as much)
+        N = self.number
+        return self.number_velocity / np.where(N > 0, N, np.inf)[..., None]
 
 
 @dataclass
@@ -263,8 +265,8 @@ class Prepared:
     Attributes
     ----------
     pos, vel : (F, n, d)
-        The positions wrapped into ``[0, L)`` on the periodic axes (``np.mod``) and the
-        velocities, fresh C-contiguous arrays.
+        The positions wrapped into ``[0, L)`` on the periodic axes (``np.mod``), a fresh array,
+        and the velocities as C-contiguous float64 (the given array where it is one).
     com, com_point : (F, d)
         The centre of mass with the volume kernel (4.6) and the point kernel (4.5).
     kinetic_energy : (F,)
@@ -290,15 +292,15 @@ def prepare_block(src: Source, pos, vel, inside_tol: float = 0.0) -> Prepared:
     (``max(R - x, x + R - L) > inside_tol R + 2 ε L``, ``ε`` the stored precision)."""
     F, n, d = pos.shape
     box = _floats(src.box)
-    out, vout, lab, caps = np.empty((F, n, d)), np.empty((F, n, d)), np.empty((F, d)), np.empty((F, d))
+    vel = np.ascontiguousarray(vel, np.float64)  # a run file's block is already: no copy
+    out, lab, caps = np.empty((F, n, d)), np.empty((F, d)), np.empty((F, d))
     ke, beyond = np.empty(F), np.empty(F, np.bool_)
-    # pos, vel as they come (a run file's block: views of its three columns), no copy first
-    _prepare_block(np.asarray(pos, np.float64), np.asarray(vel, np.float64), box, np.asarray(src.periodic, np.bool_),
-                   _floats(src.radius), _floats(src.mass), _floats(src.density), float(inside_tol),
-                   2 * src.snapshot_eps * box, out, vout, lab, caps, ke, beyond)
+    _prepare_block(np.asarray(pos, np.float64), vel, box, np.asarray(src.periodic, np.bool_), _floats(src.radius),
+                   _floats(src.mass), _floats(src.density), float(inside_tol), 2 * src.snapshot_eps * box, out, lab,
+                   caps, ke, beyond)
     M = src.mass.sum()
     com = (lab + box * caps) / M
-    return Prepared(out, vout, com, lab / M, ke, int(np.argmax(beyond)) if beyond.any() else -1)
+    return Prepared(out, vel, com, lab / M, ke, int(np.argmax(beyond)) if beyond.any() else -1)
 
 
 def snapshot_block(plan: Plan, src: Source, grid: Grid, times, pos, vel, prepared: Prepared | None = None) -> Frame:

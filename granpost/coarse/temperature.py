@@ -57,14 +57,18 @@ class TemperatureSums:
         c2 = (K2 - 2 * V * P + V * V * M) / Nk
         okv = ok[..., None]
         terms = (ok, N, np.where(okv, c2, 0.0), np.where(okv, K2 / Nk, 0.0), np.where(okv, V, 0.0))
-        rows = [terms] if N.ndim == 1 else zip(*(t[start:] for t in terms))
-        for o, n, t1, ke, v in rows:
-            self.samples += o
-            self.number += n
+        sums = (self.samples, self.number, self.t1, self.ke, self.velocity)
+        if N.ndim == 1:
+            for acc, t in zip(sums, terms):
+                acc += t
             self.count += 1
-            self.t1 += t1
-            self.ke += ke
-            self.velocity += v
+            return
+        for acc, t in zip(sums, terms):
+            # the sum along the leading axis of [acc, rows...]: numpy adds the rows of a
+            # C-contiguous array one after the other into the first, so these are the bits of
+            # adding the snapshots one by one (a Python loop over them cost 6 array calls each)
+            acc[...] = np.add.reduce(np.concatenate([acc[None], t[start:]]), axis=0)
+        self.count += N.shape[0] - start
 
 
 def temperatures(samples, ke_sum, t1_sum, velocity_mean, mean_mass: float, d: int) -> dict[str, np.ndarray]:
