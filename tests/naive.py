@@ -730,8 +730,9 @@ def prepared_block(pos, vel, box, periodic, R, mass, density, inside_tol, slack)
     float ``%``; the volume-kernel centre of mass (4.6) as ``Σ_i m_i x_i`` plus, on a periodic
     axis, ``L δ_i`` times the part of grain ``i`` below 0 (it lies near ``L``) less the part
     beyond ``L`` (it lies near 0), those parts by quadrature (:func:`disc_box`,
-    :func:`sphere_box`); ``½ Σ m v²``; the first snapshot with a grain reaching beyond a wall of
-    a non-periodic axis by more than ``inside_tol R + slack``."""
+    :func:`sphere_box`), for the grains that reach across ``0`` or ``L`` (of the others no part
+    does); ``½ Σ m v²``; the first snapshot with a grain reaching beyond a wall of a
+    non-periodic axis by more than ``inside_tol R + slack``."""
     F, n, d = pos.shape
     part = disc_box if d == 2 else sphere_box
     out = np.array(pos, dtype=float)
@@ -749,7 +750,7 @@ def prepared_block(pos, vel, box, periodic, R, mass, density, inside_tol, slack)
             com_point[f] += mass[i] * x
             com[f] += mass[i] * x
             for a in range(d):
-                if periodic[a]:
+                if periodic[a] and R[i] > min(x[a], box[a] - x[a]):  # else no part lies across
                     lo, hi = x - R[i] - 1.0, x + R[i] + 1.0  # a box around the grain
                     on = np.arange(d) == a
                     below = part(x, R[i], lo, np.where(on, 0.0, hi))

@@ -116,11 +116,12 @@ def test_prepared_block_against_grain_by_grain(d):
     wrapped positions to the bit (``np.mod`` is Python's float ``%``); the centre of mass with
     the periodic caps by quadrature, to 1e-12 of the box (the quadrature's 1e-13 and the sums'
     round-off over 40 grains of ~10); the kinetic energy to 1e-14 relative (summation order);
-    the walls' check naming the same first snapshot."""
+    the walls' check naming the same first snapshot.  12 spheres in 3D, two across x = 0: a
+    sphere cut by the boundary costs the quadrature 0.4 s."""
     from granpost.coarse.fields import prepare_block
 
     rng = np.random.default_rng(10 + d)
-    F, n = 4, 40
+    F, n = 4, (40 if d == 2 else 12)
     box = np.array([6.0, 5.0, 7.0][:d])
     periodic = (True, False, True)[:d]
     R = rng.uniform(0.3, 0.6, n)
@@ -130,7 +131,8 @@ def test_prepared_block_against_grain_by_grain(d):
     pos = np.empty((F, n, d))
     for a in range(d):  # periodic: unwrapped (images and grains across the boundary); walls: inside
         pos[:, :, a] = rng.uniform(-box[a], 2 * box[a], (F, n)) if periodic[a] else rng.uniform(R, box[a] - R, (F, n))
-    pos[:, :5, 0] = rng.uniform(-0.5, 0.5, (F, 5))  # across x = 0 (= L) once wrapped
+    k = 5 if d == 2 else 2
+    pos[:, :k, 0] = rng.uniform(-0.5, 0.5, (F, k))  # across x = 0 (= L) once wrapped
     pos[2, 7, 1] = box[1] - R[7] + 1e-3  # snapshot 2 reaches beyond the top wall of y
     pos[3, 8, 1] = R[8] - 1e-3  # and snapshot 3 the bottom one
     vel = rng.normal(size=(F, n, d))
