@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 import os
-import threading
 
 #: glibc's mallopt parameters (malloc.h)
 _M_TRIM_THRESHOLD = -1
@@ -29,21 +29,11 @@ _M_MMAP_THRESHOLD = -3
 MMAP_THRESHOLD = 32 << 20
 TRIM_THRESHOLD = 256 << 20
 
-_lock = threading.Lock()
-_done: bool | None = None
 
-
+@functools.cache
 def keep_freed_memory() -> bool:
-    """Set the thresholds (once per process); whether they are set."""
-    global _done
-    with _lock:
-        if _done is None:
-            _done = _set()
-        return _done
-
-
-def _set() -> bool:
-    if os.environ.get("GRANPOST_KEEP_FREED_MEMORY", "1").strip() in ("0", "no", "false", ""):
+    """Set the thresholds (once per process: the first call's answer is kept); whether they are set."""
+    if os.environ.get("GRANPOST_KEEP_FREED_MEMORY", "1").strip() in ("0", "no", "false"):
         return False
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
