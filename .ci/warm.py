@@ -41,6 +41,9 @@ def half(which: str) -> None:
             cells = (3, 3, 3)
         for kw in ({}, {"estimator": "both", "kernel": "both"}):
             granpost.coarse_grain(run, cells, ALL, **kw)
+        # the fields alone take a kernel of their own (no grain-cell pairs stored): 30 s of
+        # the suite's time on a clean machine before it ran here
+        granpost.coarse_grain(run, cells, "fields,temperature")
         granpost.coarse_grain(run, cells, ALL, threads=2)
         granpost.coarse_grain_to_netcdf(run, Path(tmp) / "out.nc", cells, ALL, threads=1, chunk=8)
     print(f"compiled the {which} kernels in {time.perf_counter() - t0:.0f} s", flush=True)

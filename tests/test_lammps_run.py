@@ -127,29 +127,37 @@ def test_collisional_pressure_of_the_thesis_system_against_the_generator(tmp_pat
 
 @pytest.mark.parametrize("phase", [0.0, 0.3])
 def test_a_sphere_bounces_off_the_vibrating_plates_as_in_the_generator(tmp_path, phase):
-    """One sphere under gravity between the thesis's plates (A = 0.01, omega = 10, elastic, a free
-    phase), dropped at 1: its velocity after each bounce against the generator's exact v' = 2u - v.
-    The soft contact lasts t_c = 1e-3, over which the plate's velocity changes by up to
-    A w^2 t_c = 1e-3 and gravity adds g t_c = 1e-3; allowed 4e-3 (the measured gap is ~1e-3)."""
+    """Spheres under gravity between the thesis's plates (A = 0.01, omega = 10, elastic, a free
+    phase), dropped at 1: their velocities after each bounce against the generator's exact
+    v' = 2u - v. The soft contact lasts t_c = 1e-3, over which the plate's velocity changes by up
+    to A w^2 t_c = 1e-3 and gravity adds g t_c = 1e-3; allowed 4e-3 (the measured gap is ~1e-3).
+
+    Two spheres, 5 apart and falling straight down, never meet, so each bounces as one alone
+    would; the second one starts higher and later, so the plates meet them at other phases.  (A
+    3D scene of one grain would also compile a loop of its own: its record views are contiguous,
+    granpost/engine.py ``_carve_record``, 2.7 minutes of a clean machine's test suite.)"""
     walls = {f: dict(kind="vibrating", amplitude=0.01, omega=10.0, phase=phase, restitution=1.0)
              for f in ("z_low", "z_high")}
     sc = Scene.from_dict(dict(
         name="plate-bounce", dimension=3, box=[10.0, 10.0, 1.85], periodic=[True, True, False], gravity=1.0,
-        particles=dict(count=1, diameter=1.0), restitution=1.0, walls=walls,
-        initial=dict(kind="explicit", positions=[[5.0, 5.0, 0.92]], velocities=[[0.0, 0.0, -1.0]]),
+        particles=dict(count=2, diameter=1.0), restitution=1.0, walls=walls,
+        initial=dict(kind="explicit", positions=[[2.5, 5.0, 0.92], [7.5, 5.0, 1.2]],
+                     velocities=[[0.0, 0.0, -1.0], [0.0, 0.0, 0.3]]),
         time=dict(equilibrate=0.0, end=3.0, snapshot_every=0.01), log_events=False))
     granpost.simulate(sc, tmp_path / "ed.h5md", progress=False)
     run_lammps(sc, tmp_path / "lmp.h5md", soft=SoftSpheres(contact_time=1e-3), progress=False)
     with h5py.File(tmp_path / "ed.h5md") as f:
-        v_ed = f["particles/trajectory/velocity/value"][:, 0, 2]
+        vz_ed = f["particles/trajectory/velocity/value"][:, :, 2]
     with h5py.File(tmp_path / "lmp.h5md") as f:
-        v_lmp = f["particles/trajectory/velocity/value"][:, 0, 2]
-    bounces = np.flatnonzero(np.diff(np.sign(v_ed)) != 0)
-    assert len(bounces) >= 3  # floor, ceiling, floor...
-    # compare two snapshots after each bounce, away from the soft contact's t_c
-    after = bounces[np.diff(np.append(bounces, len(v_ed))) > 3] + 2
-    assert len(after) >= 2
-    np.testing.assert_allclose(v_lmp[after], v_ed[after], rtol=0, atol=4e-3)
+        vz_lmp = f["particles/trajectory/velocity/value"][:, :, 2]
+    for grain in range(2):
+        v_ed, v_lmp = vz_ed[:, grain], vz_lmp[:, grain]
+        bounces = np.flatnonzero(np.diff(np.sign(v_ed)) != 0)
+        assert len(bounces) >= 3, grain  # floor, ceiling, floor...
+        # compare two snapshots after each bounce, away from the soft contact's t_c
+        after = bounces[np.diff(np.append(bounces, len(v_ed))) > 3] + 2
+        assert len(after) >= 2, grain
+        np.testing.assert_allclose(v_lmp[after], v_ed[after], rtol=0, atol=4e-3, err_msg=f"grain {grain}")
 
 
 def test_the_per_cell_collisional_stress_sums_to_lammps_virial(tmp_path):
