@@ -24,18 +24,14 @@ __all__ = ["BLOCK_BYTES", "Derivation", "derived", "derived_blocks", "error_meas
 AXES = "xyz"
 
 
-def _diag(t, d):
-    return sum(t.isel(component=a, component2=a) for a in range(d))
-
-
-def _gradient(u, axis_dim, h, periodic):
-    """Centred differences of ``u`` along a cell dimension (periodic: wrapped; else one-sided at the ends)."""
+def _gradient(u: np.ndarray, ax: int, h: float, periodic: bool) -> np.ndarray:
+    """Centred differences of ``u`` along its cell axis ``ax`` (periodic: wrapped; else one-sided
+    at the ends; zero along an axis of one cell)."""
     if periodic:
-        return (u.roll({axis_dim: -1}, roll_coords=False) - u.roll({axis_dim: 1}, roll_coords=False)) / (2 * h)
-    ax = u.get_axis_num(axis_dim)
-    if u.sizes[axis_dim] < 2:
-        return xr.zeros_like(u)
-    return u.copy(data=np.gradient(u.values, h, axis=ax))
+        return (np.roll(u, -1, axis=ax) - np.roll(u, 1, axis=ax)) / (2 * h)
+    if u.shape[ax] < 2:
+        return np.zeros_like(u)
+    return np.gradient(u, h, axis=ax)
 
 
 #: bytes of float64 in a block of the derived step over a file: the per-interval variables are
@@ -61,8 +57,8 @@ def _blocks(ds: xr.Dataset, dim: str, names, block_bytes: float) -> list[slice]:
 
 
 def _trace(t: np.ndarray, d: int) -> np.ndarray:
-    """``t_00 + t_11 (+ t_22)`` of tensors ``t`` (``(..., d, d)``), summed from 0 as :func:`_diag`
-    sums (the same bits)."""
+    """``t_00 + t_11 (+ t_22)`` of tensors ``t`` (``(..., d, d)``), summed from 0 (as Python's
+    ``sum`` over the components sums: the same bits)."""
     s = 0
     for a in range(d):
         s = s + t[..., a, a]
@@ -110,18 +106,26 @@ def _pairs(d):
     return ((0, 1), (1, 0)) if d == 2 else ((0, 1), (1, 0), (2, 0), (2, 1), (0, 2), (1, 2))
 
 
-def _viscosity_of(name, Pm, off, grad, T, cdims, Ac, dt, d, meta):
-    """The viscosities from one estimator's total pressure: ``Pm`` its interval mean per cell,
-    ``off[a, b]`` its off-diagonal series (``(interval, *cells)`` arrays)."""
+def _viscosity_of(name, Pm, off, grad, T, Ac, dt, d, label):
+    """The viscosities from one estimator's total pressure: ``Pm`` its interval mean per cell
+    (``(*cells, d, d)``), ``off[a, b]`` its off-diagonal series (``(interval, *cells)``), ``grad[a,
+    b]`` the gradients ``∂u_a/∂x_b`` of the time-mean flow and ``T`` the temperature per cell;
+    ``label(values, name)`` makes a variable of per-cell values.  As xarray's arithmetic did, a
+    cell with no gradient or no temperature gives inf or NaN without a warning."""
+    with np.errstate(all="ignore"):  # per thread: this may run in a second one
+        return _viscosity_terms(name, Pm, off, grad, T, Ac, dt, d, label)
+
+
+def _viscosity_terms(name, Pm, off, grad, T, Ac, dt, d, label):
     out = {}
-    pxx, pyy = Pm.isel(component=0, component2=0), Pm.isel(component=1, component2=1)
-    pxy = Pm.isel(component=0, component2=1) + Pm.isel(component=1, component2=0)
-    out[f"eta_d1_{name}"] = ((pxx - pyy) / (2 * (grad[1, 1] - grad[0, 0]))).assign_attrs(meta(f"eta_d1_{name}"))
-    out[f"eta_d2_{name}"] = (-pxy / (2 * (grad[0, 1] + grad[1, 0]))).assign_attrs(meta(f"eta_d2_{name}"))
+    pxx, pyy = Pm[..., 0, 0], Pm[..., 1, 1]
+    pxy = Pm[..., 0, 1] + Pm[..., 1, 0]
+    out[f"eta_d1_{name}"] = label((pxx - pyy) / (2 * (grad[1, 1] - grad[0, 0])), f"eta_d1_{name}")
+    out[f"eta_d2_{name}"] = label(-pxy / (2 * (grad[0, 1] + grad[1, 0])), f"eta_d2_{name}")
     corr = transport.thesis_correlations(0.5 * (off[0, 1] + off[1, 0]))
     for est, half in (("unbiased", False), ("biased", False), ("covariance", True)):
         gk = transport.green_kubo(corr[est], dt, kappa=0.5, half_first=half)
-        out[f"eta_gk_{est}_{name}"] = xr.DataArray(Ac / T * gk, dims=cdims, attrs=meta(f"eta_gk_{est}_{name}"))
+        out[f"eta_gk_{est}_{name}"] = label(Ac / T * gk, f"eta_gk_{est}_{name}")
     if d == 3:
         # 7.26: every off-diagonal component on its own (the box is not isotropic: gravity, plates)
         for a, b in _pairs(d):
@@ -129,23 +133,23 @@ def _viscosity_of(name, Pm, off, grad, T, cdims, Ac, dt, d, meta):
                                   ("covariance", transport.autocov_fft, True)):
                 gk = transport.green_kubo(fn(off[a, b]), dt, kappa=0.5, half_first=half)
                 key = f"eta_gk_component_{est}_{name}_{AXES[a]}{AXES[b]}"
-                out[key] = xr.DataArray(Ac / T * gk, dims=cdims, attrs=meta(key))
+                out[key] = label(Ac / T * gk, key)
     return out
 
 
-def _viscosities(ds, d, h, periodic, Ac, Vg, m, D, totals, out, meta, threads):
+def _viscosities(ds, d, h, periodic, Ac, Vg, m, D, totals, out, label, meta, threads):
     """The viscosities into ``out``; ``totals[name] = (Pm, off)`` as :func:`_viscosity_of` reads
-    them, one estimator in a second thread where ``threads`` ≥ 2 (numpy's FFTs release the GIL)."""
+    them, one estimator in a second thread where ``threads`` ≥ 2 (numpy's FFTs release the GIL).
+
+    The arithmetic is numpy's on the cells' values (``label`` makes them variables): xarray's
+    own work per operation on arrays of a few hundred cells (aligning their coordinates) was
+    most of the time of the per-cell step."""
     cdims = [f"cell_{AXES[a]}" for a in range(d)]
-    u = ds["velocity_time_mean"]
-    grad = {}
-    for a in range(2):
-        for b in range(2):
-            grad[a, b] = _gradient(u.isel(component=a), cdims[b], h[b], periodic[b])  # d u_a / d x_b
-    T = ds["T2"]
-    Tv = T.transpose(*cdims).values
+    u = ds["velocity_time_mean"].transpose(*cdims, "component").values
+    grad = {(a, b): _gradient(u[..., a], b, h[b], periodic[b]) for a in range(2) for b in range(2)}  # d u_a/d x_b
+    T = ds["T2"].transpose(*cdims).values
     dt = float((ds["interval_end"] - ds["interval_start"]).mean()) if "interval_end" in ds else 1.0
-    jobs = [(name, Pm, off, grad, Tv, cdims, Ac, dt, d, meta) for name, (Pm, off) in totals.items()]
+    jobs = [(name, Pm, off, grad, T, Ac, dt, d, label) for name, (Pm, off) in totals.items()]
     if threads >= 2 and len(jobs) > 1:
         from concurrent.futures import ThreadPoolExecutor
 
@@ -158,12 +162,12 @@ def _viscosities(ds, d, h, periodic, Ac, Vg, m, D, totals, out, meta, threads):
         for job in jobs:
             out.update(_viscosity_of(*job))
     if d == 2:
-        out["eta_theory"] = (1.0 / (2.0 * D) * np.sqrt(m * T / math.pi)).assign_attrs(meta("eta_theory"))
+        out["eta_theory"] = label(1.0 / (2.0 * D) * np.sqrt(m * T / math.pi), "eta_theory")
     else:  # Chapman-Enskog, first order, hard spheres
-        out["eta_theory"] = (5.0 / (16.0 * D * D) * np.sqrt(m * T / math.pi)).assign_attrs(meta("eta_theory"))
+        out["eta_theory"] = label(5.0 / (16.0 * D * D) * np.sqrt(m * T / math.pi), "eta_theory")
     if "number_time_mean" in ds:  # Enskog at each cell's time-mean packing fraction and T2
-        phi = ds["number_time_mean"] * Vg / Ac
-        out["eta_enskog"] = transport.enskog_viscosity(phi, T, m, D, d).assign_attrs(meta("eta_enskog"))
+        phi = ds["number_time_mean"].transpose(*cdims).values * Vg / Ac
+        out["eta_enskog"] = label(transport.enskog_viscosity(phi, T, m, D, d), "eta_enskog")
     if "box_stress_integral" in ds and all(periodic):
         A = ds["box_stress_integral"].values
         Tk = float(ds.attrs["kinetic_temperature"])
@@ -346,7 +350,12 @@ class Derivation:
 
     def cells(self, ds: xr.Dataset, threads: int = 1) -> xr.Dataset:
         """The per-cell variables, after every block was added; ``ds``: the run's Dataset (its
-        per-cell time means and interval times are read; it may be a file opened lazily)."""
+        per-cell time means and interval times are read; it may be a file opened lazily).  An
+        empty cell gives NaN without a warning, as xarray's arithmetic did."""
+        with np.errstate(all="ignore"):
+            return self._cells(ds, threads)
+
+    def _cells(self, ds: xr.Dataset, threads: int) -> xr.Dataset:
         d, Ac, n, meta = self.d, self.Ac, self.n, self._meta
         sums = {k for k in self._sums}
         if any(k[0] in ("collisional", "total") for k in sums) and self._rows != n:
@@ -357,42 +366,61 @@ class Derivation:
             if self.flow is not None and not np.array_equal(U.values, self.flow.values, equal_nan=True):
                 raise ValueError("velocity_time_mean: the run's time-mean flow is not the one its intervals were "
                                  "derived with")
+        cd = self.cdims
+        grid = {k: ds[k].variable for k in (*cd, "component", "component2") if k in ds.coords}
+
+        def label(values, name, dims=cd, **fill):
+            """A variable of values laid out ``dims``, with the grid's coordinates: the arithmetic
+            below is numpy's, the same operations in the same order as xarray's on the labelled
+            variables (the same bits), without xarray aligning coordinates at each step."""
+            return xr.DataArray(values, dims=dims, coords={k: grid[k] for k in dims if k in grid},
+                                attrs=meta(name, **fill))
+
+        def values(key, dims):
+            return self._sum(key).transpose(*dims).values
+
         cells = {}
         names = [x for (kind, x) in sums if kind == "collisional"]
         if "number_time_mean" in ds and "pressure_kinetic_mean" in ds:
-            nd = ds["number_time_mean"].load() / Ac
+            nd = ds["number_time_mean"].transpose(*cd).values / Ac
             phi = nd * self.Vg
             ref = transport.henderson(phi) if d == 2 else transport.carnahan_starling(phi)
-            cells["eos_reference"] = ref.assign_attrs(meta("eos_reference", eos="Henderson H(phi)" if d == 2
-                                                           else "Carnahan-Starling"))
+            cells["eos_reference"] = label(ref, "eos_reference", eos="Henderson H(phi)" if d == 2
+                                           else "Carnahan-Starling")
             if "T2" in ds:
-                T2 = ds["T2"].load()
+                T2 = ds["T2"].transpose(*cd).values
                 for x in names:
                     # p/(n T) = 1 + p_col/(n T): the kinetic part of the equation of state is n T2,
                     # the kinetic pressure about the time-mean flow (the thesis's P_kin, 3.16, is
                     # taken about the instantaneous cell mean and is n T1 on average)
-                    pc = self._sum(("collisional", x)) / n / d
-                    cells[f"eos_{x}"] = (1.0 + pc / (nd * T2)).assign_attrs(meta(f"eos_{x}"))
+                    pc = values(("collisional", x), cd) / n / d
+                    cells[f"eos_{x}"] = label(1.0 + pc / (nd * T2), f"eos_{x}")
         snap = [("snapshot", k) for k in ("momentum_flux_kinetic_snapshot", "momentum", "mass")]
         if U is not None and all(k in sums for k in snap):
             # <Σ δ (v - U)(v - U) I>/A_c from the snapshots alone (any trajectory): the trapezoid
             # time means of the lab-frame flux, the mass and the momentum densities, about the
             # cell's time-mean velocity U (the same trapezoid weights make it the interval mean
-            # of pressure_kinetic_flow where the event log gives that)
-            flux, g, rho = (self._sum(k) for k in snap)
-            g, rho = g / Ac, rho / Ac
-            U2, g2 = U.rename(component="component2"), g.rename(component="component2")
-            kin = (flux - U * g2 - g * U2 + rho * U * U2).transpose(*flux.dims)
-            cells["pressure_kinetic_flow_mean"] = kin.assign_attrs(meta("pressure_kinetic_flow_mean"))
-            cells["p_kinetic_flow_mean"] = (_diag(kin, d) / d).assign_attrs(meta("p_kinetic_flow_mean"))
+            # of pressure_kinetic_flow where the event log gives that):
+            # ((F_ab - U_a g_b) - g_a U_b) + (ρ U_a) U_b
+            tensor = (*cd, "component", "component2")
+            flux = values(snap[0], tensor)
+            g = values(snap[1], tensor[:-1]) / Ac
+            rho = values(snap[2], cd) / Ac
+            u = U.transpose(*cd, "component").values
+            kin = flux - u[..., :, None] * g[..., None, :] - g[..., :, None] * u[..., None, :] \
+                + (rho[..., None] * u)[..., :, None] * u[..., None, :]
+            cells["pressure_kinetic_flow_mean"] = label(kin, "pressure_kinetic_flow_mean", tensor)
+            cells["p_kinetic_flow_mean"] = label(_trace(kin, d) / d, "p_kinetic_flow_mean")
         viscous = [x for (kind, x) in sums if kind == "total"]
         if self.viscosity and U is not None and viscous:
             inputs = [k for k in ("velocity_time_mean", "T2", "interval_start", "interval_end", "number_time_mean",
                                   "box_stress_integral", "box_collisions") if k in ds.variables]
             v = ds[inputs].load()
             v.attrs = dict(ds.attrs)
+            tensor = (*cd, "component", "component2")
             _viscosities(v, d, self.h, self.periodic, Ac, self.Vg, self.m, self.D,
-                         {x: (self._sum(("total", x)) / n, self._off[x]) for x in viscous}, cells, meta, threads)
+                         {x: (values(("total", x), tensor) / n, self._off[x]) for x in viscous}, cells, label, meta,
+                         threads)
         return xr.Dataset(cells)
 
 
