@@ -758,3 +758,34 @@ def prepared_block(pos, vel, box, periodic, R, mass, density, inside_tol, slack)
                     com[f, a] += box[a] * density[i] * (below[0] - beyond[0])
             ke[f] += 0.5 * mass[i] * float(np.dot(vel[f, i], vel[f, i]))
     return out, com / M, com_point / M, ke, outside
+
+
+def temperature_sums(N, mass, mom, ke, nv, start, samples, number, t1, ke2, vel):
+    """``TemperatureSums.add`` snapshot by snapshot, in numpy per snapshot (as it was written
+    before its kernel): each snapshot's terms ``ok``, ``N``, ``c2``, ``2K/N``, ``V`` (0 where the
+    cell is empty) added to the sums, in place."""
+    for f in range(start, N.shape[0]):
+        n = N[f]
+        ok = n > 0
+        Nk = np.where(ok, n, 1.0)[:, None]
+        K2 = 2.0 * ke[f]
+        V = nv[f] / Nk
+        c2 = (K2 - 2 * V * mom[f] + V * V * mass[f][:, None]) / Nk
+        okv = ok[:, None]
+        samples += ok
+        number += n
+        t1 += np.where(okv, c2, 0.0)
+        ke2 += np.where(okv, K2 / Nk, 0.0)
+        vel += np.where(okv, V, 0.0)
+
+
+def contact_velocity(i, j, rj, rij, rad, grid, grains, N, nv):
+    """The mean velocity ``nv / N`` (``nv`` in an empty cell) of the cell holding each contact
+    point ``r_j + R_j/(R_i + R_j) r_ij``, found by ``Grid.cell_of`` and moved to the grid copy
+    of ``j``'s replica."""
+    out = np.empty(rj.shape)
+    for k in range(len(i)):
+        c = rj[k] + rad[j[k]] / (rad[i[k]] + rad[j[k]]) * rij[k]
+        cell = int(grid.cell_of(c[None])[0]) + (j[k] // grains) * grid.n_cells
+        out[k] = nv[cell] / (N[cell] if N[cell] > 0 else 1.0)
+    return out

@@ -171,3 +171,66 @@ def test_centre_of_mass_sums_the_grains_in_order(d):
             for i in range(n):
                 s += mass[i] * pos[f, i, a]
             assert com[f, a] == s / M and com_point[f, a] == s / M
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_temperature_sums_kernel_against_numpy_snapshot_by_snapshot(d):
+    """``TemperatureSums.add`` of a block (one kernel pass) against ``naive.temperature_sums``
+    (numpy, one snapshot at a time): the same bits, empty cells included, from ``start`` on,
+    and a lone snapshot as a block of one."""
+    from granpost.coarse.fields import CellFields
+    from granpost.coarse.temperature import TemperatureSums
+
+    rng = np.random.default_rng(3 + d)
+    F, nc = 6, 50
+    N = rng.uniform(0.0, 3.0, (F, nc))
+    N[rng.random((F, nc)) < 0.3] = 0.0  # empty cells
+    fields = CellFields(mass=rng.uniform(0.5, 2.0, (F, nc)) * (N > 0), momentum=rng.normal(size=(F, nc, d)),
+                        ke_components=rng.uniform(0.0, 2.0, (F, nc, d)), number=N,
+                        number_velocity=rng.normal(size=(F, nc, d)))
+    got = TemperatureSums.zeros(nc, d)
+    got.add(fields, start=2)
+    got.add(CellFields(**{k: v[1] for k, v in vars(fields).items() if v is not None}))
+    want = TemperatureSums.zeros(nc, d)
+    args = (fields.number, fields.mass, fields.momentum, fields.ke_components, fields.number_velocity)
+    naive.temperature_sums(*args, 2, want.samples, want.number, want.t1, want.ke, want.velocity)
+    naive.temperature_sums(*(a[1:2] for a in args), 0, want.samples, want.number, want.t1, want.ke, want.velocity)
+    for k in ("samples", "number", "t1", "ke", "velocity"):
+        np.testing.assert_array_equal(getattr(got, k), getattr(want, k), err_msg=k)
+    assert got.count == 5
+    assert got.samples.min() < 5 == got.samples.max()  # some cells empty in some snapshots, some never
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_contact_velocity_against_the_grid_cell_of_each_contact(d):
+    """The heat flux's local mean velocity at each contact point (one kernel pass) against
+    ``naive.contact_velocity`` (``Grid.cell_of`` point by point): the same bits, for contacts
+    across a periodic boundary, beyond a wall (clipped), and in several replicas."""
+    from granpost.coarse.eventlog import Collisions
+    from granpost.coarse.fields import VolumeFields
+    from granpost.coarse.stress import _local_velocity
+    from granpost.geometry import Grid
+
+    rng = np.random.default_rng(7 + d)
+    grains, F = 20, 3
+    box = (6.0, 5.0, 4.0)[:d]
+    periodic = (True, False, True)[:d]
+    grid = Grid.from_box(box, (4, 3, 2)[:d], periodic)
+    n = 200
+    i = rng.integers(0, grains * F, n)
+    j = (i // grains) * grains + rng.integers(0, grains, n)  # a partner in the same replica
+    rad = rng.uniform(0.3, 0.6, grains * F)
+    rj = rng.uniform(-1.0, np.array(box) + 1.0, (n, d))  # some outside: wrapped or clipped
+    rij = rng.normal(size=(n, d))
+    N = rng.uniform(0.0, 2.0, F * grid.n_cells)
+    N[::4] = 0.0
+    nv = rng.normal(size=(F * grid.n_cells, d))
+    z = np.zeros((n, d))
+    coll = Collisions(i=i, j=j, ri=z, rj=rj, rij=rij, dpi=z, dpi_el=z)
+    src = Source(name="t", dimension=d, box=np.array(box), periodic=periodic, radius=rad[:grains], mass=np.ones(grains),
+                 gravity=0.0, walls=True, times=np.arange(2.0), read_frame=None, run=None).stacked(F)
+    assert np.array_equal(src.radius, np.tile(rad[:grains], F))
+    rad = src.radius
+    fields = VolumeFields(mass=N, momentum=nv, ke_components=nv, number=N, number_velocity=nv)
+    got = _local_velocity(coll, src, grid, fields)
+    np.testing.assert_array_equal(got, naive.contact_velocity(i, j, rj, rij, rad, grid, grains, N, nv))

@@ -82,3 +82,61 @@ def prepare_block(pos, vel, box, periodic, rad, mass, density, inside_tol, slack
                 caps[f, a] = 0.0
             lab[f, a] = s
         beyond[f] = bad
+
+
+@jit_kernel
+def temperature_sums(N, mass, mom, ke, nv, start, samples, number, t1, ke2, vel):
+    """Add the temperature terms of snapshots ``start:F`` of a block to the running sums, one
+    snapshot after the other (docs/fields.md, "Temperatures"): per cell with ``N > 0``,
+    ``samples += 1``, ``V = nv / N``, ``t1 += ((2k - (2V) P) + (V V) M) / N`` and ``ke2 += 2k / N``
+    per component (``k`` the component's kinetic energy), ``vel += V``; ``number += N`` in every
+    cell.  ``N``, ``mass``: ``(F, nc)``; ``mom``, ``ke``, ``nv``: ``(F, nc, d)``; the sums
+    ``(nc,)`` or ``(nc, d)``.  The products and sums in the order of the numpy expressions of
+    :meth:`granpost.coarse.temperature.TemperatureSums.add` before it (``tests/naive.py``): the
+    same bits."""
+    F, nc, d = mom.shape
+    for f in range(start, F):
+        for c in range(nc):
+            n = N[f, c]
+            number[c] += n
+            if not n > 0.0:  # an empty cell adds 0 to the other sums
+                continue
+            samples[c] += 1.0
+            m = mass[f, c]
+            for a in range(d):
+                V = nv[f, c, a] / n
+                K2 = 2.0 * ke[f, c, a]
+                t1[c, a] += ((K2 - 2.0 * V * mom[f, c, a]) + V * V * m) / n
+                ke2[c, a] += K2 / n
+                vel[c, a] += V
+
+
+@jit_kernel
+def contact_velocity(i, j, rj, rij, rad, lo, h, shape, periodic, grains, nc, N, nv, out):
+    """The number-weighted mean velocity ``V_c = nv_c / N_c`` (0 in an empty cell) of the cell
+    holding each collision's contact point ``r_j + (R_j / (R_i + R_j)) r_ij``, into ``out``
+    (``(n, d)``): the cell as :meth:`granpost.geometry.Grid.cell_of` finds it (periodic axes
+    wrap, the others clip), in the grid copy of grain ``j``'s replica (``j // grains``, ``nc``
+    cells a copy; ``N``, ``nv`` over every copy)."""
+    n, d = rj.shape
+    for k in range(n):
+        a = i[k]
+        b = j[k]
+        frac = rad[b] / (rad[a] + rad[b])
+        c = 0
+        for ax in range(d):
+            x = rj[k, ax] + frac * rij[k, ax]
+            q = int(math.floor((x - lo[ax]) / h[ax]))
+            m = shape[ax]
+            if periodic[ax]:
+                q = q % m
+            elif q < 0:
+                q = 0
+            elif q > m - 1:
+                q = m - 1
+            c = c * m + q
+        c += (b // grains) * nc
+        Nc = N[c]
+        s = Nc if Nc > 0.0 else 1.0
+        for ax in range(d):
+            out[k, ax] = nv[c, ax] / s

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._kernels.scatter import line_of_centres_tensors, segment_terms
+from .._kernels.snapshots import contact_velocity
 from ..geometry import Grid
 from ..geometry.grid import _max_span
 from ..scene import FACES
@@ -19,7 +20,7 @@ from ._arrays import _floats, _ints
 from .fields import Frame, VolumeFields
 from .plan import Plan
 from .source import Source
-from .stack import cell_shift, cell_times, cells_of, n_cells, particle_times, replica_blocks, replica_ends, replica_of
+from .stack import cell_shift, cell_times, n_cells, particle_times, replica_blocks, replica_ends, replica_of
 
 __all__ = ["collisional", "wall_pressure", "flight_stress", "interval_stress", "IK_VOLUME_NODES"]
 
@@ -112,12 +113,14 @@ def collisional(coll: Collisions, rows: EventRows | None, src: Source, grid: Gri
 
 
 def _local_velocity(coll: Collisions, src: Source, grid: Grid, fields: VolumeFields):
-    """Cell mean velocity at ``t_n`` of the cell holding each contact point."""
-    frac = src.radius[coll.j] / (src.radius[coll.i] + src.radius[coll.j])
-    c = coll.rj + frac[:, None] * coll.rij
-    N = fields.number
-    V = fields.number_velocity / np.where(N > 0, N, 1.0)[:, None]
-    return V[cells_of(src, grid, grid.cell_of(c), coll.j)]
+    """Cell mean velocity at ``t_n`` of the cell holding each contact point
+    (:func:`granpost._kernels.snapshots.contact_velocity`)."""
+    out = np.empty((coll.n, src.dimension))
+    lo, h, shape, per = grid._arrays()
+    contact_velocity(_ints(coll.i), _ints(coll.j), _floats(coll.rj), _floats(coll.rij), _floats(src.radius), lo, h,
+                     shape, per, int(src.grains), int(grid.n_cells), _floats(fields.number),
+                     _floats(fields.number_velocity), out)
+    return out
 
 
 def wall_pressure(rows: EventRows, src: Source, grid: Grid, dt) -> dict[str, np.ndarray]:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._kernels.snapshots import temperature_sums
 from .fields import CellFields
 
 __all__ = ["TemperatureSums", "temperatures"]
@@ -47,28 +48,18 @@ class TemperatureSums:
         The terms of a block are formed elementwise, then added in snapshot order: the sums are
         those of adding its snapshots one by one, to the bit."""
         N = f.number
-        ok = N > 0
-        Nk = np.where(ok, N, 1.0)[..., None]
-        M = f.mass[..., None]
-        P = f.momentum
-        K2 = 2.0 * f.ke_components  # Σ δ v_a² I per component
-        V = f.number_velocity / Nk
-        # Σ δ (v_a - V_a)² I = 2K_a - 2 V_a P_a + V_a² M, per grain
-        c2 = (K2 - 2 * V * P + V * V * M) / Nk
-        okv = ok[..., None]
-        terms = (ok, N, np.where(okv, c2, 0.0), np.where(okv, K2 / Nk, 0.0), np.where(okv, V, 0.0))
-        sums = (self.samples, self.number, self.t1, self.ke, self.velocity)
-        if N.ndim == 1:
-            for acc, t in zip(sums, terms):
-                acc += t
-            self.count += 1
-            return
-        for acc, t in zip(sums, terms):
-            # the sum along the leading axis of [acc, rows...]: numpy adds the rows of a
-            # C-contiguous array one after the other into the first, so these are the bits of
-            # adding the snapshots one by one (a Python loop over them cost 6 array calls each)
-            acc[...] = np.add.reduce(np.concatenate([acc[None], t[start:]]), axis=0)
-        self.count += N.shape[0] - start
+        if N.ndim == 1:  # one snapshot: a block of one
+            f = type(f)(mass=f.mass[None], momentum=f.momentum[None], ke_components=f.ke_components[None],
+                        number=N[None], number_velocity=f.number_velocity[None])
+            start = 0
+        c = np.ascontiguousarray
+        # Σ δ (v_a - V_a)² I = 2K_a - 2 V_a P_a + V_a² M, per grain; the terms of each snapshot
+        # added to the sums in snapshot order, in one pass (the same bits as the numpy
+        # expressions one snapshot at a time, tests/naive.py::temperature_sums)
+        temperature_sums(c(f.number, np.float64), c(f.mass, np.float64), c(f.momentum, np.float64),
+                         c(f.ke_components, np.float64), c(f.number_velocity, np.float64), int(start), self.samples,
+                         self.number, self.t1, self.ke, self.velocity)
+        self.count += f.number.shape[0] - start
 
 
 def temperatures(samples, ke_sum, t1_sum, velocity_mean, mean_mass: float, d: int) -> dict[str, np.ndarray]:
