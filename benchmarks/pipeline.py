@@ -14,7 +14,10 @@ Systems:
 * ``p3d``: 32 000 elastic spheres, fully periodic, phi = 0.3, ``--time / 50`` time units with
   snapshots every 0.1, on 16^3 cells;
 
-then the threads rows: the full set on the thesis system's long run (``--threads-time`` time
+then the threads rows: first what the machine's cores give its own compute (``threads``
+copies of a pure-Python loop side by side against one alone: on a virtual machine whose cores
+are hyperthreads of one physical core, or shared, no program reaches ``threads`` times its
+one-core speed), then the full set on the thesis system's long run (``--threads-time`` time
 units, 1000 as the thesis's runs), written to netCDF as the workflow and the CLI do, with 1
 and with ``--threads`` threads (the run cut into time chunks coarse-grained side by side), on
 an idle machine and with a second process spinning on one core ("loaded"); each timing in a
@@ -52,7 +55,7 @@ from pathlib import Path
 import granpost
 from granpost import Scene, coarse_grain, load_scene, simulate
 from granpost.limits import snapshot_bytes
-from _report import spinning, write_json  # noqa: E402  (benchmarks/ is on sys.path)
+from _report import machine_speedup, spinning, write_json  # noqa: E402  (benchmarks/ is on sys.path)
 from ab import _LONG, ROOT, _time  # noqa: E402
 
 GROUPS = ["fields", "balance", "temperature", "pressure", "heat_flux", "viscosity"]
@@ -117,6 +120,9 @@ def threads_table(tmp: Path, args) -> list[dict]:
     print(f"\nthreads: thermal-walls-300, {args.threads_time:g} time units ({n_snap} snapshots, simulated in "
           f"{t_sim:.2f} s), every quantity to netCDF")
     rows = []
+    ceiling = machine_speedup(args.threads)
+    print(f"the machine: {args.threads} copies of a pure-Python loop side by side run {ceiling['speedup']:.2f} times "
+          f"as fast as one ({ceiling['per_core']:.2f} per core): a ceiling for the speed-up per core below")
     for load in ("idle", "loaded"):
         with spinning(1 if load == "loaded" else 0):
             t = {th: math.inf for th in (1, args.threads)}
@@ -128,7 +134,7 @@ def threads_table(tmp: Path, args) -> list[dict]:
         tn = t[args.threads]
         rows.append(dict(system="tw300", time=args.threads_time, snapshots=n_snap, load=load,
                          threads=args.threads, one_thread=t[1], seconds=tn, speedup=t[1] / tn,
-                         per_core=t[1] / tn / args.threads, simulate_seconds=t_sim,
+                         per_core=t[1] / tn / args.threads, simulate_seconds=t_sim, machine=ceiling,
                          peak_memory_mb={str(th): mb for th, mb in peak.items()}))
         print(f"{load}: 1 thread {t[1]:.2f} s, {args.threads} threads {tn:.2f} s: speed-up {t[1] / tn:.2f} "
               f"({t[1] / tn / args.threads:.2f} per core); analysis / simulation {tn / t_sim:.1f}", flush=True)

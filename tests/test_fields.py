@@ -67,32 +67,37 @@ def test_end_sums_kernel_against_the_pair_by_pair_reference(d):
 
 @pytest.mark.parametrize("d", [2, 3])
 def test_pair_fields_kernel_against_the_entry_by_entry_reference(d):
-    """``_kernels.scatter.pair_fields`` (the fields and kinetic stresses of stored pairs) against
-    ``naive.pair_fields`` on random pairs, two grain sizes and a cell no pair reaches.  The same
-    sums in the same order, the products grouped differently: round-off, 1e-13 of each variable's
-    scale (a few hundred terms of order one)."""
+    """``_kernels.scatter.pair_fields`` (the fields and kinetic stresses of stored pairs, a
+    snapshot at a time) against ``naive.pair_fields`` on random pairs of two snapshots, two grain
+    sizes and a cell no pair reaches.  The same sums in the same order, the products grouped
+    differently: round-off, 1e-13 of each variable's scale (a few hundred terms of order one).
+    The outputs start uninitialised: the kernel writes every cell."""
     from granpost._kernels.scatter import pair_fields
 
     rng = np.random.default_rng(3 + d)
-    nc, n_rows, n_grains = 7, 300, 40
+    F, nc, n_rows, n_grains = 2, 7, 300, 40
+    particle = np.sort(rng.integers(0, F * n_grains, n_rows))  # grain f n + i: the pairs grain by grain
     cell = rng.integers(0, nc - 1, n_rows)  # the last cell stays empty
-    grain = rng.integers(0, n_grains, n_rows)
-    row = rng.integers(0, 2 * n_grains, n_rows)  # two snapshots' velocities
     vol = rng.uniform(0.0, 0.5, n_rows)
-    vel = rng.normal(size=(2 * n_grains, d))
+    vel = rng.normal(size=(F * n_grains, d))
     density = np.where(np.arange(n_grains) % 2, 1.0, 2.5)
     volume = np.where(np.arange(n_grains) % 2, 0.8, 1.9)
-    got = dict(mass=np.zeros(nc), momentum=np.zeros((nc, d)), ke_components=np.zeros((nc, d)), number=np.zeros(nc),
-               number_velocity=np.zeros((nc, d)), pressure_kinetic=np.zeros((nc, d, d)),
-               heat_flux_kinetic=np.zeros((nc, d)), lab_momentum_flux=np.zeros((nc, d, d)),
-               lab_energy_flux=np.zeros((nc, d)))
-    pair_fields(cell, row, grain, vol, vel, density, volume, 3, got["mass"], got["momentum"], got["ke_components"],
-                got["number"], got["number_velocity"], np.empty((nc, d)), got["pressure_kinetic"],
-                got["heat_flux_kinetic"], got["lab_momentum_flux"], got["lab_energy_flux"])
-    ref = naive.pair_fields(cell, row, grain, vol, vel, density, volume, nc)
-    for key, val in ref.items():
-        np.testing.assert_allclose(got[key], val, rtol=0, atol=1e-13 * np.abs(val).max(), err_msg=key)
-    assert got["mass"][-1] == 0.0 and not got["pressure_kinetic"][-1].any()
+    shapes = dict(mass=(), momentum=(d,), ke_components=(d,), number=(), number_velocity=(d,),
+                  pressure_kinetic=(d, d), heat_flux_kinetic=(d,), lab_momentum_flux=(d, d), lab_energy_flux=(d,))
+    got = {k: np.full((F * nc,) + sh, np.nan) for k, sh in shapes.items()}
+    bounds = np.searchsorted(particle, np.arange(F + 1) * n_grains).astype(np.int64)
+    pair_fields(bounds, n_grains, cell, particle, vol, vel, density, volume, 3, got["mass"], got["momentum"],
+                got["ke_components"], got["number"], got["number_velocity"], np.empty((nc, 2 + 5 * d + 2 * d * d)),
+                np.empty((nc, d)), got["pressure_kinetic"], got["heat_flux_kinetic"], got["lab_momentum_flux"],
+                got["lab_energy_flux"])
+    for f in range(F):
+        sel = slice(bounds[f], bounds[f + 1])
+        ref = naive.pair_fields(cell[sel], particle[sel], particle[sel] - f * n_grains, vol[sel], vel, density, volume,
+                                nc)
+        for key, val in ref.items():
+            np.testing.assert_allclose(got[key][f * nc:(f + 1) * nc], val, rtol=0, atol=1e-13 * np.abs(val).max(),
+                                       err_msg=f"{key}, snapshot {f}")
+        assert got["mass"][(f + 1) * nc - 1] == 0.0 and not got["pressure_kinetic"][(f + 1) * nc - 1].any()
 
 
 @pytest.mark.parametrize("d", [2, 3])

@@ -473,68 +473,104 @@ def segment_terms(bounds, pieces, a, r, shift, dpi, dpi_el, tau, lo, h, shape, p
 
 
 @jit_kernel
-def pair_fields(cell, row, grain, vol, vel, density, volume, want, mass, mom, ke, num, numvel, Vc, P, Q, M, E):
-    """The volume-kernel fields of stored (grain, cell) pairs, and their kinetic stresses, in two passes.
+def pair_fields(bounds, n, cell, particle, vol, vel, density, volume, want, mass, mom, ke, num, numvel, acc, Vc, P, Q,
+                M, E):
+    """The volume-kernel fields of stored (grain, cell) pairs, and their kinetic stresses, in two
+    passes over each snapshot's pairs.
 
-    Pair ``k``: cell ``cell[k]``, grain ``grain[k]`` (its density and volume), velocity
-    ``vel[row[k]]``, ``I = vol[k]``; ``w = δ I``, ``n = I / V``.  First pass: ``mass = Σ w``,
-    ``mom = Σ w v``, ``ke = Σ (w/2) v²`` per component, ``num = Σ n``, ``numvel = Σ n v`` and, with
-    ``want & 1``, ``M = Σ w v ⊗ v``, with ``want & 2``, ``E = Σ w (v²/2) v``.  Then ``Vc`` (scratch,
-    ``(nc, d)``) is each cell's number-weighted mean velocity (0 in an empty cell) and, with
-    ``want & 1``, ``C = v - Vc``: ``P = Σ w C ⊗ C``, ``Q = Σ w (C²/2) C`` (3.15, 3.16).  Each cell
-    adds its pairs in order, the products formed as ``cell_sum``/``cell_sums``/``cell_tensor`` form
-    them on the same rows (outputs zeroed by the caller).
-    """
-    n = cell.shape[0]
+    Snapshot ``f``'s pairs are ``bounds[f]:bounds[f + 1]`` (the pairs run grain after grain, and
+    the block's grains snapshot after snapshot: grain ``f n + i``).  Pair ``k``: cell
+    ``cell[k]`` of the snapshot's grid, grain ``g = particle[k] - f n`` (its density and volume),
+    velocity ``vel[particle[k]]``, ``I = vol[k]``; ``w = δ I``, ``n = I / V``.  First pass:
+    ``mass = Σ w``, ``mom = Σ w v``, ``ke = Σ (w/2) v²`` per component, ``num = Σ n``,
+    ``numvel = Σ n v`` and, with ``want & 1``, ``M = Σ w v ⊗ v``, with ``want & 2``,
+    ``E = Σ w (v²/2) v``.  Then ``Vc`` (scratch, ``(nc, d)``) is each cell's number-weighted mean
+    velocity (0 in an empty cell) and, with ``want & 1``, ``C = v - Vc``: ``P = Σ w C ⊗ C``,
+    ``Q = Σ w (C²/2) C`` (3.15, 3.16).  A snapshot's sums go into ``acc`` (scratch, ``(nc,
+    2 + 5d + 2d²)``: one row per cell, in the caches), then into every cell ``f nc + c`` of the
+    outputs (no output needs zeroing; ``M``, ``P``, ``Q`` are only written with ``want & 1``,
+    ``E`` with ``want & 2``).  Each cell adds its pairs in order, the products formed as
+    ``cell_sum``/``cell_sums``/``cell_tensor`` form them on the same rows: the same bits as
+    five separate arrays updated pair by pair (``tests/naive.py::pair_fields``)."""
     d = vel.shape[1]
-    for k in range(n):
-        c = cell[k]
-        g = grain[k]
-        i = row[k]
-        w = density[g] * vol[k]
-        nw = vol[k] / volume[g]
-        mass[c] += w
-        num[c] += nw
-        hw = 0.5 * w
-        for a in range(d):
-            v = vel[i, a]
-            mom[c, a] += w * v
-            ke[c, a] += hw * (v * v)
-            numvel[c, a] += nw * v
+    nc = acc.shape[0]
+    width = acc.shape[1]
+    oK = 2 + d
+    oV = 2 + 2 * d
+    oM = 2 + 3 * d
+    oE = oM + d * d
+    oP = oE + d
+    oQ = oP + d * d
+    for f in range(bounds.shape[0] - 1):
+        k0 = bounds[f]
+        k1 = bounds[f + 1]
+        first = f * n
+        for c in range(nc):
+            for q in range(width):
+                acc[c, q] = 0.0
+        for k in range(k0, k1):
+            c = cell[k]
+            i = particle[k]
+            g = i - first
+            w = density[g] * vol[k]
+            nw = vol[k] / volume[g]
+            acc[c, 0] += w
+            acc[c, 1] += nw
+            hw = 0.5 * w
+            for a in range(d):
+                v = vel[i, a]
+                acc[c, 2 + a] += w * v
+                acc[c, oK + a] += hw * (v * v)
+                acc[c, oV + a] += nw * v
+            if want & 1:
+                for al in range(d):
+                    wa = w * vel[i, al]
+                    for be in range(d):
+                        acc[c, oM + al * d + be] += wa * vel[i, be]
+            if want & 2:
+                e = 0.0
+                for a in range(d):
+                    e += vel[i, a] * vel[i, a]
+                we = w * (0.5 * e)
+                for a in range(d):
+                    acc[c, oE + a] += we * vel[i, a]
         if want & 1:
-            for al in range(d):
-                wa = w * vel[i, al]
-                for be in range(d):
-                    M[c, al, be] += wa * vel[i, be]
-        if want & 2:
-            e = 0.0
+            for c in range(nc):
+                N = acc[c, 1]
+                for a in range(d):
+                    Vc[c, a] = acc[c, oV + a] / N if N > 0 else 0.0
+            for k in range(k0, k1):
+                c = cell[k]
+                i = particle[k]
+                w = density[i - first] * vol[k]
+                c2 = 0.0
+                for a in range(d):
+                    C = vel[i, a] - Vc[c, a]
+                    c2 += C * C
+                wc = w * (0.5 * c2)
+                for al in range(d):
+                    Ca = vel[i, al] - Vc[c, al]
+                    wa = w * Ca
+                    for be in range(d):
+                        acc[c, oP + al * d + be] += wa * (vel[i, be] - Vc[c, be])
+                    acc[c, oQ + al] += wc * Ca
+        for c in range(nc):
+            o = f * nc + c
+            mass[o] = acc[c, 0]
+            num[o] = acc[c, 1]
             for a in range(d):
-                e += vel[i, a] * vel[i, a]
-            we = w * (0.5 * e)
-            for a in range(d):
-                E[c, a] += we * vel[i, a]
-    if not want & 1:
-        return
-    for c in range(num.shape[0]):
-        N = num[c]
-        for a in range(d):
-            Vc[c, a] = numvel[c, a] / N if N > 0 else 0.0
-    for k in range(n):
-        c = cell[k]
-        g = grain[k]
-        i = row[k]
-        w = density[g] * vol[k]
-        c2 = 0.0
-        for a in range(d):
-            C = vel[i, a] - Vc[c, a]
-            c2 += C * C
-        wc = w * (0.5 * c2)
-        for al in range(d):
-            Ca = vel[i, al] - Vc[c, al]
-            wa = w * Ca
-            for be in range(d):
-                P[c, al, be] += wa * (vel[i, be] - Vc[c, be])
-            Q[c, al] += wc * Ca
+                mom[o, a] = acc[c, 2 + a]
+                ke[o, a] = acc[c, oK + a]
+                numvel[o, a] = acc[c, oV + a]
+            if want & 1:
+                for al in range(d):
+                    for be in range(d):
+                        M[o, al, be] = acc[c, oM + al * d + be]
+                        P[o, al, be] = acc[c, oP + al * d + be]
+                    Q[o, al] = acc[c, oQ + al]
+            if want & 2:
+                for a in range(d):
+                    E[o, a] = acc[c, oE + a]
 
 
 @jit_kernel

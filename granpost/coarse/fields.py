@@ -173,26 +173,29 @@ def _volume_fields(plan: Plan, src: Source, grid: Grid, pos, vel):
     P = pos.reshape(F * n, d)
     V = _floats(vel.reshape(F * n, d))
     ov = _grid_overlaps(P, np.tile(src.radius, F) if F > 1 else src.radius, grid, what)
-    frame = ov.particle // n
-    p = ov.particle - frame * n  # the grain
-    cell = ov.cell + frame * nc  # the cell of its snapshot's copy of the grid
     ncs = F * nc
 
     def shaped(a):
         return a.reshape((F, nc) + a.shape[1:])
 
-    # the fields and the kinetic stresses in one kernel over the pairs (two passes)
+    # the fields and the kinetic stresses in one kernel over the pairs (two passes a snapshot);
+    # it writes every cell of what it is asked for
     stresses = plan.pressure or plan.heat_flux
     want = (1 if stresses else 0) | (2 if plan.heat_flux else 0)
-    out = dict(mass=np.zeros(ncs), momentum=np.zeros((ncs, d)), ke_components=np.zeros((ncs, d)),
-               number=np.zeros(ncs), number_velocity=np.zeros((ncs, d)))
-    Pk, Qk, M, E = (np.zeros((ncs, d, d)), np.zeros((ncs, d)), np.zeros((ncs, d, d)), np.zeros((ncs, d))) if stresses \
-        else (np.zeros((0, d, d)), np.zeros((0, d)), np.zeros((0, d, d)), np.zeros((0, d)))
-    pair_fields(_ints(cell), _ints(ov.particle), _ints(p), _floats(ov.volume), V, _floats(src.density),
-                _floats(src.volume), want, out["mass"], out["momentum"], out["ke_components"], out["number"],
-                out["number_velocity"], np.empty((ncs if stresses else 0, d)), Pk, Qk, M, E)
+    out = dict(mass=np.empty(ncs), momentum=np.empty((ncs, d)), ke_components=np.empty((ncs, d)),
+               number=np.empty(ncs), number_velocity=np.empty((ncs, d)))
+    m1, m2 = (ncs if want & 1 else 0), (ncs if want & 2 else 0)
+    Pk, Qk, M, E = np.empty((m1, d, d)), np.empty((m1, d)), np.empty((m1, d, d)), np.empty((m2, d))
+    particle = _ints(ov.particle)
+    bounds = np.searchsorted(particle, np.arange(F + 1) * n).astype(np.int64)  # the pairs run grain by grain
+    pair_fields(bounds, n, _ints(ov.cell), particle, _floats(ov.volume), V, _floats(src.density), _floats(src.volume),
+                want, out["mass"], out["momentum"], out["ke_components"], out["number"], out["number_velocity"],
+                np.empty((nc, 2 + 5 * d + 2 * d * d)), np.empty((nc, d)), Pk, Qk, M, E)
     f = VolumeFields(**{key: shaped(val) for key, val in out.items()})
     if plan.potential_energy or plan.euler:
+        frame = ov.particle // n
+        p = ov.particle - frame * n  # the grain
+        cell = ov.cell + frame * nc  # the cell of its snapshot's copy of the grid
         delta = src.density[p]
         v = V[ov.particle]
     if plan.potential_energy:
