@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._kernels.snapshots import temperature_sums
+from ._arrays import _floats
 from .fields import CellFields
 
 __all__ = ["TemperatureSums", "temperatures"]
@@ -45,21 +46,15 @@ class TemperatureSums:
         """Add one snapshot's fields, or those of each snapshot of a block (a leading snapshot
         axis) from ``start`` on, one snapshot after the other (an empty cell adds nothing).
 
-        The terms of a block are formed elementwise, then added in snapshot order: the sums are
-        those of adding its snapshots one by one, to the bit."""
-        N = f.number
-        if N.ndim == 1:  # one snapshot: a block of one
-            f = type(f)(mass=f.mass[None], momentum=f.momentum[None], ke_components=f.ke_components[None],
-                        number=N[None], number_velocity=f.number_velocity[None])
-            start = 0
-        c = np.ascontiguousarray
-        # Σ δ (v_a - V_a)² I = 2K_a - 2 V_a P_a + V_a² M, per grain; the terms of each snapshot
-        # added to the sums in snapshot order, in one pass (the same bits as the numpy
-        # expressions one snapshot at a time, tests/naive.py::temperature_sums)
-        temperature_sums(c(f.number, np.float64), c(f.mass, np.float64), c(f.momentum, np.float64),
-                         c(f.ke_components, np.float64), c(f.number_velocity, np.float64), int(start), self.samples,
-                         self.number, self.t1, self.ke, self.velocity)
-        self.count += f.number.shape[0] - start
+        Each snapshot's terms are added to the sums in snapshot order, in one kernel pass
+        (:func:`granpost._kernels.snapshots.temperature_sums`): the sums are those of adding its
+        snapshots one by one, to the bit."""
+        one = f.number.ndim == 1  # one snapshot: a block of one
+        arrays = [_floats(a[None] if one else a) for a in (f.number, f.mass, f.momentum, f.ke_components,
+                                                           f.number_velocity)]
+        start = 0 if one else int(start)
+        temperature_sums(*arrays, start, self.samples, self.number, self.t1, self.ke, self.velocity)
+        self.count += arrays[0].shape[0] - start
 
 
 def temperatures(samples, ke_sum, t1_sum, velocity_mean, mean_mass: float, d: int) -> dict[str, np.ndarray]:
