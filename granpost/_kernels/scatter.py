@@ -17,6 +17,13 @@ from .._numba import jit_inline, jit_kernel, jit_parallel
 from .geometry import (BATCH, _batch_span, _batched_rows, _disc_cells, _particle_cells, _walk, batch_scratch,
                        cell_scratch, two_by_two_areas)
 
+#: the dimensions the inlined per-row helpers are compiled for: each call site sits under
+#: ``if d == 2`` and hands them ``d`` as a literal 2 or 3, so their loops over axes have a
+#: constant length (unrolled) and their column offsets are constants; a kernel's own
+#: ``d = pos.shape[1]`` is a run-time value to numba.  The products and their order are
+#: unchanged: the same bits (thermal-walls-4800 fields: 87 -> 65 ns per disc, docs/fields.md).
+LITERAL_D = (2, 3)
+
 
 @jit_kernel
 def scatter_vectors(cell, w, vec, out):
@@ -41,10 +48,10 @@ def scatter_tensor(cell, a, b, w, out):
 
 
 @jit_inline
-def _add_outer(P, Pe, c, w, dpi, dpi_el, r, k):
+def _add_outer(P, Pe, c, w, dpi, dpi_el, r, k, d):
     """``P[c] += (w Δp) ⊗ r`` and ``Pe[c] += (w Δp_el) ⊗ r`` of collision ``k``, each product
-    formed as ``cell_tensor`` forms it."""
-    d = r.shape[1]
+    formed as ``cell_tensor`` forms it.  ``d``: the dimension, a literal 2 or 3 at each call
+    (:data:`LITERAL_D`)."""
     for al in range(d):
         w1 = w * dpi[k, al]
         w2 = w * dpi_el[k, al]
@@ -142,7 +149,7 @@ def _line_of_centres_rows(c0, c1, rj, rij, grain, rad, vol, dpi, dpi_el, nodes, 
                             na, e = _node_cell(cell[r], weights[q] * val[r, 0] / V, acc_cell, acc_w, na, e)
                     j += 1
                 for e in range(na):
-                    _add_outer(P, Pe, acc_cell[e] + shift[c], acc_w[e], dpi, dpi_el, rij, c)
+                    _add_outer(P, Pe, acc_cell[e] + shift[c], acc_w[e], dpi, dpi_el, rij, c, 2)
         return
     for c in range(c0, c1):
         g = grain[c]
@@ -150,14 +157,14 @@ def _line_of_centres_rows(c0, c1, rj, rij, grain, rad, vol, dpi, dpi_el, nodes, 
         V = vol[g]
         na = 0
         for q in range(nn):
-            for k in range(d):
+            for k in range(3):
                 x[0, k] = _node_position(rj, rij, c, nodes[q], k, periodic, box)
             m = _particle_cells(x, 0, R, lo, h, shape, periodic, 1, nv, scratch, cell, val, 0)
             e = 0
             for r in range(m):
                 na, e = _node_cell(cell[r], weights[q] * val[r, 0] / V, acc_cell, acc_w, na, e)
         for e in range(na):
-            _add_outer(P, Pe, acc_cell[e] + shift[c], acc_w[e], dpi, dpi_el, rij, c)
+            _add_outer(P, Pe, acc_cell[e] + shift[c], acc_w[e], dpi, dpi_el, rij, c, 3)
 
 
 @jit_kernel
@@ -178,30 +185,39 @@ def _segment_rows(i0, i1, a, r, shift, dpi, dpi_el, tau, lo, h, shape, periodic,
     d = a.shape[1]
     for i in range(i0, i1):
         m = _walk(a, r, i, lo, h, shape, periodic, 0, cell, frac, True, idx, tnext, step)
-        for j in range(m):
-            c = cell[j]
-            if c < 0:
-                continue
-            c += shift[i]
-            f = frac[j]
-            if want & 1:
-                _add_outer(P, Pe, c, f, dpi, dpi_el, r, i)
-            if want & 2:
-                w = f * tau[i]
-                for al in range(d):
-                    Q[c, al] += w * r[i, al]
+        if d == 2:
+            _segment_pieces(i, m, cell, frac, r, shift, dpi, dpi_el, tau, want, P, Pe, Q, 2)
+        else:
+            _segment_pieces(i, m, cell, frac, r, shift, dpi, dpi_el, tau, want, P, Pe, Q, 3)
 
 
 @jit_inline
-def _row_values(k, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want):
+def _segment_pieces(i, m, cell, frac, r, shift, dpi, dpi_el, tau, want, P, Pe, Q, d):
+    """Segment ``i``'s ``m`` walked pieces added into ``P``, ``Pe``, ``Q`` (:func:`_segment_rows`);
+    ``d`` a literal (:data:`LITERAL_D`)."""
+    for j in range(m):
+        c = cell[j]
+        if c < 0:
+            continue
+        c += shift[i]
+        f = frac[j]
+        if want & 1:
+            _add_outer(P, Pe, c, f, dpi, dpi_el, r, i, d)
+        if want & 2:
+            w = f * tau[i]
+            for al in range(d):
+                Q[c, al] += w * r[i, al]
+
+
+@jit_inline
+def _row_values(k, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want, d):
     """Event row ``k``'s factors of its terms in every cell (:func:`_row_cell_terms`), into
     ``rv`` (16 entries): ``Δv = va - vb`` at ``[0:d]`` and ``Δk`` at 3 (want & 1),
     ``v_in - v_out`` at ``[4:4+d]`` and ``(v_in² - v_out²)/2`` at 7 (want & 2), the elastic
     ``Δk`` at 11 (want & 4, pairs), the thesis stress's ``(-δ/d) Δv`` at ``[12:12+d]`` and
     ``(-δ/d) Δv_el`` at ``[8:8+d]`` (want & 8, pairs).  Each formed once per row as the per-cell code formed it in every cell, so every
     product ``w x`` has the same bits; the cells' sums no longer reload the row's velocities
-    after each store."""
-    d = vb.shape[1]
+    after each store.  ``d``: the dimension, a literal (:data:`LITERAL_D`)."""
     z = d - 1
     if want & 1:
         s_a = 0.0
@@ -239,12 +255,13 @@ def _row_values(k, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, t
 
 
 @jit_inline
-def _row_cell_terms(c, k, val, r, mq, rv, particle, wall, density, dv_el, want, CP, CK, FP, FK, XP, XK, MP, MK, TP,
-                    TPe):
+def _row_cell_terms(c, k, val, r, rv, particle, wall, density, dv_el, want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe,
+                    d):
     """Add event row ``k``'s terms in cell ``c`` (its grain's ``I_c`` is ``val[r, 0]``, its first
-    moments ``val[r, mq:]``; its factors ``rv`` from :func:`_row_values`): the products formed
-    as the per-variable numpy expressions formed them.  See :func:`event_terms`."""
-    d = dv_el.shape[1]
+    moments ``val[r, 1 + d:]``; its factors ``rv`` from :func:`_row_values`): the products formed
+    as the per-variable numpy expressions formed them.  See :func:`event_terms`.  ``d``: the
+    dimension, a literal (:data:`LITERAL_D`)."""
+    mq = 1 + d
     a = particle[k]
     w = density[a] * val[r, 0]
     pair = wall[k] == 0
@@ -310,7 +327,6 @@ def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scrat
     nv = scratch[2].shape[1]
     lines = scratch[6]
     vert = scratch[3]
-    mq = 1 + d
     for k in range(k0, k1):
         R = rad[k]
         have = False  # the row's factors (_row_values) formed, at its first cell
@@ -334,24 +350,30 @@ def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scrat
                     nonzero = True
             if not nonzero:
                 continue
-            if not have:
-                _row_values(k, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want)
-                have = True
-            _row_cell_terms(cell[r] + shift[k], k, val, r, mq, rv, particle, wall, density, dv_el, want, CP, CK, FP, FK,
-                            XP, XK, MP, MK, TP, TPe)
+            if d == 2:
+                if not have:
+                    _row_values(k, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want, 2)
+                    have = True
+                _row_cell_terms(cell[r] + shift[k], k, val, r, rv, particle, wall, density, dv_el, want, CP, CK, FP,
+                                FK, XP, XK, MP, MK, TP, TPe, 2)
+            else:
+                if not have:
+                    _row_values(k, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want, 3)
+                    have = True
+                _row_cell_terms(cell[r] + shift[k], k, val, r, rv, particle, wall, density, dv_el, want, CP, CK, FP,
+                                FK, XP, XK, MP, MK, TP, TPe, 3)
 
 
 @jit_inline
-def _add_grain(acc, c, f, i, I, vel, density, volume):
+def _add_grain(acc, c, f, i, I, vel, density, volume, d):
     """Grain ``i``'s part ``I`` of cell ``c`` added to the row ``acc[c]`` of one snapshot's sums
     (:func:`volume_fields`: mass, number, then ``d`` columns each of momentum, kinetic energy
-    and number velocity)."""
+    and number velocity); ``d`` a literal (:data:`LITERAL_D`)."""
     w = density[i] * I
     nw = I / volume[i]
     acc[c, 0] += w
     acc[c, 1] += nw
     hw = 0.5 * w
-    d = vel.shape[2]
     for a in range(d):
         v = vel[f, i, a]
         acc[c, 2 + a] += w * v
@@ -388,16 +410,30 @@ def _snapshot_fields(pos, vel, f, rad, density, volume, lo, h, shape, periodic, 
         if d == 2 and two[i]:
             for k in range(4):
                 if touch[k, i] and I4[k, i] != 0.0:  # a touch within round-off: the stored pairs drop it
-                    _add_grain(acc, kc[k, i], f, i, I4[k, i], vel, density, volume)
+                    _add_grain(acc, kc[k, i], f, i, I4[k, i], vel, density, volume, 2)
             continue
         if d == 2:
             m = _disc_cells(pos[f, i, 0], pos[f, i, 1], rad[i], lo, h, shape, periodic, 1, lines, vert, cell, val, 0)
         else:
             m = _particle_cells(pos[f], i, rad[i], lo, h, shape, periodic, 1, nv, scratch, cell, val, 0)
         for r in range(m):
-            if val[r, 0] != 0.0:  # a touch within round-off: the stored pairs drop it
-                _add_grain(acc, cell[r], f, i, val[r, 0], vel, density, volume)
-    for c in range(nc):
+            if val[r, 0] == 0.0:  # a touch within round-off: the stored pairs drop it
+                continue
+            if d == 2:
+                _add_grain(acc, cell[r], f, i, val[r, 0], vel, density, volume, 2)
+            else:
+                _add_grain(acc, cell[r], f, i, val[r, 0], vel, density, volume, 3)
+    if d == 2:
+        _store_fields(acc, f, mass, mom, ke, num, numvel, 2)
+    else:
+        _store_fields(acc, f, mass, mom, ke, num, numvel, 3)
+
+
+@jit_inline
+def _store_fields(acc, f, mass, mom, ke, num, numvel, d):
+    """Snapshot ``f``'s rows of sums (:func:`_snapshot_fields`) into the outputs; ``d`` a literal
+    (:data:`LITERAL_D`)."""
+    for c in range(acc.shape[0]):
         mass[f, c] = acc[c, 0]
         num[f, c] = acc[c, 1]
         for a in range(d):
@@ -491,8 +527,22 @@ def pair_fields(bounds, n, cell, particle, vol, vel, density, volume, want, mass
     outputs (no output needs zeroing; ``M``, ``P``, ``Q`` are only written with ``want & 1``,
     ``E`` with ``want & 2``).  Each cell adds its pairs in order, the products formed as
     ``cell_sum``/``cell_sums``/``cell_tensor`` form them on the same rows: the same bits as
-    five separate arrays updated pair by pair (``tests/naive.py::pair_fields``)."""
+    five separate arrays updated pair by pair (``tests/naive.py::pair_fields``).  Each snapshot
+    through :func:`_pair_snapshot` with ``d`` a literal (:data:`LITERAL_D`)."""
     d = vel.shape[1]
+    for f in range(bounds.shape[0] - 1):
+        if d == 2:
+            _pair_snapshot(f, bounds, n, cell, particle, vol, vel, density, volume, want, mass, mom, ke, num, numvel,
+                           acc, Vc, P, Q, M, E, 2)
+        else:
+            _pair_snapshot(f, bounds, n, cell, particle, vol, vel, density, volume, want, mass, mom, ke, num, numvel,
+                           acc, Vc, P, Q, M, E, 3)
+
+
+@jit_inline
+def _pair_snapshot(f, bounds, n, cell, particle, vol, vel, density, volume, want, mass, mom, ke, num, numvel, acc, Vc,
+                   P, Q, M, E, d):
+    """Snapshot ``f`` of :func:`pair_fields`."""
     nc = acc.shape[0]
     width = acc.shape[1]
     oK = 2 + d
@@ -501,76 +551,75 @@ def pair_fields(bounds, n, cell, particle, vol, vel, density, volume, want, mass
     oE = oM + d * d
     oP = oE + d
     oQ = oP + d * d
-    for f in range(bounds.shape[0] - 1):
-        k0 = bounds[f]
-        k1 = bounds[f + 1]
-        first = f * n
+    k0 = bounds[f]
+    k1 = bounds[f + 1]
+    first = f * n
+    for c in range(nc):
+        for q in range(width):
+            acc[c, q] = 0.0
+    for k in range(k0, k1):
+        c = cell[k]
+        i = particle[k]
+        g = i - first
+        w = density[g] * vol[k]
+        nw = vol[k] / volume[g]
+        acc[c, 0] += w
+        acc[c, 1] += nw
+        hw = 0.5 * w
+        for a in range(d):
+            v = vel[i, a]
+            acc[c, 2 + a] += w * v
+            acc[c, oK + a] += hw * (v * v)
+            acc[c, oV + a] += nw * v
+        if want & 1:
+            for al in range(d):
+                wa = w * vel[i, al]
+                for be in range(d):
+                    acc[c, oM + al * d + be] += wa * vel[i, be]
+        if want & 2:
+            e = 0.0
+            for a in range(d):
+                e += vel[i, a] * vel[i, a]
+            we = w * (0.5 * e)
+            for a in range(d):
+                acc[c, oE + a] += we * vel[i, a]
+    if want & 1:
         for c in range(nc):
-            for q in range(width):
-                acc[c, q] = 0.0
+            N = acc[c, 1]
+            for a in range(d):
+                Vc[c, a] = acc[c, oV + a] / N if N > 0 else 0.0
         for k in range(k0, k1):
             c = cell[k]
             i = particle[k]
-            g = i - first
-            w = density[g] * vol[k]
-            nw = vol[k] / volume[g]
-            acc[c, 0] += w
-            acc[c, 1] += nw
-            hw = 0.5 * w
+            w = density[i - first] * vol[k]
+            c2 = 0.0
             for a in range(d):
-                v = vel[i, a]
-                acc[c, 2 + a] += w * v
-                acc[c, oK + a] += hw * (v * v)
-                acc[c, oV + a] += nw * v
-            if want & 1:
-                for al in range(d):
-                    wa = w * vel[i, al]
-                    for be in range(d):
-                        acc[c, oM + al * d + be] += wa * vel[i, be]
-            if want & 2:
-                e = 0.0
-                for a in range(d):
-                    e += vel[i, a] * vel[i, a]
-                we = w * (0.5 * e)
-                for a in range(d):
-                    acc[c, oE + a] += we * vel[i, a]
+                C = vel[i, a] - Vc[c, a]
+                c2 += C * C
+            wc = w * (0.5 * c2)
+            for al in range(d):
+                Ca = vel[i, al] - Vc[c, al]
+                wa = w * Ca
+                for be in range(d):
+                    acc[c, oP + al * d + be] += wa * (vel[i, be] - Vc[c, be])
+                acc[c, oQ + al] += wc * Ca
+    for c in range(nc):
+        o = f * nc + c
+        mass[o] = acc[c, 0]
+        num[o] = acc[c, 1]
+        for a in range(d):
+            mom[o, a] = acc[c, 2 + a]
+            ke[o, a] = acc[c, oK + a]
+            numvel[o, a] = acc[c, oV + a]
         if want & 1:
-            for c in range(nc):
-                N = acc[c, 1]
-                for a in range(d):
-                    Vc[c, a] = acc[c, oV + a] / N if N > 0 else 0.0
-            for k in range(k0, k1):
-                c = cell[k]
-                i = particle[k]
-                w = density[i - first] * vol[k]
-                c2 = 0.0
-                for a in range(d):
-                    C = vel[i, a] - Vc[c, a]
-                    c2 += C * C
-                wc = w * (0.5 * c2)
-                for al in range(d):
-                    Ca = vel[i, al] - Vc[c, al]
-                    wa = w * Ca
-                    for be in range(d):
-                        acc[c, oP + al * d + be] += wa * (vel[i, be] - Vc[c, be])
-                    acc[c, oQ + al] += wc * Ca
-        for c in range(nc):
-            o = f * nc + c
-            mass[o] = acc[c, 0]
-            num[o] = acc[c, 1]
+            for al in range(d):
+                for be in range(d):
+                    M[o, al, be] = acc[c, oM + al * d + be]
+                    P[o, al, be] = acc[c, oP + al * d + be]
+                Q[o, al] = acc[c, oQ + al]
+        if want & 2:
             for a in range(d):
-                mom[o, a] = acc[c, 2 + a]
-                ke[o, a] = acc[c, oK + a]
-                numvel[o, a] = acc[c, oV + a]
-            if want & 1:
-                for al in range(d):
-                    for be in range(d):
-                        M[o, al, be] = acc[c, oM + al * d + be]
-                        P[o, al, be] = acc[c, oP + al * d + be]
-                    Q[o, al] = acc[c, oQ + al]
-            if want & 2:
-                for a in range(d):
-                    E[o, a] = acc[c, oE + a]
+                E[o, a] = acc[c, oE + a]
 
 
 @jit_kernel
