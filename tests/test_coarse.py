@@ -804,8 +804,9 @@ def test_chain_kernel_matches_the_row_by_row_reference(g):
 
 
 def test_keep_freed_memory_is_set_once_and_can_be_declined():
-    """granpost/_allocator.py: glibc's thresholds are set (mallopt returns 1 for each) unless
-    GRANPOST_KEEP_FREED_MEMORY=0; each in a fresh process (the setting is once per process)."""
+    """granpost/_allocator.py: glibc's thresholds and its arena limit are set (mallopt returns 1
+    for each) unless GRANPOST_KEEP_FREED_MEMORY=0; each in a fresh process (the setting is once
+    per process)."""
     import platform
     import subprocess
     import sys

@@ -567,6 +567,7 @@ def _in_threads(cg: CoarseGrain, pieces: list, workers: int, progress: bool) -> 
         bar = tqdm(total=sum(len(p) for p in pieces), desc=f"coarse-grain {cg.source.name} ({workers} threads)",
                    unit="snapshot", disable=None)
 
+    keep_freed_memory()  # before the workers start: their arrays then come from the main heap (granpost/_allocator.py)
     cores = _Cores(workers)
 
     def work(frames):
