@@ -61,12 +61,20 @@ def count_cells(pos, rad, lo, h, shape, periodic, counts):
             counts[i] = _count_one(pos, rad, i, lo, h, shape, periodic, k0, k1)
 
 
-@jit
+@jit_inline
 def _count_one(pos, rad, i, lo, h, shape, periodic, k0, k1):
-    """Cells particle ``i`` touches (``k0``, ``k1``: scratch for its span)."""
+    """Cells particle ``i`` touches (``k0``, ``k1``: scratch for its span).  A disc whose span is
+    two cells by two counts the touches :func:`two_by_two_areas` gives it, from the same
+    offsets (:func:`_two_by_two_span`, :func:`_four_touches`), which are the rows the fill pass
+    writes for it (:func:`_fill_discs`): 25 ns a disc instead of 90."""
     d = pos.shape[1]
     R = rad[i]
     R2 = R * R
+    if d == 2:
+        ok, ea, eb, c00, c01, c10, c11 = _two_by_two_span(pos[i, 0], pos[i, 1], R, lo, h, shape, periodic)
+        if ok:
+            n00, n01, n10, n11 = _four_touches(_clip(ea, R), _clip(eb, R), R)
+            return int(n00) + int(n01) + int(n10) + int(n11)
     for ax in range(d):
         k0[ax], k1[ax] = _span(pos[i, ax], R, lo[ax], h[ax], shape[ax], periodic[ax])
     cnt = 0
@@ -239,12 +247,21 @@ def _four_areas(a, b, R, wa, ta, Aa, wb, tb, Ab):
     miss = (a <= -R) | (b <= -R)  # not `or`: no branch, so a loop of these stays vector code
     V = 0.0 if miss else _disc_vertex(a, b, R, wa, ta, Aa, wb, tb, Ab)
     R2 = R * R
+    n00, n01, n10, n11 = _four_touches(a, b, R)
+    return (V, Aa - V, Ab - V, (R2 * PI - Aa - Ab) + V, n00, n01, n10, n11)
+
+
+@jit_inline
+def _four_touches(a, b, R):
+    """Whether the disc touches each of the four cells of a two-by-two span, from its middle
+    lines' clipped offsets (:func:`_four_areas`): ``(touches_00, touches_01, touches_10,
+    touches_11)``, the general path's gap test."""
+    R2 = R * R
     gx0 = -a if a < 0.0 else 0.0  # _gap(0, -R, a) and _gap(0, a, R)
     gx1 = a if a > 0.0 else 0.0
     gy0 = -b if b < 0.0 else 0.0
     gy1 = b if b > 0.0 else 0.0
-    return (V, Aa - V, Ab - V, (R2 * PI - Aa - Ab) + V, gx0 * gx0 + gy0 * gy0 < R2, gx0 * gx0 + gy1 * gy1 < R2,
-            gx1 * gx1 + gy0 * gy0 < R2, gx1 * gx1 + gy1 * gy1 < R2)
+    return gx0 * gx0 + gy0 * gy0 < R2, gx0 * gx0 + gy1 * gy1 < R2, gx1 * gx1 + gy0 * gy0 < R2, gx1 * gx1 + gy1 * gy1 < R2
 
 
 @jit
@@ -583,8 +600,17 @@ def fill_cells(pos, rad, lo, h, shape, periodic, offsets, max_span, out_cell, ou
             _fill_discs(i0, i1, pos, rad, lo, h, shape, periodic, offsets, nq, lines, vert, out_cell, out_val, nr, ex,
                         ey, two, kc, I4, touch, W)
             continue
-        for i in range(i0, i1):
-            _particle_cells(pos, i, rad[i], lo, h, shape, periodic, nq, nv, scratch, out_cell, out_val, offsets[i])
+        _fill_spheres(i0, i1, pos, rad, lo, h, shape, periodic, offsets, nq, nv, scratch, out_cell, out_val)
+
+
+@jit_kernel
+def _fill_spheres(i0, i1, pos, rad, lo, h, shape, periodic, offsets, nq, nv, scratch, out_cell, out_val):
+    """:func:`fill_cells`'s rows of spheres ``i0:i1`` (:func:`_particle_cells`), one call per
+    block, compiled without reference counting: called from the parallel kernel itself, each
+    sphere's call took its array arguments' references (about 30 ns a call, as
+    :func:`_count_one` took before it was inlined)."""
+    for i in range(i0, i1):
+        _particle_cells(pos, i, rad[i], lo, h, shape, periodic, nq, nv, scratch, out_cell, out_val, offsets[i])
 
 
 # ------------------------------------------------------------------ segments

@@ -21,7 +21,7 @@ from .geometry import (BATCH, _batch_span, _batched_rows, _disc_cells, _particle
 #: ``if d == 2`` and hands them ``d`` as a literal 2 or 3, so their loops over axes have a
 #: constant length (unrolled) and their column offsets are constants; a kernel's own
 #: ``d = pos.shape[1]`` is a run-time value to numba.  The products and their order are
-#: unchanged: the same bits (thermal-walls-4800 fields: 87 -> 65 ns per disc, docs/fields.md).
+#: unchanged: the same bits (thermal-walls-4800 fields: 87 -> 68 ns per disc, docs/fields.md).
 LITERAL_D = (2, 3)
 
 
