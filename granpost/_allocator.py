@@ -18,10 +18,11 @@ thresholds govern.  By default glibc gives each new thread its own arena, whose 
 it returns to the kernel as soon as one is wholly free, whatever the thresholds: the time-chunk
 workers of a threaded coarse-graining (``threads=2``) each free a chunk's arrays at once, so
 every chunk took fresh pages again.  Thermal-walls-300, 3001 snapshots, every quantity in memory
-(2-core machine, 2026-12-25): 2 threads 3.07-3.43 s against 2.04-2.16 s with one arena, and
-285 000 page faults against 230 000 (1 thread: 2.43-3.45 s); the 40 time chunks of its long
-run computed by two workers, nothing written: 4.87 s wall and 9.0 s of CPU (986 000 faults)
-against 2.76 s and 5.3 s (45 000), one worker 4.8 s (docs/fields.md, "Stop 40").  The arena
+with 2 threads (2-core machine, 2026-12-25, five pairs of fresh processes alternated): 1.74-3.01 s
+with one arena against 2.47-4.03 s, median ratio 0.74, and 220 000-261 000 page faults against
+250 000-287 000; the 40 time chunks of its long run computed by two workers, nothing written:
+4.87 s wall and 9.0 s of CPU (986 000 faults) against 2.76-3.25 s and 5.3-5.9 s (45 000-50 000),
+one worker 4.8 s (docs/fields.md, "Stop 40").  The arena
 limit applies to threads that start after it (a thread's arena is chosen when it first
 allocates, and an exited thread's arena goes to the next new one): in a fresh process, as the
 CLI and the workflow run a coarse-graining, that is every worker.

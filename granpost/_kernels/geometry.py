@@ -66,7 +66,7 @@ def _count_one(pos, rad, i, lo, h, shape, periodic, k0, k1):
     """Cells particle ``i`` touches (``k0``, ``k1``: scratch for its span).  A disc whose span is
     two cells by two counts the touches :func:`two_by_two_areas` gives it, from the same
     offsets (:func:`_two_by_two_span`, :func:`_four_touches`), which are the rows the fill pass
-    writes for it (:func:`_fill_discs`): 25 ns a disc instead of 90."""
+    writes for it (:func:`_fill_discs`): with the inlining 23 ns a disc instead of 70-76."""
     d = pos.shape[1]
     R = rad[i]
     R2 = R * R
