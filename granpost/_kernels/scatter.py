@@ -329,7 +329,6 @@ def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scrat
     vert = scratch[3]
     for k in range(k0, k1):
         R = rad[k]
-        have = False  # the row's factors (_row_values) formed, at its first cell
         if d == 2:
             j = (k - k0) % BATCH
             if j == 0:  # the next batch's spans and areas
@@ -343,25 +342,34 @@ def _event_rows(k0, k1, pos, particle, shift, rad, lo, h, shape, periodic, scrat
                 m = _disc_cells(pos[k, 0], pos[k, 1], R, lo, h, shape, periodic, nq, lines, vert, cell, val, 0)
         else:
             m = _particle_cells(pos, k, R, lo, h, shape, periodic, nq, nv, scratch, cell, val, 0)
-        for r in range(m):
-            nonzero = False
-            for q in range(nq):
-                if val[r, q] != 0.0:
-                    nonzero = True
-            if not nonzero:
-                continue
-            if d == 2:
-                if not have:
-                    _row_values(k, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want, 2)
-                    have = True
-                _row_cell_terms(cell[r] + shift[k], k, val, r, rv, particle, wall, density, dv_el, want, CP, CK, FP,
-                                FK, XP, XK, MP, MK, TP, TPe, 2)
-            else:
-                if not have:
-                    _row_values(k, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want, 3)
-                    have = True
-                _row_cell_terms(cell[r] + shift[k], k, val, r, rv, particle, wall, density, dv_el, want, CP, CK, FP,
-                                FK, XP, XK, MP, MK, TP, TPe, 3)
+        if d == 2:
+            _row_cells(k, m, cell, val, shift, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g,
+                       d_div, want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe, 2)
+        else:
+            _row_cells(k, m, cell, val, shift, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g,
+                       d_div, want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe, 3)
+
+
+@jit_inline
+def _row_cells(k, m, cell, val, shift, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div,
+               want, CP, CK, FP, FK, XP, XK, MP, MK, TP, TPe, d):
+    """Event row ``k``'s terms in its ``m`` cells (``cell``, ``val``; :func:`_event_rows`), its
+    factors formed at its first cell with a value (:func:`_row_values`); ``d`` a literal
+    (:data:`LITERAL_D`)."""
+    nq = val.shape[1]
+    have = False
+    for r in range(m):
+        nonzero = False
+        for q in range(nq):
+            if val[r, q] != 0.0:
+                nonzero = True
+        if not nonzero:
+            continue
+        if not have:
+            _row_values(k, rv, particle, wall, density, vb, va, dv_el, prev_v, prev_t, time, g, d_div, want, d)
+            have = True
+        _row_cell_terms(cell[r] + shift[k], k, val, r, rv, particle, wall, density, dv_el, want, CP, CK, FP, FK, XP,
+                        XK, MP, MK, TP, TPe, d)
 
 
 @jit_inline
