@@ -152,3 +152,30 @@ def test_blocks_keep_to_their_budgets_and_a_chunk(small_run, tmp_path, monkeypat
     sizes.clear()
     CoarseGrain(run, (6, 6), "fields").to_netcdf(tmp_path / "f.nc", chunk=7, progress=False)
     assert max(sizes) == 7 and sum(sizes) == n
+
+
+def test_chunk_rows_join_blocks_as_concatenate_does():
+    """A chunk's rows gathered block by block are ``np.concatenate`` of the blocks' slices, to
+    the bit; one block holding the whole chunk is taken as it is (a view, no copy); a chunk
+    given too many or too few rows is an error naming the variable."""
+    from granpost.coarse.dataset import ChunkRows
+
+    rng = np.random.default_rng(7)
+    blocks = [rng.normal(size=(m, 5, 2)) for m in (4, 6, 3)]
+    cuts = [(1, 4), (0, 6), (0, 2)]  # the first block's first row and the last's last belong elsewhere
+    rows = ChunkRows(sum(b - a for a, b in cuts))
+    for blk, (a, b) in zip(blocks, cuts):
+        rows.add("v", blk, a, b)
+    got = rows.arrays()["v"]
+    want = np.concatenate([blk[a:b] for blk, (a, b) in zip(blocks, cuts)])
+    assert got.dtype == want.dtype and np.array_equal(got, want)
+    whole = ChunkRows(4)
+    whole.add("v", blocks[1], 1, 5)
+    assert np.shares_memory(whole.arrays()["v"], blocks[1]) and np.array_equal(whole.arrays()["v"], blocks[1][1:5])
+    over = ChunkRows(3)
+    with pytest.raises(ValueError, match="v: 4 rows given to a chunk of 3"):
+        over.add("v", blocks[0], 0, 4)
+    short = ChunkRows(5)
+    short.add("w", blocks[0], 0, 4)
+    with pytest.raises(ValueError, match="w: 4 of the chunk's 5 rows"):
+        short.arrays()

@@ -29,7 +29,7 @@ from .._numba import serial_only
 from .._numba import threads as _threads
 from ..geometry import Grid
 from .balance import COLLISIONS, ELASTIC, EXACT_FLUX, THESIS_STRESS, interval_balance, row_terms
-from .dataset import AXES, chunk_dataset, combine, describe_selection, final_dataset, grid_coords
+from .dataset import AXES, ChunkRows, chunk_dataset, combine, describe_selection, final_dataset, grid_coords
 from .derived import derived, derived_blocks
 from .errors import CoarseGrainError
 from .eventlog import EventReader, chain, check_event_count, pair_collisions, participants
@@ -231,8 +231,8 @@ class CoarseGrain:
         (:mod:`granpost.coarse.stack`): one pass of the interval kernels for all.
 
         Each variable is one array with a leading axis of the intervals: a chunk takes its
-        rows as slices (:func:`~granpost.coarse.dataset.stack_rows`), none copied where a chunk
-        is the whole block."""
+        rows (:class:`~granpost.coarse.dataset.ChunkRows`), none copied where a chunk is the
+        whole block."""
         src, reader = self.source, self._reader
         ev = reader.interval(ka[0], kb[-1])
         F = len(kb)
@@ -354,14 +354,20 @@ class CoarseGrain:
 
             bar = tqdm(total=len(frames), desc=f"coarse-grain {self.source.name}", unit="snapshot", disable=None)
         cv = self.grid.cell_volume
-        fields: dict[str, list] = {}
-        terms: dict[str, list] = {}
-        times, ivals = [], []
-        n_interval = 0
         with_intervals = self._reader is not None
+        n_interval = 0
+
+        def rows_of(c0):
+            """The collectors of the chunk that starts at ``frames[c0]``: its snapshots, and the
+            intervals they close (the selection's first snapshot closes none)."""
+            m = min(chunk, len(frames) - c0)
+            return ChunkRows(m), (ChunkRows(m - (c0 == 0)) if with_intervals else None)
+
+        fields, terms = rows_of(0)
+        times, ivals = [], []
 
         def flush():
-            return chunk_dataset(self.grid, fields, terms, times, ivals, n_interval, with_intervals)
+            return chunk_dataset(self.grid, fields, terms, times, ivals, n_interval)
 
         try:
             size = max(1, min(self.block_size, chunk))
@@ -374,11 +380,11 @@ class CoarseGrain:
                     e = min(len(ks), a + chunk - len(times))
                     times.extend(block.t[a:e].tolist())
                     for key, val in variables.items():
-                        fields.setdefault(key, []).append(val[a:e])
+                        fields.add(key, val, a, e)
                     f0 = max(a, opens)  # snapshots f0:e close the intervals of rows f0 - opens:e - opens
                     if closed is not None and e > f0:
                         for key, val in closed.items():
-                            terms.setdefault(key, []).append((val, f0 - opens, e - opens))
+                            terms.add(key, val, f0 - opens, e - opens)
                         starts = self.source.times[np.asarray(frames[b + f0 - 1 : b + e - 1])]
                         ivals.extend(zip(starts.tolist(), block.t[f0:e].tolist()))
                     if bar is not None:
@@ -387,7 +393,9 @@ class CoarseGrain:
                     if len(times) >= chunk:
                         yield flush()
                         n_interval += len(ivals)
-                        fields, terms, times, ivals = {}, {}, [], []
+                        fields, terms = rows_of(b + e)
+                        times, ivals = [], []
+                del block, closed, variables  # their memory serves the next block
             if times or ivals:
                 yield flush()
         finally:

@@ -24,7 +24,7 @@ from .plan import Plan
 from .source import Source
 from .temperature import TemperatureSums, temperature_variables, temperatures
 
-__all__ = ["chunk_dataset", "final_dataset", "grid_coords", "combine", "AXES"]
+__all__ = ["ChunkRows", "chunk_dataset", "final_dataset", "grid_coords", "combine", "AXES"]
 
 AXES = "xyz"
 _COMP_DIMS = {0: (), 1: ("component",), 2: ("component", "component2")}
@@ -69,40 +69,73 @@ def _variable(name: str, arr: np.ndarray, lead: str, n: int, grid: Grid):
     return ((lead,) if lead else ()) + cdims + _COMP_DIMS[len(tail)], arr.reshape(shape), attrs
 
 
-def stack_rows(seq: Sequence[tuple[np.ndarray, int, int]]) -> np.ndarray:
-    """``np.concatenate([block[a:b] for block, a, b in seq])``: runs of consecutive rows of one
-    block are copied together, and a run that is a whole block is not copied at all."""
-    parts = []
-    for block, a, b in seq:
-        if parts and parts[-1][0] is block and parts[-1][2] == a:
-            parts[-1][2] = b
-        else:
-            parts.append([block, a, b])
-    if len(parts) == 1:
-        block, a, b = parts[0]
-        return block if (a, b) == (0, block.shape[0]) else block[a:b]
-    return np.concatenate([block[a:b] for block, a, b in parts])
+class ChunkRows:
+    """The rows of one time chunk's variables, gathered from the blocks that compute them.
+
+    Each variable is one array of the chunk's ``n`` rows (snapshots or intervals, along its
+    first axis).  A block whose rows are the whole chunk gives its own array (a view of it, not
+    copied); otherwise the chunk's array is allocated at the first block's rows and each
+    block's rows are copied in as they come, so that a block's arrays are free once the next
+    block is computed and their memory serves it.  Collected block by block and joined at the
+    end (``np.concatenate``), the chunk held every block's arrays and then took as much fresh
+    memory again for the joined copies: on our virtual machines fresh memory costs about 1 ms
+    per megabyte to fault in, ten times what copying it costs (docs/fields.md, "Stop 41").
+    The values are the same bits either way.
+
+    Parameters
+    ----------
+    n : int
+        The chunk's rows of each variable.
+    """
+
+    def __init__(self, n: int):
+        self.n = int(n)
+        self._arrays: dict[str, np.ndarray] = {}
+        self._filled: dict[str, int] = {}
+
+    def __contains__(self, key: str) -> bool:
+        return key in self._arrays
+
+    def add(self, key: str, values: np.ndarray, a: int, b: int) -> None:
+        """Rows ``a:b`` of a block's array ``values`` are the variable ``key``'s next rows."""
+        m = b - a
+        got = self._filled.get(key, 0)
+        if got + m > self.n:
+            raise ValueError(f"{key}: {got + m} rows given to a chunk of {self.n}")
+        if key not in self._arrays:
+            if m == self.n:
+                self._arrays[key] = values[a:b]  # the whole chunk in one block: a view
+                self._filled[key] = m
+                return
+            self._arrays[key] = np.empty((self.n,) + values.shape[1:], values.dtype)
+        self._arrays[key][got : got + m] = values[a:b]
+        self._filled[key] = got + m
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every variable's ``(n, ...)`` array, each given all of its rows."""
+        short = [k for k, m in self._filled.items() if m != self.n]
+        if short:
+            raise ValueError(f"{short[0]}: {self._filled[short[0]]} of the chunk's {self.n} rows were given")
+        return dict(self._arrays)
 
 
-def chunk_dataset(grid: Grid, field_series: dict, interval_series: dict, times, intervals, first_interval: int,
-                  with_intervals: bool) -> xr.Dataset:
+def chunk_dataset(grid: Grid, fields: ChunkRows, intervals_rows: ChunkRows | None, times, intervals,
+                  first_interval: int) -> xr.Dataset:
     """The Dataset of consecutive snapshots (``time``) and the intervals they close (``interval``).
 
-    ``field_series``: per variable, arrays of consecutive snapshots (a leading snapshot axis),
-    joined in order; ``interval_series``: per variable, ``(block, a, b)`` runs of intervals,
-    rows ``a:b`` of a block's array (:func:`stack_rows`)."""
+    ``fields``: the per-snapshot variables' rows, ``intervals_rows`` the per-interval ones
+    (None without intervals), each a :class:`ChunkRows` of the chunk."""
     times = np.asarray(times)
     coords = {"time": ("time", times, {"units": "time", "long_name": "snapshot time", "axis": "T"})}
-    data = {key: _variable(key, seq[0] if len(seq) == 1 else np.concatenate(seq), "time", len(times), grid)
-            for key, seq in field_series.items()}
-    if with_intervals:
+    data = {key: _variable(key, arr, "time", len(times), grid) for key, arr in fields.arrays().items()}
+    if intervals_rows is not None:
         iv = np.asarray(intervals, float).reshape(-1, 2)
         coords["interval"] = ("interval", np.arange(first_interval, first_interval + len(iv)),
                               {"long_name": "interval between snapshots"})
         coords["interval_start"] = ("interval", iv[:, 0], {"units": "time", "long_name": "interval start"})
         coords["interval_end"] = ("interval", iv[:, 1], {"units": "time", "long_name": "interval end"})
-        for key, seq in interval_series.items():
-            data[key] = _variable(key, stack_rows(seq), "interval", len(iv), grid)
+        for key, arr in intervals_rows.arrays().items():
+            data[key] = _variable(key, arr, "interval", len(iv), grid)
     return xr.Dataset(data, coords=coords)
 
 
