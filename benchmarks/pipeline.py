@@ -23,6 +23,12 @@ and with ``--threads`` threads (the run cut into time chunks coarse-grained side
 an idle machine and with a second process spinning on one core ("loaded"); each timing in a
 fresh process, as a workflow job runs it (best of ``--repeat``, the thread counts alternated).
 
+The "fresh" columns time the fields and the full set once more in fresh processes (best of
+``--repeat``), as a workflow job or a CLI call runs them: the kernels loaded from the cache by a
+call on the run's first few snapshots, then the whole run timed (:data:`_FRESH`).  In this
+process a call finds the memory earlier calls freed; a fresh one takes every page of its result
+from the kernel, about 1 ms per megabyte on our virtual machines.
+
 The "in kernels" column is the time spent inside the compiled kernels (``granpost/_kernels``)
 during one more call of each quantity group, from ``cProfile``'s own time of each kernel call
 (the compiled code runs inside that one call, so the profiler's cost per Python call does not
@@ -100,6 +106,36 @@ def kernel_seconds(f) -> float:
     return sum(v[2] for k, v in pstats.Stats(pr, stream=io.StringIO()).stats.items() if kernels in k[0])
 
 
+#: one quantity set in a fresh process, as a workflow job or a CLI call runs it: the kernels are
+#: loaded (from the cache) by a call on the run's first snapshots (enough grains for the
+#: parallel builds), then one call on the whole run is timed, with its page faults
+_FRESH = r"""
+import json, math, resource, sys, time
+from granpost import coarse_grain, open_run
+run, quantities = open_run(sys.argv[1]), sys.argv[3]
+cells = tuple(int(c) for c in sys.argv[2].split(","))
+k = max(3, math.ceil(2000 / run.scene.count) + 1)
+coarse_grain(run, cells, quantities, snapshots=slice(0, k), threads=1)
+f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+t0 = time.perf_counter()
+coarse_grain(run, cells, quantities, threads=1)
+t = time.perf_counter() - t0
+import granpost
+print(json.dumps({"imported": granpost.__file__, "seconds": t,
+                  "page faults": resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0}))
+"""
+
+
+def fresh_call(run_path: Path, cells, quantities: str) -> tuple[float, int]:
+    """Seconds and page faults of one coarse-graining in a fresh process (:data:`_FRESH`).
+
+    In this process every call after the first finds memory the calls before it freed and kept
+    (granpost/_allocator.py); a fresh process takes every page of its result from the kernel,
+    and on our virtual machines that costs about 1 ms per megabyte (docs/fields.md, "Stop 41")."""
+    got = _time(ROOT, run_path, _FRESH, ",".join(str(c) for c in cells), quantities)
+    return got["seconds"], int(got["page faults"])
+
+
 def fresh_long_run(run_path: Path, out: Path, threads: int) -> tuple[float, float]:
     """Seconds and peak memory (MB) of the long run to netCDF in a fresh process (warmed on 200
     snapshots first; ``out`` deleted before, untimed: replacing a 1.8 GB file costs about 1 s),
@@ -173,7 +209,8 @@ def main() -> None:
                   f"simulated in {t_sim:.3f} s, run file {size / 1e6:.1f} MB "
                   f"({snap_bytes / 1e3:.1f} kB per snapshot, {per_mevent / 1e6:.0f} MB per million events); "
                   f"cells {cells}")
-            print(f"{'quantities':<58} {'time (s)':>9} {'/ sim':>7} {'us/event':>9} {'in kernels':>11} {'/ sim':>7}")
+            print(f"{'quantities':<58} {'time (s)':>9} {'/ sim':>7} {'us/event':>9} {'in kernels':>11} {'/ sim':>7}"
+                  f" {'fresh (s)':>10} {'/ sim':>7}")
             for q in GROUPS + [ALL]:
                 call = (lambda run=run, cells=cells, q=q: coarse_grain(run, cells, q, threads=1))
                 t = best(call, args.repeat)
@@ -182,8 +219,14 @@ def main() -> None:
                          quantities=q, seconds=t, simulate_seconds=t_sim, ratio=t / t_sim,
                          us_per_event=1e6 * t / max(n_ev, 1), kernel_seconds=tk, kernel_ratio=tk / t_sim,
                          run_file_bytes=size, bytes_per_snapshot=snap_bytes, bytes_per_million_events=per_mevent)
+                fresh = ""
+                if q in (GROUPS[0], ALL):  # the fields and the full set, each in fresh processes too
+                    tf, faults = min(fresh_call(run_path, cells, q) for _ in range(args.repeat))
+                    r.update(fresh_seconds=tf, fresh_ratio=tf / t_sim, fresh_page_faults=faults)
+                    fresh = f" {tf:10.3f} {tf / t_sim:7.2f}"
                 rows.append(r)
-                print(f"{q:<58} {t:9.3f} {r['ratio']:7.2f} {r['us_per_event']:9.2f} {tk:11.3f} {r['kernel_ratio']:7.2f}")
+                print(f"{q:<58} {t:9.3f} {r['ratio']:7.2f} {r['us_per_event']:9.2f} {tk:11.3f} {r['kernel_ratio']:7.2f}"
+                      + fresh, flush=True)
             run_path.unlink()
         if args.threads > 1 and args.threads_time > 0:
             threads_rows = threads_table(tmp, args)
