@@ -16,8 +16,12 @@ __all__ = ["autocov_fft", "autocorr_thesis_unbiased", "autocorr_thesis_biased", 
            "running_green_kubo", "thesis_correlations"]
 
 
-#: series transformed together by :func:`_lagged_sums` (about 2.5 MB of spectra at 10^4 steps)
+#: series transformed together by :func:`_lagged_sums`, at the least (about 2.5 MB of spectra at
+#: 10^4 steps)
 LAG_BLOCK = 16
+#: the spectra of a block of :func:`_lagged_sums` at the most, in bytes (more series than
+#: :data:`LAG_BLOCK` go together where their spectra are short)
+LAG_BLOCK_BYTES = 1 << 21
 
 
 def _lagged_sums(y):
@@ -39,10 +43,11 @@ def _lagged_sums(y):
     m = next_fast_len(max(2 * n - 1, 1), real=True)
     series = y.reshape(n, math.prod(y.shape[1:]))  # (steps, series); also for none of either
     out = np.empty(series.shape)
-    for a in range(0, series.shape[1], LAG_BLOCK):
-        rows = np.ascontiguousarray(series[:, a:a + LAG_BLOCK].T)
+    block = max(LAG_BLOCK, LAG_BLOCK_BYTES // (16 * (m // 2 + 1)))  # complex128 spectra of m // 2 + 1
+    for a in range(0, series.shape[1], block):
+        rows = np.ascontiguousarray(series[:, a:a + block].T)
         f = np.fft.rfft(rows, n=m, axis=-1)
-        out[:, a:a + LAG_BLOCK] = np.fft.irfft(f * np.conj(f), n=m, axis=-1)[:, :n].T
+        out[:, a:a + block] = np.fft.irfft(f * np.conj(f), n=m, axis=-1)[:, :n].T
     return out.reshape(y.shape)
 
 

@@ -193,10 +193,16 @@ def test_stresses_against_naive_references():
     np.testing.assert_allclose(th.reshape(ref.shape), ref, atol=1e-9)
 
 
-def test_correlations_of_more_series_than_a_block_against_direct_loops():
-    """The lagged sums run over the series in blocks of ``LAG_BLOCK``: 3 x 13 cells (39 series,
-    the last block partly filled) each give the direct loops' correlations (the FFT's
-    round-off, as for one series)."""
+@pytest.mark.parametrize("block_bytes", [0, 16 * 49 * 20, None],
+                         ids=["blocks of LAG_BLOCK", "blocks of 20 by their spectra's bytes", "one block"])
+def test_correlations_of_more_series_than_a_block_against_direct_loops(block_bytes, monkeypatch):
+    """The lagged sums run over the series in blocks of ``LAG_BLOCK`` (``LAG_BLOCK_BYTES`` = 0:
+    as a long run's series, whose spectra fill the budget): 3 x 13 cells (39 series, the last
+    block partly filled) each give the direct loops' correlations (the FFT's round-off, as for
+    one series); with a budget of 20 series' spectra (48 steps are padded to 96, 49 complex
+    numbers a spectrum), blocks of 20 and 19; with the default budget, all 39 in one block."""
+    if block_bytes is not None:
+        monkeypatch.setattr(st, "LAG_BLOCK_BYTES", block_bytes)
     assert 39 % st.LAG_BLOCK and 39 > 2 * st.LAG_BLOCK
     rng = np.random.default_rng(5)
     x = np.cumsum(rng.normal(size=(48, 3, 13)), axis=0) * 0.1 + rng.normal(size=(48, 3, 13))
