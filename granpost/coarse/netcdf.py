@@ -192,15 +192,19 @@ def write_chunks(path: str | Path, chunks: Iterable[xr.Dataset], coords: dict, f
                     unlimited = [dim for dim in ("time", "interval") if dim in base.dims]
                     base.to_netcdf(tmp, engine="netcdf4", encoding=encoding(base), unlimited_dims=unlimited)
                     nc = _appending(tmp)
-                    continue
-                for dim in ("time", "interval"):
-                    if dim not in part.dims:
-                        continue
-                    n0 = nc.dimensions[dim].size
-                    m = part.sizes[dim]
-                    for name, var in part.variables.items():
-                        if var.dims and var.dims[0] == dim:
-                            nc.variables[name][n0 : n0 + m] = var.values
+                    del base
+                else:
+                    for dim in ("time", "interval"):
+                        if dim not in part.dims:
+                            continue
+                        n0 = nc.dimensions[dim].size
+                        m = part.sizes[dim]
+                        for name, var in part.variables.items():
+                            if var.dims and var.dims[0] == dim:
+                                nc.variables[name][n0 : n0 + m] = var.values
+                # written: its memory serves the next chunk, which the loop computes (or waits
+                # for) only now
+                del part
         finally:
             if nc is not None:
                 nc.close()
