@@ -558,8 +558,11 @@ def _in_threads(cg: CoarseGrain, pieces: list, workers: int, progress: bool) -> 
     Each thread coarse-grains its piece with a copy of ``cg`` (its own accumulators and event
     reader) and the kernels on its own thread alone (:func:`granpost._numba.serial_only`): the
     kernels release the GIL, so the threads run side by side on one core each, never more
-    threads than asked, and none spins waiting.  At most ``2 workers`` pieces are in flight, so
-    memory stays bounded by them.
+    threads than asked, and none spins waiting.  At most ``workers + 1`` pieces are in flight
+    beyond the one the caller holds, so memory stays bounded by them: one waits for a worker
+    while the others compute.  With ``2 * workers`` in flight (until 2026-12-25) the thesis's long
+    run on two threads held 1.21-1.25 GB at its peak and took 133 000-145 000 page faults,
+    against 1.17-1.19 GB and 111 000-119 000 now, 2-5 % faster (docs/fields.md, "Stop 41").
 
     The caller, while it holds a chunk (writing it to a file), holds one of the ``workers``
     cores (:class:`_Cores`): a worker that finishes a piece hands its core over and waits.
@@ -585,7 +588,7 @@ def _in_threads(cg: CoarseGrain, pieces: list, workers: int, progress: bool) -> 
 
     pool = ThreadPoolExecutor(workers)
     try:
-        ahead = 2 * workers
+        ahead = workers + 1
         futures = [pool.submit(work, p) for p in pieces[:ahead]]
         for i in range(len(pieces)):
             ds = futures[i].result()
