@@ -19,8 +19,8 @@ __all__ = ["autocov_fft", "autocorr_thesis_unbiased", "autocorr_thesis_biased", 
 #: series transformed together by :func:`_lagged_sums`, at the least (about 2.5 MB of spectra at
 #: 10^4 steps)
 LAG_BLOCK = 16
-#: the spectra of a block of :func:`_lagged_sums` at the most, in bytes (more series than
-#: :data:`LAG_BLOCK` go together where their spectra are short)
+#: bytes of spectra a block of :func:`_lagged_sums` may grow to beyond :data:`LAG_BLOCK` series:
+#: short series go many at a time (20 intervals of 16^3 cells in one call instead of 256)
 LAG_BLOCK_BYTES = 1 << 21
 
 
@@ -32,7 +32,8 @@ def _lagged_sums(y):
     copied once into a row): 2.5 times faster than a power of two along axis 0 for 10^4 steps
     of 361 cells, the same sums to round-off (8e-16 of their largest).
 
-    :data:`LAG_BLOCK` series at a time, each block's spectra a few MB: the whole set at once
+    :data:`LAG_BLOCK` series at a time, or as many as :data:`LAG_BLOCK_BYTES` of spectra hold,
+    each block's spectra a few MB: the whole set at once
     made four temporaries of 30-60 MB, which a fresh process (a workflow job) maps and faults
     in, huge page by huge page with compaction: 1.0 s of system time of the 1.3 s the thesis's
     long run spent here.  Blocks give the same sums to round-off (9e-16 of the largest: the FFT's

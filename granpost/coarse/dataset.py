@@ -93,9 +93,6 @@ class ChunkRows:
         self._arrays: dict[str, np.ndarray] = {}
         self._filled: dict[str, int] = {}
 
-    def __contains__(self, key: str) -> bool:
-        return key in self._arrays
-
     def add(self, key: str, values: np.ndarray, a: int, b: int) -> None:
         """Rows ``a:b`` of a block's array ``values`` are the variable ``key``'s next rows."""
         m = b - a
