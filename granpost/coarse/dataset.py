@@ -75,8 +75,8 @@ class ChunkRows:
     Each variable is one array of the chunk's ``n`` rows (snapshots or intervals, along its
     first axis).  A block whose rows are the whole chunk gives its own array (a view of it, not
     copied); otherwise the chunk's array is allocated at the first block's rows and each
-    block's rows are copied in as they come, so that a block's arrays are free once the next
-    block is computed and their memory serves it.  Collected block by block and joined at the
+    block's rows are copied in as they come, so that a block's arrays are free before the next
+    block is computed and their memory serves it (:meth:`CoarseGrain.iter_chunks` lets them go).  Collected block by block and joined at the
     end (``np.concatenate``), the chunk held every block's arrays and then took as much fresh
     memory again for the joined copies: on our virtual machines fresh memory costs about 1 ms
     per megabyte to fault in, ten times what copying it costs (docs/fields.md, "Stop 41").
