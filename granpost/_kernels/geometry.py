@@ -504,10 +504,15 @@ def _inside_one_cell(k0, R, shape, periodic, nq, tmp, out_cell, out_val, row):
     return row + 1
 
 
-@jit
+@jit_inline
 def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell, out_val, row):
     """The cells particle ``i`` (at ``pos[i]``, radius ``R``) touches, with their integrals,
-    written from row ``row`` on (``nq`` columns as :func:`fill_cells`); returns the next row."""
+    written from row ``row`` on (``nq`` columns as :func:`fill_cells`); returns the next row.
+
+    Inlined into its four callers: as a call it took every array of its arguments and of the
+    scratch tuple as separate struct fields, reference-counted them, and cost more than a sphere
+    inside one cell itself (32 000 spheres on 16^3 cells, one thread: 181-202 ns per sphere
+    inside one cell as a call, 48 ns inlined; docs/fields.md, "Stop 42")."""
     d = pos.shape[1]
     k0, k1, ex, vert, tmp, cap, edge, wc, vol = scratch
     if d == 2:

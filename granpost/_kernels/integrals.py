@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-from .._numba import jit, jit_inline
+from .._numba import jit, jit_inline, jit_kernel
 
 PI = math.pi
 AREA = 0  # kind of a 2D slice integral: ∫ 1
@@ -368,9 +368,11 @@ def _vertex2(a, b, R, nq, out):
     out[4] = -_parabola_below(a, sb)
 
 
-@jit
+@jit_kernel
 def _vertex3(a, b, c, R, nq, out, volume=True):
-    """Corner values at offset ``(a, b, c)``: ``out = [I, Hx, Hy, Hz, Kx, Ky, Kz][:nq]``."""
+    """Corner values at offset ``(a, b, c)``: ``out = [I, Hx, Hy, Hz, Kx, Ky, Kz][:nq]``.
+    Compiled without reference counting, as :func:`_vertex_volumes3` (called per sphere and
+    vertex, they allocate nothing)."""
     if a <= -R or b <= -R or c <= -R:
         for q in range(nq):
             out[q] = 0.0
@@ -391,7 +393,7 @@ def _vertex3(a, b, c, R, nq, out, volume=True):
     out[6] = -_above2(PARABOLOID, -a, -b, sc)
 
 
-@jit
+@jit_kernel
 def _vertex_volumes3(ex, nvx, nvy, nvz, R, cap, edge, wc, vol):
     """Corner volumes ``vol[vx, vy, vz]`` on a local vertex grid, sharing pieces.
 
