@@ -9,7 +9,7 @@ import numpy as np
 from numba import prange
 
 from .._numba import jit, jit_inline, jit_kernel, jit_parallel
-from .integrals import (PI, _chord_below, _clip, _disc_line, _disc_vertex, _parabola_below,  # noqa: F401
+from .integrals import (PI, _chord_below, _clip, _corner3, _disc_line, _disc_vertex, _parabola_below,  # noqa: F401
                         _vertex3, _vertex_volumes3, box_integrals)
 
 # --------------------------------------------------------------- grid kernels
@@ -505,6 +505,128 @@ def _inside_one_cell(k0, R, shape, periodic, nq, tmp, out_cell, out_val, row):
 
 
 @jit_inline
+def _two_cell_axis(c, R, lo, h, n, periodic):
+    """One axis of :func:`_sphere_in_two`: ``(ok, k0, e, cut)``, the first cell of the sphere's
+    span ``k0``, and whether a grid plane cuts it (``cut``) at offset ``e`` from its centre
+    (that of the general path's inner vertex, ``lo + k h - c``, the same bits); ``ok`` where the
+    span is at most two cells (``h ≥ 2R`` and not cut on both sides) inside the grid on an
+    axis that is not periodic.  One ``return`` (docs/geometry.md)."""
+    k = int(math.floor((c - lo) / h))
+    el = lo + k * h - c
+    eu = lo + (k + 1) * h - c
+    low = el > -R
+    up = eu < R
+    cut = low or up
+    k0 = k - 1 if low else k
+    beyond = (not periodic) and (k0 < 0 or k0 + (1 if cut else 0) >= n)
+    ok = h >= 2.0 * R and not (low and up) and not beyond
+    return ok, k0, el if low else eu, cut
+
+
+@jit_inline
+def _two_cell_vertex(a, b, c, R, full, capx, capy, capz, qxy, qxz, qyz, w):
+    """:func:`~.integrals._vertex_volumes3`'s sum at one vertex of :func:`_sphere_in_two`
+    (offsets a cut's ``e`` or ``R``, none at ``−R``), its pieces given: the same terms in the
+    same order, so the same bits (a piece is only read where its axes keep their constraint,
+    which an offset at ``R`` never does)."""
+    total = 0.0
+    for ia in range(2):  # 0: constraint dropped, 1: kept at |a|
+        if ia == 0 and a <= 0.0:
+            continue
+        if ia == 1 and a >= R:
+            continue
+        sa = -1.0 if (ia == 1 and a > 0.0) else 1.0
+        for ib in range(2):
+            if ib == 0 and b <= 0.0:
+                continue
+            if ib == 1 and b >= R:
+                continue
+            sb = -1.0 if (ib == 1 and b > 0.0) else 1.0
+            for ic in range(2):
+                if ic == 0 and c <= 0.0:
+                    continue
+                if ic == 1 and c >= R:
+                    continue
+                sc = -1.0 if (ic == 1 and c > 0.0) else 1.0
+                m = ia + ib + ic
+                if m == 0:
+                    piece = full
+                elif m == 3:
+                    piece = w
+                elif m == 1:
+                    piece = capx if ia else (capy if ib else capz)
+                else:
+                    piece = qxy if ic == 0 else (qxz if ib == 0 else qyz)
+                total += sa * sb * sc * piece
+    return total
+
+
+@jit_inline
+def _two_cell_offset(v, n, e, R):
+    """The offset of vertex ``v`` of an axis of :func:`_sphere_in_two` (``n`` cells): ``−R``,
+    the cut's ``e``, ``R``, as the general path clips them."""
+    return -R if v == 0 else (R if v == n else e)
+
+
+@jit_inline
+def _sphere_in_two(cx, cy, cz, R, lo, h, shape, periodic, vol, out_cell, out_val, row):
+    """:func:`_particle_cells`'s rows for a sphere whose span is at most two cells on every
+    axis (one grid plane or none per axis): the cells and their volumes (column 0; the caller
+    adds ``H`` and ``K``), the next row returned; -1 where the span is wider (the general path
+    then).
+
+    The general path's values to the bit, without its tables: of a span's 27 (or 12, 18)
+    vertices only those with no offset at ``−R`` (at most 8) have a volume, and of the pieces
+    only the caps, edges and corner of the cutting planes' offsets are read
+    (:func:`_two_cell_vertex`); each cell is then the general path's eight-term difference, and
+    a cell is written where the general path writes one (its gap from the centre below ``R``),
+    in the same order.  The pipeline benchmark's 32 000 spheres on 16^3 cells, one thread:
+    docs/fields.md, "Stop 42"."""
+    okx, kx, ex, cutx = _two_cell_axis(cx, R, lo[0], h[0], shape[0], periodic[0])
+    oky, ky, ey, cuty = _two_cell_axis(cy, R, lo[1], h[1], shape[1], periodic[1])
+    okz, kz, ez, cutz = _two_cell_axis(cz, R, lo[2], h[2], shape[2], periodic[2])
+    if not (okx and oky and okz):
+        return -1
+    R2 = R * R
+    full = 4.0 / 3.0 * PI * R**3
+    ux, uy, uz = abs(ex), abs(ey), abs(ez)
+    # the pieces at the cuts' offsets, as _vertex_volumes3 forms them
+    capx = PI * (R - ux) ** 2 * (2.0 * R + ux) / 3.0 if cutx and ux < R else 0.0
+    capy = PI * (R - uy) ** 2 * (2.0 * R + uy) / 3.0 if cuty and uy < R else 0.0
+    capz = PI * (R - uz) ** 2 * (2.0 * R + uz) / 3.0 if cutz and uz < R else 0.0
+    qxy = 2.0 * _corner3(0.0, ux, uy, R) if cutx and cuty and ux * ux + uy * uy < R2 else 0.0
+    qxz = 2.0 * _corner3(0.0, ux, uz, R) if cutx and cutz and ux * ux + uz * uz < R2 else 0.0
+    qyz = 2.0 * _corner3(0.0, uy, uz, R) if cuty and cutz and uy * uy + uz * uz < R2 else 0.0
+    w = _corner3(ux, uy, uz, R) if cutx and cuty and cutz and ux * ux + uy * uy + uz * uz < R2 else 0.0
+    nx = 2 if cutx else 1
+    ny = 2 if cuty else 1
+    nz = 2 if cutz else 1
+    for vx in range(nx + 1):
+        a = _two_cell_offset(vx, nx, ex, R)
+        for vy in range(ny + 1):
+            b = _two_cell_offset(vy, ny, ey, R)
+            for vz in range(nz + 1):
+                if vx == 0 or vy == 0 or vz == 0:
+                    vol[vx, vy, vz] = 0.0
+                    continue
+                vol[vx, vy, vz] = _two_cell_vertex(a, b, _two_cell_offset(vz, nz, ez, R), R, full, capx, capy, capz,
+                                                   qxy, qxz, qyz, w)
+    for ix in range(nx):
+        gx = _gap(0.0, _two_cell_offset(ix, nx, ex, R), _two_cell_offset(ix + 1, nx, ex, R))
+        for iy in range(ny):
+            gy = _gap(0.0, _two_cell_offset(iy, ny, ey, R), _two_cell_offset(iy + 1, ny, ey, R))
+            for iz in range(nz):
+                gz = _gap(0.0, _two_cell_offset(iz, nz, ez, R), _two_cell_offset(iz + 1, nz, ez, R))
+                if gx * gx + gy * gy + gz * gz < R2:
+                    out_cell[row] = _cell3((kx, ky, kz), ix, iy, iz, shape, periodic)
+                    out_val[row, 0] = (vol[ix + 1, iy + 1, iz + 1] - vol[ix, iy + 1, iz + 1]
+                                       - vol[ix + 1, iy, iz + 1] - vol[ix + 1, iy + 1, iz] + vol[ix, iy, iz + 1]
+                                       + vol[ix, iy + 1, iz] + vol[ix + 1, iy, iz] - vol[ix, iy, iz])
+                    row += 1
+    return row
+
+
+@jit_inline
 def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell, out_val, row):
     """The cells particle ``i`` (at ``pos[i]``, radius ``R``) touches, with their integrals,
     written from row ``row`` on (``nq`` columns as :func:`fill_cells`); returns the next row.
@@ -517,6 +639,12 @@ def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell
     k0, k1, ex, vert, tmp, cap, edge, wc, vol = scratch
     if d == 2:
         return _disc_cells(pos[i, 0], pos[i, 1], R, lo, h, shape, periodic, nq, edge, vert, out_cell, out_val, row)
+    # a span of at most two cells per axis: its volumes from _sphere_in_two (column 0) whatever
+    # the columns, so that they do not depend on what else is computed; H and K below
+    fast = _sphere_in_two(pos[i, 0], pos[i, 1], pos[i, 2], R, lo, h, shape, periodic, vol, out_cell, out_val, row)
+    if fast >= 0 and nq == 1:
+        return fast
+    q0 = 1 if fast >= 0 else 0  # the first column the vertex tables give
     R2 = R * R
     for ax in range(d):
         k0[ax], k1[ax] = _span(pos[i, ax], R, lo[ax], h[ax], shape[ax], periodic[ax])
@@ -530,14 +658,15 @@ def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell
     if nx == 1 and ny == 1 and nz == 1 and ex[0, 0] == -R and ex[1, 0] == -R and ex[2, 0] == -R and \
             ex[0, 1] == R and ex[1, 1] == R and ex[2, 1] == R:
         return _inside_one_cell(k0, R, shape, periodic, nq, tmp, out_cell, out_val, row)
-    _vertex_volumes3(ex, nx + 1, ny + 1, nz + 1, R, cap, edge, wc, vol)
+    if q0 == 0:
+        _vertex_volumes3(ex, nx + 1, ny + 1, nz + 1, R, cap, edge, wc, vol)
     # with the volume alone each cell comes straight from the vertex volumes; else they are
     # copied into the vertex table beside H and K
     for vx in range(nx + 1 if nq > 1 else 0):
         for vy in range(ny + 1):
             for vz in range(nz + 1):
                 base = ((vx * nv + vy) * nv + vz) * nq
-                vert[base] = vol[vx, vy, vz]
+                vert[base] = vol[vx, vy, vz] if q0 == 0 else 0.0
                 if ex[0, vx] <= -R or ex[1, vy] <= -R or ex[2, vz] <= -R:  # _vertex3's zeros, without the call
                     for q in range(1, nq):
                         vert[base + q] = 0.0
@@ -562,7 +691,7 @@ def _particle_cells(pos, i, R, lo, h, shape, periodic, nq, nv, scratch, out_cell
                     sx = nv * nv * nq
                     sy = nv * nq
                     v000 = ((cx * nv + cy) * nv + cz) * nq
-                    for q in range(nq):
+                    for q in range(q0, nq):
                         v = v000 + q
                         out_val[row, q] = (
                             vert[v + sx + sy + nq]
