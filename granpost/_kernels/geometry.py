@@ -10,7 +10,7 @@ from numba import prange
 
 from .._numba import jit, jit_inline, jit_kernel, jit_parallel
 from .integrals import (PI, _chord_below, _clip, _corner3, _disc_line, _disc_vertex, _parabola_below,  # noqa: F401
-                        _vertex3, _vertex_volumes3, box_integrals)
+                        _vertex3, _vertex_sum, _vertex_volumes3, box_integrals)
 
 # --------------------------------------------------------------- grid kernels
 @jit
@@ -524,44 +524,6 @@ def _two_cell_axis(c, R, lo, h, n, periodic):
 
 
 @jit_inline
-def _two_cell_vertex(a, b, c, R, full, capx, capy, capz, qxy, qxz, qyz, w):
-    """:func:`~.integrals._vertex_volumes3`'s sum at one vertex of :func:`_sphere_in_two`
-    (offsets a cut's ``e`` or ``R``, none at ``−R``), its pieces given: the same terms in the
-    same order, so the same bits (a piece is only read where its axes keep their constraint,
-    which an offset at ``R`` never does)."""
-    total = 0.0
-    for ia in range(2):  # 0: constraint dropped, 1: kept at |a|
-        if ia == 0 and a <= 0.0:
-            continue
-        if ia == 1 and a >= R:
-            continue
-        sa = -1.0 if (ia == 1 and a > 0.0) else 1.0
-        for ib in range(2):
-            if ib == 0 and b <= 0.0:
-                continue
-            if ib == 1 and b >= R:
-                continue
-            sb = -1.0 if (ib == 1 and b > 0.0) else 1.0
-            for ic in range(2):
-                if ic == 0 and c <= 0.0:
-                    continue
-                if ic == 1 and c >= R:
-                    continue
-                sc = -1.0 if (ic == 1 and c > 0.0) else 1.0
-                m = ia + ib + ic
-                if m == 0:
-                    piece = full
-                elif m == 3:
-                    piece = w
-                elif m == 1:
-                    piece = capx if ia else (capy if ib else capz)
-                else:
-                    piece = qxy if ic == 0 else (qxz if ib == 0 else qyz)
-                total += sa * sb * sc * piece
-    return total
-
-
-@jit_inline
 def _two_cell_offset(v, n, e, R):
     """The offset of vertex ``v`` of an axis of :func:`_sphere_in_two` (``n`` cells): ``−R``,
     the cut's ``e``, ``R``, as the general path clips them."""
@@ -578,7 +540,7 @@ def _sphere_in_two(cx, cy, cz, R, lo, h, shape, periodic, vol, out_cell, out_val
     The general path's values to the bit, without its tables: of a span's 27 (or 12, 18)
     vertices only those with no offset at ``−R`` (at most 8) have a volume, and of the pieces
     only the caps, edges and corner of the cutting planes' offsets are read
-    (:func:`_two_cell_vertex`); each cell is then the general path's eight-term difference, and
+    (:func:`~.integrals._vertex_sum`, the general path's sum); each cell is then the general path's eight-term difference, and
     a cell is written where the general path writes one (its gap from the centre below ``R``),
     in the same order.  The pipeline benchmark's 32 000 spheres on 16^3 cells, one thread:
     docs/fields.md, "Stop 42"."""
@@ -609,8 +571,8 @@ def _sphere_in_two(cx, cy, cz, R, lo, h, shape, periodic, vol, out_cell, out_val
                 if vx == 0 or vy == 0 or vz == 0:
                     vol[vx, vy, vz] = 0.0
                     continue
-                vol[vx, vy, vz] = _two_cell_vertex(a, b, _two_cell_offset(vz, nz, ez, R), R, full, capx, capy, capz,
-                                                   qxy, qxz, qyz, w)
+                vol[vx, vy, vz] = _vertex_sum(a, b, _two_cell_offset(vz, nz, ez, R), R, full, capx, capy, capz, qxy,
+                                              qxz, qyz, w)
     for ix in range(nx):
         gx = _gap(0.0, _two_cell_offset(ix, nx, ex, R), _two_cell_offset(ix + 1, nx, ex, R))
         for iy in range(ny):

@@ -393,6 +393,46 @@ def _vertex3(a, b, c, R, nq, out, volume=True):
     out[6] = -_above2(PARABOLOID, -a, -b, sc)
 
 
+@jit_inline
+def _vertex_sum(a, b, c, R, full, capx, capy, capz, qxy, qxz, qyz, w):
+    """The volume of the orthant ``{x < a, y < b, z < c}`` (offsets ``> −R``) from its pieces:
+    each axis expanded by reflection (``a <= 0``: the mirror ``{x > |a|}``; ``a > 0``: all minus
+    ``{x > a}``; ``a >= R``: the constraint dropped), the terms added in one fixed order.  The
+    pieces are the whole sphere, the caps at ``|a|``, ``|b|``, ``|c|``, the edges at their pairs
+    and the corner ``W``; a piece is only read where its axes keep their constraint.  Shared by
+    :func:`_vertex_volumes3` and :func:`~.geometry._sphere_in_two` (the same bits)."""
+    total = 0.0
+    for ia in range(2):  # 0: constraint dropped, 1: kept at |a|
+        if ia == 0 and a <= 0.0:
+            continue
+        if ia == 1 and a >= R:
+            continue
+        sa = -1.0 if (ia == 1 and a > 0.0) else 1.0
+        for ib in range(2):
+            if ib == 0 and b <= 0.0:
+                continue
+            if ib == 1 and b >= R:
+                continue
+            sb = -1.0 if (ib == 1 and b > 0.0) else 1.0
+            for ic in range(2):
+                if ic == 0 and c <= 0.0:
+                    continue
+                if ic == 1 and c >= R:
+                    continue
+                sc = -1.0 if (ic == 1 and c > 0.0) else 1.0
+                m = ia + ib + ic
+                if m == 0:
+                    piece = full
+                elif m == 3:
+                    piece = w
+                elif m == 1:
+                    piece = capx if ia else (capy if ib else capz)
+                else:
+                    piece = qxy if ic == 0 else (qxz if ib == 0 else qyz)
+                total += sa * sb * sc * piece
+    return total
+
+
 @jit_kernel
 def _vertex_volumes3(ex, nvx, nvy, nvz, R, cap, edge, wc, vol):
     """Corner volumes ``vol[vx, vy, vz]`` on a local vertex grid, sharing pieces.
@@ -431,46 +471,8 @@ def _vertex_volumes3(ex, nvx, nvy, nvz, R, cap, edge, wc, vol):
                     wc[vx, vy, vz] = _corner3(ua, ub, uc, R)
                 else:
                     wc[vx, vy, vz] = 0.0
-                total = 0.0
-                for ia in range(2):  # 0: constraint dropped, 1: kept at |a|
-                    if ia == 0 and a <= 0.0:
-                        continue
-                    if ia == 1 and a >= R:
-                        continue
-                    sa = -1.0 if (ia == 1 and a > 0.0) else 1.0
-                    for ib in range(2):
-                        if ib == 0 and b <= 0.0:
-                            continue
-                        if ib == 1 and b >= R:
-                            continue
-                        sb = -1.0 if (ib == 1 and b > 0.0) else 1.0
-                        for ic in range(2):
-                            if ic == 0 and c <= 0.0:
-                                continue
-                            if ic == 1 and c >= R:
-                                continue
-                            sc = -1.0 if (ic == 1 and c > 0.0) else 1.0
-                            m = ia + ib + ic
-                            if m == 0:
-                                piece = full
-                            elif m == 3:
-                                piece = wc[vx, vy, vz]
-                            elif m == 1:
-                                if ia:
-                                    piece = cap[0, vx]
-                                elif ib:
-                                    piece = cap[1, vy]
-                                else:
-                                    piece = cap[2, vz]
-                            else:
-                                if ic == 0:
-                                    piece = edge[0, vx, vy]
-                                elif ib == 0:
-                                    piece = edge[1, vx, vz]
-                                else:
-                                    piece = edge[2, vy, vz]
-                            total += sa * sb * sc * piece
-                vol[vx, vy, vz] = total
+                vol[vx, vy, vz] = _vertex_sum(a, b, c, R, full, cap[0, vx], cap[1, vy], cap[2, vz], edge[0, vx, vy],
+                                              edge[1, vx, vz], edge[2, vy, vz], wc[vx, vy, vz])
 
 
 @jit
